@@ -7,6 +7,7 @@ stages:
     deps:
       - stages/capture.py
       - drwlc/rig.py
+      - drwlc/effects.py
       - drwlc/sim.py
       - drwlc/poses.py
       - drwlc/io.py
@@ -40,6 +41,7 @@ stages:
     deps:
       - stages/backgrounds.py
       - drwlc/scenes.py
+      - drwlc/effects.py
       - drwlc/sim.py
       - ${backgrounds.folder}
     params:
@@ -63,6 +65,7 @@ stages:
     deps:
       - stages/testsets.py
       - drwlc/scenes.py
+      - drwlc/effects.py
       - drwlc/sim.py
       - drwlc/poses.py
     params:

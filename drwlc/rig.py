@@ -18,13 +18,13 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import cv2
 import numpy as np
 from tqdm import tqdm
 
 from drwlc.boxes import mask_to_box
 from drwlc.cli_support import check_range
 from drwlc.coco import CocoBuilder
+from drwlc.effects import CameraEffects  # noqa: F401  (re-exported: the capture's effects)
 from drwlc.errors import InputError
 from drwlc.io import atomic_dir, read_rgb, write_png
 from drwlc.poses import Frame, Transforms, read_transforms, rig_viewpoints, viewpoint_to_c2w, write_transforms
@@ -37,35 +37,6 @@ STREAM_CAPTURE, STREAM_HELDOUT, STREAM_BACKGROUNDS, STREAM_TEST_CLEAN, STREAM_TE
 
 def rng_for(seed: int, stream: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([int(seed), int(stream)]))
-
-
-@dataclass
-class CameraEffects:
-    """Per-camera imperfections of a real capture; jitters are relative (0.05 = 5%)."""
-
-    exposure_jitter: float = 0.05
-    white_balance_jitter: float = 0.03
-    noise_std: float = 0.012
-    blur_sigma: float = 0.5
-
-    def validate(self, prefix: str) -> None:
-        check_range(f"{prefix}.exposure_jitter", self.exposure_jitter, 0.0, 0.5)
-        check_range(f"{prefix}.white_balance_jitter", self.white_balance_jitter, 0.0, 0.5)
-        check_range(f"{prefix}.noise_std", self.noise_std, 0.0, 0.5)
-        check_range(f"{prefix}.blur_sigma", self.blur_sigma, 0.0, 5.0)
-
-    def apply(self, rgb: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """Expose, white-balance, blur and add sensor noise to one uint8 RGB image."""
-        x = rgb.astype(np.float32) / 255.0
-        gain = 1.0 + rng.uniform(-self.exposure_jitter, self.exposure_jitter)
-        balance = 1.0 + rng.uniform(-self.white_balance_jitter, self.white_balance_jitter, size=3)
-        x = x * np.float32(gain) * balance.astype(np.float32)
-        if self.blur_sigma > 0:
-            x = cv2.GaussianBlur(x, (0, 0), self.blur_sigma)
-        # Read noise plus shot noise that grows with the signal, as a real sensor.
-        std = self.noise_std * np.sqrt(0.25 + 0.75 * np.clip(x, 0, 1))
-        x = x + rng.standard_normal(x.shape).astype(np.float32) * std
-        return np.clip(np.round(x * 255.0), 0, 255).astype(np.uint8)
 
 
 @dataclass

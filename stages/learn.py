@@ -69,7 +69,8 @@ def quick_score(checkpoint: Path, test_dir: Path, threads: int = 0) -> dict:
         torch.set_num_threads(threads)
     test = read_labels(test_dir / "annotations.json")
     started = time.time()
-    results = predict_coco_set(load_model(checkpoint), test, test_dir)
+    # The best query an image, as the evaluate stage's default: there is one object to find.
+    results = predict_coco_set(load_model(checkpoint), test, test_dir, top_k=1)
     scored = score(test, results)
     return {**{f"clean_{k}": v for k, v in scored.items()}, "clean_predict_seconds": round(time.time() - started, 1)}
 

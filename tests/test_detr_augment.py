@@ -95,11 +95,28 @@ def test_augment_is_seeded():
     assert not np.array_equal(a[0], c[0])
 
 
+def test_camera_effects_change_pixels_not_labels():
+    rgb, alpha, boxes = _render()
+    poses = np.array([[30.0, 20.0, 1.3]])
+    plain = AugmentConfig(white_prob=1.0)
+    noisy = AugmentConfig(white_prob=1.0, effects={"noise_std": 0.05, "exposure_jitter": 0.1})
+    a = augment(rgb, alpha, boxes, poses, np.random.default_rng(4), plain)
+    b = augment(rgb, alpha, boxes, poses, np.random.default_rng(4), noisy)
+    # Same geometry and labels (effects draw after the warp); different, noisier pixels.
+    assert np.array_equal(a[2], b[2]) and np.array_equal(a[3], b[3]) and np.array_equal(a[1], b[1])
+    diff = b[0] - a[0]
+    assert 0.02 < diff.std() < 0.1 and b[0].min() >= 0.0 and b[0].max() <= 1.0
+
+
 def test_augment_config_rejects_bad_values():
     with pytest.raises(InputError, match="learn.augment.scale"):
         AugmentConfig.from_dict({"scale": [1.5, 0.5]})
     with pytest.raises(InputError, match="learn.augment.shfit"):
         AugmentConfig.from_dict({"shfit": 0.1})
+    with pytest.raises(InputError, match="learn.augment.effects.noise"):
+        AugmentConfig.from_dict({"effects": {"noise": 0.1}})
+    with pytest.raises(InputError, match="learn.augment.effects.noise_std"):
+        AugmentConfig.from_dict({"effects": {"noise_std": 2.0}})
 
 
 def test_render_dataset_targets_match_image(tmp_path):

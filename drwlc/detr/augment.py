@@ -16,6 +16,10 @@ goes to ``s * u + (1 - s) * c + t``. Labels follow exactly:
   (for the small objects of the rig, where the pinhole is nearly affine);
 * theta and phi are unchanged.
 
+Last, optionally, a real camera's look (`drwlc.effects.CameraEffects`: exposure,
+white balance, blur, sensor noise) goes on the composite, at the output resolution:
+NeRF renders come out clean, the images the detector will see do not.
+
 Resampling is separable (a tent filter, widened when shrinking so it does not
 alias): two small matrix products (numpy weights, torch products); every random draw comes from the `numpy.random.Generator`
 passed in, so one seed fixes the whole augmentation.
@@ -30,6 +34,7 @@ import numpy as np
 import torch
 
 from drwlc.cli_support import check_range
+from drwlc.effects import CameraEffects
 from drwlc.errors import InputError
 
 
@@ -44,6 +49,9 @@ class AugmentConfig:
     white_prob: float = 0.1        # chance of keeping a white background (the test sets' look)
     min_visible: float = 0.5       # drop a box with less of its area inside the image
     render_background: list = field(default_factory=lambda: [1.0, 1.0, 1.0])  # the renders' backdrop
+    # A camera's look on the result (`CameraEffects` keys; all 0: none), at the output resolution.
+    effects: dict = field(default_factory=lambda: {"exposure_jitter": 0.0, "white_balance_jitter": 0.0,
+                                                   "noise_std": 0.0, "blur_sigma": 0.0})
 
     @classmethod
     def from_dict(cls, d: dict, prefix: str = "learn.augment") -> "AugmentConfig":
@@ -70,6 +78,20 @@ class AugmentConfig:
             raise InputError(f"params.yaml: {prefix}.render_background must be an RGB triple in [0, 1]")
         for i, c in enumerate(self.render_background):
             check_range(f"{prefix}.render_background[{i}]", c, 0.0, 1.0)
+        self.camera_effects(prefix)
+
+    def camera_effects(self, prefix: str = "learn.augment") -> CameraEffects:
+        """`effects` as a checked `CameraEffects`."""
+        if not isinstance(self.effects, dict):
+            raise InputError(f"params.yaml: {prefix}.effects must be a mapping of CameraEffects keys")
+        known = set(CameraEffects.__dataclass_fields__)
+        unknown = set(self.effects) - known
+        if unknown:
+            raise InputError(f"params.yaml: {prefix}.effects.{sorted(unknown)[0]} is not a known parameter "
+                             f"(known: {', '.join(sorted(known))})")
+        effects = CameraEffects(**{**{k: 0.0 for k in known}, **self.effects})
+        effects.validate(f"{prefix}.effects")
+        return effects
 
 
 def resample_matrix(n_out: int, n_in: int, scale: float, offset: float) -> np.ndarray:
@@ -209,6 +231,9 @@ def augment_layers(layers: np.ndarray, boxes: np.ndarray, poses: np.ndarray, rng
     warped = warp(layers, (oh, ow), (scale, scale), tuple(offset))
     fg, alpha = warped[..., :3], np.clip(warped[..., 3], 0.0, 1.0)
     out = composite(fg, alpha, bg)
+    effects = cfg.camera_effects()
+    if cfg.enabled and effects.active:  # inactive effects draw nothing: the random stream stays as it was
+        out = np.clip(effects.apply_float(out, rng), 0.0, 1.0)
     new_boxes, keep = transform_boxes(boxes, scale, tuple(offset), ow, oh, cfg.min_visible)
     new_poses = poses[keep].copy()
     new_poses[:, 2] /= s
