@@ -214,6 +214,7 @@ stages:
     deps:
       - stages/learn.py
       - drwlc/detr
+      - drwlc/effects.py
       - drwlc/coco.py
       - drwlc/io.py
       - drwlc/boxes.py
@@ -261,6 +262,10 @@ stages:
       - learn.augment.white_prob
       - learn.augment.min_visible
       - learn.augment.render_background
+      - learn.augment.effects.exposure_jitter
+      - learn.augment.effects.white_balance_jitter
+      - learn.augment.effects.noise_std
+      - learn.augment.effects.blur_sigma
       - learn.checkpoint_every
       - learn.log_every
       - learn.num_workers
@@ -280,6 +285,7 @@ stages:
       - stages/check.py
       - drwlc/check
       - drwlc/detr
+      - drwlc/effects.py
       - drwlc/nerf
       - data/learn
       - data/nerf

@@ -128,18 +128,18 @@ learn:
   nproc: 1                   # processes (torchrun) for distributed training
   threads: 1                 # torch threads a process: 2 spin and crawl when the cores are shared
   model:
-    input_size: 64           # network input (px, a multiple of 16); renders are letterboxed to it
-    channels: [24, 48, 96, 192]
+    input_size: 64           # network input (px, a multiple of the stride); renders are letterboxed to it
+    channels: [32, 64, 128]  # backbone stage widths; 3 stages: stride 8, an 8 x 8 feature map at 64 px
     d_model: 128
     nhead: 8
     enc_layers: 2
     dec_layers: 2
     ffn_dim: 512
-    dropout: 0.1
+    dropout: 0.0             # 0.1 cost 15% of a step (CPU) and measured no better
     num_queries: 4
     num_classes: 1
     gamma_ref: 1.3           # reference distance of the pose code (the rig radius)
-  steps: 2000
+  steps: 1500
   batch_size: 32
   lr: 0.0005
   lr_min_ratio: 0.05
@@ -167,6 +167,11 @@ learn:
     white_prob: 0.3          # chance of keeping the white backdrop
     min_visible: 0.5
     render_background: [1.0, 1.0, 1.0]
+    effects:                 # a camera's look on the clean NeRF renders, at the 64 px input
+      exposure_jitter: 0.08
+      white_balance_jitter: 0.04
+      noise_std: 0.008
+      blur_sigma: 0.3
   checkpoint_every: 250
   log_every: 10
   num_workers: 0

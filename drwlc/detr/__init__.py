@@ -2,7 +2,7 @@
 
 One concept a module, in the style of the DETR reference implementation:
 
-* `backbone`: a small CNN to stride 16;
+* `backbone`: a small CNN to stride 2^stages (8 by default);
 * `position_encoding`: 2D sine position encoding of the feature map;
 * `transformer`: encoder-decoder over the feature tokens and the object queries;
 * `model`: `DETRDR`, the network (class, box and pose per query);

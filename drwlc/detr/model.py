@@ -20,7 +20,7 @@ from drwlc.detr.transformer import Transformer
 
 # Model defaults (about 1.9 M parameters); the learn stage's sizes are DEFAULT_CONFIG in drwlc.detr.train.
 MODEL_DEFAULTS = {
-    "input_size": 96,            # square network input in pixels (a multiple of 16)
+    "input_size": 96,            # square network input in pixels (a multiple of the stride)
     "channels": [32, 64, 128, 256],
     "d_model": 128,
     "nhead": 8,

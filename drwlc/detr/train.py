@@ -71,7 +71,8 @@ from drwlc.io import atomic_write_bytes
 CHECKPOINT_FORMAT = "drwlc-detr-dr/1"
 
 # Sized for the 2-core CPU (DESIGN.md): 64 px input (the 128 px renders are resampled
-# once, with the augmentation), 4 queries (one object an image; fewer queries, fewer
+# once, with the augmentation) to an 8 x 8 feature map (stride 8), no dropout, a camera's
+# look (`drwlc.effects`) on the clean renders, 4 queries (one object an image; fewer queries, fewer
 # duplicates), pose weighted 5 so the shared features learn the viewpoint alongside the
 # box instead of after it. One thread: on a shared 2-core machine two threads per
 # process oversubscribe the cores and run several times slower.
@@ -80,8 +81,9 @@ DEFAULT_CONFIG = {
     "device": "auto",              # auto | cpu | cuda
     "nproc": 1,                    # processes for `launch` (torchrun); 1 on a 2-core CPU
     "threads": 1,                  # CPU threads per process; 0: torch's default (cores / processes)
-    "model": {**MODEL_DEFAULTS, "input_size": 64, "channels": [24, 48, 96, 192], "num_queries": 4},  # ~1.7 M
-    "steps": 2400,
+    "model": {**MODEL_DEFAULTS, "input_size": 64, "channels": [32, 64, 128], "dropout": 0.0,
+              "num_queries": 4},  # ~1.3 M parameters
+    "steps": 1500,
     "batch_size": 32,              # global batch, split across processes
     "lr": 5e-4,
     "lr_min_ratio": 0.05,          # cosine decay to lr * lr_min_ratio
@@ -91,7 +93,8 @@ DEFAULT_CONFIG = {
     "loss": {"ce": 1.0, "bbox": 5.0, "giou": 2.0, "theta": 5.0, "phi": 5.0, "gamma": 2.0,
              "eos_coef": 0.1, "aux": True},
     "matcher": {"class": 1.0, "bbox": 5.0, "giou": 2.0},
-    "augment": asdict(AugmentConfig()),
+    "augment": {**asdict(AugmentConfig()), "effects": {"exposure_jitter": 0.08, "white_balance_jitter": 0.04,
+                                                       "noise_std": 0.008, "blur_sigma": 0.3}},
     "checkpoint_every": 250,
     "log_every": 10,
     "num_workers": 0,
@@ -143,8 +146,10 @@ def _validate(cfg: dict, p: str) -> None:
     check_range(f"{p}.num_workers", cfg["num_workers"], 0, 64, kind=int)
     m = cfg["model"]
     check_range(f"{p}.model.input_size", m["input_size"], 16, 4096, kind=int)
-    if m["input_size"] % 16:
-        raise InputError(f"params.yaml: {p}.model.input_size={m['input_size']} must be a multiple of 16")
+    stride = 2 ** len(m["channels"] or [])
+    if m["input_size"] % stride:
+        raise InputError(f"params.yaml: {p}.model.input_size={m['input_size']} must be a multiple of the "
+                         f"backbone's stride {stride} (2 ^ len(model.channels))")
     for key in ("d_model", "nhead", "enc_layers", "dec_layers", "ffn_dim", "num_queries", "num_classes"):
         check_range(f"{p}.model.{key}", m[key], 0 if key == "enc_layers" else 1, math.inf, kind=int)
     if m["d_model"] % m["nhead"] or m["d_model"] % 4:
