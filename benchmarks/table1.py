@@ -1,6 +1,6 @@
 """The paper's Table 1: the three watching strategies x the four step configurations, as DVC experiments.
 
-    python benchmarks/table1.py run [--profile reduced|default] [--jobs 1]   # queue the 12 experiments, run them
+    python benchmarks/table1.py run [--profile reduced|default] [--jobs 2]   # queue the 12 experiments, run them
     python benchmarks/table1.py table [--out reports/table1.md]             # build the table from `dvc exp show`
 
 `run` queues one experiment a (strategy, theta_step, phi_step) with
@@ -11,11 +11,10 @@ experiment. `table` reads ``dvc exp show --json`` and writes the table with each
 global average over the four configurations, as the paper does, next to the paper's numbers
 where they are known.
 
-The reduced profile (1200 learn steps, one Checking step, the paper and clean sets only) costs
-about 5-6 minutes an experiment on a 2-core machine (estimated from the stage times: learn
-1200 steps about 230 s, watch + label_boxes + evaluate about 60-90 s), so about 65-70 minutes
-for the twelve. 400 learn steps, tried first, leave the detector untrained (AP50 0.04): no
-comparison at all.
+The reduced profile (1000 learn steps instead of 1500, one Checking step, the paper and
+clean sets only) costs about 6 minutes an experiment on one core (learn about 260 s,
+watch + label_boxes + evaluate 60-120 s by the view count); with ``--jobs 2`` the two
+cores run two experiments at once, so the twelve take about 40-45 minutes.
 """
 
 from __future__ import annotations
@@ -31,7 +30,7 @@ STRATEGIES = ("loop", "helix", "random")
 STEPS = ((10, 30), (5, 30), (10, 15), (5, 15))  # 144, 288, 252 and 504 views
 PROFILES = {
     "default": [],
-    "reduced": ["learn.steps=1200", "check.steps=1", "check.R=64", "check.log_every=1", "evaluate.sets=[paper,clean]",
+    "reduced": ["learn.steps=1000", "check.steps=1", "check.R=64", "check.log_every=1", "evaluate.sets=[paper,clean]",
                 "evaluate.paper_count=200", "label_boxes.audit=false"],
 }
 METRICS_FILE = "reports/evaluate/metrics.json"
@@ -75,7 +74,8 @@ def experiment_rows(doc) -> list[dict]:
             if isinstance(data, dict) and "params" in data and node.get("name"):
                 params = (data.get("params") or {}).get("params.yaml", {}).get("data", {})
                 metrics = (data.get("metrics") or {}).get(METRICS_FILE, {}).get("data", {})
-                rows.append({"name": node["name"], "params": params, "metrics": metrics})
+                rows.append({"name": node["name"], "params": params, "metrics": metrics,
+                             "timestamp": str(data.get("timestamp") or "")})
             for value in node.values():
                 visit(value)
         elif isinstance(node, list):
@@ -95,8 +95,9 @@ def lookup(metrics: dict, path: tuple) -> float | None:
 
 
 def table(rows: list[dict]) -> str:
-    best: dict[tuple, dict] = {}
+    chosen: dict[tuple, dict] = {}
     # Only this script's experiments; one still running shows its baseline's metrics: skip it.
+    # Of repeated runs of one cell (e.g. across commits) the newest counts.
     baselines = [r["metrics"] for r in rows if not str(r["name"]).startswith("t1-")]
     for r in rows:
         if not str(r["name"]).startswith("t1-") or r["metrics"] in baselines:
@@ -104,9 +105,10 @@ def table(rows: list[dict]) -> str:
         w = r["params"].get("watch", {})
         key = (w.get("strategy"), w.get("theta_step"), w.get("phi_step"))
         if key[0] in STRATEGIES and (key[1], key[2]) in STEPS and r["metrics"]:
-            best[key] = r["metrics"]
-    steps_used = sorted({r["params"].get("learn", {}).get("steps") for r in rows
-                         if str(r["name"]).startswith("t1-") and r["metrics"] not in baselines} - {None})
+            if key not in chosen or r.get("timestamp", "") >= chosen[key].get("timestamp", ""):
+                chosen[key] = r
+    best = {key: r["metrics"] for key, r in chosen.items()}
+    steps_used = sorted({r["params"].get("learn", {}).get("steps") for r in chosen.values()} - {None})
     head = " | ".join(f"{m} {s} {k}" for m, s, k in COLUMNS)
     lines = ["# Table 1: watching strategies", "",
              "Each row: watch with the strategy and steps, label_boxes, learn (and check), evaluate.",
@@ -136,7 +138,7 @@ def main(argv=None) -> None:
     sub = ap.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run")
     r.add_argument("--profile", choices=sorted(PROFILES), default="reduced")
-    r.add_argument("--jobs", type=int, default=1)
+    r.add_argument("--jobs", type=int, default=2, help="experiments at once (each stage runs one torch thread)")
     r.add_argument("--strategies", nargs="+", choices=STRATEGIES, default=list(STRATEGIES),
                    help="a part of the grid (the rest of the table stays n/a until run)")
     t = sub.add_parser("table")
