@@ -333,6 +333,7 @@ stages:
       - check.composite.min_visible
       - check.composite.min_pixels
       - check.composite.background_scale_min
+      - check.composite.camera_effects
     outs:
       - data/check
     metrics:

@@ -219,6 +219,7 @@ check:
     min_visible: 0.3
     min_pixels: 12
     background_scale_min: 0.4
+    camera_effects: true     # learn.augment.effects on each composite (the pasted render is clean)
 
 evaluate:
   paper_count: 300           # NerfTree views of the paper protocol (the paper: 1800 and 5400)

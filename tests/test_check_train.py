@@ -40,12 +40,17 @@ class ToyCar:
         return self.density(x), rgb_to_sh_dc(colour)
 
 
-@pytest.fixture(scope="module")
-def tree_renderer():
+def toy_tree_renderer() -> Renderer:
+    """A NerfTree baked from `ToyCar`, behind the renderer every stage uses."""
     occ = OccupancyGrid(ToyCar.aabb, 10)
     occ.mask = (occ.centres().abs() < ToyCar.half + occ.voxel).all(-1).reshape(occ.res)
     tree = NerfTree.bake(ToyCar(), occ, 2)
     return Renderer(tree, tree.occupancy, SamplingConfig(step=0.02, max_pivots=2), background=(1, 1, 1))
+
+
+@pytest.fixture(scope="module")
+def tree_renderer():
+    return toy_tree_renderer()
 
 
 @pytest.fixture(scope="module")

@@ -37,6 +37,7 @@ class CompositeConfig:
     min_visible: float = 0.3  # least share of a pasted object left visible to keep its label
     min_pixels: int = 12
     background_scale_min: float = 0.4  # background crop side relative to the photo's short side
+    camera_effects: bool = True  # learn.augment.effects on each composite: the pasted render is clean
 
     def validate(self, where: str = "params.yaml: check.composite") -> None:
         if self.mask not in MASK_METHODS:
@@ -53,6 +54,8 @@ class CompositeConfig:
             raise InputError(f"{where}.min_visible={self.min_visible!r} must be in [0, 1]")
         if not 0 < self.background_scale_min <= 1:
             raise InputError(f"{where}.background_scale_min must be in (0, 1]")
+        if not isinstance(self.camera_effects, bool):
+            raise InputError(f"{where}.camera_effects={self.camera_effects!r} must be true or false")
 
 
 @dataclass

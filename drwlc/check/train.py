@@ -36,6 +36,7 @@ from drwlc.check.config import CheckConfig, resume_mismatch
 from drwlc.check.criterion import TERMS, CheckCriterion
 from drwlc.check.views import RenderPool, refresh_steps
 from drwlc.detr.augment import AugmentConfig, augment
+from drwlc.effects import CameraEffects
 from drwlc.detr.data import xywh_to_normalised_cxcywh
 from drwlc.detr.inference import predict
 from drwlc.detr.matcher import HungarianMatcher
@@ -107,8 +108,10 @@ def pose_items(pool: RenderPool, idx: np.ndarray, rng: np.random.Generator, aug:
 
 
 def composite_items(pool: RenderPool, backgrounds: list[np.ndarray], n: int, rng: np.random.Generator,
-                    cfg: CheckConfig, input_size: int) -> tuple[list[torch.Tensor], list[dict]]:
-    """`n` composites of pool cut-outs in background crops and their box targets."""
+                    cfg: CheckConfig, input_size: int, effects: CameraEffects | None = None
+                    ) -> tuple[list[torch.Tensor], list[dict]]:
+    """`n` composites of pool cut-outs in background crops and their box targets; `effects`
+    (a camera's look, as learn's augmentation puts on the renders) go on each composite."""
     sources = pool.with_rect()
     images, targets = [], []
     if len(sources) == 0:
@@ -124,6 +127,8 @@ def composite_items(pool: RenderPool, backgrounds: list[np.ndarray], n: int, rng
         bg = background_crop(backgrounds[int(rng.integers(len(backgrounds)))], pool.size, rng, cc.background_scale_min)
         canvas, boxes = compose(bg, cutouts, rng, cc)
         img, r = resize_square(canvas, input_size)
+        if effects is not None and effects.active:
+            img = np.clip(effects.apply_float(img, rng), 0.0, 1.0)
         b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4) * r
         images.append(torch.from_numpy(np.ascontiguousarray(img.transpose(2, 0, 1))).float())
         targets.append({"labels": torch.zeros(len(b), dtype=torch.int64),
@@ -192,6 +197,7 @@ def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[n
         aug = AugmentConfig.from_dict(learn_aug, "learn.augment") if learn_aug else AugmentConfig()
         if not cfg.pose_augment:
             aug = AugmentConfig(**{**aug.__dict__, "enabled": False})
+        composite_effects = aug.camera_effects() if cfg.composite.camera_effects else None
         matcher = HungarianMatcher(*_matcher_costs(init_state))
         criterion = CheckCriterion(cfg, model.num_classes, matcher, gamma_ref).to(ctx.device)
         net = model
@@ -223,7 +229,8 @@ def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[n
                 usable = pool.usable()
                 pidx = rng.choice(usable, size=min(cfg.pose_batch, len(usable)), replace=False) if len(usable) else []
                 p_img, p_tgt = pose_items(pool, np.asarray(pidx, dtype=int), rng, aug, input_size)
-                c_img, c_tgt = composite_items(pool, backgrounds, cfg.composite_batch, rng, cfg, input_size)
+                c_img, c_tgt = composite_items(pool, backgrounds, cfg.composite_batch, rng, cfg, input_size,
+                                               composite_effects)
                 # Renders whose object left the image under augmentation carry no pose target.
                 keep = [i for i, t in enumerate(p_tgt) if len(t["labels"])]
                 p_img, p_tgt = [p_img[i] for i in keep], [p_tgt[i] for i in keep]
