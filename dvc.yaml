@@ -320,6 +320,7 @@ stages:
       - check.w_giou
       - check.w_bbox
       - check.render_detection
+      - check.composite_pose
       - check.eos_coef
       - check.checkpoint_every
       - check.log_every

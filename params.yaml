@@ -205,6 +205,7 @@ check:
   w_giou: 2.0
   w_bbox: 0.0
   render_detection: true     # clean renders train detection too (false: the paper, composites only)
+  composite_pose: false      # composites train the pose branches too (false: the paper, renders only)
   eos_coef: 0.1
   checkpoint_every: 100
   log_every: 10

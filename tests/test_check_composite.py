@@ -65,8 +65,26 @@ def test_compose_drops_objects_hidden_by_later_ones():
             return 10
 
     cut = Cutout(rgb=np.full((8, 8, 3), 100, np.uint8), mask=np.ones((8, 8), bool))
-    _, boxes = compose(np.zeros((32, 32, 3), np.uint8), [cut, cut], FixedRng(), CompositeConfig())
+    placed = []
+    _, boxes = compose(np.zeros((32, 32, 3), np.uint8), [cut, cut], FixedRng(), CompositeConfig(), placed)
     assert boxes == [[10.0, 10.0, 8.0, 8.0]]  # the first copy is completely covered
+    assert placed == [(1, 1.0)]               # the box is the second cut-out's, at scale 1
+
+
+def test_compose_reports_which_cutout_each_box_is_and_its_scale():
+    rng = np.random.default_rng(5)
+    cfg = CompositeConfig(objects_max=2, min_visible=0.0, min_pixels=1, scale_min=0.5, scale_max=1.5)
+    small = Cutout(rgb=np.full((6, 6, 3), 50, np.uint8), mask=np.ones((6, 6), bool))
+    wide = Cutout(rgb=np.full((6, 18, 3), 150, np.uint8), mask=np.ones((6, 18), bool))
+    for _ in range(10):
+        placed = []
+        image, boxes = compose(np.zeros((64, 64, 3), np.uint8), [small, wide], rng, cfg, placed)
+        assert len(placed) == len(boxes)
+        for (index, scale), box in zip(placed, boxes):
+            assert index in (0, 1) and 0.5 <= scale <= 1.5
+            colour = (50, 150)[index]
+            x, y, w, h = (int(v) for v in box)
+            assert (image[y:y + h, x:x + w] == colour).any()   # the box holds that cut-out's pixels
 
 
 def test_background_crop_any_size():

@@ -137,6 +137,10 @@ def test_each_branch_trains_on_its_own_data():
     assert pose_only[0] > 0 and pose_only[1] == 0
     detection_only = grads(0, [], [target])
     assert detection_only[0] == 0 and detection_only[1] > 0
+    # With composite_pose the composites train the pose branches as well.
+    crit = CheckCriterion(small_config(composite_pose=True), 1, HungarianMatcher(), RADIUS)
+    both = grads(0, [], [target])
+    assert both[0] > 0 and both[1] > 0
 
 
 def test_pool_renders_R_views_in_batches(tree_renderer):

@@ -134,11 +134,12 @@ def paste(canvas: np.ndarray, cutout: Cutout, scale: float, x: int, y: int) -> n
 
 
 def compose(background: np.ndarray, cutouts: list[Cutout], rng: np.random.Generator,
-            cfg: CompositeConfig) -> tuple[np.ndarray, list[list[float]]]:
+            cfg: CompositeConfig, placed: list | None = None) -> tuple[np.ndarray, list[list[float]]]:
     """Paste cut-outs into a background (S, S, 3) uint8 -> (composite, boxes [x, y, w, h]).
 
     Later objects may cover earlier ones; each label is the box of the object's pixels
     still visible at the end, and objects left with too little of themselves are dropped.
+    ``placed``, when given, receives (cutout index, paste scale) of each box, in order.
     """
     canvas = background.copy()
     size = canvas.shape[0]
@@ -149,12 +150,16 @@ def compose(background: np.ndarray, cutouts: list[Cutout], rng: np.random.Genera
         # Anywhere with at least a third of the object inside the canvas: border crops happen.
         x = int(rng.integers(-w // 3, size - (2 * w) // 3 + 1))
         y = int(rng.integers(-h // 3, size - (2 * h) // 3 + 1))
-        masks.append((paste(canvas, cut, scale, x, y), cut.mask.sum() * scale * scale))
-    boxes = []
+        masks.append((paste(canvas, cut, scale, x, y), cut.mask.sum() * scale * scale, scale))
+    boxes, kept = [], []
     covered = np.zeros(canvas.shape[:2], bool)
-    for mask, full_area in reversed(masks):
+    for index in reversed(range(len(masks))):
+        mask, full_area, scale = masks[index]
         visible = mask & ~covered
         covered |= mask
         if visible.sum() >= max(cfg.min_pixels, cfg.min_visible * full_area):
             boxes.append(mask_to_box(visible))
+            kept.append((index, scale))
+    if placed is not None:
+        placed.extend(kept[::-1])
     return canvas, boxes[::-1]

@@ -42,6 +42,7 @@ class CheckConfig:
     w_giou: float = 2.0
     w_bbox: float = 0.0             # the paper trains composites with GIoU and class only
     render_detection: bool = False  # also train the detection branches on the clean renders (not the paper's)
+    composite_pose: bool = False    # also train the pose branches on the composites (not the paper's)
     eos_coef: float = 0.1
     checkpoint_every: int = 100
     log_every: int = 10
@@ -89,8 +90,9 @@ class CheckConfig:
             raise InputError(f"{WHERE}.gamma_min={self.gamma_min} is larger than check.gamma_max={self.gamma_max}")
         if self.pose_loss not in POSE_LOSSES:
             raise InputError(f"{WHERE}.pose_loss={self.pose_loss!r} must be one of {', '.join(POSE_LOSSES)}")
-        if not isinstance(self.render_detection, bool):
-            raise InputError(f"{WHERE}.render_detection={self.render_detection!r} must be true or false")
+        for flag in ("render_detection", "composite_pose"):
+            if not isinstance(getattr(self, flag), bool):
+                raise InputError(f"{WHERE}.{flag}={getattr(self, flag)!r} must be true or false")
         if not isinstance(self.pose_augment, bool):
             raise InputError(f"{WHERE}.pose_augment={self.pose_augment!r} must be true or false")
         if self.pose_batch == 0 and self.composite_batch == 0:

@@ -6,7 +6,10 @@
   gamma_ref. ``pose_loss: code`` uses learn's L1 of the pose code instead (theta as
   sin/cos, phi / 90), ``iou+code`` both.
 * Composites: class cross-entropy and GIoU (and L1 box, weight 0 by default) through
-  learn's `SetCriterion`, with every pose weight 0, so composites never touch the pose loss.
+  learn's `SetCriterion`, with every pose weight 0, so composites never touch the pose loss
+  (the paper's split). ``composite_pose`` (not the paper's) also puts the pose terms on
+  the composites, whose pasted objects keep their renders' viewpoints: the pose branches
+  then see clutter too.
 """
 
 from __future__ import annotations
@@ -64,7 +67,10 @@ class CheckCriterion(nn.Module):
         rest = {k: v[pose_count:] for k, v in outputs.items() if k != "aux_outputs"}
         rest["aux_outputs"] = [{k: v[pose_count:] for k, v in a.items()} for a in outputs.get("aux_outputs", [])]
         losses = {}
-        if pose_count:
+        if self.cfg.composite_pose and composite_targets:
+            everything = {k: v for k, v in outputs.items() if k != "aux_outputs"}
+            losses.update(self.pose_losses(everything, list(pose_targets) + list(composite_targets)))
+        elif pose_count:
             losses.update(self.pose_losses(first, pose_targets))
         if self.cfg.render_detection and pose_count:
             rest, composite_targets = outputs, list(pose_targets) + list(composite_targets)

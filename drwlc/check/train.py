@@ -111,7 +111,12 @@ def composite_items(pool: RenderPool, backgrounds: list[np.ndarray], n: int, rng
                     cfg: CheckConfig, input_size: int, effects: CameraEffects | None = None
                     ) -> tuple[list[torch.Tensor], list[dict]]:
     """`n` composites of pool cut-outs in background crops and their box targets; `effects`
-    (a camera's look, as learn's augmentation puts on the renders) go on each composite."""
+    (a camera's look, as learn's augmentation puts on the renders) go on each composite.
+
+    The pose target of a pasted object is its render's viewpoint with gamma divided by the
+    paste scale (a zoom by s looks like a camera s times closer, as in learn's augmentation);
+    it is used only with ``cfg.composite_pose``.
+    """
     sources = pool.with_rect()
     images, targets = [], []
     if len(sources) == 0:
@@ -120,12 +125,16 @@ def composite_items(pool: RenderPool, backgrounds: list[np.ndarray], n: int, rng
     for _ in range(n):
         k = int(rng.integers(cc.objects_min, cc.objects_max + 1))
         cutouts: list[Cutout] = []
+        views: list[np.ndarray] = []
         for i in rng.choice(sources, size=k, replace=len(sources) < k):
             cut = cut_out(to_uint8(pool.rgb[i]), pool.rects[i], cc, alpha=pool.alpha[i])
             if cut is not None:
                 cutouts.append(cut)
+                views.append(pool.viewpoints[i])
         bg = background_crop(backgrounds[int(rng.integers(len(backgrounds)))], pool.size, rng, cc.background_scale_min)
-        canvas, boxes = compose(bg, cutouts, rng, cc)
+        placed: list = []
+        canvas, boxes = compose(bg, cutouts, rng, cc, placed)
+        pose = np.array([[views[j][0], views[j][1], views[j][2] / s] for j, s in placed]).reshape(-1, 3)
         img, r = resize_square(canvas, input_size)
         if effects is not None and effects.active:
             img = np.clip(effects.apply_float(img, rng), 0.0, 1.0)
@@ -133,7 +142,7 @@ def composite_items(pool: RenderPool, backgrounds: list[np.ndarray], n: int, rng
         images.append(torch.from_numpy(np.ascontiguousarray(img.transpose(2, 0, 1))).float())
         targets.append({"labels": torch.zeros(len(b), dtype=torch.int64),
                         "boxes": xywh_to_normalised_cxcywh(b, input_size),
-                        "pose": torch.zeros(len(b), 3)})
+                        "pose": torch.as_tensor(pose, dtype=torch.float32)})
     return images, targets
 
 
