@@ -180,7 +180,7 @@ check:
   seed: 0
   device: auto
   threads: 1                 # torch threads: 2 spin and crawl when the cores are shared
-  steps: 500
+  steps: 800
   R: 2000                    # random NerfTree viewpoints rendered over the run (the paper: 5000)
   pool_size: 64
   render_batch: 16
@@ -188,10 +188,10 @@ check:
   fov_deg: null              # null: the watch renders' field of view
   gamma_min: 0.85            # distances drawn in [gamma_min, gamma_max] x rig radius
   gamma_max: 1.15
-  pose_batch: 16             # clean renders a step: pose branches only
-  composite_batch: 16        # composites a step: detection branches only
+  pose_batch: 16             # clean renders a step: pose branches (and detection, with render_detection)
+  composite_batch: 16        # composites a step: detection branches (and pose, with composite_pose)
   pose_augment: true
-  lr: 0.0001
+  lr: 0.0003                 # 1e-4 measured: scenes AP50 0.53 (0.86 now)
   lr_min_ratio: 0.1
   warmup_steps: 20
   weight_decay: 0.0001
@@ -205,7 +205,7 @@ check:
   w_giou: 2.0
   w_bbox: 0.0
   render_detection: true     # clean renders train detection too (false: the paper, composites only)
-  composite_pose: false      # composites train the pose branches too (false: the paper, renders only)
+  composite_pose: true       # composites train the pose branches too (false: the paper, renders only)
   eos_coef: 0.1
   checkpoint_every: 100
   log_every: 10
