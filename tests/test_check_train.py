@@ -106,6 +106,11 @@ def test_resume_continues_from_the_checkpoint(tree_renderer, learn_model, tmp_pa
     done = train_check(small_config(), learn_model, tree_renderer, backgrounds(), out, SIZE, FOV, RADIUS,
                        progress=False)
     assert done["resumed_from"] == 4 and done["weights_sha256"] == second["weights_sha256"]
+    # A shorter run starts again rather than return the longer run's model.
+    shorter = train_check(small_config(steps=2), learn_model, tree_renderer, backgrounds(), out, SIZE, FOV,
+                          RADIUS, progress=False)
+    assert shorter["resumed_from"] == 0 and shorter["step"] == 2
+    assert shorter["weights_sha256"] != second["weights_sha256"]
 
 
 def test_other_parameters_start_again(tree_renderer, learn_model, tmp_path, capsys):

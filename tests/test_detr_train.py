@@ -50,6 +50,10 @@ def test_resume_equals_straight_run(renders, tmp_path):
     # A finished run resumes to a no-op.
     again = train(TINY, labels, root, tmp_path / "b.pt", progress=False)
     assert again["step"] == 8 and again["weights_sha256"] == straight["weights_sha256"]
+    # A shorter run does not take the longer run's checkpoint for its result.
+    shorter = train({**TINY, "steps": 4}, labels, root, tmp_path / "b.pt", progress=False)
+    assert shorter["resumed_from"] == 0 and shorter["step"] == 4
+    assert shorter["weights_sha256"] != straight["weights_sha256"]
 
 
 def test_nan_loss_raises_and_keeps_checkpoint(renders, tmp_path, monkeypatch):

@@ -2,6 +2,7 @@
 
 import importlib.util
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -74,7 +75,8 @@ def _stage_in_process(args, capsys) -> tuple[int, str]:
 def test_stage_trains_scores_and_resumes(workspace, capsys):
     root, labels, watch, test, params = workspace
     args = ["--params", str(params), "--labels", str(labels), "--watch", str(watch),
-            "--out", str(root / "out"), "--reports", str(root / "reports"), "--eval", str(test)]
+            "--out", str(root / "out"), "--resume-dir", str(root / "cache"), "--reports", str(root / "reports"),
+            "--eval", str(test)]
     proc = _run_stage(args, root)
     assert proc.returncode == 0, proc.stderr[-2000:]
     state = read_checkpoint(root / "out" / "model.pt")
@@ -88,8 +90,10 @@ def test_stage_trains_scores_and_resumes(workspace, capsys):
     assert metrics["clean_n_gt"] == 4
     curve = (root / "reports" / "live" / "plots" / "metrics" / "train" / "loss.tsv").read_text().split()
     assert [int(s) for s in curve[2::2]] == [1, 2, 3, 4]
-    # Same params, same labels: the finished checkpoint is resumed, not retrained.
+    # Same params, same labels: the finished checkpoint is resumed, not retrained, even after
+    # the output is gone (DVC removes a stage's outputs before it runs it).
     before = (root / "out" / "model.pt").read_bytes()
+    shutil.rmtree(root / "out")
     code, err = _stage_in_process(args, capsys)
     assert code == 0, err[-2000:]
     assert (root / "out" / "model.pt").read_bytes() == before
@@ -107,7 +111,7 @@ def test_stage_bad_params_one_line_and_nothing_written(workspace, tmp_path, caps
     params = tmp_path / "params.yaml"
     params.write_text(yaml.safe_dump({"learn": {**TINY, "lr": -1}}))
     args = ["--params", str(params), "--labels", str(labels), "--watch", str(watch), "--out", str(tmp_path / "out"),
-            "--reports", str(tmp_path / "rep"), "--eval", str(test)]
+            "--reports", str(tmp_path / "rep"), "--eval", str(test), "--resume-dir", str(tmp_path / "cache")]
     code, err = _stage_in_process(args, capsys)
     assert code == 2
     assert err.strip().splitlines() == ["params.yaml: learn.lr=-1 must be a number in [0.0, inf]"]

@@ -7,7 +7,8 @@ Each step trains on one batch made of two parts, in one forward pass:
   (`CheckCriterion.pose_losses`);
 * ``composite_batch`` composites: the object cut out of pool renders inside the box the
   model predicts (Rect, by morphology AND Rect or by alpha), pasted into crops of the
-  background photos; they train the detection branches only.
+  background photos; they train the detection branches only (the paper), or, with
+  ``composite_pose``, the pose branches too: a pasted object keeps its render's viewpoint.
 
 The renderer is never given to the optimizer and runs under no_grad: the NerfTree stays
 as it was (the tests check its tensors). Seeded (viewpoints, composites and dropout are
@@ -36,13 +37,13 @@ from drwlc.check.config import CheckConfig, resume_mismatch
 from drwlc.check.criterion import TERMS, CheckCriterion
 from drwlc.check.views import RenderPool, refresh_steps
 from drwlc.detr.augment import AugmentConfig, augment
-from drwlc.effects import CameraEffects
 from drwlc.detr.data import xywh_to_normalised_cxcywh
 from drwlc.detr.inference import predict
 from drwlc.detr.matcher import HungarianMatcher
 from drwlc.detr.model import DETRDR
 from drwlc.detr.train import (CHECKPOINT_FORMAT, Context, Logger, NonFiniteLossError, read_checkpoint,
                               step_seed, weights_fingerprint)
+from drwlc.effects import CameraEffects
 from drwlc.errors import InputError
 from drwlc.io import atomic_write_bytes, read_rgb
 
@@ -188,6 +189,8 @@ def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[n
             reason = resume_mismatch(state.get("check_config") or {}, cfg.to_dict())
             if reason is None and state.get("check_fingerprint") != fingerprint:
                 reason = "another learn model or NerfTree"
+            if reason is None and int(state["step"]) > cfg.steps:  # a longer run is not this run's result
+                reason = f"{int(state['step'])} steps (now check.steps={cfg.steps})"
             if reason is not None:
                 if ctx.main:
                     print(f"check: {checkpoint} was trained with {reason}; starting again", file=sys.stderr)

@@ -4,7 +4,7 @@ Each stage halves the resolution: a strided 3x3 convolution then a 3x3 convoluti
 each followed by GroupNorm and ReLU; n stages reach stride 2^n. The learn default has
 three (stride 8): at its 64 px input that is an 8 x 8 feature map, where four stages'
 4 x 4 map left the predicted boxes several pixels off (mean IoU 0.71 against 0.89
-on the clean test set, measured with the same budget). GroupNorm rather
+on the clean test set, both after 2000 training steps). GroupNorm rather
 than BatchNorm keeps the network independent of the batch size and of how a batch
 is split across DistributedDataParallel processes.
 """

@@ -323,7 +323,8 @@ def read_checkpoint(path: str | os.PathLike, map_location="cpu") -> dict:
 
 
 # Parameters that change how a run executes, not what it computes: a checkpoint written
-# under other values of these is still resumed. Raising `steps` continues a finished run.
+# under other values of these is still resumed. Raising `steps` continues a finished run;
+# a checkpoint past `steps` is not resumed (a longer run is not this run's result).
 EXECUTION_KEYS = ("device", "nproc", "threads", "num_workers", "checkpoint_every", "log_every", "steps")
 
 
@@ -348,6 +349,8 @@ def resume_mismatch(state: dict, cfg: dict, fingerprint: str) -> str | None:
         return f"learn.{key}={old.get(key)!r} (now {value!r})"
     if state.get("data_fingerprint") != fingerprint:
         return "other training labels"
+    if int(state.get("step", 0)) > cfg["steps"]:  # a longer run is not this run's result
+        return f"{int(state['step'])} steps (now learn.steps={cfg['steps']})"
     return None
 
 
