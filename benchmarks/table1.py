@@ -14,7 +14,12 @@ where they are known.
 The reduced profile (1000 learn steps instead of 1500, one Checking step, the paper and
 clean sets only) costs about 6 minutes an experiment on one core (learn about 260 s,
 watch + label_boxes + evaluate 60-120 s by the view count); with ``--jobs 2`` the two
-cores run two experiments at once, so the twelve take about 40-45 minutes.
+cores run two experiments at once, so the twelve take about 40-45 minutes (measured:
+see reports/table1.md). A fixed step count is not a fixed number of epochs: the larger
+view sets get fewer passes over each view, and at 1000 steps DETR-DR's matching had not
+yet locked in on some of them (class loss still high, AP50 near 0). The default
+profile (1500 learn steps, the full check) is the one to compare strategies with, on a
+bigger machine.
 """
 
 from __future__ import annotations
@@ -37,7 +42,8 @@ METRICS_FILE = "reports/evaluate/metrics.json"
 # The paper's Table 1 values were not available offline; None cells print as "n/a".
 PAPER_TABLE1: dict = {}
 COLUMNS = (("learn", "paper", "map"), ("learn", "paper", "theta_mean_deg"), ("learn", "paper", "phi_mean_deg"),
-           ("learn", "clean", "map"), ("learn", "clean", "theta_mean_deg"), ("learn", "clean", "phi_mean_deg"))
+           ("learn", "clean", "map"), ("learn", "clean", "ap50"), ("learn", "clean", "theta_mean_deg"),
+           ("learn", "clean", "phi_mean_deg"))
 
 
 def dvc(*args: str, capture: bool = False) -> str:
