@@ -15,6 +15,14 @@ meaningful there: it becomes the roll of the top view.
 
 Functions accept numpy arrays or torch tensors (the torch path is differentiable,
 so a pose can be optimised through a renderer) and broadcast over leading axes.
+
+Full 6-DoF pose (refinement, BOP files, ADD metrics) is the object-to-camera transform
+(R, t), x_cam = R x_obj + t, in the OpenCV camera (x right, y down, z forward), with the
+image's `Intrinsics`. It is made of (theta, phi, gamma) plus an in-plane `roll` and the
+pixel (u, v) where the object's centre (the origin) projects. The viewpoint is the one
+seen along the ray through (u, v): an object off the optical axis keeps the viewpoint
+it would have if the camera turned to centre it (`pose_to_Rt` documents the construction),
+so a detection's (theta, phi, gamma) means the same anywhere in the image.
 """
 
 from __future__ import annotations
@@ -124,6 +132,187 @@ def rig_viewpoints(radius: float, top_elevation: float = 90.0,
 def focal_from_fov(fov_deg: float, width: int) -> float:
     """Focal length in pixels for a horizontal field of view in degrees."""
     return 0.5 * width / math.tan(math.radians(fov_deg) / 2.0)
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole intrinsics in pixels for an image of `width` x `height`.
+
+    Pixel (i, j) spans [i, i + 1) x [j, j + 1): its centre is (i + 0.5, j + 0.5), and a
+    camera point (X, Y, Z) (OpenCV axes) lands at u = fx X / Z + cx, v = fy Y / Z + cy.
+    OpenCV and BOP put pixel centres at integers: their principal point is cx - 0.5,
+    cy - 0.5 (`opencv_matrix`).
+    """
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+
+    @classmethod
+    def from_fov(cls, size, fov_deg: float) -> "Intrinsics":
+        """`size` is an int (square) or (width, height); `fov_deg` is the horizontal field of view."""
+        width, height = (size, size) if isinstance(size, int) else (int(size[0]), int(size[1]))
+        f = focal_from_fov(fov_deg, width)
+        return cls(width, height, f, f, width / 2.0, height / 2.0)
+
+    def matrix(self) -> np.ndarray:
+        """K (3, 3) in this project's continuous pixel coordinates."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    def opencv_matrix(self) -> np.ndarray:
+        """K (3, 3) with OpenCV's / BOP's integer pixel centres."""
+        k = self.matrix()
+        k[0, 2] -= 0.5
+        k[1, 2] -= 0.5
+        return k
+
+    def scaled(self, sx: float, sy: float | None = None) -> "Intrinsics":
+        """The same camera for the image resized by (sx, sy) (continuous coordinates scale exactly)."""
+        sy = sx if sy is None else sy
+        return Intrinsics(int(round(self.width * sx)), int(round(self.height * sy)), self.fx * sx, self.fy * sy,
+                          self.cx * sx, self.cy * sy)
+
+    def check(self, where: str = "intrinsics") -> None:
+        """InputError unless the numbers describe a camera (positive size and focal, finite centre)."""
+        for name in ("fx", "fy", "cx", "cy"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise InputError(f"{where}: {name}={v!r} must be a finite number of pixels")
+        if self.fx <= 0 or self.fy <= 0:
+            raise InputError(f"{where}: fx={self.fx}, fy={self.fy} must be positive")
+        for name in ("width", "height"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise InputError(f"{where}: {name}={v!r} must be a positive integer")
+
+    def check_image(self, width: int, height: int, where: str = "intrinsics") -> None:
+        """InputError unless these intrinsics were made for a `width` x `height` image."""
+        if (int(width), int(height)) != (self.width, self.height):
+            raise InputError(f"{where}: intrinsics are for a {self.width}x{self.height} image, "
+                             f"the image is {width}x{height}")
+
+
+def rotation_about(axis, angle_rad) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) by `angle_rad` about unit `axis` (..., 3) (Rodrigues)."""
+    axis = np.asarray(axis, dtype=np.float64)
+    angle = np.asarray(angle_rad, dtype=np.float64)[..., None, None]
+    x, y, z = axis[..., 0], axis[..., 1], axis[..., 2]
+    zero = np.zeros_like(x)
+    k = np.stack([np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1), np.stack([-y, x, zero], -1)], -2)
+    eye = np.broadcast_to(np.eye(3), k.shape)
+    return eye + np.sin(angle) * k + (1.0 - np.cos(angle)) * (k @ k)
+
+
+def so3_exp(omega) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) of rotation vectors `omega` (..., 3) (axis x angle, radians)."""
+    omega = np.asarray(omega, dtype=np.float64)
+    angle = np.linalg.norm(omega, axis=-1)
+    axis = omega / np.where(angle > 1e-12, angle, 1.0)[..., None]
+    return rotation_about(axis, angle)
+
+
+def rotation_error_deg(r_pred, r_true) -> np.ndarray:
+    """Geodesic angle (degrees) between rotation matrices (..., 3, 3)."""
+    rel = np.swapaxes(np.asarray(r_pred, dtype=np.float64), -1, -2) @ np.asarray(r_true, dtype=np.float64)
+    cos = (np.trace(rel, axis1=-2, axis2=-1) - 1.0) / 2.0
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+# OpenGL camera axes (x right, y up, looking down -z) to OpenCV's (x right, y down, z forward).
+GL_TO_CV = np.diag([1.0, -1.0, -1.0])
+
+
+def c2w_to_Rt(c2w) -> tuple[np.ndarray, np.ndarray]:
+    """Object-to-camera (R (..., 3, 3), t (..., 3)), OpenCV camera, of OpenGL camera-to-object
+    matrices (..., 4, 4) (the NeRF convention `viewpoint_to_c2w` returns)."""
+    c2w = np.asarray(c2w, dtype=np.float64)
+    rot_cv = c2w[..., :3, :3] @ GL_TO_CV
+    r = np.swapaxes(rot_cv, -1, -2)
+    t = -(r @ c2w[..., :3, 3:4])[..., 0]
+    return r, t
+
+
+def Rt_to_c2w(r, t) -> np.ndarray:
+    """The OpenGL camera-to-object matrices (..., 4, 4) of object-to-camera (R, t) (OpenCV)."""
+    r, t = np.asarray(r, dtype=np.float64), np.asarray(t, dtype=np.float64)
+    c2w = np.zeros(r.shape[:-2] + (4, 4))
+    rt = np.swapaxes(r, -1, -2)
+    c2w[..., :3, :3] = rt @ GL_TO_CV
+    c2w[..., :3, 3] = -(rt @ t[..., None])[..., 0]
+    c2w[..., 3, 3] = 1.0
+    return c2w
+
+
+def pixel_ray(u, v, intr: Intrinsics) -> np.ndarray:
+    """Unit camera-space (OpenCV) directions (..., 3) through continuous pixel positions (u, v)."""
+    u, v = np.broadcast_arrays(np.asarray(u, dtype=np.float64), np.asarray(v, dtype=np.float64))
+    d = np.stack([(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u)], -1)
+    return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+
+def project(points, intr: Intrinsics) -> np.ndarray:
+    """Continuous pixel positions (..., 2) of camera-space (OpenCV) points (..., 3) with Z > 0."""
+    p = np.asarray(points, dtype=np.float64)
+    return np.stack([intr.fx * p[..., 0] / p[..., 2] + intr.cx, intr.fy * p[..., 1] / p[..., 2] + intr.cy], -1)
+
+
+def axis_to_ray(ray) -> np.ndarray:
+    """The smallest rotations (..., 3, 3) taking the optical axis (0, 0, 1) to unit `ray` (..., 3)
+    (Z > 0): how a camera that centres the object turns into the real one."""
+    ray = np.asarray(ray, dtype=np.float64)
+    axis = np.stack([-ray[..., 1], ray[..., 0], np.zeros_like(ray[..., 0])], -1)  # (0, 0, 1) x ray
+    s = np.linalg.norm(axis, axis=-1)
+    angle = np.arctan2(s, ray[..., 2])
+    return rotation_about(axis / np.where(s > 1e-12, s, 1.0)[..., None], angle)
+
+
+def _roll(roll_deg) -> np.ndarray:
+    return rotation_about(np.array([0.0, 0.0, 1.0]), np.radians(np.asarray(roll_deg, dtype=np.float64)))
+
+
+def pose_to_Rt(theta, phi, gamma, roll, u, v, intr: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
+    """The object-to-camera (R (..., 3, 3), t (..., 3)) of a detection's 6-DoF pose.
+
+    Built in three steps, each a rotation of the camera about its own centre:
+
+    1. the centred camera of `viewpoint_to_c2w(theta, phi, gamma)`, which looks at the
+       object's centre down its optical axis: t = (0, 0, gamma);
+    2. `roll` degrees about the optical axis, positive turning the image of the object
+       from +x (right) toward +y (down), i.e. clockwise on screen;
+    3. the smallest rotation taking the optical axis onto the ray through pixel (u, v)
+       (`axis_to_ray`): the object's centre then projects to (u, v), at distance gamma.
+
+    So (theta, phi, gamma) is the viewpoint seen along the ray through the object's centre,
+    whatever its place in the image.
+    """
+    r0, _ = c2w_to_Rt(viewpoint_to_c2w(theta, phi, gamma))
+    ray = pixel_ray(u, v, intr)
+    q = axis_to_ray(ray)
+    r = q @ _roll(roll) @ r0
+    t = np.asarray(gamma, dtype=np.float64)[..., None] * ray
+    return r, t
+
+
+def Rt_to_pose(r, t, intr: Intrinsics) -> dict:
+    """The inverse of `pose_to_Rt`: {theta, phi, gamma, roll, u, v} (numpy arrays) of (R, t).
+
+    At the pole (phi = 90, the camera straight above the object) theta and roll turn the
+    image about the same axis; there roll is 0 and theta carries the whole turn, as it does
+    in `viewpoint_to_c2w` (theta becomes the roll of the top view).
+    """
+    r, t = np.asarray(r, dtype=np.float64), np.asarray(t, dtype=np.float64)
+    gamma = np.linalg.norm(t, axis=-1)
+    ray = t / gamma[..., None]
+    uv = project(ray, intr)
+    r1 = np.swapaxes(axis_to_ray(ray), -1, -2) @ r  # the centred, rolled camera
+    theta, phi, _ = c2w_to_viewpoint(Rt_to_c2w(r1, np.stack([np.zeros_like(gamma)] * 2 + [gamma], -1)))
+    r0, _ = c2w_to_Rt(viewpoint_to_c2w(theta, phi, gamma))
+    m = r1 @ np.swapaxes(r0, -1, -2)  # = the roll about the optical axis
+    roll = np.degrees(np.arctan2(m[..., 1, 0], m[..., 0, 0]))
+    return {"theta": theta, "phi": phi, "gamma": gamma, "roll": roll, "u": uv[..., 0], "v": uv[..., 1]}
 
 
 def check_rotation(matrix: np.ndarray, where: str, tol: float = 1e-3) -> None:

@@ -160,3 +160,118 @@ def test_reader_rejects_unparsable_json(tmp_path):
     (tmp_path / "transforms.json").write_text("{not json")
     with pytest.raises(InputError, match="does not parse"):
         read_transforms(tmp_path / "transforms.json")
+
+
+# ---- full 6-DoF pose (R, t) ----------------------------------------------------------------
+
+from drwlc.poses import (Intrinsics, Rt_to_c2w, Rt_to_pose, c2w_to_Rt, pixel_ray, pose_to_Rt,  # noqa: E402
+                         project, rotation_error_deg, so3_exp)
+
+INTR = Intrinsics(width=160, height=120, fx=150.0, fy=140.0, cx=83.0, cy=57.5)
+
+
+def _random_poses(n=300, seed=1):
+    rng = np.random.default_rng(seed)
+    return (rng.uniform(0, 360, n), rng.uniform(0, 89, n), rng.uniform(0.5, 3.0, n), rng.uniform(-60, 60, n),
+            rng.uniform(5, 155, n), rng.uniform(5, 115, n))
+
+
+def test_6dof_round_trip_pose_Rt_pose():
+    theta, phi, gamma, roll, u, v = _random_poses()
+    r, t = pose_to_Rt(theta, phi, gamma, roll, u, v, INTR)
+    assert np.allclose(np.swapaxes(r, -1, -2) @ r, np.eye(3), atol=1e-12)
+    assert np.allclose(np.linalg.det(r), 1.0)
+    back = Rt_to_pose(r, t, INTR)
+    assert np.all(angle_error(back["theta"], theta) < 1e-7)
+    for key, want in (("phi", phi), ("gamma", gamma), ("roll", roll), ("u", u), ("v", v)):
+        assert np.allclose(back[key], want, atol=1e-7), key
+
+
+def test_6dof_round_trip_Rt_pose_Rt():
+    rng = np.random.default_rng(2)
+    r = so3_exp(rng.normal(size=(200, 3)))
+    t = np.stack([rng.uniform(-0.3, 0.3, 200), rng.uniform(-0.3, 0.3, 200), rng.uniform(0.8, 3, 200)], -1)
+    p = Rt_to_pose(r, t, INTR)
+    r2, t2 = pose_to_Rt(p["theta"], p["phi"], p["gamma"], p["roll"], p["u"], p["v"], INTR)
+    assert np.allclose(r2, r, atol=1e-9) and np.allclose(t2, t, atol=1e-12)
+
+
+def test_centred_pose_is_the_look_at_camera_of_the_viewpoint():
+    # An object at the principal point with no roll is seen exactly as viewpoint_to_c2w's camera.
+    intr = Intrinsics.from_fov(128, 40.0)
+    c2w = viewpoint_to_c2w(THETA, PHI, GAMMA)
+    r, t = pose_to_Rt(THETA, PHI, GAMMA, 0.0, intr.cx, intr.cy, intr)
+    assert np.allclose(Rt_to_c2w(r, t), c2w, atol=1e-9)
+    assert np.allclose(t, np.stack([0 * GAMMA, 0 * GAMMA, GAMMA], -1), atol=1e-12)
+    r2, t2 = c2w_to_Rt(c2w)
+    assert np.allclose(r2, r, atol=1e-9) and np.allclose(t2, t, atol=1e-9)
+
+
+def test_object_centre_projects_to_u_v_at_distance_gamma():
+    theta, phi, gamma, roll, u, v = _random_poses(50)
+    r, t = pose_to_Rt(theta, phi, gamma, roll, u, v, INTR)
+    assert np.allclose(project(t, INTR), np.stack([u, v], -1), atol=1e-9)
+    assert np.allclose(np.linalg.norm(t, axis=-1), gamma)
+    # The camera centre, seen from the object, is at the viewpoint's position: off-centre
+    # objects keep the viewpoint of the ray through their centre.
+    cam_in_object = -(np.swapaxes(r, -1, -2) @ t[..., None])[..., 0]
+    assert np.allclose(cam_in_object, camera_position(theta, phi, gamma), atol=1e-9)
+
+
+def test_off_centre_object_of_a_turned_camera_keeps_its_viewpoint():
+    # A look-at camera turned away from the object (the scenes set's construction): the
+    # object's viewpoint from the conversion is the camera position in the object frame.
+    eye = camera_position(40.0, 25.0, 1.4)
+    target = np.array([0.1, -0.05, 0.08])
+    c2w = look_at_c2w(eye, target)
+    r, t = c2w_to_Rt(c2w)
+    intr = Intrinsics.from_fov(128, 40.0)
+    p = Rt_to_pose(r, t, intr)
+    assert angle_error(float(p["theta"]), 40.0) < 1e-9 and abs(float(p["phi"]) - 25.0) < 1e-9
+    assert abs(float(p["gamma"]) - 1.4) < 1e-12
+    assert abs(float(p["u"]) - intr.cx) > 3 and abs(float(p["v"]) - intr.cy) > 1  # really off-centre
+
+
+def test_at_the_pole_theta_becomes_roll():
+    # Straight above, theta and roll turn the image about the same axis: roll folds into theta.
+    r, t = pose_to_Rt(30.0, 90.0, 1.3, 12.0, 70.0, 50.0, INTR)
+    p = Rt_to_pose(r, t, INTR)
+    assert abs(float(p["roll"])) < 1e-9
+    assert abs(float(p["phi"]) - 90.0) < 1e-9
+    r2, t2 = pose_to_Rt(p["theta"], p["phi"], p["gamma"], p["roll"], p["u"], p["v"], INTR)
+    assert np.allclose(r2, r, atol=1e-9) and np.allclose(t2, t, atol=1e-12)
+    # A clockwise roll at the top view is the same turn as a larger azimuth.
+    assert angle_error(float(p["theta"]), 42.0) < 1e-9
+
+
+def test_roll_turns_the_image_clockwise():
+    intr = Intrinsics.from_fov(128, 40.0)
+    r0, t0 = pose_to_Rt(0.0, 0.0, 1.3, 0.0, intr.cx, intr.cy, intr)
+    r1, t1 = pose_to_Rt(0.0, 0.0, 1.3, 90.0, intr.cx, intr.cy, intr)
+    point = np.array([0.0, 0.0, 0.2])  # above the object's centre: up in the image (v smaller)
+    p0 = project(r0 @ point + t0, intr)
+    p1 = project(r1 @ point + t1, intr)
+    assert p0[1] < intr.cy and abs(p0[0] - intr.cx) < 1e-9
+    assert p1[0] > intr.cx and abs(p1[1] - intr.cy) < 1e-9  # up turned to the right: clockwise
+
+
+def test_rotation_error_and_pixel_rays():
+    rng = np.random.default_rng(3)
+    r = so3_exp(rng.normal(size=(20, 3)))
+    assert np.allclose(rotation_error_deg(r, r), 0.0, atol=1e-5)
+    axis = np.array([0.0, 0.6, 0.8])
+    assert np.allclose(rotation_error_deg(so3_exp(np.radians(7.0) * axis) @ r, r), 7.0)
+    ray = pixel_ray(INTR.cx, INTR.cy, INTR)
+    assert np.allclose(ray, [0, 0, 1])
+    assert np.allclose(project(pixel_ray(10.0, 100.0, INTR) * 2.5, INTR), [10.0, 100.0])
+
+
+def test_intrinsics_opencv_matrix_and_checks():
+    k = INTR.opencv_matrix()
+    assert k[0, 2] == INTR.cx - 0.5 and k[1, 2] == INTR.cy - 0.5 and k[0, 0] == INTR.fx
+    half = INTR.scaled(0.5)
+    assert (half.width, half.height, half.fx, half.cx) == (80, 60, 75.0, 41.5)
+    with pytest.raises(InputError, match="fx"):
+        Intrinsics(10, 10, -1.0, 1.0, 5.0, 5.0).check("camera.json")
+    with pytest.raises(InputError, match="160x120"):
+        INTR.check_image(128, 128, "camera.json")

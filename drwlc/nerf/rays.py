@@ -8,30 +8,9 @@ differentiable with respect to the camera-to-world matrices.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import torch
 
-from drwlc.poses import focal_from_fov
-
-
-@dataclass(frozen=True)
-class Intrinsics:
-    """Pinhole intrinsics in pixels for an image of `width` x `height`."""
-
-    width: int
-    height: int
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-
-    @classmethod
-    def from_fov(cls, size, fov_deg: float) -> "Intrinsics":
-        """`size` is an int (square) or (width, height); `fov_deg` is the horizontal field of view."""
-        width, height = (size, size) if isinstance(size, int) else (int(size[0]), int(size[1]))
-        f = focal_from_fov(fov_deg, width)
-        return cls(width, height, f, f, width / 2.0, height / 2.0)
+from drwlc.poses import Intrinsics  # noqa: F401  (the camera model lives with the poses)
 
 
 def camera_directions(intr: Intrinsics, dtype=torch.float32, device=None) -> torch.Tensor:
