@@ -19,7 +19,7 @@ install: $(VENV)/.installed
 
 run: install
 	$(BIN)/dvc repro
-	$(BIN)/dvc metrics show
+	$(BIN)/drwlc summary
 
 test: install
 	$(BIN)/python -m pytest -q

@@ -1,17 +1,24 @@
 # Params are listed leaf by leaf, never as whole sections: DVC 3.67 restores stale
 # outputs from its run cache when a dict-valued param changes (treeverse/dvc#10296).
-# tests/test_dvc_params.py keeps this list complete.
+# tests/test_dvc_params.py keeps this list complete; tests/test_dvc_deps.py checks that
+# every stage's deps cover every module its script can import. Paths live here only:
+# each stage script takes them as options.
 stages:
   capture:
-    cmd: python stages/capture.py
+    cmd: >-
+      python stages/capture.py --rig data/rig --rig-gt data/rig_gt --heldout data/heldout --sheet reports/capture/contact_sheet.png
     deps:
       - stages/capture.py
-      - drwlc/rig.py
-      - drwlc/effects.py
-      - drwlc/sim.py
-      - drwlc/poses.py
-      - drwlc/io.py
+      - drwlc/boxes.py
+      - drwlc/cli_support.py
       - drwlc/coco.py
+      - drwlc/config.py
+      - drwlc/effects.py
+      - drwlc/errors.py
+      - drwlc/io.py
+      - drwlc/poses.py
+      - drwlc/rig.py
+      - drwlc/sim.py
       - ${capture.folder}
     params:
       - capture.source
@@ -29,19 +36,28 @@ stages:
       - capture.effects.noise_std
       - capture.effects.blur_sigma
     outs:
-      - data/rig
-      - data/rig_gt
-      - data/heldout
+    - data/rig
+    - data/rig_gt
+    - data/heldout
     plots:
-      - reports/capture/contact_sheet.png:
-          cache: false
+    - reports/capture/contact_sheet.png:
+        cache: false
 
   backgrounds:
-    cmd: python stages/backgrounds.py
+    cmd: >-
+      python stages/backgrounds.py --out data/backgrounds
     deps:
       - stages/backgrounds.py
-      - drwlc/scenes.py
+      - drwlc/boxes.py
+      - drwlc/cli_support.py
+      - drwlc/coco.py
+      - drwlc/config.py
       - drwlc/effects.py
+      - drwlc/errors.py
+      - drwlc/io.py
+      - drwlc/poses.py
+      - drwlc/rig.py
+      - drwlc/scenes.py
       - drwlc/sim.py
       - ${backgrounds.folder}
     params:
@@ -58,16 +74,24 @@ stages:
       - capture.fov_deg
       - capture.radius
     outs:
-      - data/backgrounds
+    - data/backgrounds
 
   testsets:
-    cmd: python stages/testsets.py
+    cmd: >-
+      python stages/testsets.py --out data/test
     deps:
       - stages/testsets.py
-      - drwlc/scenes.py
+      - drwlc/boxes.py
+      - drwlc/cli_support.py
+      - drwlc/coco.py
+      - drwlc/config.py
       - drwlc/effects.py
-      - drwlc/sim.py
+      - drwlc/errors.py
+      - drwlc/io.py
       - drwlc/poses.py
+      - drwlc/rig.py
+      - drwlc/scenes.py
+      - drwlc/sim.py
     params:
       - testsets.clean_count
       - testsets.scenes_count
@@ -83,17 +107,20 @@ stages:
       - capture.fov_deg
       - capture.radius
     outs:
-      - data/test
+    - data/test
 
   nerf_fit:
-    cmd: python stages/nerf_fit.py
+    cmd: >-
+      python stages/nerf_fit.py --rig data/rig --heldout data/heldout --out data/nerf --reports reports/nerf_fit --resume-dir .cache/nerf_fit
     deps:
       - stages/nerf_fit.py
+      - drwlc/cli_support.py
+      - drwlc/config.py
+      - drwlc/errors.py
+      - drwlc/io.py
       - drwlc/nerf
       - drwlc/poses.py
-      - drwlc/io.py
-      - drwlc/cli_support.py
-      - drwlc/errors.py
+      - drwlc/training
       - data/rig
       - data/heldout
     params:
@@ -126,38 +153,41 @@ stages:
       - nerf_fit.batch_rays
       - nerf_fit.lr_grid
       - nerf_fit.lr_mlp
-      - nerf_fit.lr_final
+      - nerf_fit.lr_min_ratio
       - nerf_fit.tv_weight
       - nerf_fit.appearance
-      - nerf_fit.log_interval
-      - nerf_fit.checkpoint_interval
-      - nerf_fit.resume_dir
+      - nerf_fit.log_every
+      - nerf_fit.checkpoint_every
       - nerf_fit.tree_subdiv
       - nerf_fit.tree_visibility
       - nerf_fit.report_batch
-      - nerf_fit.figure_views
+      - nerf_fit.figure_count
     outs:
-      - data/nerf
-      - reports/nerf_fit/heldout_per_view.json:
-          cache: false
+    - data/nerf
+    - reports/nerf_fit/heldout_per_view.json:
+        cache: false
     metrics:
-      - reports/nerf_fit/metrics.json:
-          cache: false
+    - reports/nerf_fit/metrics.json:
+        cache: false
     plots:
-      - reports/nerf_fit/live/plots/metrics:
-          x: step
-          cache: false
-      - reports/nerf_fit/heldout.png:
-          cache: false
+    - reports/nerf_fit/live/plots/metrics:
+        x: step
+        cache: false
+    - reports/nerf_fit/heldout.png:
+        cache: false
 
   watch:
-    cmd: python stages/watch.py
+    cmd: >-
+      python stages/watch.py --nerf data/nerf --rig data/rig --out data/watch
     deps:
       - stages/watch.py
-      - drwlc/watch.py
-      - drwlc/poses.py
+      - drwlc/cli_support.py
+      - drwlc/config.py
+      - drwlc/errors.py
       - drwlc/io.py
       - drwlc/nerf
+      - drwlc/poses.py
+      - drwlc/watch.py
       - data/nerf
       - data/rig/transforms.json
     params:
@@ -170,18 +200,28 @@ stages:
       - watch.batch_size
       - watch.random_distribution
       - watch.seed
+      - watch.threads
     outs:
-      - data/watch
+    - data/watch
 
   label_boxes:
-    cmd: python stages/label_boxes.py
+    cmd: >-
+      python stages/label_boxes.py --watch data/watch --labels data/labels --reports reports/label_boxes
     deps:
       - stages/label_boxes.py
-      - drwlc/labels.py
-      - drwlc/watch.py
       - drwlc/boxes.py
+      - drwlc/cli_support.py
       - drwlc/coco.py
+      - drwlc/config.py
+      - drwlc/effects.py
+      - drwlc/errors.py
+      - drwlc/io.py
+      - drwlc/labels.py
+      - drwlc/nerf
+      - drwlc/poses.py
+      - drwlc/rig.py
       - drwlc/sim.py
+      - drwlc/watch.py
       - data/watch
     params:
       - label_boxes.T_occ
@@ -201,24 +241,30 @@ stages:
       - capture.object
       - capture.source
     outs:
-      - data/labels
+    - data/labels
     metrics:
-      - reports/label_boxes/metrics.json:
-          cache: false
+    - reports/label_boxes/metrics.json:
+        cache: false
     plots:
-      - reports/label_boxes/labelled.png:
-          cache: false
+    - reports/label_boxes/labelled.png:
+        cache: false
 
   learn:
-    cmd: python stages/learn.py --no-eval
+    cmd: >-
+      python stages/learn.py --labels data/labels/labels.json --watch data/watch --out data/learn --resume-dir .cache/learn --reports reports/learn
     deps:
       - stages/learn.py
+      - drwlc/cli_support.py
+      - drwlc/coco.py
+      - drwlc/config.py
       - drwlc/detr
       - drwlc/effects.py
-      - drwlc/coco.py
+      - drwlc/errors.py
       - drwlc/io.py
-      - drwlc/boxes.py
+      - drwlc/nerf
       - drwlc/poses.py
+      - drwlc/training
+      - drwlc/watch.py
       - data/labels
       - data/watch
     params:
@@ -252,9 +298,9 @@ stages:
       - learn.loss.gamma
       - learn.loss.eos_coef
       - learn.loss.aux
-      - learn.matcher.class
-      - learn.matcher.bbox
-      - learn.matcher.giou
+      - learn.matcher.cost_class
+      - learn.matcher.cost_bbox
+      - learn.matcher.cost_giou
       - learn.augment.enabled
       - learn.augment.scale
       - learn.augment.shift
@@ -270,23 +316,35 @@ stages:
       - learn.log_every
       - learn.num_workers
     outs:
-      - data/learn
+    - data/learn
     metrics:
-      - reports/learn/metrics.json:
-          cache: false
+    - reports/learn/metrics.json:
+        cache: false
     plots:
-      - reports/learn/live/plots/metrics:
-          cache: false
-          x: step
+    - reports/learn/live/plots/metrics:
+        cache: false
+        x: step
 
   check:
-    cmd: python stages/check.py
+    cmd: >-
+      python stages/check.py --model data/learn/model.pt --nerf data/nerf --watch data/watch --backgrounds data/backgrounds --out data/check --resume-dir .cache/check --reports reports/check
     deps:
       - stages/check.py
+      - drwlc/boxes.py
       - drwlc/check
+      - drwlc/cli_support.py
+      - drwlc/coco.py
+      - drwlc/config.py
       - drwlc/detr
       - drwlc/effects.py
+      - drwlc/errors.py
+      - drwlc/io.py
+      - drwlc/labels.py
       - drwlc/nerf
+      - drwlc/poses.py
+      - drwlc/sim.py
+      - drwlc/training
+      - drwlc/watch.py
       - data/learn
       - data/nerf
       - data/watch/watch.json
@@ -301,8 +359,7 @@ stages:
       - check.render_batch
       - check.render_size
       - check.fov_deg
-      - check.gamma_min
-      - check.gamma_max
+      - check.gamma_range
       - check.pose_batch
       - check.composite_batch
       - check.pose_augment
@@ -312,48 +369,58 @@ stages:
       - check.weight_decay
       - check.grad_clip
       - check.pose_loss
-      - check.w_iou
-      - check.w_code
-      - check.w_gamma
-      - check.phi_offset
-      - check.w_ce
-      - check.w_giou
-      - check.w_bbox
+      - check.loss.iou
+      - check.loss.code
+      - check.loss.gamma
+      - check.loss.ce
+      - check.loss.giou
+      - check.loss.bbox
+      - check.loss.eos_coef
+      - check.loss.phi_offset
       - check.render_detection
       - check.composite_pose
-      - check.eos_coef
       - check.checkpoint_every
       - check.log_every
       - check.composite.mask
       - check.composite.T_single
       - check.composite.close_kernel
-      - check.composite.objects_min
-      - check.composite.objects_max
-      - check.composite.scale_min
-      - check.composite.scale_max
+      - check.composite.objects
+      - check.composite.scale
       - check.composite.min_visible
       - check.composite.min_pixels
       - check.composite.background_scale_min
       - check.composite.camera_effects
     outs:
-      - data/check
+    - data/check
     metrics:
-      - reports/check/metrics.json:
-          cache: false
+    - reports/check/metrics.json:
+        cache: false
     plots:
-      - reports/check/live/plots/metrics:
-          cache: false
-          x: step
+    - reports/check/live/plots/metrics:
+        cache: false
+        x: step
 
   evaluate:
-    cmd: python stages/evaluate.py
+    cmd: >-
+      python stages/evaluate.py --models learn=data/learn/model.pt,check=data/check/model.pt --nerf data/nerf --watch data/watch --test data/test --reports reports
     deps:
       - stages/evaluate.py
-      - drwlc/evaluate.py
-      - drwlc/metrics.py
-      - drwlc/overlay.py
+      - drwlc/boxes.py
+      - drwlc/cli_support.py
+      - drwlc/coco.py
+      - drwlc/config.py
       - drwlc/detr
+      - drwlc/effects.py
+      - drwlc/errors.py
+      - drwlc/evaluate.py
+      - drwlc/io.py
       - drwlc/labels.py
+      - drwlc/metrics.py
+      - drwlc/nerf
+      - drwlc/overlay.py
+      - drwlc/poses.py
+      - drwlc/sim.py
+      - drwlc/training
       - drwlc/watch.py
       - data/learn
       - data/check
@@ -368,38 +435,39 @@ stages:
       - evaluate.score_threshold
       - evaluate.top_k
       - evaluate.figure_count
+      - evaluate.threads
       - label_boxes.T_occ
       - label_boxes.T_occ_mode
-      - label_boxes.blur_kernel
-      - label_boxes.blur_sigma
       - label_boxes.T_single
       - label_boxes.T_single_mode
       - label_boxes.T_rect
+      - label_boxes.blur_kernel
+      - label_boxes.blur_sigma
       - label_boxes.close_kernel
       - label_boxes.close_kernel_step
       - label_boxes.close_kernel_max
       - label_boxes.close_kernel_shape
-    metrics:
-      - reports/evaluate/metrics.json:
-          cache: false
     outs:
-      - reports/tables.md:
-          cache: false
-      - reports/evaluate/pr_curve.csv:
-          cache: false
-      - reports/evaluate/theta_error_hist.csv:
-          cache: false
-      - reports/evaluate/phi_error_hist.csv:
-          cache: false
-      - reports/evaluate/pose_errors.csv:
-          cache: false
+    - reports/tables.md:
+        cache: false
+    - reports/evaluate/pr_curve.csv:
+        cache: false
+    - reports/evaluate/theta_error_hist.csv:
+        cache: false
+    - reports/evaluate/phi_error_hist.csv:
+        cache: false
+    - reports/evaluate/pose_errors.csv:
+        cache: false
+    metrics:
+    - reports/evaluate/metrics.json:
+        cache: false
     plots:
-      - reports/evaluate/pr.png:
-          cache: false
-      - reports/evaluate/errors.png:
-          cache: false
-      - reports/evaluate/scenes.png:
-          cache: false
+    - reports/evaluate/pr.png:
+        cache: false
+    - reports/evaluate/errors.png:
+        cache: false
+    - reports/evaluate/scenes.png:
+        cache: false
 
 # Plots of the evaluate tables (`dvc plots show`); columns are <model>_<set>.
 plots:

@@ -50,7 +50,7 @@ testsets:
     blur_sigma: 0.5
 
 nerf_fit:
-  # E-NeRF fitted to the rig capture, baked into a NerfTree (drwlc/nerf/config.py has ranges).
+  # E-NeRF fitted to the rig capture, baked into a NerfTree (drwlc/nerf/config.py has the ranges).
   seed: 0
   device: cpu                # auto | cpu | cuda (this build fits on the CPU)
   threads: 1                 # torch threads: 2 OpenMP threads on 2 shared cores spin and crawl
@@ -80,16 +80,15 @@ nerf_fit:
   batch_rays: 4096
   lr_grid: 0.03
   lr_mlp: 0.01
-  lr_final: 0.1              # final learning rate as a fraction of the initial one
+  lr_min_ratio: 0.1          # final learning rate as a fraction of the initial one (exponential decay)
   tv_weight: 0.0             # total-variation weight on the finest grid
   appearance: true           # per-camera colour gains (exposure / white balance)
-  log_interval: 25           # steps between curve points (dvclive) and progress updates
-  checkpoint_interval: 200   # steps between resumable checkpoints
-  resume_dir: .cache/nerf_fit  # checkpoint folder (not an output; removed on success)
+  log_every: 25              # steps between curve points (dvclive) and progress updates
+  checkpoint_every: 200      # steps between resumable checkpoints (in .cache/nerf_fit, removed on success)
   tree_subdiv: 3             # NerfTree fine voxels per coarse voxel along each axis
   tree_visibility: 0.001     # coarse voxels no rig view weighs above this are not baked
   report_batch: 8            # views a render call in the held-out report
-  figure_views: 6            # held-out views in reports/nerf_fit/heldout.png
+  figure_count: 6            # held-out views in reports/nerf_fit/heldout.png
 
 watch:
   # loop: theta_step x phi_step grid (the paper's loops); helix: one spiral; random: uniform draws
@@ -102,6 +101,7 @@ watch:
   batch_size: 8              # views a renderer call
   random_distribution: angles  # random strategy: uniform in (theta, phi) (angles) or on the sphere
   seed: 0
+  threads: 1                 # torch threads while rendering
 
 label_boxes:
   # The paper's morphology (Eqs. 3, 4): occupied region by T_occ, the object by T_single,
@@ -122,7 +122,7 @@ label_boxes:
   figure_count: 15
 
 learn:
-  # DETR-DR trained on the labelled watch renders (drwlc/detr/train.py DEFAULT_CONFIG has the ranges).
+  # DETR-DR trained on the labelled watch renders (drwlc/detr/config.py has the ranges).
   seed: 0
   device: auto
   nproc: 1                   # processes (torchrun) for distributed training
@@ -155,10 +155,10 @@ learn:
     gamma: 2.0
     eos_coef: 0.1
     aux: true
-  matcher:
-    class: 1.0
-    bbox: 5.0
-    giou: 2.0
+  matcher:                   # costs of the Hungarian matching of queries to objects
+    cost_class: 1.0
+    cost_bbox: 5.0
+    cost_giou: 2.0
   augment:
     enabled: true
     scale: [0.75, 1.33]      # zoom, log-uniform
@@ -186,8 +186,7 @@ check:
   render_batch: 16
   render_size: null          # null: the watch renders' size
   fov_deg: null              # null: the watch renders' field of view
-  gamma_min: 0.85            # distances drawn in [gamma_min, gamma_max] x rig radius
-  gamma_max: 1.15
+  gamma_range: [0.85, 1.15]  # distances drawn in this range x the rig radius
   pose_batch: 16             # clean renders a step: pose branches (and detection, with render_detection)
   composite_batch: 16        # composites a step: detection branches (and pose, with composite_pose)
   pose_augment: true
@@ -197,26 +196,25 @@ check:
   weight_decay: 0.0001
   grad_clip: 0.1
   pose_loss: iou             # iou (the paper's Eq. 5), code (learn's L1) or iou+code
-  w_iou: 2.0
-  w_code: 2.0
-  w_gamma: 2.0
-  phi_offset: 0.0
-  w_ce: 1.0
-  w_giou: 2.0
-  w_bbox: 0.0
+  loss:                      # weights of the terms (drwlc/check/criterion.py)
+    iou: 2.0
+    code: 2.0
+    gamma: 2.0
+    ce: 1.0
+    giou: 2.0
+    bbox: 0.0
+    eos_coef: 0.1
+    phi_offset: 0.0          # degrees added to both elevations in Eq. 5 (0: the paper's)
   render_detection: true     # clean renders train detection too (false: the paper, composites only)
   composite_pose: true       # composites train the pose branches too (false: the paper, renders only)
-  eos_coef: 0.1
   checkpoint_every: 100
   log_every: 10
   composite:
     mask: morphology         # morphology AND Rect (the paper) or alpha
     T_single: 0.9
     close_kernel: 3
-    objects_min: 1
-    objects_max: 3
-    scale_min: 0.6
-    scale_max: 1.4
+    objects: [1, 3]          # pasted objects a composite [min, max]
+    scale: [0.6, 1.4]        # pasted size relative to the render
     min_visible: 0.3
     min_pixels: 12
     background_scale_min: 0.4
@@ -230,3 +228,4 @@ evaluate:
   score_threshold: 0.05
   top_k: 1                   # one object to find: the best query an image (as `drwlc detect`)
   figure_count: 12
+  threads: 1                 # torch threads: a second one spins when the cores are shared

@@ -2,7 +2,7 @@
 
     python benchmarks/detr_inference.py [--size 128] [--batch 32] [--batches 5] [--threads N]
 
-Builds the default model (`drwlc.detr.train.DEFAULT_CONFIG`, random weights: speed
+Builds the default model (`drwlc.detr.config.ModelConfig`, random weights: speed
 does not depend on them) at the requested input size, runs `--batches` timed
 batches after one warm-up batch under `torch.inference_mode`, and prints one JSON
 line: {"benchmark", "input_size", "batch", "params", "threads", "images_per_s",
@@ -13,6 +13,7 @@ images instead (letterbox resize and result decoding included).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 
@@ -21,7 +22,7 @@ import torch
 
 from drwlc.detr.inference import predict
 from drwlc.detr.model import DETRDR, count_parameters
-from drwlc.detr.train import DEFAULT_CONFIG
+from drwlc.detr.config import ModelConfig
 
 
 def main() -> None:
@@ -35,7 +36,7 @@ def main() -> None:
     if args.threads:
         torch.set_num_threads(args.threads)
     torch.manual_seed(0)
-    model = DETRDR.from_config({**DEFAULT_CONFIG["model"], "input_size": args.size}).eval()
+    model = DETRDR(dataclasses.replace(ModelConfig(), input_size=args.size)).eval()
     rng = np.random.default_rng(0)
     if args.end_to_end:
         images = [(rng.uniform(size=(args.size, args.size, 3)) * 255).astype(np.uint8) for _ in range(args.batch)]

@@ -2,6 +2,7 @@
 
     drwlc detect IMAGES_OR_FOLDER... --model data/check/model.pt --out predictions.json
                  [--overlay DIR] [--fov-deg F] [--score-threshold S] [--top-k K]
+    drwlc summary [--metrics reports/evaluate/metrics.json]
 
 writes COCO results (one entry a detection: image_id, file_name, category_id, bbox in the
 original image's pixels, score, theta, phi, gamma). Images of any size are resized as the
@@ -16,10 +17,9 @@ import math
 import sys
 from pathlib import Path
 
+from drwlc.detr.inference import DEFAULT_TOP_K
 from drwlc.errors import InputError
-
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".webp", ".tif", ".tiff")
-
+from drwlc.io import list_images
 
 def collect_images(inputs: list[str]) -> list[Path]:
     """Files given directly plus the image files of the given folders, sorted, in order."""
@@ -27,10 +27,7 @@ def collect_images(inputs: list[str]) -> list[Path]:
     for item in inputs:
         p = Path(item)
         if p.is_dir():
-            found = sorted(f for f in p.rglob("*") if f.is_file() and f.suffix.lower() in IMAGE_SUFFIXES)
-            if not found:
-                raise InputError(f"{p}: folder has no images ({', '.join(IMAGE_SUFFIXES)})")
-            files += found
+            files += list_images(p)
         elif p.exists():
             files.append(p)
         else:
@@ -98,6 +95,25 @@ def detect(args) -> int:
     return 1 if failed else 0
 
 
+def summary(args) -> int:
+    """Print the headline numbers of an evaluate run and where the rest lives."""
+    import json
+
+    from drwlc.evaluate import summary_table
+
+    path = Path(args.metrics)
+    if not path.is_file():
+        raise InputError(f"{path}: not found (run `dvc repro` first)")
+    try:
+        metrics = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise InputError(f"{path}: does not parse as JSON ({e})") from None
+    print(summary_table(metrics))
+    print(f"\nErrors in degrees. Every metric: `dvc metrics show --md`, {path}; tables with the paper's "
+          "numbers: reports/tables.md; figures: reports/evaluate/.")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="drwlc", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -111,8 +127,11 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--fov-deg", type=float, default=None,
                    help="horizontal field of view of the images' camera; gamma is reported for it")
     d.add_argument("--score-threshold", type=float, default=0.5)
-    d.add_argument("--top-k", type=int, default=1, help="detections kept per image at most")
+    d.add_argument("--top-k", type=int, default=DEFAULT_TOP_K, help="detections kept per image at most")
     d.set_defaults(func=detect)
+    s = sub.add_parser("summary", help="print the headline numbers of the last evaluate run")
+    s.add_argument("--metrics", default="reports/evaluate/metrics.json")
+    s.set_defaults(func=summary)
     return parser
 
 

@@ -1,16 +1,23 @@
-"""What every stage script shares: one-line errors with exit 2, and params sections.
+"""What every stage script shares: its arguments, its params section, one-line errors with exit 2.
 
-A stage script's `main(argv)` reads its section of params.yaml, calls the library
-and writes its outs; `run_stage(main)` turns an `InputError` anywhere below it into
-its one-line message on stderr and exit status 2, with no traceback.
+A stage script (`stages/<stage>.py`) is three lines of work: `stage_arguments` parses the
+paths dvc.yaml's `cmd:` gives it (each one a required option, so the paths live in dvc.yaml
+alone), `load_config` reads and checks its params.yaml section (`drwlc.config`), and one
+``run_<stage>`` call in the library does the rest. `run_stage(main)` turns an `InputError`
+anywhere below into its one-line message on stderr and exit status 2, with no traceback.
 """
 
 from __future__ import annotations
 
+import argparse
 import sys
-from typing import Callable, Iterable, NoReturn, Sequence
+from typing import Callable, NoReturn, Sequence
 
+from drwlc.config import from_params
 from drwlc.errors import InputError
+from drwlc.io import load_params
+
+PARAMS = "params.yaml"  # DVC's parameters file
 
 
 def run_stage(main: Callable[[Sequence[str] | None], int | None],
@@ -24,33 +31,17 @@ def run_stage(main: Callable[[Sequence[str] | None], int | None],
     raise SystemExit(int(status or 0))
 
 
-def section(params: dict, name: str, where: str = "params.yaml") -> dict:
-    """The `name` section of loaded params ({} when absent); InputError unless a mapping."""
-    value = params.get(name)
-    if value is None:
-        return {}
-    if not isinstance(value, dict):
-        raise InputError(f"{where}: section {name!r} must be a mapping of parameters")
-    return value
+def stage_arguments(doc: str, *paths: str, argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """`--params` (default params.yaml), one required `--<path>` option a name of `paths`
+    (underscores become dashes), and `--no-progress`; the parsed namespace."""
+    ap = argparse.ArgumentParser(description=doc.strip().splitlines()[0])
+    ap.add_argument("--params", default=PARAMS, help="the parameters file")
+    for name in paths:
+        ap.add_argument(f"--{name.replace('_', '-')}", dest=name, required=True, metavar="PATH")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bars")
+    return ap.parse_args(argv)
 
 
-def check_known(values: dict, known: Iterable[str], where: str) -> None:
-    """InputError naming the first key of `values` that is not in `known` (a typo guard)."""
-    known = list(known)
-    for key in values:
-        if key not in known:
-            raise InputError(f"{where}.{key} is not a known parameter (known: {', '.join(known)})")
-
-
-def check_range(name: str, value, lo, hi, kind: type = float, where: str = "params.yaml") -> None:
-    """InputError unless `value` is a `kind` number (int or float; never bool) in [lo, hi].
-
-    `name` is the dotted parameter name (e.g. "capture.size"); the message reads
-    "params.yaml: capture.size=7 must be an integer in [16, 2048]".
-    """
-    import math
-
-    ok_type = isinstance(value, int) if kind is int else isinstance(value, (int, float))
-    if isinstance(value, bool) or not ok_type or not math.isfinite(value) or not (lo <= value <= hi):
-        what = "an integer" if kind is int else "a number"
-        raise InputError(f"{where}: {name}={value!r} must be {what} in [{lo}, {hi}]")
+def load_config(params_path: str, name: str, cls):
+    """The `name` section of the parameters file as a checked `cls` (`drwlc.config.from_params`)."""
+    return from_params(cls, load_params(params_path).get(name), name, file=str(params_path))

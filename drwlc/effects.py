@@ -12,23 +12,21 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from drwlc.cli_support import check_range
+from drwlc.config import knob
 
 
-@dataclass
+@dataclass(frozen=True)
 class CameraEffects:
-    """Per-camera imperfections of a real capture; jitters are relative (0.05 = 5%)."""
+    """Per-camera imperfections of a real capture; jitters are relative (0.05 = 5%).
 
-    exposure_jitter: float = 0.05
-    white_balance_jitter: float = 0.03
-    noise_std: float = 0.012
-    blur_sigma: float = 0.5
+    The defaults are the capture rig's (params.yaml capture.effects); other sections that
+    carry effects (backgrounds, testsets, learn.augment) give their own defaults.
+    """
 
-    def validate(self, prefix: str) -> None:
-        check_range(f"{prefix}.exposure_jitter", self.exposure_jitter, 0.0, 0.5)
-        check_range(f"{prefix}.white_balance_jitter", self.white_balance_jitter, 0.0, 0.5)
-        check_range(f"{prefix}.noise_std", self.noise_std, 0.0, 0.5)
-        check_range(f"{prefix}.blur_sigma", self.blur_sigma, 0.0, 5.0)
+    exposure_jitter: float = knob(0.05, 0.0, 0.5)
+    white_balance_jitter: float = knob(0.03, 0.0, 0.5)
+    noise_std: float = knob(0.012, 0.0, 0.5)  # sensor noise std (fraction of full scale)
+    blur_sigma: float = knob(0.5, 0.0, 5.0)   # Gaussian blur in pixels
 
     def apply(self, rgb: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Expose, white-balance, blur and add sensor noise to one uint8 RGB image."""

@@ -16,6 +16,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,12 +24,32 @@ from pathlib import Path
 import numpy as np
 
 from drwlc.coco import read_labels
+from drwlc.config import knob
+from drwlc.detr.inference import DEFAULT_TOP_K
 from drwlc.errors import InputError
 from drwlc.io import atomic_write_text, read_rgb, write_json
 from drwlc.metrics import match_poses, score
 from drwlc.poses import angle_error
 
 SETS = ("paper", "clean", "scenes")
+
+
+@dataclass(frozen=True)
+class EvaluateConfig:
+    """The `evaluate` section of params.yaml (defaults: params.yaml's)."""
+
+    paper_count: int = knob(300, 0, 10**6)   # NerfTree views of the paper protocol (the paper: 1800 and 5400)
+    paper_seed: int = knob(5000, 0, 2**31 - 1)
+    sets: list = knob(list(SETS))            # which of paper, clean, scenes
+    batch_size: int = knob(32, 1, 4096)
+    score_threshold: float = knob(0.05, 0.0, 1.0)
+    top_k: int = knob(DEFAULT_TOP_K, 1, 1000)  # one object to find: the best query an image (as `drwlc detect`)
+    figure_count: int = knob(12, 1, 200)
+    threads: int = knob(1, 1, 256)           # torch threads: a second one spins when the cores are shared
+
+    def validate(self, where) -> None:
+        if not self.sets or any(s not in SETS for s in self.sets):
+            raise where.error(f".sets={self.sets!r} must be a non-empty list of {', '.join(SETS)}")
 
 
 @dataclass
@@ -48,16 +69,16 @@ def load_coco_set(name: str, folder: Path, annotations: str = "annotations.json"
 
 
 def paper_set(renderer, out_dir: Path, count: int, seed: int, size: int, fov_deg: float, gamma: float,
-              label_params: dict, batch_size: int = 16) -> EvalSet:
-    """The paper's protocol: random NerfTree views boxed by Eqs. 3 and 4 (rejected views left out)."""
-    from drwlc.labels import LabelConfig, build_coco, label_watch
+              label_cfg, batch_size: int = 16) -> EvalSet:
+    """The paper's protocol: random NerfTree views boxed by Eqs. 3 and 4 (`label_cfg`, a
+    `drwlc.labels.LabelConfig`; rejected views left out)."""
+    from drwlc.labels import build_coco, label_watch
     from drwlc.watch import render_views
 
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 77]))
     viewpoints = np.stack([rng.uniform(0, 360, count), rng.uniform(0, 90, count), np.full(count, gamma)], 1)
     render_views(renderer, viewpoints, size, fov_deg, batch_size, out_dir)
-    cfg = LabelConfig.from_params(label_params)
-    result = label_watch(out_dir, cfg, progress=False)
+    result = label_watch(out_dir, label_cfg, progress=False)
     labels = build_coco(result).to_dict()
     images = [read_rgb(out_dir / im["file_name"]) for im in labels["images"]]
     return EvalSet("paper", images, labels)
@@ -278,6 +299,22 @@ def tables_markdown(metrics: dict, paper: dict = PAPER_TABLE2, notes: str = "") 
     return "\n".join(lines) + "\n"
 
 
+SUMMARY_COLUMNS = (("mAP", "map"), ("AP50", "ap50"), ("theta mean", "theta_mean_deg"),
+                   ("theta med", "theta_median_deg"), ("phi mean", "phi_mean_deg"), ("phi med", "phi_median_deg"),
+                   ("found", "found_share"))
+
+
+def summary_table(metrics: dict) -> str:
+    """The headline numbers of metrics.json, one row a model and set, for a terminal."""
+    head = ["model", "set"] + [name for name, _ in SUMMARY_COLUMNS]
+    rows = [[model, set_name] + [_fmt(values.get(key), 3 if key in ("map", "ap50", "found_share") else 2)
+                                  for _, key in SUMMARY_COLUMNS]
+            for model, sets in metrics.items() for set_name, values in sets.items()]
+    widths = [max(len(str(r[i])) for r in [head] + rows) for i in range(len(head))]
+    line = lambda r: "  ".join(str(v).rjust(w) if i > 1 else str(v).ljust(w) for i, (v, w) in enumerate(zip(r, widths)))  # noqa: E731
+    return "\n".join([line(head), line(["-" * w for w in widths])] + [line(r) for r in rows])
+
+
 def write_metrics(path: Path, metrics: dict) -> None:
     """Nested {model: {set: {metric: value}}}: `dvc metrics show` prints model.set.metric."""
     for model, sets in metrics.items():
@@ -292,3 +329,68 @@ def load_json(path: Path):
     if not path.is_file():
         raise InputError(f"{path}: not found")
     return json.loads(path.read_text())
+
+
+def load_eval_sets(cfg: EvaluateConfig, label_cfg, renderer, watch_meta: dict, test: Path, tmp: Path) -> list[EvalSet]:
+    """The sets `cfg.sets` names, in order: the paper protocol rendered under `tmp`, the others from `test`."""
+    sets = []
+    for name in cfg.sets:
+        if name == "paper":
+            if cfg.paper_count:
+                sets.append(paper_set(renderer, tmp / "paper", cfg.paper_count, cfg.paper_seed, watch_meta["size"],
+                                      watch_meta["fov_deg"], watch_meta["gamma"], label_cfg))
+        elif (test / name / "annotations.json").is_file():
+            sets.append(load_coco_set(name, test / name))
+        else:
+            raise InputError(f"{test / name / 'annotations.json'}: test set not found (run the testsets stage)")
+    return sets
+
+
+def run_evaluate(cfg: EvaluateConfig, label_cfg, models: dict, nerf, watch, test, reports) -> dict:
+    """The evaluate stage: each model of `models` ({name: checkpoint}) on each set; writes
+    `reports`/evaluate/ (metrics.json, plot tables, figures) and `reports`/tables.md; returns
+    the metrics {model: {set: {metric}}}."""
+    import torch
+
+    from drwlc.detr.inference import load_model
+    from drwlc.nerf import load_renderer
+    from drwlc.watch import read_watch_meta
+
+    for name, path in models.items():
+        if not Path(path).is_file():
+            raise InputError(f"{path}: the {name} model is missing (run the {name} stage)")
+    torch.set_num_threads(cfg.threads)
+    meta = read_watch_meta(watch, require=("size", "fov_deg", "gamma"), stage="evaluate")
+    renderer = load_renderer(nerf)
+    with tempfile.TemporaryDirectory(prefix="drwlc-paper-") as tmp:
+        eval_sets = load_eval_sets(cfg, label_cfg, renderer, meta, Path(test), Path(tmp))
+
+    out = Path(reports) / "evaluate"
+    metrics, rows, curves, scene_results, loaded = {}, [], {}, {}, {}
+    for model_name, path in models.items():
+        model = loaded[model_name] = load_model(path)
+        for es in eval_sets:
+            m, results = evaluate_model(model, es, cfg.batch_size, cfg.score_threshold, cfg.top_k)
+            metrics.setdefault(model_name, {})[es.name] = m
+            rows += pose_error_rows(model_name, es, results)
+            curves[f"{model_name}/{es.name}"] = precision_recall(es.labels, results)
+            scene_results.setdefault(model_name, {})[es.name] = (es, results)
+            print(f"evaluate: {model_name}/{es.name}: mAP {m['map']:.3f}, AP50 {m['ap50']:.3f}, "
+                  f"theta {m['theta_mean_deg']:.2f} deg, phi {m['phi_mean_deg']:.2f} deg")
+
+    write_csv(out / "pose_errors.csv", rows)
+    write_csv(out / "pr_curve.csv", pr_table(curves))
+    write_csv(out / "theta_error_hist.csv", histogram_table(rows, "theta_err", 20.0, 40))
+    write_csv(out / "phi_error_hist.csv", histogram_table(rows, "phi_err", 10.0, 40))
+    pr_figure(curves, out / "pr.png")
+    error_histograms(rows, out / "errors.png")
+    last = list(models)[-1]
+    # The figure shows `scenes` (clutter); without that set, the last set evaluated.
+    by_set = scene_results.get(last, {})
+    if by_set:
+        es, results = by_set.get("scenes") or list(by_set.values())[-1]
+        scenes_figure(loaded[last], renderer, es, results, out / "scenes.png", meta["fov_deg"],
+                      count=cfg.figure_count)
+    atomic_write_text(Path(reports) / "tables.md", tables_markdown(metrics, notes=TABLE_NOTES))
+    write_metrics(out / "metrics.json", metrics)
+    return metrics

@@ -61,6 +61,20 @@ def atomic_dir(path: str | os.PathLike):
     shutil.rmtree(old, ignore_errors=True)
 
 
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".webp", ".tif", ".tiff")
+
+
+def list_images(folder: str | os.PathLike, what: str = "folder") -> list[Path]:
+    """The image files under `folder` (any depth, sorted); InputError if it is missing or has none."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InputError(f"{folder}: {what} not found")
+    files = sorted(p for p in folder.rglob("*") if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES)
+    if not files:
+        raise InputError(f"{folder}: {what} has no images ({', '.join(IMAGE_SUFFIXES)})")
+    return files
+
+
 def write_png(path: str | os.PathLike, rgb: np.ndarray) -> None:
     """Write an RGB (H, W, 3) or gray (H, W) uint8 image as PNG."""
     img = rgb[..., ::-1] if rgb.ndim == 3 else rgb

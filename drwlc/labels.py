@@ -47,7 +47,7 @@ import io
 import math
 import os
 from collections import Counter
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Iterable, Sequence
 
@@ -57,6 +57,7 @@ from tqdm import tqdm
 
 from drwlc.boxes import box_iou, intersection_area, mask_to_box
 from drwlc.coco import CocoBuilder
+from drwlc.config import knob
 from drwlc.errors import InputError
 from drwlc.io import atomic_write_bytes, read_rgb
 from drwlc.watch import WatchSet, read_watch
@@ -79,27 +80,20 @@ def _is_int(v) -> bool:
 class LabelConfig:
     """The thresholds and kernels of Eqs. 3 and 4 (the paper's defaults)."""
 
-    T_occ: float = 0.95
-    T_occ_mode: str = "ratio"
-    T_single: float = 0.9
-    T_single_mode: str = "ratio"
-    T_rect: float = 0.75
-    blur_kernel: int = 5  # Gaussian filter of Eq. 3: odd size in pixels (1 = no blur)
-    blur_sigma: float = 0.0  # 0: OpenCV's sigma for the size, 0.3 ((k - 1) / 2 - 1) + 0.8
-    close_kernel: int = 3  # first close kernel of Eq. 4 (odd, pixels; 1 = no close)
-    close_kernel_step: int = 2  # growth per retry (even, so kernels stay odd)
-    close_kernel_max: int = 15  # largest kernel tried before the image is rejected
-    close_kernel_shape: str = "rect"  # rect | ellipse | cross
+    T_occ: float = knob(0.95)
+    T_occ_mode: str = knob("ratio", choices=MODES)   # ratio: T x max gray; absolute: T in [0, 255]
+    T_single: float = knob(0.9)
+    T_single_mode: str = knob("ratio", choices=MODES)
+    T_rect: float = knob(0.75)
+    blur_kernel: int = knob(5)           # Gaussian filter of Eq. 3: odd size in pixels (1 = no blur)
+    blur_sigma: float = knob(0.0)        # 0: OpenCV's sigma for the size, 0.3 ((k - 1) / 2 - 1) + 0.8
+    close_kernel: int = knob(3)          # first close kernel of Eq. 4 (odd, pixels; 1 = no close)
+    close_kernel_step: int = knob(2)     # growth per retry (even, so kernels stay odd)
+    close_kernel_max: int = knob(15)     # largest kernel tried before the image is rejected
+    close_kernel_shape: str = knob("rect", choices=tuple(KERNEL_SHAPES))
 
-    @classmethod
-    def from_params(cls, section: dict, where: str = DEFAULT_WHERE) -> "LabelConfig":
-        """Build from a params section; keys that are not LabelConfig fields are ignored."""
-        fields = cls.__dataclass_fields__
-        cfg = cls(**{k: v for k, v in section.items() if k in fields})
-        cfg.validate(where)
-        return cfg
-
-    def validate(self, where: str = DEFAULT_WHERE) -> None:
+    def validate(self, where=DEFAULT_WHERE) -> None:
+        where = str(where)
         for name in ("T_occ", "T_single"):
             value, mode = getattr(self, name), getattr(self, f"{name}_mode")
             if mode not in MODES:
@@ -267,7 +261,8 @@ def build_coco(result: LabelSet) -> CocoBuilder:
     """COCO labels of the accepted renders, file names relative to the watch folder."""
     info = {"description": "drwlc morphological labels (DR-WLC Eqs. 3 and 4)",
             "image_root": str(result.watch.root), "occ_region": result.occ.box,
-            "label_params": asdict(result.cfg), "n_rendered": len(result.labels),
+            "label_params": {f.name: getattr(result.cfg, f.name) for f in fields(LabelConfig)},
+            "n_rendered": len(result.labels),
             "n_rejected": len(result.labels) - result.accepted}
     coco = CocoBuilder(info=info)
     for i, (name, vp, lab) in enumerate(zip(result.watch.file_names, result.watch.viewpoints, result.labels)):
@@ -300,25 +295,13 @@ def label_summary(result: LabelSet) -> dict:
 
 
 @dataclass(frozen=True)
-class StageOptions:
-    """The label_boxes stage's other knobs: the audit and the figure."""
+class LabelBoxesConfig(LabelConfig):
+    """The `label_boxes` section of params.yaml: the thresholds, the audit and the figure."""
 
-    audit: bool = True  # render the true object at the watch poses and compare boxes
-    audit_object: str | None = None  # URDF of the true object; None: capture.object (skipped
-    #                                  for a real capture, capture.source: folder)
-    figure_count: int = 15  # renders shown in the labelled figure
-
-    @classmethod
-    def from_params(cls, section: dict, where: str = DEFAULT_WHERE) -> "StageOptions":
-        fields = cls.__dataclass_fields__
-        opts = cls(**{k: v for k, v in section.items() if k in fields})
-        if not isinstance(opts.audit, bool):
-            raise InputError(f"{where}.audit={opts.audit!r} must be true or false")
-        if opts.audit_object is not None and not (isinstance(opts.audit_object, str) and opts.audit_object):
-            raise InputError(f"{where}.audit_object={opts.audit_object!r} must be a URDF path or null")
-        if not _is_int(opts.figure_count) or not 1 <= opts.figure_count <= 200:
-            raise InputError(f"{where}.figure_count={opts.figure_count!r} must be an integer in [1, 200]")
-        return opts
+    audit: bool = knob(True)             # render the true object at the watch poses and compare boxes
+    audit_object: str | None = knob(None)  # URDF of the true object; None: capture.object (skipped for a
+    #                                        real capture, capture.source: folder)
+    figure_count: int = knob(15, 1, 200)  # renders shown in the labelled figure
 
 
 def audit_labels(pred_boxes: Sequence, true_boxes: Sequence, iou_good: float = IOU_GOOD) -> dict:
@@ -438,3 +421,29 @@ def labelled_figure(result: LabelSet, path: str | os.PathLike, count: int = 15, 
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
     atomic_write_bytes(path, buf.getvalue())
+
+
+def run_label_boxes(cfg: LabelBoxesConfig, capture, watch, labels, reports, progress: bool = True) -> dict:
+    """The label_boxes stage: Eqs. 3 and 4 over the watch folder `watch`, the COCO labels and the
+    rejected list into `labels`, and `reports`/metrics.json + labelled.png (with the audit against
+    the true object when there is one: a simulated capture, or `audit_object`). Returns the metrics."""
+    result = label_watch(watch, cfg, progress=progress)
+    metrics = label_summary(result)
+    truth = None
+    # A real capture (capture.source: folder) has no true object to render unless audit_object names one.
+    if cfg.audit and (cfg.audit_object or capture.source == "simulate"):
+        fov = result.watch.meta.get("fov_deg")
+        if fov is None:
+            raise InputError(f"{Path(watch) / 'watch.json'}: no fov_deg, which label_boxes.audit needs")
+        from drwlc.sim import Simulator  # lazy: pybullet only for the audit
+
+        with Simulator(cfg.audit_object or capture.object) as sim:
+            truth = true_boxes(sim, result.watch.viewpoints, result.width, fov, progress=progress)
+        metrics.update(audit_labels(result.boxes, truth))
+    from drwlc.io import write_json
+
+    build_coco(result).write(Path(labels) / "labels.json")
+    write_json(Path(labels) / "rejected.json", rejected_list(result))
+    write_json(Path(reports) / "metrics.json", metrics)
+    labelled_figure(result, Path(reports) / "labelled.png", count=cfg.figure_count, truth=truth)
+    return metrics

@@ -15,23 +15,25 @@ and writes it into the same ``<rig>`` layout.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
 from drwlc.boxes import mask_to_box
-from drwlc.cli_support import check_range
 from drwlc.coco import CocoBuilder
-from drwlc.effects import CameraEffects  # noqa: F401  (re-exported: the capture's effects)
+from drwlc.config import knob
+from drwlc.effects import CameraEffects
 from drwlc.errors import InputError
 from drwlc.io import atomic_dir, read_rgb, write_png
 from drwlc.poses import Frame, Transforms, read_transforms, rig_viewpoints, viewpoint_to_c2w, write_transforms
-from drwlc.sim import DEFAULT_OBJECT, Lighting, Simulator
 
 # Distinct purposes get distinct random streams from one seed, so the held-out
 # and test sets can never share draws with anything used for training.
+# The demo object (DESIGN.md): pybullet_data's racecar, loaded at the origin.
+DEFAULT_OBJECT = "racecar/racecar.urdf"
+
 STREAM_CAPTURE, STREAM_HELDOUT, STREAM_BACKGROUNDS, STREAM_TEST_CLEAN, STREAM_TEST_SCENES = range(5)
 
 
@@ -39,52 +41,37 @@ def rng_for(seed: int, stream: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([int(seed), int(stream)]))
 
 
-@dataclass
-class RigConfig:
-    """The `capture` section of params.yaml."""
+@dataclass(frozen=True)
+class CaptureConfig:
+    """The `capture` section of params.yaml (defaults: params.yaml's)."""
 
-    source: str = "simulate"  # "simulate" or "folder"
-    folder: str = "data/capture_in"
-    object: str = DEFAULT_OBJECT
-    size: int = 128
-    fov_deg: float = 40.0
-    radius: float = 1.3
-    top_elevation: float = 90.0
-    light_direction: list = field(default_factory=lambda: [0.6, 0.4, 1.0])
-    heldout_views: int = 24
-    seed: int = 0
-    effects: CameraEffects = field(default_factory=CameraEffects)
+    # simulate: render the demo object with pybullet's CPU renderer; folder: import a real capture
+    source: str = knob("simulate", choices=("simulate", "folder"))
+    folder: str = knob("data/capture_in")
+    object: str = knob(DEFAULT_OBJECT)       # a URDF inside pybullet_data, or a path
+    size: int = knob(128, 16, 2048)          # image width = height in pixels
+    fov_deg: float = knob(40.0, 5.0, 120.0)  # horizontal field of view
+    radius: float = knob(1.3, 0.1, 100.0)    # rig radius (camera distance, scene units)
+    top_elevation: float = knob(90.0, 60.0, 90.0)  # elevation of the 4-camera top ring
+    light_direction: list = knob([0.6, 0.4, 1.0], length=3, items=(-1e6, 1e6))  # world direction toward the light
+    heldout_views: int = knob(24, 1, 10000)  # exact renders at poses off the rig, for NeRF quality
+    seed: int = knob(0, 0, 2**31 - 1)
+    effects: CameraEffects = knob(CameraEffects())  # per-camera imperfections of a real capture
 
-    @classmethod
-    def from_params(cls, p: dict) -> "RigConfig":
-        p = dict(p)
-        effects = CameraEffects(**p.pop("effects", {}))
-        known = set(cls.__dataclass_fields__)
-        unknown = set(p) - known
-        if unknown:
-            raise InputError(f"params.yaml: capture has unknown keys {sorted(unknown)}")
-        cfg = cls(**p, effects=effects)
-        cfg.validate()
-        return cfg
+    def validate(self, where) -> None:
+        if not np.linalg.norm(self.light_direction) > 0:
+            raise where.error(".light_direction must be a non-zero 3-vector")
 
-    def validate(self) -> None:
-        if self.source not in ("simulate", "folder"):
-            raise InputError(f"params.yaml: capture.source={self.source!r} must be 'simulate' or 'folder'")
-        check_range("capture.size", self.size, 16, 2048, kind=int)
-        check_range("capture.fov_deg", self.fov_deg, 5.0, 120.0)
-        check_range("capture.radius", self.radius, 0.1, 100.0)
-        check_range("capture.top_elevation", self.top_elevation, 60.0, 90.0)
-        check_range("capture.heldout_views", self.heldout_views, 1, 10000, kind=int)
-        if len(self.light_direction) != 3 or not np.linalg.norm(self.light_direction) > 0:
-            raise InputError("params.yaml: capture.light_direction must be a non-zero 3-vector")
-        self.effects.validate("capture.effects")
+    def lighting(self):
+        from drwlc.sim import Lighting  # lazy: pybullet only where the simulator runs
 
-    def lighting(self) -> Lighting:
         return Lighting(direction=tuple(float(v) for v in self.light_direction))
 
 
-def simulate_capture(cfg: RigConfig, rig_dir: Path, gt_dir: Path) -> Transforms:
+def simulate_capture(cfg: CaptureConfig, rig_dir: Path, gt_dir: Path) -> Transforms:
     """Render the rig's 52 views with camera effects; write images, poses and ground truth."""
+    from drwlc.sim import Simulator
+
     viewpoints = rig_viewpoints(cfg.radius, cfg.top_elevation)
     rng = rng_for(cfg.seed, STREAM_CAPTURE)
     frames, gt = [], CocoBuilder(info={"description": "exact ground truth of the rig capture"})
@@ -107,7 +94,7 @@ def simulate_capture(cfg: RigConfig, rig_dir: Path, gt_dir: Path) -> Transforms:
     return transforms
 
 
-def heldout_viewpoints(cfg: RigConfig) -> np.ndarray:
+def heldout_viewpoints(cfg: CaptureConfig) -> np.ndarray:
     """Random poses off the rig's loops (for NeRF quality), from their own random stream."""
     rng = rng_for(cfg.seed, STREAM_HELDOUT)
     theta = rng.uniform(0.0, 360.0, cfg.heldout_views)
@@ -118,8 +105,10 @@ def heldout_viewpoints(cfg: RigConfig) -> np.ndarray:
     return np.stack([theta, phi, np.full_like(theta, cfg.radius)], 1)
 
 
-def render_heldout(cfg: RigConfig, out_dir: Path) -> None:
+def render_heldout(cfg: CaptureConfig, out_dir: Path) -> None:
     """Exact renders (no camera effects) and masks at held-out poses, as transforms.json."""
+    from drwlc.sim import Simulator
+
     frames = []
     with atomic_dir(out_dir) as tmp, Simulator(cfg.object, cfg.lighting()) as sim:
         for i, (theta, phi, gamma) in enumerate(tqdm(heldout_viewpoints(cfg), desc="heldout", unit="view")):
@@ -185,9 +174,9 @@ def contact_sheet(rig_dir: Path, path: Path, columns: int = 8) -> None:
     tmp.replace(path)
 
 
-def run_capture(params: dict, rig_dir: Path, gt_dir: Path, heldout_dir: Path, sheet: Path) -> None:
+def run_capture(cfg: CaptureConfig, rig, rig_gt, heldout, sheet) -> None:
     """The capture stage: simulate (default) or import a real capture, then the contact sheet."""
-    cfg = RigConfig.from_params(params)
+    rig_dir, gt_dir, heldout_dir, sheet = Path(rig), Path(rig_gt), Path(heldout), Path(sheet)
     if cfg.source == "simulate":
         simulate_capture(cfg, rig_dir, gt_dir)
         render_heldout(cfg, heldout_dir)

@@ -13,7 +13,6 @@ truth and their own random streams (see `drwlc.rig.rng_for`):
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,12 +22,12 @@ import pybullet_data
 from tqdm import tqdm
 
 from drwlc.boxes import mask_to_box
-from drwlc.cli_support import check_range
 from drwlc.coco import CocoBuilder
-from drwlc.errors import InputError
-from drwlc.io import atomic_dir, write_png
+from drwlc.config import knob
+from drwlc.effects import CameraEffects
+from drwlc.io import atomic_dir, list_images, write_png
 from drwlc.poses import c2w_to_viewpoint, camera_position, look_at_c2w, viewpoint_to_c2w
-from drwlc.rig import STREAM_BACKGROUNDS, STREAM_TEST_CLEAN, STREAM_TEST_SCENES, CameraEffects, rng_for
+from drwlc.rig import STREAM_BACKGROUNDS, STREAM_TEST_CLEAN, STREAM_TEST_SCENES, rng_for
 from drwlc.sim import Lighting, Simulator
 
 TEXTURES = ["checker_blue.png", "checker_grid.jpg", "tex256.png", "uvmap.png", "table/table.png",
@@ -131,23 +130,48 @@ class SceneBuilder:
                         shadow=bool(rng.random() < 0.7))
 
 
-@dataclass
+@dataclass(frozen=True)
+class BackgroundsConfig:
+    """The `backgrounds` section of params.yaml (defaults: params.yaml's)."""
+
+    source: str = knob("simulate", choices=("simulate", "folder"))  # pybullet rooms, or your photos
+    folder: str = knob("data/backgrounds_in")
+    count: int = knob(240, 1, 100000)
+    size: int = knob(160, 16, 2048)
+    seed: int = knob(1, 0, 2**31 - 1)
+    effects: CameraEffects = knob(CameraEffects(exposure_jitter=0.1, white_balance_jitter=0.05, noise_std=0.012,
+                                                blur_sigma=0.5))
+
+
+@dataclass(frozen=True)
+class TestsetsConfig:
+    """The `testsets` section of params.yaml (defaults: params.yaml's)."""
+
+    __test__ = False  # pytest: not a test class despite its name
+
+    clean_count: int = knob(500, 1, 100000)
+    scenes_count: int = knob(300, 1, 100000)
+    size: int = knob(128, 16, 2048)
+    gamma_range: list = knob([0.85, 1.15], length=2, items=(1e-3, 100.0))  # camera distance / capture.radius
+    min_visible: float = knob(0.4, 0.0, 1.0)  # scenes: least visible share of the object when occluded
+    seed: int = knob(1000, 0, 2**31 - 1)
+    effects: CameraEffects = knob(CameraEffects(exposure_jitter=0.08, white_balance_jitter=0.04, noise_std=0.012,
+                                                blur_sigma=0.5))
+
+    def validate(self, where) -> None:
+        if self.gamma_range[0] > self.gamma_range[1]:
+            raise where.error(f".gamma_range={self.gamma_range!r} has min > max")
+
+
+@dataclass(frozen=True)
 class SceneSetConfig:
-    """Knobs shared by backgrounds and test sets (their params.yaml sections)."""
+    """The geometry a set of scenes is drawn with: its image size, and the capture's camera."""
 
     size: int = 128
     fov_deg: float = 40.0
     radius: float = 1.3
     gamma_range: tuple = (0.85, 1.15)  # relative to the rig radius
     seed: int = 1000
-
-    def validate(self, section: str) -> None:
-        check_range(f"{section}.size", self.size, 16, 2048, kind=int)
-        check_range(f"{section}.fov_deg", self.fov_deg, 5.0, 120.0)
-        check_range(f"{section}.radius", self.radius, 0.1, 100.0)
-        lo, hi = self.gamma_range
-        if not 0 < lo <= hi:
-            raise InputError(f"params.yaml: {section}.gamma_range={list(self.gamma_range)} must be 0 < lo <= hi")
 
 
 def hide_object(sim: Simulator) -> None:
@@ -271,62 +295,29 @@ def make_scenes_test(cfg: SceneSetConfig, count: int, out_dir: Path, object_urdf
         coco.write(tmp / "annotations.json")
 
 
-def list_backgrounds(folder: str | os.PathLike) -> list[Path]:
-    """Image files of a background folder (any size); InputError if there are none."""
-    folder = Path(folder)
-    if not folder.is_dir():
-        raise InputError(f"{folder}: background folder not found")
-    files = sorted(p for p in folder.rglob("*") if p.suffix.lower() in (".png", ".jpg", ".jpeg", ".bmp", ".webp"))
-    if not files:
-        raise InputError(f"{folder}: background folder has no images (.png, .jpg, .jpeg, .bmp, .webp)")
-    return files
-
-
-def _scene_config(section: dict, capture: dict, name: str) -> SceneSetConfig:
-    cfg = SceneSetConfig(size=section.get("size", capture.get("size", 128)),
-                         fov_deg=capture.get("fov_deg", 40.0), radius=capture.get("radius", 1.3),
-                         gamma_range=tuple(section.get("gamma_range", (0.85, 1.15))),
-                         seed=section.get("seed", 1000))
-    cfg.validate(name)
-    return cfg
-
-
-def run_backgrounds(section: dict, capture: dict, out_dir: Path) -> None:
+def run_backgrounds(cfg: BackgroundsConfig, capture, out) -> None:
     """The backgrounds stage: generate pybullet rooms, or import a folder of photos."""
-    source = section.get("source", "simulate")
-    if source == "simulate":
-        cfg = _scene_config(section, capture, "backgrounds")
-        check_range("backgrounds.count", section.get("count", 200), 1, 100000, kind=int)
-        effects = CameraEffects(**section.get("effects", {}))
-        effects.validate("backgrounds.effects")
-        make_backgrounds(cfg, section.get("count", 200), out_dir, capture.get("object", "racecar/racecar.urdf"),
-                         effects)
-    elif source == "folder":
-        import_backgrounds(Path(section.get("folder", "data/backgrounds_in")), out_dir)
+    if cfg.source == "simulate":
+        geometry = SceneSetConfig(size=cfg.size, fov_deg=capture.fov_deg, radius=capture.radius, seed=cfg.seed)
+        make_backgrounds(geometry, cfg.count, Path(out), capture.object, cfg.effects)
     else:
-        raise InputError(f"params.yaml: backgrounds.source={source!r} must be 'simulate' or 'folder'")
+        import_backgrounds(Path(cfg.folder), Path(out))
 
 
 def import_backgrounds(folder: Path, out_dir: Path) -> None:
     """Copy a user's photos (any size) as PNG; unreadable files stop the stage, naming them."""
     from drwlc.io import read_rgb
 
-    files = list_backgrounds(folder)
+    files = list_images(folder, "background folder")
     with atomic_dir(out_dir) as tmp:
         for i, path in enumerate(tqdm(files, desc="import backgrounds", unit="image")):
             write_png(tmp / f"{i:05d}.png", read_rgb(path))
 
 
-def run_testsets(section: dict, capture: dict, out_dir: Path) -> None:
-    """The testsets stage: `clean` and `scenes` under out_dir, from the true object."""
-    cfg = _scene_config(section, capture, "testsets")
-    clean, scenes = section.get("clean_count", 500), section.get("scenes_count", 300)
-    check_range("testsets.clean_count", clean, 1, 100000, kind=int)
-    check_range("testsets.scenes_count", scenes, 1, 100000, kind=int)
-    check_range("testsets.min_visible", section.get("min_visible", 0.4), 0.0, 1.0)
-    effects = CameraEffects(**section.get("effects", {}))
-    effects.validate("testsets.effects")
-    obj = capture.get("object", "racecar/racecar.urdf")
-    with atomic_dir(out_dir) as tmp:
-        make_clean_test(cfg, clean, tmp / "clean", obj)
-        make_scenes_test(cfg, scenes, tmp / "scenes", obj, effects, section.get("min_visible", 0.4))
+def run_testsets(cfg: TestsetsConfig, capture, out) -> None:
+    """The testsets stage: `clean` and `scenes` under `out`, from the true object."""
+    geometry = SceneSetConfig(size=cfg.size, fov_deg=capture.fov_deg, radius=capture.radius,
+                              gamma_range=tuple(cfg.gamma_range), seed=cfg.seed)
+    with atomic_dir(Path(out)) as tmp:
+        make_clean_test(geometry, cfg.clean_count, tmp / "clean", capture.object)
+        make_scenes_test(geometry, cfg.scenes_count, tmp / "scenes", capture.object, cfg.effects, cfg.min_visible)

@@ -18,7 +18,6 @@ import pybullet_data
 from drwlc.errors import InputError
 from drwlc.poses import viewpoint_to_c2w
 
-DEFAULT_OBJECT = "racecar/racecar.urdf"
 NEAR, FAR = 0.02, 20.0
 
 
@@ -70,10 +69,10 @@ def projection_matrix(fov_deg: float, size: int) -> list[float]:
 class Simulator:
     """A pybullet DIRECT world holding the object; use as a context manager.
 
-    `object_urdf` is a path inside pybullet_data (the default racecar) or a file path.
+    `object_urdf` is a path inside pybullet_data (the demo racecar, `drwlc.rig.DEFAULT_OBJECT`) or a file path.
     """
 
-    def __init__(self, object_urdf: str = DEFAULT_OBJECT, lighting: Lighting | None = None):
+    def __init__(self, object_urdf: str, lighting: Lighting | None = None):
         self.client = pybullet.connect(pybullet.DIRECT)
         pybullet.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=self.client)
         try:

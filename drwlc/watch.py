@@ -34,13 +34,14 @@ import io
 import json
 import math
 import os
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Mapping, Protocol
 
 import numpy as np
 from tqdm import tqdm
 
+from drwlc.config import knob
 from drwlc.errors import InputError
 from drwlc.io import atomic_dir, atomic_write_text, write_json, write_png
 
@@ -117,43 +118,24 @@ def random_viewpoints(theta_step, phi_step, gamma: float, seed: int = 0,
     return np.stack([theta, phi, np.full(m * n, float(gamma))], 1)
 
 
-@dataclass
+@dataclass(frozen=True)
 class WatchConfig:
-    """The `watch` section of params.yaml. `gamma`/`fov_deg` None: the capture rig's."""
+    """The `watch` section of params.yaml. `gamma` / `fov_deg` None: the capture rig's."""
 
-    strategy: str = "loop"
-    theta_step: float = 10.0
-    phi_step: float = 30.0
-    gamma: float | None = None
-    random_distribution: str = "angles"
-    seed: int = 0
-    size: int = 128
-    fov_deg: float | None = None
-    batch_size: int = 8  # views per renderer call (the NeRF's camera batch)
+    strategy: str = knob("loop", choices=STRATEGIES)
+    # Degrees between views in azimuth / loops in elevation; `view_counts` checks they divide 360 / 90.
+    theta_step: object = knob(10.0)
+    phi_step: object = knob(30.0)
+    gamma: float | None = knob(None, 1e-6, 1e6)   # camera distance; null: the rig radius
+    fov_deg: float | None = knob(None, 1e-3, 179.999)  # null: the rig's field of view
+    size: int = knob(128, 8, 4096)
+    batch_size: int = knob(8, 1, None)            # views a renderer call (the NeRF's camera batch)
+    random_distribution: str = knob("angles", choices=RANDOM_DISTRIBUTIONS)
+    seed: int = knob(0, 0, 2**31 - 1)
+    threads: int = knob(1, 1, 256)                # torch threads while rendering
 
-    @classmethod
-    def from_params(cls, section: dict, where: str = DEFAULT_WHERE) -> "WatchConfig":
-        known = list(cls.__dataclass_fields__)
-        for key in section:
-            if key not in known:
-                raise InputError(f"{where}.{key} is not a known parameter (known: {', '.join(known)})")
-        cfg = cls(**section)
-        cfg.validate(where)
-        return cfg
-
-    def validate(self, where: str = DEFAULT_WHERE) -> None:
-        if self.strategy not in STRATEGIES:
-            raise InputError(f"{where}.strategy={self.strategy!r} must be one of {', '.join(STRATEGIES)}")
-        view_counts(self.theta_step, self.phi_step, where)
-        if self.random_distribution not in RANDOM_DISTRIBUTIONS:
-            raise InputError(f"{where}.random_distribution={self.random_distribution!r} must be one of "
-                             f"{', '.join(RANDOM_DISTRIBUTIONS)}")
-        if self.gamma is not None and (not _is_number(self.gamma) or self.gamma <= 0):
-            raise InputError(f"{where}.gamma={self.gamma!r} must be a positive distance or null (the rig radius)")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise InputError(f"{where}.seed={self.seed!r} must be a non-negative integer")
-        check_render_args(self.size, self.fov_deg if self.fov_deg is not None else 40.0,
-                          self.batch_size, where)
+    def validate(self, where) -> None:
+        view_counts(self.theta_step, self.phi_step, str(where))
 
     def resolve(self, rig_radius: float | None, rig_fov_deg: float | None,
                 where: str = DEFAULT_WHERE) -> "WatchConfig":
@@ -164,9 +146,8 @@ class WatchConfig:
             raise InputError(f"{where}.gamma is null and no rig radius is known: set watch.gamma")
         if fov is None:
             raise InputError(f"{where}.fov_deg is null and no rig field of view is known: set watch.fov_deg")
-        out = WatchConfig(**{**asdict(self), "gamma": float(gamma), "fov_deg": float(fov)})
-        out.validate(where)
-        return out
+        check_render_args(self.size, fov, self.batch_size, where)
+        return replace(self, gamma=float(gamma), fov_deg=float(fov))
 
     def viewpoints(self) -> np.ndarray:
         if self.gamma is None:
@@ -327,11 +308,44 @@ def read_watch(folder: str | os.PathLike) -> WatchSet:
             vps.append(vp)
     if not names:
         raise InputError(f"{path}: the watch set is empty")
-    meta = {}
-    if (root / META_FILE).is_file():
-        try:
-            meta = json.loads((root / META_FILE).read_text())
-        except json.JSONDecodeError as e:
-            raise InputError(f"{root / META_FILE}: does not parse as JSON ({e})") from None
+    meta = read_watch_meta(root) if (root / META_FILE).is_file() else {}
     return WatchSet(root=root, indices=indices, file_names=names,
                     viewpoints=np.asarray(vps, dtype=np.float64), meta=meta)
+
+
+def read_watch_meta(folder: str | os.PathLike, require: tuple = (), stage: str = "") -> dict:
+    """A watch folder's watch.json (size, fov_deg, count, gamma, strategy, ...); InputError if it
+    is missing, does not parse, or lacks a key of `require` (naming the `stage` that needs it)."""
+    path = Path(folder) / META_FILE
+    if not path.is_file():
+        raise InputError(f"{path}: watch metadata not found (run the watch stage)")
+    try:
+        meta = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise InputError(f"{path}: does not parse as JSON ({e})") from None
+    if not isinstance(meta, dict):
+        raise InputError(f"{path}: expected a JSON object")
+    for key in require:
+        if meta.get(key) is None:
+            raise InputError(f"{path}: has no {key}, which {stage or 'this stage'} needs")
+    return meta
+
+
+def run_watch(cfg: WatchConfig, nerf, rig, out, progress: bool = True) -> int:
+    """The watch stage: the strategy's viewpoints rendered by the NerfTree in `nerf` into `out`;
+    null gamma / fov_deg come from the rig capture in `rig`. Returns the number of views."""
+    import torch
+
+    from drwlc.nerf import load_renderer  # lazy: torch and the NeRF only when rendering
+
+    if cfg.gamma is None or cfg.fov_deg is None:
+        cfg = cfg.resolve(*rig_geometry(Path(rig) / "transforms.json"))
+    viewpoints = cfg.viewpoints()
+    # One thread by default: the renderer gains little from a second and loses 5-20x when
+    # the other core is busy (OpenMP spinning; measured 44 vs 213-993 ms a view).
+    torch.set_num_threads(cfg.threads)
+    render_views(load_renderer(nerf), viewpoints, cfg.size, cfg.fov_deg, cfg.batch_size, out,
+                 meta={"strategy": cfg.strategy, "theta_step": cfg.theta_step, "phi_step": cfg.phi_step,
+                       "gamma": cfg.gamma, "seed": cfg.seed, "random_distribution": cfg.random_distribution},
+                 progress=progress)
+    return len(viewpoints)

@@ -1,15 +1,14 @@
 """DVC stage `backgrounds`: unlabeled environment images without the object."""
 
-from pathlib import Path
-
-from drwlc.cli_support import run_stage
-from drwlc.scenes import run_backgrounds
-from drwlc.io import load_params
+from drwlc.cli_support import load_config, run_stage, stage_arguments
+from drwlc.rig import CaptureConfig
+from drwlc.scenes import BackgroundsConfig, run_backgrounds
 
 
 def main(argv=None) -> None:
-    params = load_params()
-    run_backgrounds(params["backgrounds"], params["capture"], Path("data/backgrounds"))
+    args = stage_arguments(__doc__, "out", argv=argv)
+    run_backgrounds(load_config(args.params, "backgrounds", BackgroundsConfig),
+                    load_config(args.params, "capture", CaptureConfig), args.out)
 
 
 if __name__ == "__main__":

@@ -1,15 +1,12 @@
 """DVC stage `capture`: the rig capture (simulated by default, or a user's folder)."""
 
-from pathlib import Path
-
-from drwlc.cli_support import run_stage
-from drwlc.io import load_params
-from drwlc.rig import run_capture
+from drwlc.cli_support import load_config, run_stage, stage_arguments
+from drwlc.rig import CaptureConfig, run_capture
 
 
 def main(argv=None) -> None:
-    run_capture(load_params()["capture"], rig_dir=Path("data/rig"), gt_dir=Path("data/rig_gt"),
-                heldout_dir=Path("data/heldout"), sheet=Path("reports/capture/contact_sheet.png"))
+    args = stage_arguments(__doc__, "rig", "rig_gt", "heldout", "sheet", argv=argv)
+    run_capture(load_config(args.params, "capture", CaptureConfig), args.rig, args.rig_gt, args.heldout, args.sheet)
 
 
 if __name__ == "__main__":

@@ -1,15 +1,14 @@
 """DVC stage `testsets`: held-out `clean` and `scenes` sets with exact ground truth."""
 
-from pathlib import Path
-
-from drwlc.cli_support import run_stage
-from drwlc.scenes import run_testsets
-from drwlc.io import load_params
+from drwlc.cli_support import load_config, run_stage, stage_arguments
+from drwlc.rig import CaptureConfig
+from drwlc.scenes import TestsetsConfig, run_testsets
 
 
 def main(argv=None) -> None:
-    params = load_params()
-    run_testsets(params["testsets"], params["capture"], Path("data/test"))
+    args = stage_arguments(__doc__, "out", argv=argv)
+    run_testsets(load_config(args.params, "testsets", TestsetsConfig),
+                 load_config(args.params, "capture", CaptureConfig), args.out)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,10 @@ import pytest
 from drwlc.errors import InputError
 from drwlc.io import read_mask, read_rgb, write_png
 from drwlc.poses import read_transforms, viewpoint_to_c2w
-from drwlc.rig import CameraEffects, RigConfig, import_capture, run_capture
+from drwlc.config import from_params
+from drwlc.effects import CameraEffects
+from drwlc.rig import CaptureConfig, import_capture, run_capture
+from drwlc.rig import DEFAULT_OBJECT
 from drwlc.sim import Simulator
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -20,8 +23,8 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope="module")
 def capture(tmp_path_factory):
     out = tmp_path_factory.mktemp("capture")
-    params = {"size": 48, "heldout_views": 4, "seed": 3}
-    run_capture(params, out / "rig", out / "rig_gt", out / "heldout", out / "sheet.png")
+    cfg = from_params(CaptureConfig, {"size": 48, "heldout_views": 4, "seed": 3}, "capture")
+    run_capture(cfg, out / "rig", out / "rig_gt", out / "heldout", out / "sheet.png")
     return out
 
 
@@ -48,7 +51,7 @@ def test_training_folder_holds_no_ground_truth(capture):
 
 def test_capture_looks_real_not_clean(capture):
     tr = read_transforms(capture / "rig" / "transforms.json")
-    with Simulator() as sim:
+    with Simulator(DEFAULT_OBJECT) as sim:
         clean = sim.render(tr.frames[5].c2w, 48, 40.0)
     real = read_rgb(capture / "rig" / tr.frames[5].file_path).astype(float)
     backdrop = ~clean["mask"]
@@ -77,12 +80,12 @@ def test_camera_effects_differ_per_camera_and_are_seeded():
     ({"fov_deg": 0}, "capture.fov_deg"),
     ({"radius": -1.0}, "capture.radius"),
     ({"source": "camera"}, "capture.source"),
-    ({"sise": 64}, "unknown keys"),
+    ({"sise": 64}, "capture.sise is not a known parameter"),
     ({"effects": {"noise_std": 2.0}}, "capture.effects.noise_std"),
 ])
 def test_bad_capture_parameters_are_named(params, message):
     with pytest.raises(InputError, match=message):
-        RigConfig.from_params(params)
+        from_params(CaptureConfig, params, "capture")
 
 
 def _real_capture(folder: Path, n=3, sizes=None):
@@ -125,7 +128,9 @@ def test_capture_stage_bad_param_one_line_exit_2_and_keeps_outputs(tmp_path):
     (tmp_path / "params.yaml").write_text("capture:\n  size: 4\n")
     (tmp_path / "data" / "rig").mkdir(parents=True)
     (tmp_path / "data" / "rig" / "keep.txt").write_text("earlier output")
-    proc = subprocess.run([sys.executable, "stages/capture.py"], cwd=tmp_path, capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, "stages/capture.py", "--rig", "data/rig", "--rig-gt", "data/rig_gt",
+                           "--heldout", "data/heldout", "--sheet", "sheet.png"],
+                          cwd=tmp_path, capture_output=True, text=True)
     assert proc.returncode == 2
     lines = [ln for ln in proc.stderr.splitlines() if "pybullet build time" not in ln]
     assert lines == ["params.yaml: capture.size=4 must be an integer in [16, 2048]"]

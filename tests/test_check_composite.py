@@ -5,6 +5,7 @@ import pytest
 
 from drwlc.boxes import mask_to_box
 from drwlc.check.composite import CompositeConfig, Cutout, background_crop, compose, cut_out, paste
+from drwlc.config import from_params
 from drwlc.errors import InputError
 
 
@@ -46,7 +47,7 @@ def test_paste_label_matches_pixels_at_the_border():
 def test_compose_boxes_match_the_visible_pasted_pixels_exactly():
     rng = np.random.default_rng(0)
     rgb, alpha = render_with_car()
-    cfg = CompositeConfig(mask="alpha", objects_max=3, min_visible=0.0, min_pixels=1)
+    cfg = CompositeConfig(mask="alpha", objects=[1, 3], min_visible=0.0, min_pixels=1)
     cut = cut_out(rgb, [15, 20, 30, 24], cfg, alpha)
     for _ in range(20):
         # A uniform background in a colour the object never has: the pixels tell the truth.
@@ -73,7 +74,7 @@ def test_compose_drops_objects_hidden_by_later_ones():
 
 def test_compose_reports_which_cutout_each_box_is_and_its_scale():
     rng = np.random.default_rng(5)
-    cfg = CompositeConfig(objects_max=2, min_visible=0.0, min_pixels=1, scale_min=0.5, scale_max=1.5)
+    cfg = CompositeConfig(objects=[1, 2], min_visible=0.0, min_pixels=1, scale=[0.5, 1.5])
     small = Cutout(rgb=np.full((6, 6, 3), 50, np.uint8), mask=np.ones((6, 6), bool))
     wide = Cutout(rgb=np.full((6, 18, 3), 150, np.uint8), mask=np.ones((6, 18), bool))
     for _ in range(10):
@@ -95,6 +96,8 @@ def test_background_crop_any_size():
 
 def test_config_validation_names_the_parameter():
     with pytest.raises(InputError, match="check.composite.mask"):
-        CompositeConfig(mask="grabcut").validate()
-    with pytest.raises(InputError, match="close_kernel"):
-        CompositeConfig(close_kernel=4).validate()
+        from_params(CompositeConfig, {"mask": "grabcut"}, "check.composite")
+    with pytest.raises(InputError, match="check.composite.close_kernel=4 must be odd"):
+        from_params(CompositeConfig, {"close_kernel": 4}, "check.composite")
+    with pytest.raises(InputError, match=r"check.composite.scale=\[1.5, 0.5\] has min > max"):
+        from_params(CompositeConfig, {"scale": [1.5, 0.5]}, "check.composite")

@@ -38,5 +38,5 @@ def test_two_process_check_keeps_ranks_identical(learn_model, tmp_path):
     # the gradients DDP averages keep the two copies of the model equal.
     assert ranks[0]["weights_sha256"] == ranks[1]["weights_sha256"]
     from drwlc.detr.inference import load_model
-    from drwlc.detr.train import weights_fingerprint
+    from drwlc.training.checkpoint import weights_fingerprint
     assert weights_fingerprint(load_model(out)) == ranks[0]["weights_sha256"]

@@ -3,18 +3,22 @@ runs resume, bad parameters are refused."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 import torch
 
 from drwlc.check.config import CheckConfig
-from drwlc.check.criterion import CheckCriterion
+from drwlc.config import from_params
+from drwlc.check.criterion import CheckCriterion, CheckTargets
 from drwlc.check.train import train_check
 from drwlc.check.views import RenderPool, refresh_steps
 from drwlc.detr.inference import load_model
 from drwlc.detr.matcher import HungarianMatcher
 from drwlc.detr.model import DETRDR
-from drwlc.detr.train import DEFAULT_CONFIG, save_checkpoint
+from detr_toys import write_learn_checkpoint
+from drwlc.detr.config import MatcherConfig
 from drwlc.errors import InputError
 from drwlc.nerf.occupancy import OccupancyGrid
 from drwlc.nerf.render import Renderer, SamplingConfig
@@ -55,11 +59,8 @@ def tree_renderer():
 
 @pytest.fixture(scope="module")
 def learn_model(tmp_path_factory):
-    torch.manual_seed(0)
-    model = DETRDR.from_config(TINY_MODEL)
     path = tmp_path_factory.mktemp("learn") / "model.pt"
-    save_checkpoint(path, model, torch.optim.AdamW(model.parameters()), 10, {**DEFAULT_CONFIG, "model": TINY_MODEL},
-                    [1], [{"id": 1, "name": "object"}], "toy")
+    write_learn_checkpoint(path, TINY_MODEL)
     return path
 
 
@@ -69,8 +70,8 @@ def backgrounds():
 
 def small_config(**over) -> CheckConfig:
     base = {"steps": 4, "R": 24, "pool_size": 8, "render_batch": 8, "pose_batch": 3, "composite_batch": 3,
-            "log_every": 2, "checkpoint_every": 2, "warmup_steps": 1}
-    return CheckConfig.from_params({**base, **over})
+            "log_every": 2, "checkpoint_every": 2, "warmup_steps": 1, "lr": 1e-4}
+    return from_params(CheckConfig, {**base, **over}, "check")
 
 
 def tree_tensors(renderer):
@@ -126,15 +127,17 @@ def test_other_parameters_start_again(tree_renderer, learn_model, tmp_path, caps
 def test_each_branch_trains_on_its_own_data():
     torch.manual_seed(0)
     model = DETRDR.from_config(TINY_MODEL)
-    crit = CheckCriterion(small_config(), 1, HungarianMatcher(), RADIUS)
+    # The paper's split: renders train pose only, composites detection only.
+    crit = CheckCriterion(small_config(render_detection=False, composite_pose=False), 1,
+                          HungarianMatcher.from_config(MatcherConfig()), RADIUS)
     target = {"labels": torch.zeros(1, dtype=torch.int64), "boxes": torch.tensor([[0.5, 0.5, 0.3, 0.2]]),
               "pose": torch.tensor([[10.0, 30.0, 1.3]])}
     images = torch.rand(2, 3, 48, 48)
 
     def grads(pose_count, pose_targets, composite_targets):
         model.zero_grad(set_to_none=True)
-        crit(model(images[:pose_count + len(composite_targets)]), pose_count, pose_targets,
-             composite_targets)["loss"].backward()
+        crit(model(images[:pose_count + len(composite_targets)]),
+             CheckTargets(pose_count, pose_targets, composite_targets))["loss"].backward()
         norm = lambda m: sum(float(p.grad.abs().sum()) for p in m.parameters() if p.grad is not None)  # noqa: E731
         return norm(model.pose_head), norm(model.class_head) + norm(model.box_head)
 
@@ -143,7 +146,8 @@ def test_each_branch_trains_on_its_own_data():
     detection_only = grads(0, [], [target])
     assert detection_only[0] == 0 and detection_only[1] > 0
     # With composite_pose the composites train the pose branches as well.
-    crit = CheckCriterion(small_config(composite_pose=True), 1, HungarianMatcher(), RADIUS)
+    crit = CheckCriterion(small_config(render_detection=False, composite_pose=True), 1,
+                          HungarianMatcher.from_config(MatcherConfig()), RADIUS)
     both = grads(0, [], [target])
     assert both[0] > 0 and both[1] > 0
 
@@ -164,10 +168,10 @@ def test_pool_renders_R_views_in_batches(tree_renderer):
 @pytest.mark.parametrize("over, message", [
     ({"pose_loss": "l2"}, "check.pose_loss='l2' must be one of iou, code, iou+code"),
     ({"R": 4}, "check.R=4 is smaller than check.pool_size=8"),
-    ({"gamma_min": 2.0, "gamma_max": 1.0}, "check.gamma_min=2.0 is larger than check.gamma_max=1.0"),
+    ({"gamma_range": [2.0, 1.0]}, "check.gamma_range=[2.0, 1.0] has min > max"),
     ({"steps_": 1}, "check.steps_ is not a known parameter"),
     ({"composite": {"mask": "edges"}}, "check.composite.mask='edges' must be one of morphology, alpha"),
 ])
 def test_bad_parameters_are_named(over, message):
-    with pytest.raises(InputError, match=message.replace("(", r"\(").replace(")", r"\)").replace("+", r"\+")):
+    with pytest.raises(InputError, match=re.escape(message)):
         small_config(**over)

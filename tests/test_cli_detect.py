@@ -8,11 +8,9 @@ import sys
 
 import numpy as np
 import pytest
-import torch
 
+from detr_toys import write_learn_checkpoint
 from drwlc import cli
-from drwlc.detr.model import DETRDR
-from drwlc.detr.train import DEFAULT_CONFIG, save_checkpoint
 from drwlc.io import write_png
 
 TINY_MODEL = {"input_size": 32, "channels": [8, 8, 16, 16], "d_model": 16, "nhead": 2, "ffn_dim": 32,
@@ -21,11 +19,8 @@ TINY_MODEL = {"input_size": 32, "channels": [8, 8, 16, 16], "d_model": 16, "nhea
 
 @pytest.fixture(scope="module")
 def model_path(tmp_path_factory):
-    torch.manual_seed(0)
-    model = DETRDR.from_config(TINY_MODEL)
     path = tmp_path_factory.mktemp("model") / "model.pt"
-    save_checkpoint(path, model, torch.optim.AdamW(model.parameters()), 1, {**DEFAULT_CONFIG, "model": TINY_MODEL},
-                    [7], [{"id": 7, "name": "racecar"}], "t")
+    write_learn_checkpoint(path, TINY_MODEL, step=1, categories=[{"id": 7, "name": "racecar"}])
     return path
 
 

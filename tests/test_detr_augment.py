@@ -6,7 +6,10 @@ import torch
 
 from drwlc.boxes import mask_to_box
 from drwlc.coco import CocoBuilder
+from detr_toys import plain_augment
+from drwlc.config import from_params
 from drwlc.detr.augment import AugmentConfig, augment, transform_boxes
+from drwlc.effects import CameraEffects
 from drwlc.detr.data import ImageDataset, RenderDataset, letterbox
 from drwlc.detr.synthetic import write_synthetic_renders
 from drwlc.errors import InputError
@@ -29,7 +32,7 @@ def _render(h=64, w=64, box=(12, 20, 30, 14)):
 def test_box_is_tight_box_of_augmented_alpha(seed):
     rgb, alpha, boxes = _render()
     poses = np.array([[30.0, 20.0, 1.3]])
-    cfg = AugmentConfig(scale=[0.6, 1.7], shift=0.2, min_visible=0.0)
+    cfg = plain_augment(scale=[0.6, 1.7], shift=0.2, min_visible=0.0)
     out, a, b, p, keep = augment(rgb, alpha, boxes, poses, np.random.default_rng(seed), cfg)
     assert out.shape == rgb.shape and a.shape == alpha.shape
     tight = mask_to_box(a > 0.5)
@@ -44,14 +47,14 @@ def test_box_is_tight_box_of_augmented_alpha(seed):
 def test_gamma_scales_inverse_to_zoom():
     rgb, alpha, boxes = _render(box=(20, 24, 16, 10))
     poses = np.array([[0.0, 0.0, 1.2]])
-    cfg = AugmentConfig(scale=[2.0, 2.0], shift=0.0, background=False)
+    cfg = plain_augment(scale=[2.0, 2.0], shift=0.0, background=False)
     out, a, b, p, _ = augment(rgb, alpha, boxes, poses, np.random.default_rng(0), cfg)
     assert p[0, 2] == pytest.approx(0.6)
     # Zoom is about the box centre (28, 29), which stays put.
     assert b[0].tolist() == pytest.approx([12.0, 19.0, 32.0, 20.0])
     assert mask_to_box(a > 0.5) == [12.0, 19.0, 32.0, 20.0]
     # Zooming out by 2 instead: half the size, twice the distance.
-    cfg = AugmentConfig(scale=[0.5, 0.5], shift=0.0, background=False)
+    cfg = plain_augment(scale=[0.5, 0.5], shift=0.0, background=False)
     _, a, b, p, _ = augment(rgb, alpha, boxes, poses, np.random.default_rng(0), cfg)
     assert p[0, 2] == pytest.approx(2.4)
     assert b[0].tolist() == pytest.approx([24.0, 26.5, 8.0, 5.0])
@@ -63,7 +66,7 @@ def test_background_replaced_through_alpha():
     alpha = alpha.copy()
     alpha[20:34, 12] = 0.5  # a half-transparent edge column
     rgb[20:34, 12] = 0.5 * RED + 0.5 * 1.0  # composited on white, as renders are
-    cfg = AugmentConfig(scale=[1.0, 1.0], shift=0.0, white_prob=0.0)
+    cfg = plain_augment(scale=[1.0, 1.0], shift=0.0, white_prob=0.0)
     out, a, *_ = augment(rgb, alpha, boxes, np.zeros((1, 3)) + 1, np.random.default_rng(3), cfg)
     bg = out[0, 0]
     assert not np.allclose(bg, 1.0)                        # a new background colour
@@ -80,14 +83,14 @@ def test_boxes_clip_and_drop():
     assert keep.tolist() == [0, 2]
     assert out.tolist() == [[0.0, 10.0, 10.0, 10.0], [10.0, 10.0, 10.0, 10.0]]
     rgb, alpha, b = _render(box=(50, 20, 12, 12))
-    cfg = AugmentConfig(scale=[1.0, 1.0], shift=0.0)
+    cfg = plain_augment(scale=[1.0, 1.0], shift=0.0)
     _, _, nb, np_, keep = augment(rgb, alpha, b, np.ones((1, 3)), np.random.default_rng(0), cfg)
     assert keep.tolist() == [0] and nb.shape == (1, 4) and np_.shape == (1, 3)
 
 
 def test_augment_is_seeded():
     rgb, alpha, boxes = _render()
-    cfg = AugmentConfig()
+    cfg = plain_augment()
     a = augment(rgb, alpha, boxes, np.ones((1, 3)), np.random.default_rng(7), cfg)
     b = augment(rgb, alpha, boxes, np.ones((1, 3)), np.random.default_rng(7), cfg)
     c = augment(rgb, alpha, boxes, np.ones((1, 3)), np.random.default_rng(8), cfg)
@@ -98,8 +101,8 @@ def test_augment_is_seeded():
 def test_camera_effects_change_pixels_not_labels():
     rgb, alpha, boxes = _render()
     poses = np.array([[30.0, 20.0, 1.3]])
-    plain = AugmentConfig(white_prob=1.0)
-    noisy = AugmentConfig(white_prob=1.0, effects={"noise_std": 0.05, "exposure_jitter": 0.1})
+    plain = plain_augment(white_prob=1.0)
+    noisy = plain_augment(white_prob=1.0, effects=CameraEffects(0.1, 0.0, 0.05, 0.0))
     a = augment(rgb, alpha, boxes, poses, np.random.default_rng(4), plain)
     b = augment(rgb, alpha, boxes, poses, np.random.default_rng(4), noisy)
     # Same geometry and labels (effects draw after the warp); different, noisier pixels.
@@ -109,19 +112,24 @@ def test_camera_effects_change_pixels_not_labels():
 
 
 def test_augment_config_rejects_bad_values():
+    def config(section):
+        return from_params(AugmentConfig, section, "learn.augment")
+
     with pytest.raises(InputError, match="learn.augment.scale"):
-        AugmentConfig.from_dict({"scale": [1.5, 0.5]})
+        config({"scale": [1.5, 0.5]})
     with pytest.raises(InputError, match="learn.augment.shfit"):
-        AugmentConfig.from_dict({"shfit": 0.1})
+        config({"shfit": 0.1})
     with pytest.raises(InputError, match="learn.augment.effects.noise"):
-        AugmentConfig.from_dict({"effects": {"noise": 0.1}})
+        config({"effects": {"noise": 0.1}})
     with pytest.raises(InputError, match="learn.augment.effects.noise_std"):
-        AugmentConfig.from_dict({"effects": {"noise_std": 2.0}})
+        config({"effects": {"noise_std": 2.0}})
+    # A section that sets only some effects keeps learn's defaults for the others.
+    assert config({"effects": {"noise_std": 0.0}}).effects.blur_sigma == AugmentConfig().effects.blur_sigma
 
 
 def test_render_dataset_targets_match_image(tmp_path):
     labels = write_synthetic_renders(tmp_path, 6, size=64, seed=1)
-    ds = RenderDataset(labels, tmp_path, 32, AugmentConfig(scale=[0.8, 1.25], shift=0.1, min_visible=0.0), seed=0)
+    ds = RenderDataset(labels, tmp_path, 32, plain_augment(scale=[0.8, 1.25], shift=0.1, min_visible=0.0), seed=0)
     assert len(ds) == 6 and ds.category_ids == [1]
     for key in [(0, 0), (0, 1), (5, 3)]:
         image, target = ds[key]

@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from drwlc.detr.synthetic import write_synthetic_renders
-from drwlc.detr.train import read_checkpoint
+from drwlc.detr.checkpoint import read_model_checkpoint as read_checkpoint
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -50,7 +50,7 @@ def test_two_process_run_keeps_ranks_identical(tmp_path):
     state = read_checkpoint(tmp_path / "m.pt")
     assert state["step"] == 4
     from drwlc.detr.inference import load_model
-    from drwlc.detr.train import weights_fingerprint
+    from drwlc.training.checkpoint import weights_fingerprint
     assert weights_fingerprint(load_model(tmp_path / "m.pt")) == ranks[0]["weights_sha256"]
     assert (tmp_path / "live" / "metrics.json").is_file()
     assert torch.isfinite(torch.tensor(ranks[0]["loss"]))

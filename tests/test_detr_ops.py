@@ -8,6 +8,7 @@ import torch
 
 from drwlc.detr import pose as pose_code
 from drwlc.detr.box_ops import box_cxcywh_to_xyxy, box_xyxy_to_cxcywh, generalized_box_iou
+from drwlc.detr.config import LossConfig, MatcherConfig
 from drwlc.detr.criterion import SetCriterion
 from drwlc.detr.matcher import HungarianMatcher, assign
 from drwlc.detr.model import DETRDR
@@ -69,13 +70,21 @@ def test_phi_loss_has_gradient_when_far_off():
     raw = out["pred_pose"].clone()
     raw[0, 0, 2] = 12.0  # decodes to phi 90, the target is 0
     raw.requires_grad_(True)
-    crit = SetCriterion(1, HungarianMatcher(), weights={"ce": 0, "bbox": 1, "giou": 0, "theta": 0, "gamma": 0},
-                        aux=False)
+    crit = set_criterion(ce=0, bbox=1, giou=0, theta=0, gamma=0)
     losses = crit({**out, "pred_pose": raw}, t)
-    assert losses["phi"].item() == pytest.approx(2.0 * 12.0)
+    assert losses["phi"].item() == pytest.approx(LossConfig().phi * 12.0)
     losses["loss"].backward()
     assert raw.grad[0, 0, 2].item() > 0  # descending lowers phi
     assert pose_code.raw_to_pose(raw.detach(), 1.3)[0, 0, 1].item() == 90.0
+
+
+MATCHER = HungarianMatcher.from_config(MatcherConfig())
+
+
+def set_criterion(num_classes=1, aux=False, **weights):
+    """learn's criterion with some weights changed."""
+    return SetCriterion(num_classes, MATCHER, weights={**LossConfig().weights(), **weights}, eos_coef=0.1, aux=aux,
+                        gamma_ref=1.3)
 
 
 def test_assign_hand_made_costs():
@@ -97,9 +106,9 @@ def test_matcher_recovers_permutation():
     boxes = torch.tensor([[0.5, 0.8, 0.3, 0.1], [0.2, 0.2, 0.1, 0.1], [0.9, 0.9, 0.05, 0.05],
                           [0.7, 0.3, 0.2, 0.2]])
     logits = torch.zeros(1, 4, 2)
-    (q, t), = HungarianMatcher()({"pred_logits": logits, "pred_boxes": boxes[None]}, targets)
+    (q, t), = MATCHER({"pred_logits": logits, "pred_boxes": boxes[None]}, targets)
     assert dict(zip(q.tolist(), t.tolist())) == {0: 2, 1: 0, 3: 1}
-    empty = HungarianMatcher()({"pred_logits": logits, "pred_boxes": boxes[None]},
+    empty = MATCHER({"pred_logits": logits, "pred_boxes": boxes[None]},
                                [{"labels": torch.zeros(0, dtype=torch.int64), "boxes": torch.zeros(0, 4)}])
     assert len(empty[0][0]) == 0
 
@@ -129,7 +138,7 @@ def _targets():
 
 
 def test_criterion_zero_for_perfect_predictions():
-    crit = SetCriterion(1, HungarianMatcher(), aux=False)
+    crit = set_criterion(theta=2.0)
     losses = crit(_perfect_outputs(_targets()), _targets())
     for k in ("bbox", "giou", "theta", "phi", "gamma", "ce"):
         assert losses[k].item() == pytest.approx(0.0, abs=1e-4), k
@@ -145,21 +154,21 @@ def test_criterion_zero_for_perfect_predictions():
 def test_criterion_switchable_terms_and_pose_weight():
     t = _targets()
     out = _perfect_outputs(t)
-    det_only = SetCriterion(1, HungarianMatcher(), weights={"theta": 0, "phi": 0, "gamma": 0}, aux=False)(out, t)
+    det_only = set_criterion(theta=0, phi=0, gamma=0)(out, t)
     assert set(det_only) == {"ce", "bbox", "giou", "loss"}
-    pose_only = SetCriterion(1, HungarianMatcher(), weights={"ce": 0, "bbox": 0, "giou": 0}, aux=False)(out, t)
+    pose_only = set_criterion(ce=0, bbox=0, giou=0)(out, t)
     assert set(pose_only) == {"theta", "phi", "gamma", "loss"}
     # Objects without pose labels (NaN) switched off per object: loss and gradient stay finite.
     t_nan = [dict(t[0], pose=torch.full((1, 3), float("nan")), pose_weight=torch.zeros(1)), t[1]]
     raw = out["pred_pose"].clone().requires_grad_(True)
-    losses = SetCriterion(1, HungarianMatcher(), aux=False)({**out, "pred_pose": raw}, t_nan)
+    losses = set_criterion()({**out, "pred_pose": raw}, t_nan)
     losses["loss"].backward()
     assert torch.isfinite(losses["loss"]) and torch.isfinite(raw.grad).all()
 
 
 def test_model_shapes_and_aux_losses():
     torch.manual_seed(0)
-    model = DETRDR(num_classes=2, **TINY)
+    model = DETRDR.from_config({**TINY, "num_classes": 2})
     out = model(torch.rand(2, 3, 32, 32))
     assert out["pred_logits"].shape == (2, 4, 3)
     assert out["pred_boxes"].shape == (2, 4, 4) and ((out["pred_boxes"] > 0) & (out["pred_boxes"] < 1)).all()
@@ -170,7 +179,7 @@ def test_model_shapes_and_aux_losses():
     targets = [{"labels": torch.tensor([1]), "boxes": torch.tensor([[0.5, 0.5, 0.2, 0.2]]),
                 "pose": torch.tensor([[10.0, 20.0, 1.3]])},
                {"labels": torch.zeros(0, dtype=torch.int64), "boxes": torch.zeros(0, 4), "pose": torch.zeros(0, 3)}]
-    losses = SetCriterion(2, HungarianMatcher(), aux=True)(out, targets)
+    losses = set_criterion(num_classes=2, aux=True)(out, targets)
     assert "ce_0" in losses and "theta_0" in losses
     losses["loss"].backward()
     assert all(p.grad is not None for p in model.parameters())

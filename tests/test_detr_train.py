@@ -9,9 +9,12 @@ import torch
 from drwlc.detr import criterion as criterion_module
 from drwlc.detr.inference import load_model, predict
 from drwlc.detr.synthetic import write_synthetic_renders
-from drwlc.detr.train import (DEFAULT_CONFIG, NonFiniteLossError, learning_rate, read_checkpoint,
-                              resolve_config, train, weights_fingerprint)
+from drwlc.detr.checkpoint import read_model_checkpoint as read_checkpoint
+from drwlc.detr.config import LearnConfig
+from drwlc.detr.train import learn_config, train
 from drwlc.errors import InputError
+from drwlc.training.checkpoint import weights_fingerprint
+from drwlc.training.step import NonFiniteLossError
 
 TINY = {
     "model": {"input_size": 32, "channels": [8, 8, 16, 16], "d_model": 16, "nhead": 2, "enc_layers": 1,
@@ -86,15 +89,15 @@ def test_nan_loss_raises_and_keeps_checkpoint(renders, tmp_path, monkeypatch):
 def test_config_is_checked(renders, tmp_path):
     labels, root = renders
     with pytest.raises(InputError, match="learn.model.d_modle is not a known parameter"):
-        resolve_config({"model": {"d_modle": 64}})
+        learn_config({"model": {"d_modle": 64}})
     with pytest.raises(InputError, match="learn.batch_size=0"):
-        resolve_config({"batch_size": 0})
+        learn_config({"batch_size": 0})
     with pytest.raises(InputError, match="larger than the 10 training images"):
         train({**TINY, "batch_size": 16}, labels, root, tmp_path / "x.pt", progress=False)
     (tmp_path / "z.pt").write_bytes(b"not a checkpoint")
-    with pytest.raises(InputError, match="z.pt: not a readable checkpoint"):
+    with pytest.raises(InputError, match="z.pt: not a readable DETR-DR checkpoint"):
         read_checkpoint(tmp_path / "z.pt")
-    assert resolve_config({})["model"] == DEFAULT_CONFIG["model"]
+    assert learn_config({}) == LearnConfig()
 
 
 def test_checkpoint_of_other_parameters_or_labels_is_not_resumed(renders, tmp_path, capsys):
@@ -119,14 +122,6 @@ def test_checkpoint_of_other_parameters_or_labels_is_not_resumed(renders, tmp_pa
     assert tuned["resumed_from"] == 0 and tuned["step"] == 1
     with pytest.raises(InputError, match="does not match learn.model"):
         train({**TINY, "steps": 1}, labels, root, tmp_path / "u.pt", init_from=ckpt, progress=False)
-
-
-def test_learning_rate_schedule():
-    cfg = resolve_config({"lr": 1e-3, "steps": 100, "warmup_steps": 10, "lr_min_ratio": 0.1})
-    assert learning_rate(cfg, 0) == pytest.approx(1e-4)
-    assert learning_rate(cfg, 9) == pytest.approx(1e-3)
-    assert learning_rate(cfg, 10) == pytest.approx(1e-3)
-    assert learning_rate(cfg, 100) == pytest.approx(1e-4)
 
 
 def test_inference_maps_boxes_to_original_pixels(renders, tmp_path):

@@ -15,9 +15,10 @@ import numpy as np
 import pytest
 
 from drwlc.boxes import mask_to_box
+from drwlc.config import from_params
 from drwlc.errors import InputError
 from drwlc.io import read_rgb, write_png
-from drwlc.labels import (LabelConfig, StageOptions, audit_labels, build_coco, label_image, label_summary,
+from drwlc.labels import (LabelBoxesConfig, LabelConfig, audit_labels, build_coco, label_image, label_summary,
                           label_watch, labelled_figure, occupied_region, rejected_list, true_boxes)
 from drwlc.watch import loop_viewpoints, render_views
 
@@ -170,13 +171,13 @@ def test_threshold_modes_on_a_gray_backdrop(rng):
 ])
 def test_threshold_validation(kwargs, name):
     with pytest.raises(InputError) as e:
-        LabelConfig.from_params(kwargs)
+        from_params(LabelConfig, kwargs, "label_boxes")
     assert str(e.value).startswith("params.yaml: " + name) and "\n" not in str(e.value)
 
 
 def test_valid_edges_accepted():
-    LabelConfig.from_params({"T_occ": 1.0, "T_single": 255, "T_single_mode": "absolute", "T_rect": 0.99,
-                             "close_kernel": 1, "close_kernel_max": 1, "blur_kernel": 1})
+    from_params(LabelConfig, {"T_occ": 1.0, "T_single": 255, "T_single_mode": "absolute", "T_rect": 0.99,
+                              "close_kernel": 1, "close_kernel_max": 1, "blur_kernel": 1}, "label_boxes")
     assert LabelConfig(close_kernel=3, close_kernel_max=8).kernels() == [3, 5, 7]
 
 
@@ -184,7 +185,7 @@ def test_valid_edges_accepted():
                                          ({"audit_object": 3}, "audit_object")])
 def test_stage_option_validation(kwargs, name):
     with pytest.raises(InputError, match=f"label_boxes.{name}="):
-        StageOptions.from_params(kwargs)
+        from_params(LabelBoxesConfig, kwargs, "label_boxes")
 
 
 # ---- whole watch folders -------------------------------------------------------------------
@@ -331,7 +332,7 @@ def test_label_boxes_stage(tmp_path, rng):
     spec.loader.exec_module(stage)
     args = ["--params", str(tmp_path / "params.yaml"), "--watch", str(tmp_path / "watch"),
             "--labels", str(tmp_path / "labels"), "--reports", str(tmp_path / "reports"), "--no-progress"]
-    assert stage.main(args) == 0
+    stage.main(args)
     labels = json.loads((tmp_path / "labels/labels.json").read_text())
     assert len(labels["annotations"]) == 6 and labels["annotations"][0]["bbox"] == OCC
     assert json.loads((tmp_path / "labels/rejected.json").read_text())[0]["file"] == "images/000006.png"

@@ -15,14 +15,14 @@ import yaml
 from drwlc.cli import gamma_scale
 from drwlc.cli_support import run_stage
 from drwlc.coco import CocoBuilder
-from drwlc.detr.augment import AugmentConfig, augment
+from detr_toys import plain_augment
+from drwlc.detr.augment import augment
 from drwlc.detr.data import RenderDataset, render_meta
 from drwlc.detr.inference import load_model, predict, predict_coco_set
 from drwlc.detr.synthetic import write_synthetic_renders
-from drwlc.detr.train import read_checkpoint
+from drwlc.detr.checkpoint import read_model_checkpoint as read_checkpoint
 from drwlc.errors import InputError
 from drwlc.io import read_rgb, write_png
-from drwlc.metrics import METRIC_NAMES
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -72,11 +72,10 @@ def _stage_in_process(args, capsys) -> tuple[int, str]:
     return exit_info.value.code, capsys.readouterr().err
 
 
-def test_stage_trains_scores_and_resumes(workspace, capsys):
+def test_stage_trains_and_resumes(workspace, capsys):
     root, labels, watch, test, params = workspace
     args = ["--params", str(params), "--labels", str(labels), "--watch", str(watch),
-            "--out", str(root / "out"), "--resume-dir", str(root / "cache"), "--reports", str(root / "reports"),
-            "--eval", str(test)]
+            "--out", str(root / "out"), "--resume-dir", str(root / "cache"), "--reports", str(root / "reports")]
     proc = _run_stage(args, root)
     assert proc.returncode == 0, proc.stderr[-2000:]
     state = read_checkpoint(root / "out" / "model.pt")
@@ -86,8 +85,6 @@ def test_stage_trains_scores_and_resumes(workspace, capsys):
     metrics = json.loads((root / "reports" / "metrics.json").read_text())
     assert metrics["steps"] == 4 and metrics["n_train_images"] == 8 and metrics["train_seconds"] > 0
     assert np.isfinite(metrics["final_loss"]) and metrics["final_loss"] > 0
-    assert {f"clean_{k}" for k in METRIC_NAMES} <= set(metrics)
-    assert metrics["clean_n_gt"] == 4
     curve = (root / "reports" / "live" / "plots" / "metrics" / "train" / "loss.tsv").read_text().split()
     assert [int(s) for s in curve[2::2]] == [1, 2, 3, 4]
     # Same params, same labels: the finished checkpoint is resumed, not retrained, even after
@@ -99,10 +96,9 @@ def test_stage_trains_scores_and_resumes(workspace, capsys):
     assert (root / "out" / "model.pt").read_bytes() == before
     # More steps continue from step 4.
     params.write_text(yaml.safe_dump({"learn": {**TINY, "steps": 6}}))
-    code, err = _stage_in_process([*args, "--no-eval"], capsys)
+    code, err = _stage_in_process(args, capsys)
     assert code == 0, err[-2000:]
     assert read_checkpoint(root / "out" / "model.pt")["step"] == 6
-    assert "clean_map" not in json.loads((root / "reports" / "metrics.json").read_text())
     params.write_text(yaml.safe_dump({"learn": TINY}))
 
 
@@ -111,10 +107,10 @@ def test_stage_bad_params_one_line_and_nothing_written(workspace, tmp_path, caps
     params = tmp_path / "params.yaml"
     params.write_text(yaml.safe_dump({"learn": {**TINY, "lr": -1}}))
     args = ["--params", str(params), "--labels", str(labels), "--watch", str(watch), "--out", str(tmp_path / "out"),
-            "--reports", str(tmp_path / "rep"), "--eval", str(test), "--resume-dir", str(tmp_path / "cache")]
+            "--reports", str(tmp_path / "rep"), "--resume-dir", str(tmp_path / "cache")]
     code, err = _stage_in_process(args, capsys)
     assert code == 2
-    assert err.strip().splitlines() == ["params.yaml: learn.lr=-1 must be a number in [0.0, inf]"]
+    assert err.strip().splitlines() == [f"{params}: learn.lr=-1 must be a number in [0, inf]"]
     assert not (tmp_path / "out").exists() and not (tmp_path / "rep").exists()
     params.write_text(yaml.safe_dump({"learn": TINY}))
     code, err = _stage_in_process([*args[:4], "--watch", str(tmp_path), *args[6:]], capsys)
@@ -167,7 +163,7 @@ def test_render_meta_reads_watch_then_labels(tmp_path):
 def test_cached_dataset_item_equals_direct_augment(tmp_path):
     """The dataset's cached premultiplied layers give exactly what `augment` gives from the files."""
     labels = write_synthetic_renders(tmp_path, 3, size=40, seed=5)
-    cfg = AugmentConfig(scale=[0.7, 1.4], shift=0.2, min_visible=0.0)
+    cfg = plain_augment(scale=[0.7, 1.4], shift=0.2, min_visible=0.0)
     ds = RenderDataset(labels, tmp_path, 32, cfg, seed=4)
     doc = json.loads(labels.read_text())
     for epoch in (0, 2):

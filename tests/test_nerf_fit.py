@@ -15,6 +15,7 @@ import yaml
 from drwlc.errors import InputError
 from drwlc.nerf import load_renderer, read_meta
 from drwlc.nerf import train as train_mod
+from drwlc.config import from_params
 from drwlc.nerf.config import NerfFitConfig
 from drwlc.nerf.data import load_capture
 from drwlc.nerf.pipeline import run_nerf_fit
@@ -22,6 +23,11 @@ from drwlc.poses import look_at_c2w, viewpoint_to_c2w
 from nerf_toys import TOY_FIT, toy_viewpoints, write_capture
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def fit_config(**changes) -> NerfFitConfig:
+    """The toy fit's parameters, changed by `changes`, checked as the stage checks them."""
+    return from_params(NerfFitConfig, {**TOY_FIT, **changes}, "nerf_fit")
 
 
 @pytest.fixture(scope="module")
@@ -33,8 +39,8 @@ def toy(tmp_path_factory):
     vp[:, 0] += 20.0
     vp[:, 1] = np.clip(vp[:, 1] + 10.0, 0.0, 80.0)
     write_capture(d / "heldout", viewpoints=vp, masks=True)
-    params = dict(TOY_FIT, resume_dir=str(d / "cache"))
-    metrics = run_nerf_fit(params, d / "rig", d / "heldout", d / "nerf", d / "reports", progress=False)
+    metrics = run_nerf_fit(fit_config(), d / "rig", d / "heldout", d / "nerf", d / "reports", d / "cache",
+                           progress=False)
     return d, metrics, vp
 
 
@@ -69,8 +75,8 @@ def test_real_capture_without_ground_truth_skips_heldout_metrics(toy, tmp_path):
     d, _, _ = toy
     (tmp_path / "heldout").mkdir()
     (tmp_path / "heldout" / "NO_GROUND_TRUTH").write_text("real capture\n")
-    params = dict(TOY_FIT, steps=10, resume_dir=str(tmp_path / "cache"))
-    m = run_nerf_fit(params, d / "rig", tmp_path / "heldout", tmp_path / "nerf", tmp_path / "reports", progress=False)
+    m = run_nerf_fit(fit_config(steps=10), d / "rig", tmp_path / "heldout", tmp_path / "nerf", tmp_path / "reports",
+                     tmp_path / "cache", progress=False)
     assert "tree" not in m and "no ground truth" in m["note"]
     assert (tmp_path / "nerf" / "tree.pt").is_file() and not (tmp_path / "reports" / "heldout.png").exists()
 
@@ -78,7 +84,7 @@ def test_real_capture_without_ground_truth_skips_heldout_metrics(toy, tmp_path):
 def test_checkpoint_resume_continues_exactly(toy, tmp_path, monkeypatch):
     d, _, _ = toy
     cap = load_capture(d / "rig")
-    cfg = NerfFitConfig.from_params(dict(TOY_FIT, steps=30, checkpoint_interval=10))
+    cfg = fit_config(steps=30, checkpoint_every=10)
     reference = train_mod.fit(cap, cfg, progress=False)
 
     real_save = train_mod.save_checkpoint
@@ -89,7 +95,7 @@ def test_checkpoint_resume_continues_exactly(toy, tmp_path, monkeypatch):
 
     def save_then_die(*args, **kw):
         real_save(*args, **kw)
-        saves.append(args[2])
+        saves.append(args[1]["step"])
         if len(saves) == 2:
             raise Interrupted
 
@@ -103,8 +109,8 @@ def test_checkpoint_resume_continues_exactly(toy, tmp_path, monkeypatch):
     for (k, a), b in zip(reference.field.state_dict().items(), resumed.field.state_dict().values()):
         assert torch.allclose(a, b, atol=1e-5), k
     # A checkpoint of other knobs is not resumed.
-    other = train_mod.fit(cap, NerfFitConfig.from_params(dict(TOY_FIT, steps=30, checkpoint_interval=10, seed=1)),
-                          resume_dir=tmp_path, progress=False)
+    other = train_mod.fit(cap, fit_config(steps=30, checkpoint_every=10, seed=1), resume_dir=tmp_path,
+                          progress=False)
     assert other.resumed_from == 0
 
 
@@ -134,24 +140,25 @@ def test_non_finite_loss_is_an_input_error(toy):
     d, _, _ = toy
     cap = load_capture(d / "rig")
     cap.images[0, 0, 0, 0] = float("nan")
-    cfg = NerfFitConfig.from_params(dict(TOY_FIT, steps=5, batch_rays=100000))
-    with pytest.raises(InputError, match="non-finite loss"):
+    cfg = fit_config(steps=5, batch_rays=100000)
+    with pytest.raises(InputError, match="nerf_fit: loss is not finite at step 1"):
         train_mod.fit(cap, cfg, progress=False)
 
 
 def test_bad_params():
     with pytest.raises(InputError, match="nerf_fit.steps"):
-        NerfFitConfig.from_params({"steps": -1})
+        fit_config(steps=-1)
     with pytest.raises(InputError, match="nerf_fit.grid_levelz is not a known parameter"):
-        NerfFitConfig.from_params({"grid_levelz": [8]})
+        fit_config(grid_levelz=[8])
 
 
 def test_stage_script_bad_capture_exits_2_and_writes_nothing(tmp_path):
     write_capture(tmp_path / "rig", viewpoints=toy_viewpoints()[:4], size=16)
-    (tmp_path / "params.yaml").write_text(yaml.safe_dump({"nerf_fit": dict(TOY_FIT, resume_dir=str(tmp_path / "c"))}))
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump({"nerf_fit": TOY_FIT}))
     r = subprocess.run([sys.executable, str(ROOT / "stages" / "nerf_fit.py"), "--params", str(tmp_path / "params.yaml"),
                         "--rig", str(tmp_path / "rig"), "--heldout", str(tmp_path / "none"),
-                        "--out", str(tmp_path / "nerf"), "--reports", str(tmp_path / "reports"), "--no-progress"],
+                        "--out", str(tmp_path / "nerf"), "--reports", str(tmp_path / "reports"),
+                        "--resume-dir", str(tmp_path / "c"), "--no-progress"],
                        capture_output=True, text=True, cwd=tmp_path, timeout=120)
     assert r.returncode == 2
     assert len(r.stderr.strip().splitlines()) == 1 and "4 frames" in r.stderr

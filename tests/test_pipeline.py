@@ -17,7 +17,7 @@ TINY = {
     "backgrounds": {"count": 4, "size": 32},
     "testsets": {"clean_count": 4, "scenes_count": 3, "size": 32},
     "nerf_fit": {"steps": 30, "batch_rays": 512, "grid_levels": [8, 16], "hidden": 16, "coarse_res": 16,
-                 "checkpoint_interval": 10, "occupancy_interval": 5, "report_batch": 2, "figure_views": 1},
+                 "checkpoint_every": 10, "occupancy_interval": 5, "report_batch": 2, "figure_count": 1},
     "watch": {"theta_step": 90, "phi_step": 90, "size": 32},
     "label_boxes": {"figure_count": 2},
     "learn": {"steps": 3, "batch_size": 4, "checkpoint_every": 2, "log_every": 1, "warmup_steps": 1,
@@ -44,8 +44,10 @@ def _tracked_files() -> list[str]:
 
 
 def _run(args, cwd):
+    # The copy's own code runs (PYTHONPATH), so its bytecode lands beside the copy's deps, as in a
+    # user's checkout: `dvc status` must stay clean all the same.
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
-               DVC_NO_ANALYTICS="1")
+               DVC_NO_ANALYTICS="1", PYTHONPATH=str(cwd))
     return subprocess.run(args, cwd=cwd, capture_output=True, text=True, env=env)
 
 
@@ -97,6 +99,8 @@ def test_dvc_never_reaches_the_network(repo):
 
 
 def test_second_repro_runs_nothing_and_a_test_set_change_reruns_only_what_reads_it(repo):
+    assert list((repo / "drwlc").rglob("*.pyc")), "the stages ran the copy's code"
+    assert "up to date" in _dvc(repo, "status")  # bytecode is not a dependency
     out = _dvc(repo, "repro")
     assert "Running stage" not in out
     params = yaml.safe_load((repo / "params.yaml").read_text())

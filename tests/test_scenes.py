@@ -1,7 +1,6 @@
 """Backgrounds and held-out test sets: exact labels, disjoint seeds, user folders."""
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,9 +9,11 @@ from drwlc.boxes import mask_to_box
 from drwlc.errors import InputError
 from drwlc.io import read_mask, read_rgb, write_png
 from drwlc.poses import camera_position, look_at_c2w, viewpoint_to_c2w
-from drwlc.rig import CameraEffects, rng_for, STREAM_CAPTURE, STREAM_TEST_CLEAN
-from drwlc.scenes import (SceneSetConfig, import_backgrounds, make_backgrounds, make_clean_test,
+from drwlc.effects import CameraEffects
+from drwlc.rig import STREAM_CAPTURE, STREAM_TEST_CLEAN, CaptureConfig, rng_for
+from drwlc.scenes import (BackgroundsConfig, SceneSetConfig, import_backgrounds, make_backgrounds, make_clean_test,
                           make_scenes_test, run_backgrounds, viewpoint_in_object_frame, yaw_matrix)
+from drwlc.rig import DEFAULT_OBJECT
 from drwlc.sim import Simulator
 
 CFG = SceneSetConfig(size=64)
@@ -59,7 +60,7 @@ def test_viewpoint_label_in_object_frame_matches_the_pixels():
     # in the object's frame, looks exactly like the untransformed object seen from the rig.
     theta, phi, gamma, yaw = 75.0, 35.0, 1.2, 130.0
     centre = np.array([0.4, -0.3, 0.0])
-    with Simulator() as sim:
+    with Simulator(DEFAULT_OBJECT) as sim:
         centre[2] = sim.center[2]
         eye = centre + yaw_matrix(yaw) @ camera_position(theta, phi, gamma)
         c2w = look_at_c2w(eye, centre)
@@ -90,7 +91,9 @@ def test_empty_or_missing_background_folder_is_an_error(tmp_path):
     (tmp_path / "empty").mkdir()
     (tmp_path / "empty" / "README.md").write_text("no images")
     with pytest.raises(InputError, match="empty: background folder has no images"):
-        run_backgrounds({"source": "folder", "folder": str(tmp_path / "empty")}, {}, tmp_path / "out")
+        run_backgrounds(BackgroundsConfig(source="folder", folder=str(tmp_path / "empty")), CaptureConfig(),
+                        tmp_path / "out")
     with pytest.raises(InputError, match="not found"):
-        run_backgrounds({"source": "folder", "folder": str(tmp_path / "nope")}, {}, tmp_path / "out")
+        run_backgrounds(BackgroundsConfig(source="folder", folder=str(tmp_path / "nope")), CaptureConfig(),
+                        tmp_path / "out")
     assert not (tmp_path / "out").exists()

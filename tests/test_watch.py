@@ -18,6 +18,7 @@ import pytest
 from drwlc.boxes import mask_to_box
 from drwlc.errors import InputError
 from drwlc.poses import Frame, Transforms, viewpoint_to_c2w, write_transforms
+from drwlc.config import from_params
 from drwlc.watch import (STRATEGIES, WatchConfig, helix_viewpoints, loop_viewpoints, random_viewpoints,
                          read_watch, render_views, rig_geometry, view_counts, watch_viewpoints)
 
@@ -132,7 +133,7 @@ def test_bad_watch_params(kwargs, message):
         watch_viewpoints(args["strategy"], args["theta_step"], args["phi_step"], gamma=1.0)
     assert message in str(e.value)
     with pytest.raises(InputError) as e:
-        WatchConfig.from_params(args)
+        from_params(WatchConfig, args, "watch")
     assert message in str(e.value) and "\n" not in str(e.value)
 
 
@@ -147,7 +148,7 @@ def test_bad_watch_params(kwargs, message):
 ])
 def test_bad_watch_config(section, name):
     with pytest.raises(InputError, match=name.replace(".", r"\.")):
-        WatchConfig.from_params(section)
+        from_params(WatchConfig, section, "watch")
 
 
 def test_config_resolves_rig_geometry(tmp_path):
@@ -156,10 +157,10 @@ def test_config_resolves_rig_geometry(tmp_path):
                      extra={"rig_radius": 1.6})
     radius, fov = rig_geometry(tmp_path / "transforms.json")
     assert radius == 1.6 and fov == pytest.approx(40.0)
-    cfg = WatchConfig.from_params({"strategy": "helix"}).resolve(radius, fov)
+    cfg = from_params(WatchConfig, {"strategy": "helix"}, "watch").resolve(radius, fov)
     assert cfg.gamma == 1.6 and cfg.fov_deg == pytest.approx(40.0)
     assert np.all(cfg.viewpoints()[:, 2] == 1.6)
-    cfg = WatchConfig.from_params({"gamma": 2.0, "fov_deg": 30.0}).resolve(radius, fov)
+    cfg = from_params(WatchConfig, {"gamma": 2.0, "fov_deg": 30.0}, "watch").resolve(radius, fov)
     assert cfg.gamma == 2.0 and cfg.fov_deg == 30.0
     # Without rig_radius the median camera distance stands in.
     write_transforms(tmp_path / "t2.json", Transforms(math.radians(40), frames))
@@ -278,7 +279,7 @@ def test_watch_stage(tmp_path, monkeypatch):
     stage = _load_stage("watch")
     args = ["--params", str(tmp_path / "params.yaml"), "--nerf", str(tmp_path / "nerf"),
             "--rig", str(tmp_path / "rig"), "--out", str(tmp_path / "watch"), "--no-progress"]
-    assert stage.main(args) == 0
+    stage.main(args)
     assert loaded == [str(tmp_path / "nerf")]
     ws = read_watch(tmp_path / "watch")
     assert len(ws) == 12 and np.all(ws.viewpoints[:, 2] == 1.3)

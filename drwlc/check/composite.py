@@ -17,45 +17,33 @@ import cv2
 import numpy as np
 
 from drwlc.boxes import clip_box, mask_to_box
-from drwlc.errors import InputError
+from drwlc.config import knob
 from drwlc.labels import close_kernel, threshold_level, to_gray
 
 MASK_METHODS = ("morphology", "alpha")
 
 
-@dataclass
+@dataclass(frozen=True)
 class CompositeConfig:
     """Knobs of the composites (the `check.composite` section of params.yaml)."""
 
-    mask: str = "morphology"  # morphology (the paper's) or alpha (the render's opacity)
-    T_single: float = 0.9  # morphology: object = closed gray below T_single x max(gray)
-    close_kernel: int = 3
-    objects_min: int = 1
-    objects_max: int = 3
-    scale_min: float = 0.6  # size of a pasted object relative to its render
-    scale_max: float = 1.4
-    min_visible: float = 0.3  # least share of a pasted object left visible to keep its label
-    min_pixels: int = 12
-    background_scale_min: float = 0.4  # background crop side relative to the photo's short side
-    camera_effects: bool = True  # learn.augment.effects on each composite: the pasted render is clean
+    mask: str = knob("morphology", choices=MASK_METHODS)  # morphology (the paper's) or alpha (the render's)
+    T_single: float = knob(0.9, 1e-6, 1.0)  # morphology: object = closed gray below T_single x max(gray)
+    close_kernel: int = knob(3, 1, 99)      # odd
+    objects: list = knob([1, 3], length=2, items=(1, 100))   # pasted objects a composite, [min, max]
+    scale: list = knob([0.6, 1.4], length=2, items=(1e-3, 100.0))  # pasted size relative to the render
+    min_visible: float = knob(0.3, 0.0, 1.0)  # least share of a pasted object left visible to keep its label
+    min_pixels: int = knob(12, 0, None)
+    background_scale_min: float = knob(0.4, 1e-3, 1.0)  # background crop side relative to the photo's short side
+    camera_effects: bool = knob(True)  # learn.augment.effects on each composite: the pasted render is clean
 
-    def validate(self, where: str = "params.yaml: check.composite") -> None:
-        if self.mask not in MASK_METHODS:
-            raise InputError(f"{where}.mask={self.mask!r} must be one of {', '.join(MASK_METHODS)}")
-        if not 0 < self.T_single <= 1:
-            raise InputError(f"{where}.T_single={self.T_single!r} must be a ratio in (0, 1]")
-        if self.close_kernel < 1 or self.close_kernel % 2 == 0:
-            raise InputError(f"{where}.close_kernel={self.close_kernel!r} must be odd and positive")
-        if not 1 <= self.objects_min <= self.objects_max:
-            raise InputError(f"{where}.objects_min/objects_max must satisfy 1 <= min <= max")
-        if not 0 < self.scale_min <= self.scale_max:
-            raise InputError(f"{where}.scale_min/scale_max must satisfy 0 < min <= max")
-        if not 0 <= self.min_visible <= 1:
-            raise InputError(f"{where}.min_visible={self.min_visible!r} must be in [0, 1]")
-        if not 0 < self.background_scale_min <= 1:
-            raise InputError(f"{where}.background_scale_min must be in (0, 1]")
-        if not isinstance(self.camera_effects, bool):
-            raise InputError(f"{where}.camera_effects={self.camera_effects!r} must be true or false")
+    def validate(self, where) -> None:
+        if self.close_kernel % 2 == 0:
+            raise where.error(f".close_kernel={self.close_kernel!r} must be odd")
+        if self.objects[0] > self.objects[1] or not all(isinstance(v, int) for v in self.objects):
+            raise where.error(f".objects={self.objects!r} must be integers [min, max] with min <= max")
+        if self.scale[0] > self.scale[1]:
+            raise where.error(f".scale={self.scale!r} has min > max")
 
 
 @dataclass
@@ -145,7 +133,7 @@ def compose(background: np.ndarray, cutouts: list[Cutout], rng: np.random.Genera
     size = canvas.shape[0]
     masks = []
     for cut in cutouts:
-        scale = rng.uniform(cfg.scale_min, cfg.scale_max)
+        scale = rng.uniform(cfg.scale[0], cfg.scale[1])
         h, w = (max(1, int(round(s * scale))) for s in cut.mask.shape)
         # Anywhere with at least a third of the object inside the canvas: border crops happen.
         x = int(rng.integers(-w // 3, size - (2 * w) // 3 + 1))

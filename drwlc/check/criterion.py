@@ -14,6 +14,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import torch
 from torch import nn
 
@@ -28,41 +30,51 @@ DETECTION_TERMS = ("ce", "giou", "bbox")
 TERMS = POSE_TERMS + DETECTION_TERMS
 
 
+@dataclass
+class CheckTargets:
+    """One step's targets: the first `pose_count` images are renders, the rest composites."""
+
+    pose_count: int
+    pose: list[dict]
+    composite: list[dict]
+
+
 class CheckCriterion(nn.Module):
     def __init__(self, cfg: CheckConfig, num_classes: int, matcher: HungarianMatcher, gamma_ref: float):
         super().__init__()
         self.cfg, self.matcher, self.gamma_ref = cfg, matcher, float(gamma_ref)
-        self.detection = SetCriterion(num_classes, matcher, eos_coef=cfg.eos_coef, aux=True, gamma_ref=gamma_ref,
-                                      weights={"ce": cfg.w_ce, "bbox": cfg.w_bbox, "giou": cfg.w_giou,
+        w = cfg.loss
+        self.detection = SetCriterion(num_classes, matcher, eos_coef=w.eos_coef, aux=True, gamma_ref=gamma_ref,
+                                      weights={"ce": w.ce, "bbox": w.bbox, "giou": w.giou,
                                                "theta": 0.0, "phi": 0.0, "gamma": 0.0})
-        use_code = cfg.pose_loss in ("code", "iou+code")
-        self.code = SetCriterion(num_classes, matcher, aux=False, gamma_ref=gamma_ref,
-                                 weights={"ce": 0.0, "bbox": 0.0, "giou": 0.0, "theta": cfg.w_code if use_code else 0.0,
-                                          "phi": cfg.w_code if use_code else 0.0, "gamma": 0.0})
+        code = w.code if cfg.pose_loss in ("code", "iou+code") else 0.0
+        self.code = SetCriterion(num_classes, matcher, eos_coef=w.eos_coef, aux=False, gamma_ref=gamma_ref,
+                                 weights={"ce": 0.0, "bbox": 0.0, "giou": 0.0, "theta": code, "phi": code,
+                                          "gamma": 0.0})
 
     def pose_losses(self, outputs: dict, targets: list[dict]) -> dict:
         """Last-layer outputs on renders (B images) and their targets (labels, boxes, pose) ->
         weighted terms iou, code, gamma (0-d tensors)."""
-        cfg, out = self.cfg, {}
+        cfg, w, out = self.cfg, self.cfg.loss, {}
         matches = self.matcher(outputs, targets)
         b = torch.cat([torch.full_like(q, i) for i, (q, _) in enumerate(matches)])
         q = torch.cat([q for q, _ in matches])
         n = max(1, int(b.numel()))
         pred = pose_code.raw_to_pose(outputs["pred_pose"][b, q], self.gamma_ref)  # (n, 3)
         true = torch.cat([t["pose"][j] for t, (_, j) in zip(targets, matches)]).to(pred)
-        if cfg.pose_loss in ("iou", "iou+code") and cfg.w_iou:
-            out["iou"] = cfg.w_iou * iou_pose_loss(pred[:, :2], true[:, :2], phi_offset=cfg.phi_offset).sum() / n
-        if cfg.pose_loss in ("code", "iou+code") and cfg.w_code:
+        if cfg.pose_loss in ("iou", "iou+code") and w.iou:
+            out["iou"] = w.iou * iou_pose_loss(pred[:, :2], true[:, :2], phi_offset=w.phi_offset).sum() / n
+        if cfg.pose_loss in ("code", "iou+code") and w.code:
             code = self.code.layer_losses(outputs, targets, float(n))
             out["code"] = code["theta"] + code["phi"]
-        if cfg.w_gamma:
-            out["gamma"] = cfg.w_gamma * ((pred[:, 2] - true[:, 2]).abs() / self.gamma_ref).sum() / n
+        if w.gamma:
+            out["gamma"] = w.gamma * ((pred[:, 2] - true[:, 2]).abs() / self.gamma_ref).sum() / n
         return out
 
-    def forward(self, outputs: dict, pose_count: int, pose_targets: list[dict],
-                composite_targets: list[dict]) -> dict:
+    def forward(self, outputs: dict, targets: CheckTargets) -> dict:
         """outputs of `DETRDR.forward` on B = pose_count renders followed by composites ->
         dict of the weighted terms (TERMS) and their sum under ``loss``."""
+        pose_count, pose_targets, composite_targets = targets.pose_count, targets.pose, targets.composite
         first = {k: v[:pose_count] for k, v in outputs.items() if k != "aux_outputs"}
         rest = {k: v[pose_count:] for k, v in outputs.items() if k != "aux_outputs"}
         rest["aux_outputs"] = [{k: v[pose_count:] for k, v in a.items()} for a in outputs.get("aux_outputs", [])]

@@ -20,11 +20,11 @@ torchrun-capable (each process renders its own views; DDP averages the gradients
 from __future__ import annotations
 
 import hashlib
-import io
 import math
-import random
-import sys
+import os
+import shutil
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -33,28 +33,27 @@ import torch
 from torch.nn.parallel import DistributedDataParallel
 
 from drwlc.check.composite import Cutout, background_crop, compose, cut_out
-from drwlc.check.config import CheckConfig, resume_mismatch
-from drwlc.check.criterion import TERMS, CheckCriterion
+from drwlc.check.config import CheckConfig
+from drwlc.check.criterion import TERMS, CheckCriterion, CheckTargets
 from drwlc.check.views import RenderPool, refresh_steps
+from drwlc.config import from_params, to_dict
 from drwlc.detr.augment import AugmentConfig, augment
+from drwlc.detr.checkpoint import CHECKPOINT_FORMAT, checkpoint_state, read_model_checkpoint
+from drwlc.detr.config import MatcherConfig
 from drwlc.detr.data import xywh_to_normalised_cxcywh
+from drwlc.detr.engine import train_steps
 from drwlc.detr.inference import predict
 from drwlc.detr.matcher import HungarianMatcher
 from drwlc.detr.model import DETRDR
-from drwlc.detr.train import (CHECKPOINT_FORMAT, Context, Logger, NonFiniteLossError, read_checkpoint,
-                              step_seed, weights_fingerprint)
 from drwlc.effects import CameraEffects
 from drwlc.errors import InputError
-from drwlc.io import atomic_write_bytes, read_rgb
+from drwlc.io import list_images, read_rgb, write_json
+from drwlc.training.checkpoint import resume_state, save_checkpoint, weights_fingerprint
+from drwlc.training.dist import Context, to_device
+from drwlc.training.log import Logger
+from drwlc.training.schedule import Schedule
 
-
-def learning_rate(cfg: CheckConfig, step: int) -> float:
-    """Linear warmup, then cosine decay to lr * lr_min_ratio."""
-    if step < cfg.warmup_steps:
-        return cfg.lr * (step + 1) / cfg.warmup_steps
-    t = min(1.0, (step - cfg.warmup_steps) / max(1, cfg.steps - cfg.warmup_steps))
-    floor = cfg.lr * cfg.lr_min_ratio
-    return floor + (cfg.lr - floor) * 0.5 * (1.0 + math.cos(math.pi * t))
+LOG_KEYS = ("loss",) + TERMS
 
 
 def load_backgrounds(files: list[Path], size: int) -> list[np.ndarray]:
@@ -124,7 +123,7 @@ def composite_items(pool: RenderPool, backgrounds: list[np.ndarray], n: int, rng
         return images, targets
     cc = cfg.composite
     for _ in range(n):
-        k = int(rng.integers(cc.objects_min, cc.objects_max + 1))
+        k = int(rng.integers(cc.objects[0], cc.objects[1] + 1))
         cutouts: list[Cutout] = []
         views: list[np.ndarray] = []
         for i in rng.choice(sources, size=k, replace=len(sources) < k):
@@ -147,6 +146,44 @@ def composite_items(pool: RenderPool, backgrounds: list[np.ndarray], n: int, rng
     return images, targets
 
 
+class CheckBatches:
+    """The batches of consecutive steps from `start`: renders of the pool (refreshed on the
+    steps of `refresh_steps`, each new chunk's Rect predicted by the model) and composites.
+
+    Step k's draws come from a generator seeded by (seed, rank, k), so a resumed run builds
+    the same batches.
+    """
+
+    def __init__(self, pool: RenderPool, model: DETRDR, backgrounds: list[np.ndarray], cfg: CheckConfig,
+                 aug: AugmentConfig, effects: CameraEffects | None, input_size: int, refresh: set[int], start: int,
+                 rank: int, device):
+        self.pool, self.model, self.backgrounds, self.cfg = pool, model, backgrounds, cfg
+        self.aug, self.effects, self.input_size, self.refresh = aug, effects, input_size, refresh
+        self.step, self.rank, self.device = start, rank, device
+
+    def __iter__(self):
+        cfg, pool = self.cfg, self.pool
+        while True:
+            step = self.step
+            if step in self.refresh:
+                predict_rects(self.model, pool, pool.render_chunk())
+            rng = np.random.default_rng([cfg.seed, 104729, self.rank, step])
+            usable = pool.usable()
+            pidx = rng.choice(usable, size=min(cfg.pose_batch, len(usable)), replace=False) if len(usable) else []
+            p_img, p_tgt = pose_items(pool, np.asarray(pidx, dtype=int), rng, self.aug, self.input_size)
+            c_img, c_tgt = composite_items(pool, self.backgrounds, cfg.composite_batch, rng, cfg, self.input_size,
+                                           self.effects)
+            # Renders whose object left the image under augmentation carry no pose target.
+            keep = [i for i, t in enumerate(p_tgt) if len(t["labels"])]
+            p_img, p_tgt = [p_img[i] for i in keep], [p_tgt[i] for i in keep]
+            if not p_img and not c_img:
+                raise InputError(f"check: no render of step {step + 1} shows the object; widen "
+                                 "check.gamma_range or check the NerfTree")
+            self.step += 1
+            yield torch.stack(p_img + c_img), CheckTargets(len(p_img), [to_device(t, self.device) for t in p_tgt],
+                                                           [to_device(t, self.device) for t in c_tgt])
+
+
 def init_fingerprint(model: DETRDR, tree_path: Path | None) -> str:
     """What a resumed run must share with the checkpoint: the starting weights and the tree."""
     h = hashlib.sha256(weights_fingerprint(model).encode())
@@ -155,17 +192,9 @@ def init_fingerprint(model: DETRDR, tree_path: Path | None) -> str:
     return h.hexdigest()
 
 
-def save_checkpoint(path: Path, init_state: dict, model: DETRDR, optimizer, step: int, cfg: CheckConfig,
-                    fingerprint: str, extra: dict) -> None:
-    """Same format as learn's checkpoints (so `load_model` reads it), plus the check state."""
-    state = {k: v for k, v in init_state.items() if k not in ("model", "optimizer")}
-    state.update({"format": CHECKPOINT_FORMAT, "model": model.state_dict(), "optimizer": optimizer.state_dict(),
-                  "step": step, "rng": {"torch": torch.get_rng_state(), "python": random.getstate()},
-                  "check_config": cfg.to_dict(), "check_fingerprint": fingerprint,
-                  "learn_step": int(init_state.get("learn_step", init_state.get("step", 0))), "check": extra})
-    buf = io.BytesIO()
-    torch.save(state, buf)
-    atomic_write_bytes(path, buf.getvalue())
+def learn_config_of(init_state: dict) -> dict:
+    """The learn parameters a model was trained with (a check model carries its learn model's)."""
+    return init_state.get("learn_config") or init_state.get("config") or {}
 
 
 def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[np.ndarray], checkpoint,
@@ -174,8 +203,9 @@ def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[n
     """Fine-tune the learn model; returns a summary (steps, loss terms, render share, seconds)."""
     checkpoint = Path(checkpoint)
     started = time.perf_counter()
-    init_state = read_checkpoint(init_checkpoint)
-    with Context(cfg.device, cfg.threads) as ctx:
+    init_state = read_model_checkpoint(init_checkpoint)
+    learn_cfg = learn_config_of(init_state)
+    with Context(cfg.device, cfg.threads, "check.device") as ctx:
         torch.manual_seed(cfg.seed)
         model = DETRDR.from_config(init_state["model_config"])
         model.load_state_dict(init_state["model"])
@@ -183,18 +213,10 @@ def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[n
         fingerprint = init_fingerprint(model, tree_path)
         model.to(ctx.device)
         optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-        step, state = 0, None
-        if resume and checkpoint.is_file():
-            state = read_checkpoint(checkpoint, map_location=ctx.device)
-            reason = resume_mismatch(state.get("check_config") or {}, cfg.to_dict())
-            if reason is None and state.get("check_fingerprint") != fingerprint:
-                reason = "another learn model or NerfTree"
-            if reason is None and int(state["step"]) > cfg.steps:  # a longer run is not this run's result
-                reason = f"{int(state['step'])} steps (now check.steps={cfg.steps})"
-            if reason is not None:
-                if ctx.main:
-                    print(f"check: {checkpoint} was trained with {reason}; starting again", file=sys.stderr)
-                state = None
+        step = 0
+        state = resume_state(checkpoint, CHECKPOINT_FORMAT, to_dict(cfg), fingerprint, cfg.steps, "check",
+                             cfg.EXECUTION, data="another learn model or NerfTree", announce=ctx.main,
+                             map_location=ctx.device) if resume else None
         if state is not None:
             model.load_state_dict(state["model"])
             optimizer.load_state_dict(state["optimizer"])
@@ -205,93 +227,54 @@ def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[n
             return {**summary, **(state or {}).get("check", {}), "weights_sha256": weights_fingerprint(model)}
 
         input_size = model.config["input_size"]
-        learn_aug = (init_state.get("config") or {}).get("augment") or {}
-        aug = AugmentConfig.from_dict(learn_aug, "learn.augment") if learn_aug else AugmentConfig()
+        aug = from_params(AugmentConfig, learn_cfg.get("augment"), "learn.augment")
         if not cfg.pose_augment:
-            aug = AugmentConfig(**{**aug.__dict__, "enabled": False})
-        composite_effects = aug.camera_effects() if cfg.composite.camera_effects else None
-        matcher = HungarianMatcher(*_matcher_costs(init_state))
+            aug = replace(aug, enabled=False)
+        matcher = HungarianMatcher.from_config(from_params(MatcherConfig, learn_cfg.get("matcher"), "learn.matcher"))
         criterion = CheckCriterion(cfg, model.num_classes, matcher, gamma_ref).to(ctx.device)
         net = model
         if ctx.distributed:
             net = DistributedDataParallel(model, find_unused_parameters=True,
                                           device_ids=[ctx.device.index] if ctx.device.type == "cuda" else None)
 
-        pool = RenderPool(renderer, render_size, fov_deg, (cfg.gamma_min * gamma_ref, cfg.gamma_max * gamma_ref),
-                          cfg.pool_size, cfg.render_batch, cfg.seed, ctx.rank)
+        lo, hi = cfg.gamma_range
+        pool = RenderPool(renderer, render_size, fov_deg, (lo * gamma_ref, hi * gamma_ref), cfg.pool_size,
+                          cfg.render_batch, cfg.seed, ctx.rank)
         refreshes = max(0, math.ceil((cfg.R // ctx.world - cfg.pool_size) / cfg.render_batch))
         when = refresh_steps(cfg.steps, refreshes)
         # Resume: the chunks rendered before `step` are skipped, the pool re-rendered from the last ones.
-        done = sum(1 for s in when if s < step)
-        pool.next_chunk = done  # the pool then held chunks done .. done + fill chunks - 1
+        pool.next_chunk = sum(1 for s in when if s < step)  # the pool then held chunks done .. done + fill - 1
         pool.fill()
         predict_rects(model, pool, slice(0, len(pool)))
+        batches = CheckBatches(pool, model, backgrounds, cfg, aug, aug.effects if cfg.composite.camera_effects else None,
+                               input_size, when, step, ctx.rank, ctx.device)
+        logger = Logger(LOG_KEYS, live_dir, start=step, total=stop, progress=progress, desc="check", main=ctx.main,
+                        resumed=step > 0)
 
-        logger = Logger(ctx, live_dir, resumed=step > 0, start=step, total=stop, progress=progress,
-                        keys=("loss",) + TERMS, desc="check")
-        last = {}
-        net.train()
+        def render_facts() -> dict:
+            return {"rendered_views": pool.rendered * ctx.world, "render_seconds": pool.render_seconds,
+                    "seconds": time.perf_counter() - started}
+
+        def on_step(done: int) -> None:
+            if ctx.main and (done % cfg.checkpoint_every == 0 or done == stop):
+                save_checkpoint(checkpoint, checkpoint_state(
+                    model, optimizer, done, init_state.get("categories", []), model.category_ids, to_dict(cfg),
+                    fingerprint, init_state.get("meta"), learn_config=learn_cfg,
+                    learn_step=int(init_state.get("learn_step", init_state.get("step", 0))), check=render_facts()))
+
         try:
-            while step < stop:
-                if step in when:
-                    sl = pool.render_chunk()
-                    predict_rects(model, pool, sl)
-                rng = np.random.default_rng([cfg.seed, 104729, ctx.rank, step])
-                torch.manual_seed(step_seed(cfg.seed, step, ctx.rank))
-                usable = pool.usable()
-                pidx = rng.choice(usable, size=min(cfg.pose_batch, len(usable)), replace=False) if len(usable) else []
-                p_img, p_tgt = pose_items(pool, np.asarray(pidx, dtype=int), rng, aug, input_size)
-                c_img, c_tgt = composite_items(pool, backgrounds, cfg.composite_batch, rng, cfg, input_size,
-                                               composite_effects)
-                # Renders whose object left the image under augmentation carry no pose target.
-                keep = [i for i, t in enumerate(p_tgt) if len(t["labels"])]
-                p_img, p_tgt = [p_img[i] for i in keep], [p_tgt[i] for i in keep]
-                lr = learning_rate(cfg, step)
-                for g in optimizer.param_groups:
-                    g["lr"] = lr
-                if not p_img and not c_img:
-                    raise InputError(f"check: no render of step {step + 1} shows the object; widen "
-                                     "check.gamma_min / gamma_max or check the NerfTree")
-                images = torch.stack(p_img + c_img).to(ctx.device)
-                losses = criterion(net(images), len(p_img), [_to(t, ctx.device) for t in p_tgt],
-                                   [_to(t, ctx.device) for t in c_tgt])
-                values = torch.stack([losses["loss"].detach()] +
-                                     [losses[k].detach() if k in losses else torch.zeros(()) for k in TERMS])
-                values = ctx.all_mean(values.float().cpu())
-                if not torch.isfinite(values).all():
-                    raise NonFiniteLossError(f"check: loss is not finite at step {step + 1}; training stopped, "
-                                             f"the last checkpoint {checkpoint} was kept (try a lower check.lr)")
-                optimizer.zero_grad(set_to_none=True)
-                losses["loss"].backward()
-                params = [p for p in net.parameters() if p.grad is not None]
-                norm = torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip if cfg.grad_clip > 0 else float("inf"))
-                if not torch.isfinite(norm):
-                    raise NonFiniteLossError(f"check: gradient is not finite at step {step + 1}; training stopped, "
-                                             f"the last checkpoint {checkpoint} was kept (try a lower check.lr)")
-                optimizer.step()
-                step += 1
-                logger.step(step, values, lr, cfg.log_every)
-                last = logger.last
-                if ctx.main and (step % cfg.checkpoint_every == 0 or step == stop):
-                    seconds = time.perf_counter() - started
-                    save_checkpoint(checkpoint, init_state, model, optimizer, step, cfg, fingerprint,
-                                    {"rendered_views": pool.rendered * ctx.world,
-                                     "render_seconds": pool.render_seconds, "seconds": seconds})
+            step = train_steps(net, criterion, optimizer, batches,
+                               Schedule(cfg.steps, cfg.warmup_steps, cfg.lr_min_ratio),
+                               [cfg.lr] * len(optimizer.param_groups), ctx, step, stop, cfg.seed, cfg.grad_clip,
+                               logger, cfg.log_every, "check",
+                               f"training stopped, the last checkpoint {checkpoint} was kept (try a lower check.lr)",
+                               on_step)
         finally:
             logger.close(step)
-        seconds = time.perf_counter() - started
-        return {**summary, "step": step, **last, "rendered_views": pool.rendered * ctx.world,
-                "render_seconds": pool.render_seconds, "render_share": pool.render_seconds / max(seconds, 1e-9),
-                "seconds": seconds, "weights_sha256": weights_fingerprint(model)}
-
-
-def _matcher_costs(init_state: dict) -> tuple[float, float, float]:
-    m = (init_state.get("config") or {}).get("matcher") or {}
-    return float(m.get("class", 1.0)), float(m.get("bbox", 5.0)), float(m.get("giou", 2.0))
-
-
-def _to(target: dict, device) -> dict:
-    return {k: v.to(device) if isinstance(v, torch.Tensor) else v for k, v in target.items()}
+        facts = render_facts()
+        return {**summary, "step": step, **logger.last, **facts,
+                "render_share": facts["render_seconds"] / max(facts["seconds"], 1e-9),
+                "weights_sha256": weights_fingerprint(model)}
 
 
 def check_inputs(init_checkpoint, backgrounds_dir) -> None:
@@ -299,3 +282,35 @@ def check_inputs(init_checkpoint, backgrounds_dir) -> None:
         raise InputError(f"{init_checkpoint}: the learn model is missing (run the learn stage)")
     if not Path(backgrounds_dir).is_dir():
         raise InputError(f"{backgrounds_dir}: background folder not found (run the backgrounds stage)")
+
+
+def run_check(cfg: CheckConfig, model, nerf, watch, backgrounds, out, resume_dir, reports,
+              progress: bool = True) -> dict | None:
+    """The check stage: fine-tune the learn `model` with the NerfTree in `nerf` and the photos in
+    `backgrounds` into `resume_dir`/model.pt, copy it to `out`/model.pt at the end and write
+    `reports`/metrics.json (steps, loss terms, rendered views and the render share); returns
+    the metrics (None in the processes of a torchrun run other than the first)."""
+    from drwlc.nerf import load_renderer
+    from drwlc.nerf.artifact import TREE_FILE
+    from drwlc.watch import read_watch_meta
+
+    check_inputs(model, backgrounds)
+    meta = read_watch_meta(watch, require=("size", "fov_deg", "gamma"), stage="check")
+    size = int(cfg.render_size or meta["size"])
+    fov = float(cfg.fov_deg or meta["fov_deg"])
+    renderer = load_renderer(nerf)
+    photos = load_backgrounds(list_images(backgrounds, "background folder"), size)
+    resume = Path(resume_dir) / "model.pt"
+    summary = train_check(cfg, model, renderer, photos, resume, size, fov, float(meta["gamma"]),
+                          tree_path=Path(nerf) / TREE_FILE, live_dir=Path(reports) / "live", progress=progress)
+    if int(os.environ.get("RANK", "0")) != 0:
+        return None
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = out / ".model.pt.tmp"
+    shutil.copyfile(resume, tmp)
+    os.replace(tmp, out / "model.pt")
+    keys = ("step",) + LOG_KEYS + ("rendered_views", "render_seconds", "render_share", "seconds")
+    metrics = {k: summary[k] for k in keys if k in summary}
+    write_json(Path(reports) / "metrics.json", metrics)
+    return metrics

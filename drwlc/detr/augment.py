@@ -28,70 +28,33 @@ passed in, so one seed fixes the whole augmentation.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 
-from drwlc.cli_support import check_range
+from drwlc.config import knob
 from drwlc.effects import CameraEffects
-from drwlc.errors import InputError
 
 
-@dataclass
+@dataclass(frozen=True)
 class AugmentConfig:
-    """The `augment` part of the learn parameters."""
+    """The `learn.augment` section: the paper's augmentation and a camera's look."""
 
-    enabled: bool = True
-    scale: list = field(default_factory=lambda: [0.75, 1.33])  # zoom s, drawn log-uniformly
-    shift: float = 0.25            # max shift of the object, as a fraction of the image size
-    background: bool = True        # replace the render's background by a random colour
-    white_prob: float = 0.1        # chance of keeping a white background (the test sets' look)
-    min_visible: float = 0.5       # drop a box with less of its area inside the image
-    render_background: list = field(default_factory=lambda: [1.0, 1.0, 1.0])  # the renders' backdrop
-    # A camera's look on the result (`CameraEffects` keys; all 0: none), at the output resolution.
-    effects: dict = field(default_factory=lambda: {"exposure_jitter": 0.0, "white_balance_jitter": 0.0,
-                                                   "noise_std": 0.0, "blur_sigma": 0.0})
+    enabled: bool = knob(True)
+    scale: list = knob([0.75, 1.33], length=2, items=(0.1, 10.0))  # zoom s, drawn log-uniformly
+    shift: float = knob(0.25, 0.0, 1.0)       # max shift of the object, as a fraction of the image size
+    background: bool = knob(True)             # replace the render's background by a random colour
+    white_prob: float = knob(0.3, 0.0, 1.0)   # chance of keeping a white background (the test sets' look)
+    min_visible: float = knob(0.5, 0.0, 1.0)  # drop a box with less of its area inside the image
+    render_background: list = knob([1.0, 1.0, 1.0], length=3, items=(0.0, 1.0))  # the renders' backdrop
+    # A camera's look on the result, at the output resolution (all 0: none).
+    effects: CameraEffects = knob(CameraEffects(exposure_jitter=0.08, white_balance_jitter=0.04,
+                                                noise_std=0.008, blur_sigma=0.3))
 
-    @classmethod
-    def from_dict(cls, d: dict, prefix: str = "learn.augment") -> "AugmentConfig":
-        known = set(cls.__dataclass_fields__)
-        unknown = set(d) - known
-        if unknown:
-            raise InputError(f"params.yaml: {prefix}.{sorted(unknown)[0]} is not a known parameter "
-                             f"(known: {', '.join(sorted(known))})")
-        cfg = cls(**d)
-        cfg.validate(prefix)
-        return cfg
-
-    def validate(self, prefix: str = "learn.augment") -> None:
-        if not (isinstance(self.scale, (list, tuple)) and len(self.scale) == 2):
-            raise InputError(f"params.yaml: {prefix}.scale={self.scale!r} must be [min, max]")
-        for i, s in enumerate(self.scale):
-            check_range(f"{prefix}.scale[{i}]", s, 0.1, 10.0)
+    def validate(self, where) -> None:
         if self.scale[0] > self.scale[1]:
-            raise InputError(f"params.yaml: {prefix}.scale={self.scale!r} has min > max")
-        check_range(f"{prefix}.shift", self.shift, 0.0, 1.0)
-        check_range(f"{prefix}.white_prob", self.white_prob, 0.0, 1.0)
-        check_range(f"{prefix}.min_visible", self.min_visible, 0.0, 1.0)
-        if len(self.render_background) != 3:
-            raise InputError(f"params.yaml: {prefix}.render_background must be an RGB triple in [0, 1]")
-        for i, c in enumerate(self.render_background):
-            check_range(f"{prefix}.render_background[{i}]", c, 0.0, 1.0)
-        self.camera_effects(prefix)
-
-    def camera_effects(self, prefix: str = "learn.augment") -> CameraEffects:
-        """`effects` as a checked `CameraEffects`."""
-        if not isinstance(self.effects, dict):
-            raise InputError(f"params.yaml: {prefix}.effects must be a mapping of CameraEffects keys")
-        known = set(CameraEffects.__dataclass_fields__)
-        unknown = set(self.effects) - known
-        if unknown:
-            raise InputError(f"params.yaml: {prefix}.effects.{sorted(unknown)[0]} is not a known parameter "
-                             f"(known: {', '.join(sorted(known))})")
-        effects = CameraEffects(**{**{k: 0.0 for k in known}, **self.effects})
-        effects.validate(f"{prefix}.effects")
-        return effects
+            raise where.error(f".scale={self.scale!r} has min > max")
 
 
 def resample_matrix(n_out: int, n_in: int, scale: float, offset: float) -> np.ndarray:
@@ -231,7 +194,7 @@ def augment_layers(layers: np.ndarray, boxes: np.ndarray, poses: np.ndarray, rng
     warped = warp(layers, (oh, ow), (scale, scale), tuple(offset))
     fg, alpha = warped[..., :3], np.clip(warped[..., 3], 0.0, 1.0)
     out = composite(fg, alpha, bg)
-    effects = cfg.camera_effects()
+    effects = cfg.effects
     if cfg.enabled and effects.active:  # inactive effects draw nothing: the random stream stays as it was
         out = np.clip(effects.apply_float(out, rng), 0.0, 1.0)
     new_boxes, keep = transform_boxes(boxes, scale, tuple(offset), ow, oh, cfg.min_visible)

@@ -41,7 +41,7 @@ class ConvStage(nn.Module):
 class Backbone(nn.Module):
     """Stacked `ConvStage`s; `channels` gives each stage's width (n stages: stride 2^n)."""
 
-    def __init__(self, channels: Sequence[int] = (32, 64, 128, 256), in_channels: int = 3):
+    def __init__(self, channels: Sequence[int], in_channels: int = 3):
         super().__init__()
         widths = [in_channels, *channels]
         self.stages = nn.Sequential(*(ConvStage(a, b) for a, b in zip(widths[:-1], widths[1:])))

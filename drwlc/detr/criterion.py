@@ -29,17 +29,16 @@ from drwlc.detr.box_ops import box_cxcywh_to_xyxy, generalized_box_iou
 from drwlc.detr.matcher import HungarianMatcher
 
 LOSS_TERMS = ("ce", "bbox", "giou", "theta", "phi", "gamma")
-DEFAULT_WEIGHTS = {"ce": 1.0, "bbox": 5.0, "giou": 2.0, "theta": 2.0, "phi": 2.0, "gamma": 2.0}
 
 
 class SetCriterion(nn.Module):
-    def __init__(self, num_classes: int, matcher: HungarianMatcher, weights: dict | None = None,
-                 eos_coef: float = 0.1, aux: bool = True, gamma_ref: float = 1.3):
+    """weights: one per term of LOSS_TERMS (learn's come from `drwlc.detr.config.LossConfig`)."""
+
+    def __init__(self, num_classes: int, matcher: HungarianMatcher, weights: dict, eos_coef: float,
+                 aux: bool, gamma_ref: float):
         super().__init__()
-        weights = {**DEFAULT_WEIGHTS, **(weights or {})}
-        unknown = set(weights) - set(LOSS_TERMS)
-        if unknown:
-            raise ValueError(f"unknown loss terms {sorted(unknown)}; known: {LOSS_TERMS}")
+        if set(weights) != set(LOSS_TERMS):
+            raise ValueError(f"loss weights {sorted(weights)} must name exactly the terms {LOSS_TERMS}")
         self.num_classes, self.matcher, self.weights = num_classes, matcher, weights
         self.aux, self.gamma_ref = aux, gamma_ref
         class_weight = torch.ones(num_classes + 1)

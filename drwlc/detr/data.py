@@ -26,9 +26,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
-from torch.utils.data import Dataset
+from torch.utils.data import DataLoader, Dataset, DistributedSampler
 
 from drwlc.coco import read_labels
+from drwlc.config import from_params
 from drwlc.detr.augment import AugmentConfig, augment_layers, layers_of, letterbox_transform, warp
 from drwlc.errors import InputError
 from drwlc.io import read_rgb
@@ -161,7 +162,7 @@ class RenderDataset(_CocoImages):
         if augment_cfg is None:
             augment_cfg = AugmentConfig(enabled=False)
         elif isinstance(augment_cfg, dict):
-            augment_cfg = AugmentConfig.from_dict(augment_cfg)
+            augment_cfg = from_params(AugmentConfig, augment_cfg, "learn.augment")
         self.augment_cfg = augment_cfg
         self.seed = int(seed)
         for im in self.images:
@@ -209,6 +210,42 @@ class ImageDataset(_CocoImages):
         return self._item(image, index, boxes, poses, labels, (r, px, py))
 
 
+class Batches:
+    """Batches of (index, epoch) keys for each step, from a DistributedSampler per epoch."""
+
+    def __init__(self, dataset: RenderDataset, batch_size: int, ctx, seed: int, num_workers: int):
+        if batch_size % ctx.world:
+            raise InputError(f"params.yaml: learn.batch_size={batch_size} is not divisible by the "
+                             f"{ctx.world} processes")
+        self.dataset, self.per_rank, self.num_workers = dataset, batch_size // ctx.world, num_workers
+        self.sampler = DistributedSampler(dataset, num_replicas=ctx.world, rank=ctx.rank, shuffle=True,
+                                          seed=seed, drop_last=True)
+        self.steps_per_epoch = len(self.sampler) // self.per_rank
+        if self.steps_per_epoch == 0:
+            raise InputError(f"params.yaml: learn.batch_size={batch_size} is larger than the "
+                             f"{len(dataset)} training images")
+
+    def from_step(self, step: int):
+        """Yield (images, targets) for steps step, step + 1, ... without end."""
+        epoch, offset = divmod(step, self.steps_per_epoch)
+        while True:
+            self.sampler.set_epoch(epoch)
+            idx = list(self.sampler)
+            keys = [[(i, epoch) for i in idx[b * self.per_rank:(b + 1) * self.per_rank]]
+                    for b in range(offset, self.steps_per_epoch)]
+            if self.num_workers:
+                yield from DataLoader(self.dataset, batch_sampler=keys, collate_fn=collate,
+                                      num_workers=self.num_workers)
+            else:
+                for batch in keys:
+                    yield collate([self.dataset[k] for k in batch])
+            epoch, offset = epoch + 1, 0
+
+    def epoch_end(self, step: int) -> int | None:
+        """The epoch that `step` steps complete, or None mid-epoch."""
+        return step // self.steps_per_epoch if step % self.steps_per_epoch == 0 else None
+
+
 def render_meta(labels: dict, root: str | Path) -> dict:
     """What the checkpoint records about the training renders: ``fov_deg`` and ``render_size``.
 
@@ -216,15 +253,10 @@ def render_meta(labels: dict, root: str | Path) -> dict:
     root, else from the labels' ``info.fov_deg``; inference needs it to read gamma for
     another camera, so its absence is an error. The render size is the images' longer side.
     """
-    import json
+    from drwlc.watch import META_FILE, read_watch_meta
 
-    where = Path(root) / "watch.json"
-    fov = None
-    if where.is_file():
-        try:
-            fov = json.loads(where.read_text()).get("fov_deg")
-        except (json.JSONDecodeError, AttributeError):
-            raise InputError(f"{where}: does not parse as a JSON object") from None
+    where = Path(root) / META_FILE
+    fov = read_watch_meta(root).get("fov_deg") if where.is_file() else None
     if fov is None:
         fov = (labels.get("info") or {}).get("fov_deg")
     if isinstance(fov, bool) or not isinstance(fov, (int, float)) or not 0 < fov < 180:

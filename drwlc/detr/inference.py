@@ -24,15 +24,18 @@ import torch
 from drwlc.detr.box_ops import box_cxcywh_to_xyxy
 from drwlc.detr.data import letterbox
 from drwlc.detr.model import DETRDR
-from drwlc.detr.train import read_checkpoint
+from drwlc.detr.checkpoint import read_model_checkpoint
 from drwlc.errors import InputError
+
+# One object to find: the best query of each image (evaluate, detect and check all keep this).
+DEFAULT_TOP_K = 1
 
 
 def load_model(checkpoint_path: str | Path, device: str | torch.device = "cpu") -> DETRDR:
     """The trained model of a checkpoint, in eval mode, with its training facts attached:
     ``category_ids``, ``categories``, ``trained_steps``, ``meta`` (the checkpoint's
     render description) and from it ``fov_deg`` and ``render_size`` (None when unknown)."""
-    state = read_checkpoint(checkpoint_path, map_location="cpu")
+    state = read_model_checkpoint(checkpoint_path)
     model = DETRDR.from_config(state["model_config"])
     model.load_state_dict(state["model"])
     model.category_ids = list(state["category_ids"])
@@ -53,7 +56,8 @@ def _check_image(img, i: int) -> np.ndarray:
 
 
 @torch.no_grad()
-def predict(model: DETRDR, images: Sequence[np.ndarray], score_threshold: float = 0.05, top_k: int | None = 8,
+def predict(model: DETRDR, images: Sequence[np.ndarray], score_threshold: float = 0.05,
+            top_k: int | None = DEFAULT_TOP_K,
             batch_size: int = 32, image_ids: Sequence[int] | None = None) -> list[dict]:
     """COCO results for a list of H x W x 3 uint8 RGB images (any sizes).
 
@@ -114,7 +118,7 @@ def _image_results(image_id, hw, transform, scores, labels, boxes, poses, catego
 
 
 def predict_coco_set(model: DETRDR, labels: dict, root: str | Path, score_threshold: float = 0.05,
-                     top_k: int | None = 8, batch_size: int = 32) -> list[dict]:
+                     top_k: int | None = DEFAULT_TOP_K, batch_size: int = 32) -> list[dict]:
     """COCO results for every image of a COCO labels dict, its file names relative to root.
 
     The results carry the labels' image ids, so `drwlc.metrics.score(labels, results)`

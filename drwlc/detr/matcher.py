@@ -29,11 +29,17 @@ def assign(cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 class HungarianMatcher(nn.Module):
-    def __init__(self, cost_class: float = 1.0, cost_bbox: float = 5.0, cost_giou: float = 2.0):
+    """The costs come from learn's `drwlc.detr.config.MatcherConfig` (`from_config`)."""
+
+    def __init__(self, cost_class: float, cost_bbox: float, cost_giou: float):
         super().__init__()
         if cost_class == 0 and cost_bbox == 0 and cost_giou == 0:
             raise ValueError("all matching costs are zero")
         self.cost_class, self.cost_bbox, self.cost_giou = cost_class, cost_bbox, cost_giou
+
+    @classmethod
+    def from_config(cls, cfg) -> "HungarianMatcher":
+        return cls(cfg.cost_class, cfg.cost_bbox, cfg.cost_giou)
 
     def cost_matrix(self, logits: torch.Tensor, boxes: torch.Tensor, target: dict) -> torch.Tensor:
         """logits (Q, K+1), boxes (Q, 4) and one image's targets (n objects) -> cost (Q, n)."""

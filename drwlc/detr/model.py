@@ -8,31 +8,15 @@ the network standardises them itself, so callers never need to know its statisti
 
 from __future__ import annotations
 
-from typing import Sequence
-
 import torch
 from torch import nn
 
+from drwlc.config import from_params, to_dict
 from drwlc.detr import pose as pose_code
+from drwlc.detr.config import ModelConfig
 from drwlc.detr.backbone import Backbone
 from drwlc.detr.position_encoding import PositionEmbeddingSine
 from drwlc.detr.transformer import Transformer
-
-# Model defaults (about 1.9 M parameters); the learn stage's sizes are DEFAULT_CONFIG in drwlc.detr.train.
-MODEL_DEFAULTS = {
-    "input_size": 96,            # square network input in pixels (a multiple of the stride)
-    "channels": [32, 64, 128, 256],
-    "d_model": 128,
-    "nhead": 8,
-    "enc_layers": 2,
-    "dec_layers": 2,
-    "ffn_dim": 512,
-    "dropout": 0.1,
-    "num_queries": 8,
-    "num_classes": 1,
-    "gamma_ref": 1.3,            # reference distance of the pose code (the rig radius)
-}
-
 
 class MLP(nn.Module):
     """`num_layers` linear layers with ReLU between them."""
@@ -52,34 +36,33 @@ class MLP(nn.Module):
 
 
 class DETRDR(nn.Module):
-    """Backbone + transformer + class, box and pose heads; `config` rebuilds it."""
+    """Backbone + transformer + class, box and pose heads, built from a `ModelConfig`;
+    ``model.config`` (plain values) rebuilds it with `from_config`."""
 
-    def __init__(self, input_size: int = 96, channels: Sequence[int] = (32, 64, 128, 256),
-                 d_model: int = 128, nhead: int = 8, enc_layers: int = 2, dec_layers: int = 2,
-                 ffn_dim: int = 512, dropout: float = 0.1, num_queries: int = 8,
-                 num_classes: int = 1, gamma_ref: float = 1.3):
+    def __init__(self, cfg: ModelConfig):
         super().__init__()
-        self.config = {"input_size": int(input_size), "channels": [int(c) for c in channels],
-                       "d_model": int(d_model), "nhead": int(nhead), "enc_layers": int(enc_layers),
-                       "dec_layers": int(dec_layers), "ffn_dim": int(ffn_dim), "dropout": float(dropout),
-                       "num_queries": int(num_queries), "num_classes": int(num_classes),
-                       "gamma_ref": float(gamma_ref)}
-        self.num_classes = num_classes
-        self.gamma_ref = float(gamma_ref)
-        self.backbone = Backbone(channels)
-        self.input_proj = nn.Conv2d(self.backbone.num_channels, d_model, 1)
-        self.position = PositionEmbeddingSine(d_model)
-        self.transformer = Transformer(d_model, nhead, enc_layers, dec_layers, ffn_dim, dropout)
-        self.query_embed = nn.Embedding(num_queries, d_model)
-        self.class_head = nn.Linear(d_model, num_classes + 1)
-        self.box_head = MLP(d_model, d_model, 4, 3)
-        self.pose_head = MLP(d_model, d_model, 4, 3)
+        self.config = to_dict(cfg)
+        self.num_classes = cfg.num_classes
+        self.gamma_ref = float(cfg.gamma_ref)
+        self.backbone = Backbone(cfg.channels)
+        self.input_proj = nn.Conv2d(self.backbone.num_channels, cfg.d_model, 1)
+        self.position = PositionEmbeddingSine(cfg.d_model)
+        self.transformer = Transformer(cfg.d_model, cfg.nhead, cfg.enc_layers, cfg.dec_layers, cfg.ffn_dim,
+                                       cfg.dropout)
+        self.query_embed = nn.Embedding(cfg.num_queries, cfg.d_model)
+        self.class_head = nn.Linear(cfg.d_model, cfg.num_classes + 1)
+        self.box_head = MLP(cfg.d_model, cfg.d_model, 4, 3)
+        self.pose_head = MLP(cfg.d_model, cfg.d_model, 4, 3)
         self.register_buffer("pixel_mean", torch.tensor([0.5, 0.5, 0.5]).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("pixel_std", torch.tensor([0.25, 0.25, 0.25]).view(1, 3, 1, 1), persistent=False)
 
     @classmethod
-    def from_config(cls, config: dict) -> "DETRDR":
-        return cls(**{**MODEL_DEFAULTS, **config})
+    def from_config(cls, config: dict | ModelConfig, where: str = "model") -> "DETRDR":
+        """A model from a `ModelConfig` or its plain values (a checkpoint's ``model_config``;
+        keys left out take the defaults)."""
+        if not isinstance(config, ModelConfig):
+            config = from_params(ModelConfig, config, where)
+        return cls(config)
 
     def forward(self, images: torch.Tensor) -> dict:
         """images (B, 3, H, W) in [0, 1] -> dict of per-query predictions:

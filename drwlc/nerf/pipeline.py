@@ -3,7 +3,7 @@
 Nothing is written under `out` or the metrics / figure paths unless every step succeeds:
 the fitted folder is assembled in a temporary directory and renamed into place, the metrics
 and figure are written by atomic renames after it. The only thing a failed run leaves is
-the resumable checkpoint in `cfg.resume_dir`, which is not an output.
+the resumable checkpoint in `resume_dir`, which is not an output.
 """
 
 from __future__ import annotations
@@ -14,13 +14,15 @@ from pathlib import Path
 
 import torch
 
+from drwlc.config import to_dict
 from drwlc.errors import InputError
 from drwlc.io import atomic_dir, write_json
 from drwlc.nerf.artifact import write_artifact
 from drwlc.nerf.config import NerfFitConfig
 from drwlc.nerf.data import load_capture
 from drwlc.nerf.report import evaluate, heldout_available, heldout_figure, load_heldout
-from drwlc.nerf.train import bake_tree, clear_checkpoint, fit, select_device, write_curve
+from drwlc.nerf.train import bake_tree, clear_checkpoint, fit, select_device
+from drwlc.training.log import write_curve
 
 
 def rig_radius(rig: Path, capture) -> float:
@@ -35,23 +37,21 @@ def rig_radius(rig: Path, capture) -> float:
     return float((capture.c2w[:, :3, 3] - centre).norm(dim=1).median())
 
 
-def run_nerf_fit(params: dict, rig: Path, heldout: Path, out: Path, reports: Path,
-                 where: str = "params.yaml: nerf_fit", progress: bool = True) -> dict:
+def run_nerf_fit(cfg: NerfFitConfig, rig, heldout, out, reports, resume_dir, progress: bool = True) -> dict:
     """Fit the NeRF to `rig`, write `out` (tree + network + meta) and `reports` (metrics, curve,
-    figure); returns the metrics."""
-    cfg = NerfFitConfig.from_params(params, where)
+    figure); returns the metrics. The fit checkpoints into `resume_dir` (removed on success)."""
     torch.set_num_threads(cfg.threads)
     # The samplers index CPU tensors throughout, so `auto` means the CPU here and an explicit
     # CUDA device is refused plainly rather than half-used.
     if cfg.device != "auto" and select_device(cfg.device).type != "cpu":
-        raise InputError(f"{where}.device={cfg.device!r}: this build of nerf_fit runs on the CPU only")
+        raise InputError(f"params.yaml: nerf_fit.device={cfg.device!r}: this build of nerf_fit runs on the CPU only")
     rig, heldout, out, reports = Path(rig), Path(heldout), Path(out), Path(reports)
     t0 = time.perf_counter()
     capture = load_capture(rig, cfg.min_frames, cfg.centre_tolerance)
     # Check the held-out set before spending minutes on the fit.
     held = load_heldout(heldout) if heldout_available(heldout) else None
 
-    resume = Path(cfg.resume_dir)
+    resume = Path(resume_dir)
     result = fit(capture, cfg, resume_dir=resume, progress=progress)
     fit_seconds = result.train_seconds
     t_bake = time.perf_counter()
@@ -86,7 +86,7 @@ def run_nerf_fit(params: dict, rig: Path, heldout: Path, out: Path, reports: Pat
     meta = {"fov_deg": capture.fov_deg, "rig_radius": rig_radius(rig, capture),
             "image_size": [capture.intrinsics.width, capture.intrinsics.height],
             "centre": [float(v) for v in capture.centre], "aabb": result.field.aabb.tolist(),
-            "frames": capture.count, "config": cfg.to_dict(),
+            "frames": capture.count, "config": to_dict(cfg),
             "fit": {k: metrics[k] for k in ("fit_seconds", "steps", "train_psnr")}}
     with atomic_dir(out) as tmp:
         write_artifact(tmp, tree, result.field, result.occupancy, sampling, meta, result.log_gain)
@@ -94,8 +94,8 @@ def run_nerf_fit(params: dict, rig: Path, heldout: Path, out: Path, reports: Pat
     reports.mkdir(parents=True, exist_ok=True)
     with atomic_dir(reports / "live") as tmp:
         write_curve(result.history, tmp)
-    if held is not None and cfg.figure_views > 0:
-        heldout_figure(held, tree_eval["rgb"], tree_eval["per_view"], reports / "heldout.png", cfg.figure_views)
+    if held is not None and cfg.figure_count > 0:
+        heldout_figure(held, tree_eval["rgb"], tree_eval["per_view"], reports / "heldout.png", cfg.figure_count)
         write_json(reports / "heldout_per_view.json", {"tree": tree_eval["per_view"], "network": net_eval["per_view"]})
     else:
         metrics["note"] = f"{heldout}: no ground truth (real capture); held-out metrics skipped"

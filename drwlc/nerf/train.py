@@ -4,14 +4,12 @@
 white backdrop: the backdrop is the renderer's background colour, so the field learns the
 object only. Per-image colour gains (normalised to a geometric mean of 1 over the capture)
 absorb each camera's exposure and white balance. A checkpoint is written atomically every
-`checkpoint_interval` steps; a run with the same data and knobs resumes from it.
+`checkpoint_every` steps and continued under the one resume policy (`drwlc.training.checkpoint`).
 """
 
 from __future__ import annotations
 
 import hashlib
-import io
-import json
 import math
 import shutil
 import time
@@ -22,8 +20,8 @@ import torch
 import torch.nn.functional as F
 from tqdm import tqdm
 
+from drwlc.config import to_dict
 from drwlc.errors import InputError
-from drwlc.io import atomic_write_bytes
 from drwlc.nerf.config import NerfFitConfig
 from drwlc.nerf.data import Capture, carve, estimate_aabb, foreground_masks
 from drwlc.nerf.field import GridField
@@ -32,8 +30,12 @@ from drwlc.nerf.rays import camera_rays
 from drwlc.nerf.render import Renderer, SamplingConfig
 from drwlc.nerf.sampling import packed_weights, ray_bounds, valid_samples
 from drwlc.nerf.tree import NerfTree
+from drwlc.training.checkpoint import resume_state, save_checkpoint
+from drwlc.training.schedule import Schedule
+from drwlc.training.step import optimiser_step
 
 CHECKPOINT = "checkpoint.pt"
+CHECKPOINT_FORMAT = "drwlc-nerf-fit/1"
 
 
 @dataclass
@@ -79,9 +81,9 @@ def make_occupancy(capture: Capture, cfg: NerfFitConfig, aabb: torch.Tensor, mas
     return occ
 
 
-def fingerprint(capture: Capture, cfg: NerfFitConfig) -> str:
-    h = hashlib.sha256(json.dumps(cfg.fingerprint_dict(), sort_keys=True, default=str).encode())
-    h.update(capture.images.numpy().tobytes())
+def fingerprint(capture: Capture) -> str:
+    """What a resumed fit must share with its checkpoint besides the parameters: the capture."""
+    h = hashlib.sha256(capture.images.numpy().tobytes())
     h.update(capture.c2w.numpy().tobytes())
     return h.hexdigest()
 
@@ -90,7 +92,7 @@ def fit(capture: Capture, cfg: NerfFitConfig, resume_dir: Path | None = None, pr
     """Train the network field on `capture`; resumable from `resume_dir`/checkpoint.pt.
 
     The curve is kept in `FitResult.history` (and in the checkpoint, so a resumed run has all
-    of it); `write_curve` logs it with dvclive afterwards. dvclive is not used during the fit
+    of it); `drwlc.training.log.write_curve` logs it with dvclive afterwards. dvclive is not used during the fit
     because importing it (it imports dvc) slowed the training loop several-fold on 2 cores.
     """
     torch.manual_seed(cfg.seed)
@@ -125,34 +127,31 @@ def fit(capture: Capture, cfg: NerfFitConfig, resume_dir: Path | None = None, pr
     opt = torch.optim.Adam(groups, betas=(0.9, 0.99))
     base_lrs = [g["lr"] for g in opt.param_groups]
 
-    fp = fingerprint(capture, cfg)
+    fp = fingerprint(capture)
     start, history, elapsed, bounds = 0, [], 0.0, None
     ckpt_path = Path(resume_dir) / CHECKPOINT if resume_dir else None
-    if ckpt_path is not None and ckpt_path.is_file():
-        try:
-            ck = torch.load(ckpt_path, map_location="cpu", weights_only=False)
-        except Exception:  # noqa: BLE001 - an unreadable checkpoint is just not resumed
-            ck = None
-        if ck is not None and ck.get("fingerprint") == fp:
-            field.load_state_dict(ck["field"])
-            opt.load_state_dict(ck["optimizer"])
-            with torch.no_grad():
-                log_gain.copy_(ck["log_gain"])
-            occ = OccupancyGrid.from_state(ck["occupancy"])
-            renderer.occupancy = occ
-            gen.set_state(ck["generator"])
-            start, history, elapsed = ck["step"], ck["history"], ck["elapsed"]
-            bounds = ck.get("bounds")
+    ck = resume_state(ckpt_path, CHECKPOINT_FORMAT, to_dict(cfg), fp, cfg.steps, "nerf_fit", cfg.EXECUTION,
+                      data="another capture") if ckpt_path is not None else None
+    if ck is not None:
+        field.load_state_dict(ck["field"])
+        opt.load_state_dict(ck["optimizer"])
+        with torch.no_grad():
+            log_gain.copy_(ck["log_gain"])
+        occ = OccupancyGrid.from_state(ck["occupancy"])
+        renderer.occupancy = occ
+        gen.set_state(ck["generator"])
+        start, history, elapsed = ck["step"], ck["history"], ck["elapsed"]
+        bounds = ck.get("bounds")
     resumed_from = start
 
     t_start = time.perf_counter() - elapsed
     bar = tqdm(range(start, cfg.steps), initial=start, total=cfg.steps, desc="nerf_fit", unit="step",
                disable=not progress, mininterval=1.0)
     ema_mse = None
+    schedule = Schedule(cfg.steps, min_ratio=cfg.lr_min_ratio, shape="exponential")
+    params = [p for g in opt.param_groups for p in g["params"]]
     for step in bar:
-        frac = step / max(1, cfg.steps)
-        for g, lr0 in zip(opt.param_groups, base_lrs):
-            g["lr"] = lr0 * cfg.lr_final ** frac
+        schedule.apply(opt, base_lrs, step)
         if step % cfg.occupancy_interval == 0:
             occ.update(field, cfg.occupancy_momentum, cfg.occupancy_threshold, step_len, generator=gen)
         # Bounds follow the occupancy every `bounds_every` updates; a resumed run restores the
@@ -171,36 +170,25 @@ def fit(capture: Capture, cfg: NerfFitConfig, resume_dir: Path | None = None, pr
         loss = mse
         if cfg.tv_weight > 0:
             loss = loss + cfg.tv_weight * field.total_variation()
-        if not torch.isfinite(loss):
-            raise InputError(f"nerf_fit: non-finite loss ({float(loss.detach())}) at step {step}; "
-                             f"lower nerf_fit.lr_grid / lr_mlp or check the capture images")
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
+        optimiser_step(loss, opt, params, 0.0, {"loss": float(loss.detach())}, "nerf_fit", step + 1,
+                       "nothing was written (lower nerf_fit.lr_grid / lr_mlp or check the capture images)")
         m = float(mse.detach())
         ema_mse = m if ema_mse is None else 0.9 * ema_mse + 0.1 * m
-        if step % cfg.log_interval == 0 or step == cfg.steps - 1:
+        if step % cfg.log_every == 0 or step == cfg.steps - 1:
             p = psnr_from_mse(ema_mse)
             bar.set_postfix(loss=f"{m:.5f}", psnr=f"{p:.2f}", occ=f"{occ.occupied_fraction:.3f}",
                             fine=out["n_fine"])
             history.append({"step": step, "loss": m, "psnr": p})
-        if ckpt_path is not None and ((step + 1) % cfg.checkpoint_interval == 0) and step + 1 < cfg.steps:
-            save_checkpoint(ckpt_path, fp, step + 1, field, opt, log_gain, occ, gen, history,
-                            time.perf_counter() - t_start, bounds)
+        if ckpt_path is not None and ((step + 1) % cfg.checkpoint_every == 0) and step + 1 < cfg.steps:
+            save_checkpoint(ckpt_path, {
+                "format": CHECKPOINT_FORMAT, "config": to_dict(cfg), "fingerprint": fp, "step": step + 1,
+                "field": field.state_dict(), "optimizer": opt.state_dict(), "log_gain": log_gain.detach(),
+                "occupancy": occ.state_dict(), "generator": gen.get_state(), "history": history,
+                "elapsed": time.perf_counter() - t_start, "bounds": bounds})
     bar.close()
     return FitResult(field=field, occupancy=occ, sampling=sampling, log_gain=log_gain.detach(),
                      steps=cfg.steps, train_seconds=time.perf_counter() - t_start, history=history,
                      resumed_from=resumed_from)
-
-
-def save_checkpoint(path: Path, fp: str, step: int, field, opt, log_gain, occ, gen, history, elapsed,
-                    bounds=None) -> None:
-    """Everything the loop needs to continue exactly where it stopped, written atomically."""
-    buf = io.BytesIO()
-    torch.save({"fingerprint": fp, "step": step, "field": field.state_dict(), "optimizer": opt.state_dict(),
-                "log_gain": log_gain.detach(), "occupancy": occ.state_dict(), "generator": gen.get_state(),
-                "history": history, "elapsed": elapsed, "bounds": bounds}, buf)
-    atomic_write_bytes(path, buf.getvalue())
 
 
 def clear_checkpoint(resume_dir: Path | None) -> None:
@@ -277,14 +265,3 @@ def compact_tree(tree: NerfTree, keep_brick: torch.Tensor) -> NerfTree:
     return NerfTree(occ, tree.subdiv, new_index, sig, sh)
 
 
-def write_curve(history: list[dict], live_dir: Path) -> None:
-    """Log the training curve (train/loss, train/psnr by step) with dvclive into `live_dir`."""
-    from dvclive import Live
-
-    live = Live(dir=str(live_dir), resume=False, dvcyaml=None, save_dvc_exp=False, report=None)
-    for h in history:
-        live.step = int(h["step"])
-        live.log_metric("train/loss", float(h["loss"]))
-        live.log_metric("train/psnr", float(h["psnr"]))
-        live.next_step()
-    live.end()

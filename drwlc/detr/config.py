@@ -1,0 +1,113 @@
+"""The `learn` section of params.yaml: DETR-DR's model, loss, matcher, augmentation and training.
+
+The defaults are params.yaml's (tests/test_config.py holds them to it), sized for the 2-core
+CPU (DESIGN.md): a 64 px input (the 128 px renders are resampled once, with the
+augmentation) to an 8 x 8 feature map (3 stages, stride 8), no dropout, a camera's look
+(`drwlc.effects`) on the clean renders, 4 queries (one object an image: fewer queries,
+fewer duplicates), pose weighted 5 so the shared features learn the viewpoint alongside the
+box instead of after it, and one thread: on a shared 2-core machine two threads a process
+oversubscribe the cores and run several times slower.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+from drwlc.config import knob
+from drwlc.detr.augment import AugmentConfig
+from drwlc.detr.criterion import LOSS_TERMS
+from drwlc.training.dist import DEVICES
+
+INF = math.inf
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """DETR-DR's architecture (about 1.3 M parameters at the defaults)."""
+
+    input_size: int = knob(64, 16, 4096)            # square network input, a multiple of the stride
+    channels: list[int] = knob([32, 64, 128], items=(1, None))  # backbone stage widths; stride 2^len
+    d_model: int = knob(128, 4, None)
+    nhead: int = knob(8, 1, None)
+    enc_layers: int = knob(2, 0, None)
+    dec_layers: int = knob(2, 1, None)
+    ffn_dim: int = knob(512, 1, None)
+    dropout: float = knob(0.0, 0.0, 0.9)
+    num_queries: int = knob(4, 1, None)
+    num_classes: int = knob(1, 1, None)
+    gamma_ref: float = knob(1.3, 1e-6, None)        # reference distance of the pose code (the rig radius)
+
+    @property
+    def stride(self) -> int:
+        return 2 ** len(self.channels)
+
+    def validate(self, where) -> None:
+        if not self.channels:
+            raise where.error(f".channels={self.channels!r} must be a non-empty list of positive integers")
+        if self.input_size % self.stride:
+            raise where.error(f".input_size={self.input_size} must be a multiple of the backbone's stride "
+                              f"{self.stride} (2 ^ len(channels))")
+        if self.d_model % self.nhead or self.d_model % 4:
+            raise where.error(f".d_model={self.d_model} must be a multiple of 4 and of nhead={self.nhead}")
+
+
+@dataclass(frozen=True)
+class LossConfig:
+    """Weights of DETR-DR's set loss (`drwlc.detr.criterion`); a weight of 0 drops its term."""
+
+    ce: float = knob(1.0, 0.0, None)
+    bbox: float = knob(5.0, 0.0, None)
+    giou: float = knob(2.0, 0.0, None)
+    theta: float = knob(5.0, 0.0, None)
+    phi: float = knob(5.0, 0.0, None)
+    gamma: float = knob(2.0, 0.0, None)
+    eos_coef: float = knob(0.1, 0.0, 1.0)   # weight of the "no object" class
+    aux: bool = knob(True)                  # the loss on every decoder layer
+
+    def weights(self) -> dict:
+        return {k: getattr(self, k) for k in LOSS_TERMS}
+
+    def validate(self, where) -> None:
+        if not any(self.weights().values()):
+            raise where.error(": every loss weight is 0")
+
+
+@dataclass(frozen=True)
+class MatcherConfig:
+    """Costs of the Hungarian matching of queries to objects."""
+
+    cost_class: float = knob(1.0, 0.0, None)
+    cost_bbox: float = knob(5.0, 0.0, None)
+    cost_giou: float = knob(2.0, 0.0, None)
+
+    def validate(self, where) -> None:
+        if not (self.cost_class or self.cost_bbox or self.cost_giou):
+            raise where.error(": every matching cost is 0")
+
+
+@dataclass(frozen=True)
+class LearnConfig:
+    seed: int = knob(0, 0, 2**31 - 1)
+    device: str = knob("auto", choices=DEVICES)
+    nproc: int = knob(1, 1, 256)            # processes (torchrun) for distributed training
+    threads: int = knob(1, 0, 1024)         # CPU threads a process; 0: cores / processes
+    model: ModelConfig = knob(ModelConfig())
+    steps: int = knob(1500, 1, None)
+    batch_size: int = knob(32, 1, None)     # global batch, split across processes
+    lr: float = knob(5e-4, 0.0, None)
+    lr_min_ratio: float = knob(0.05, 0.0, 1.0)  # cosine decay to lr * lr_min_ratio
+    warmup_steps: int = knob(50, 0, None)
+    weight_decay: float = knob(1e-4, 0.0, None)
+    grad_clip: float = knob(0.1, 0.0, None)     # max gradient norm, as DETR (0: no clipping)
+    loss: LossConfig = knob(LossConfig())
+    matcher: MatcherConfig = knob(MatcherConfig())
+    augment: AugmentConfig = knob(AugmentConfig())
+    checkpoint_every: int = knob(250, 1, None)
+    log_every: int = knob(10, 1, None)
+    num_workers: int = knob(0, 0, 64)
+
+    # What changes how a run executes, not what it computes (`drwlc.training.checkpoint`).
+    EXECUTION: ClassVar[tuple] = ("device", "nproc", "threads", "num_workers", "checkpoint_every", "log_every",
+                                  "steps")

@@ -1,0 +1,83 @@
+"""Where a training process runs: rank, world size, device and CPU threads (torchrun-aware)."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import torch
+from torch import distributed as dist
+
+from drwlc.errors import InputError
+
+DEVICES = ("auto", "cpu", "cuda")
+
+
+def resolve_device(pref: str, local_rank: int = 0, where: str = "device") -> torch.device:
+    """`auto` takes CUDA where present, else the CPU; `cuda` without CUDA is an InputError."""
+    if pref == "cpu" or (pref == "auto" and not torch.cuda.is_available()):
+        return torch.device("cpu")
+    if not torch.cuda.is_available():
+        raise InputError(f"params.yaml: {where}=cuda but no CUDA device is available")
+    return torch.device("cuda", local_rank % torch.cuda.device_count())
+
+
+class Context:
+    """This process under torchrun (or alone): use as a context manager around training.
+
+    Entering sets torch's CPU threads (`threads`; 0 means cores / local processes under
+    torchrun, torch's default alone) and joins the process group (gloo on CPU, nccl on
+    GPU); leaving restores the threads and leaves the group.
+    """
+
+    def __init__(self, device_pref: str, threads: int = 0, where: str = "device"):
+        self.threads = threads
+        self.world = int(os.environ.get("WORLD_SIZE", "1"))
+        self.rank = int(os.environ.get("RANK", "0"))
+        self.local_rank = int(os.environ.get("LOCAL_RANK", "0"))
+        self.device = resolve_device(device_pref, self.local_rank, where)
+        self.distributed = self.world > 1
+
+    def __enter__(self) -> "Context":
+        self._threads_before = torch.get_num_threads()
+        if self.threads:
+            torch.set_num_threads(self.threads)
+        elif self.distributed and self.device.type == "cpu":
+            local_world = int(os.environ.get("LOCAL_WORLD_SIZE", str(self.world)))
+            torch.set_num_threads(max(1, (os.cpu_count() or 1) // local_world))
+        if self.distributed and not dist.is_initialized():
+            if self.device.type == "cuda":
+                torch.cuda.set_device(self.device)
+            dist.init_process_group("nccl" if self.device.type == "cuda" else "gloo")
+        return self
+
+    def __exit__(self, *exc) -> None:
+        torch.set_num_threads(self._threads_before)
+        if self.distributed and dist.is_initialized():
+            dist.destroy_process_group()
+
+    @property
+    def main(self) -> bool:
+        return self.rank == 0
+
+    def all_mean(self, x: torch.Tensor) -> torch.Tensor:
+        """The mean of `x` over the processes (x itself when alone)."""
+        if self.distributed:
+            x = x.clone()
+            dist.all_reduce(x)
+            x /= self.world
+        return x
+
+    def barrier(self) -> None:
+        if self.distributed:
+            dist.barrier()
+
+
+def step_seed(seed: int, step: int, rank: int) -> int:
+    """The torch seed of one training step in one process (dropout draws)."""
+    return int(np.random.SeedSequence([seed, step, rank]).generate_state(1)[0])
+
+
+def to_device(target: dict, device) -> dict:
+    """A target dict with its tensors on `device` (other values as they are)."""
+    return {k: v.to(device) if isinstance(v, torch.Tensor) else v for k, v in target.items()}
