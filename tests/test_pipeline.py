@@ -48,6 +48,7 @@ def _run(args, cwd):
     # user's checkout: `dvc status` must stay clean all the same.
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
                DVC_NO_ANALYTICS="1", PYTHONPATH=str(cwd))
+    env.pop("PYTHONDONTWRITEBYTECODE", None)  # write bytecode, as most Pythons do
     return subprocess.run(args, cwd=cwd, capture_output=True, text=True, env=env)
 
 
