@@ -97,18 +97,11 @@ def detect(args) -> int:
 
 def summary(args) -> int:
     """Print the headline numbers of an evaluate run and where the rest lives."""
-    import json
-
     from drwlc.evaluate import summary_table
+    from drwlc.io import read_json
 
     path = Path(args.metrics)
-    if not path.is_file():
-        raise InputError(f"{path}: not found (run `dvc repro` first)")
-    try:
-        metrics = json.loads(path.read_text())
-    except json.JSONDecodeError as e:
-        raise InputError(f"{path}: does not parse as JSON ({e})") from None
-    print(summary_table(metrics))
+    print(summary_table(read_json(path, "metrics file", "run `dvc repro` first")))
     print(f"\nErrors in degrees. Every metric: `dvc metrics show --md`, {path}; tables with the paper's "
           "numbers: reports/tables.md; figures: reports/evaluate/.")
     return 0

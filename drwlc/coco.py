@@ -7,12 +7,11 @@ a list of {image_id, category_id, bbox, score, theta, phi, gamma}.
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
 from drwlc.errors import InputError
-from drwlc.io import write_json
+from drwlc.io import read_json, write_json
 
 DEFAULT_CATEGORIES = [{"id": 1, "name": "object", "supercategory": "object"}]
 POSE_KEYS = ("theta", "phi", "gamma")
@@ -54,12 +53,9 @@ class CocoBuilder:
 def read_labels(path: str | os.PathLike) -> dict:
     """Read a COCO labels file and check the fields drwlc relies on."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: COCO labels file not found")
-    try:
-        doc = json.loads(path.read_text())
-    except json.JSONDecodeError as e:
-        raise InputError(f"{path}: does not parse as JSON ({e})") from None
+    doc = read_json(path, "COCO labels file")
+    if not isinstance(doc, dict):
+        raise InputError(f"{path}: expected a COCO object with images, annotations and categories")
     for key in ("images", "annotations", "categories"):
         if not isinstance(doc.get(key), list):
             raise InputError(f"{path}: missing list field {key!r}")

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import tempfile
 import time
 from dataclasses import dataclass
@@ -28,7 +27,7 @@ from drwlc.config import knob
 from drwlc.detr.inference import DEFAULT_TOP_K
 from drwlc.errors import InputError
 from drwlc.io import atomic_write_text, read_rgb, write_json
-from drwlc.metrics import match_poses, score
+from drwlc.metrics import accumulated_cocoeval, match_poses, score
 from drwlc.poses import angle_error
 
 SETS = ("paper", "clean", "scenes")
@@ -101,24 +100,10 @@ def evaluate_model(model, eval_set: EvalSet, batch_size: int, score_threshold: f
 
 def precision_recall(labels: dict, results: list[dict], iou: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
     """COCO's interpolated precision at 101 recall points for one IoU threshold."""
-    import contextlib
-
-    from pycocotools.coco import COCO
-    from pycocotools.cocoeval import COCOeval
-
-    from drwlc.metrics import cocoeval_ground_truth
-
     recall = np.linspace(0, 1, 101)
     if not results or not labels["annotations"]:
         return recall, np.zeros_like(recall)
-    with contextlib.redirect_stdout(io.StringIO()):
-        gt = COCO()
-        gt.dataset = cocoeval_ground_truth(labels)
-        gt.createIndex()
-        dt = gt.loadRes([{k: r[k] for k in ("image_id", "category_id", "bbox", "score")} for r in results])
-        ev = COCOeval(gt, dt, iouType="bbox")
-        ev.evaluate()
-        ev.accumulate()
+    ev = accumulated_cocoeval(labels, results)
     t = int(np.argmin(np.abs(ev.params.iouThrs - iou)))
     precision = ev.eval["precision"][t, :, :, 0, -1]  # (recall, category), all areas, 100 dets
     precision = np.where(precision < 0, np.nan, precision)
@@ -324,11 +309,6 @@ def write_metrics(path: Path, metrics: dict) -> None:
                 raise InputError(f"{path}: {model}.{set_name} has non-finite metrics {bad}")
     write_json(path, metrics)
 
-
-def load_json(path: Path):
-    if not path.is_file():
-        raise InputError(f"{path}: not found")
-    return json.loads(path.read_text())
 
 
 def load_eval_sets(cfg: EvaluateConfig, label_cfg, renderer, watch_meta: dict, test: Path, tmp: Path) -> list[EvalSet]:

@@ -119,6 +119,18 @@ def read_mask(path: str | os.PathLike) -> np.ndarray:
     return img > 127
 
 
+def read_json(path: str | os.PathLike, what: str = "file", hint: str = ""):
+    """The parsed JSON of `path`; InputError naming it when it is missing (with `hint`, e.g.
+    "run the watch stage") or does not parse."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: {what} not found" + (f" ({hint})" if hint else ""))
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise InputError(f"{path}: does not parse as JSON ({e})") from None
+
+
 def load_params(path: str | os.PathLike = "params.yaml") -> dict:
     path = Path(path)
     if not path.is_file():

@@ -46,19 +46,12 @@ def cocoeval_ground_truth(labels: dict) -> dict:
     return gt
 
 
-def coco_ap(labels: dict, results: list[dict]) -> dict:
-    """{map, ap50, ap75} of the results against the labels (0 for no results; None for no GT)."""
+def accumulated_cocoeval(labels: dict, results: list[dict]):
+    """pycocotools' COCOeval of the results against the labels, evaluated and accumulated
+    (box IoU, all areas), its console output kept quiet."""
     from pycocotools.coco import COCO
     from pycocotools.cocoeval import COCOeval
 
-    if not labels["annotations"]:
-        return {"map": None, "ap50": None, "ap75": None}
-    if not results:
-        return {"map": 0.0, "ap50": 0.0, "ap75": 0.0}
-    image_ids = {int(im["id"]) for im in labels["images"]}
-    stray = sorted({int(r["image_id"]) for r in results} - image_ids)
-    if stray:
-        raise InputError(f"results name image ids not in the labels: {stray[:5]}")
     with contextlib.redirect_stdout(io.StringIO()):
         gt = COCO()
         gt.dataset = cocoeval_ground_truth(labels)
@@ -67,6 +60,21 @@ def coco_ap(labels: dict, results: list[dict]) -> dict:
         ev = COCOeval(gt, dt, iouType="bbox")
         ev.evaluate()
         ev.accumulate()
+    return ev
+
+
+def coco_ap(labels: dict, results: list[dict]) -> dict:
+    """{map, ap50, ap75} of the results against the labels (0 for no results; None for no GT)."""
+    if not labels["annotations"]:
+        return {"map": None, "ap50": None, "ap75": None}
+    if not results:
+        return {"map": 0.0, "ap50": 0.0, "ap75": 0.0}
+    image_ids = {int(im["id"]) for im in labels["images"]}
+    stray = sorted({int(r["image_id"]) for r in results} - image_ids)
+    if stray:
+        raise InputError(f"results name image ids not in the labels: {stray[:5]}")
+    ev = accumulated_cocoeval(labels, results)
+    with contextlib.redirect_stdout(io.StringIO()):
         ev.summarize()
     stats = [float(s) for s in ev.stats[:3]]
     return {k: (None if s < 0 else s) for k, s in zip(("map", "ap50", "ap75"), stats)}

@@ -38,7 +38,7 @@ import numpy as np
 import torch
 
 from drwlc.errors import InputError
-from drwlc.io import atomic_write_text
+from drwlc.io import atomic_write_text, read_json
 
 RIG_LOOP_ELEVATIONS = (0.0, 30.0, 60.0)
 RIG_LOOP_CAMERAS = 16
@@ -370,12 +370,7 @@ def read_transforms(path: str | os.PathLike, check_images: bool = True) -> Trans
     extension is tried as .png (the NeRF-synthetic habit).
     """
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: transforms.json not found")
-    try:
-        doc = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise InputError(f"{path}: does not parse as JSON ({e})") from None
+    doc = read_json(path, "transforms.json")
     if not isinstance(doc, dict):
         raise InputError(f"{path}: expected a JSON object with camera_angle_x and frames")
     if "camera_angle_x" not in doc:

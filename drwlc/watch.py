@@ -43,7 +43,7 @@ from tqdm import tqdm
 
 from drwlc.config import knob
 from drwlc.errors import InputError
-from drwlc.io import atomic_dir, atomic_write_text, write_json, write_png
+from drwlc.io import atomic_dir, atomic_write_text, read_json, write_json, write_png
 
 STRATEGIES = ("loop", "helix", "random")
 RANDOM_DISTRIBUTIONS = ("angles", "sphere")
@@ -317,12 +317,7 @@ def read_watch_meta(folder: str | os.PathLike, require: tuple = (), stage: str =
     """A watch folder's watch.json (size, fov_deg, count, gamma, strategy, ...); InputError if it
     is missing, does not parse, or lacks a key of `require` (naming the `stage` that needs it)."""
     path = Path(folder) / META_FILE
-    if not path.is_file():
-        raise InputError(f"{path}: watch metadata not found (run the watch stage)")
-    try:
-        meta = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise InputError(f"{path}: does not parse as JSON ({e})") from None
+    meta = read_json(path, "watch metadata", "run the watch stage")
     if not isinstance(meta, dict):
         raise InputError(f"{path}: expected a JSON object")
     for key in require:

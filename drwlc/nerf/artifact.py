@@ -15,13 +15,12 @@ take the same samples.
 from __future__ import annotations
 
 import io
-import json
 from pathlib import Path
 
 import torch
 
 from drwlc.errors import InputError
-from drwlc.io import atomic_write_bytes, write_json
+from drwlc.io import atomic_write_bytes, read_json, write_json
 from drwlc.nerf.field import GridField
 from drwlc.nerf.occupancy import OccupancyGrid
 from drwlc.nerf.render import Renderer, SamplingConfig
@@ -59,12 +58,7 @@ def write_artifact(folder: Path, tree: NerfTree, field: GridField, occupancy: Oc
 def read_meta(path="data/nerf") -> dict:
     """meta.json of a fitted NeRF folder; InputError if missing or unreadable."""
     p = Path(path) / META_FILE
-    if not p.is_file():
-        raise InputError(f"{p}: not found ({Path(path)} is not a fitted NeRF; run the nerf_fit stage)")
-    try:
-        meta = json.loads(p.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise InputError(f"{p}: does not parse as JSON ({e})") from None
+    meta = read_json(p, "NeRF metadata", f"{Path(path)} is not a fitted NeRF; run the nerf_fit stage")
     if not isinstance(meta, dict) or not isinstance(meta.get("sampling"), dict):
         raise InputError(f"{p}: missing field sampling (not written by nerf_fit?)")
     return meta
