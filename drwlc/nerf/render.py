@@ -11,7 +11,11 @@
   camera's viewing axis, as the simulator's depth) of what the ray meets, 0 where alpha is 0;
 * autograd is on exactly when the pose input is a tensor that requires grad (or when
   ``grad=True``): then the images are differentiable with respect to the pose. Otherwise the
-  fast path runs under ``torch.no_grad()``.
+  fast path runs: for a NerfTree the compiled ray marcher (`drwlc.nerf.march`, falling back
+  to torch with one warning when it cannot compile), else torch under ``torch.no_grad()``.
+
+`render_jacobian` gives rgb, alpha and their forward-mode Jacobians with respect to pose
+parameters (through the rays' derivatives), for render-and-compare refinement.
 """
 
 from __future__ import annotations
@@ -21,9 +25,11 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 
+from drwlc.nerf import march
 from drwlc.nerf.rays import Intrinsics, camera_rays
 from drwlc.nerf.sampling import packed_weights, pivotal_samples, ray_bounds, ray_sum, valid_samples
 from drwlc.nerf.sh import sh_basis, sh_to_rgb
+from drwlc.nerf.tree import NerfTree
 from drwlc.poses import viewpoint_to_c2w
 
 
@@ -77,6 +83,14 @@ class Renderer:
         """The field's parameters (none for a NerfTree; frozen for a loaded network)."""
         return list(self.field.parameters()) if hasattr(self.field, "parameters") else []
 
+    def compiled(self) -> bool:
+        """Whether renders without gradients take the compiled marcher: the field is a NerfTree
+        and the kernels compiled (checked, and compiled on first use, only for a tree)."""
+        return isinstance(self.field, NerfTree) and march.available()
+
+    def _arrays(self) -> "march.TreeArrays":
+        return self.field.arrays(self.occupancy)
+
     # ---- rays ---------------------------------------------------------------------------
     def render_rays(self, o: torch.Tensor, d: torch.Tensor, background=None, zscale=None,
                     t_lo=None, t_hi=None, train: bool = False, generator=None) -> dict:
@@ -86,6 +100,9 @@ class Renderer:
         s = self.sampling
         n = o.shape[0]
         bg = self.background if background is None else _background(background)
+        wants_grad = torch.is_grad_enabled() and (o.requires_grad or d.requires_grad)
+        if not train and not wants_grad and self.compiled():
+            return march.render_rays(self._arrays(), s, o, d, bg, zscale, t_lo, t_hi)
         coarse = valid_samples(self.occupancy, o, d, s.step, s.near, t_lo, t_hi, jitter=train, generator=generator)
         with torch.no_grad():
             pos = o.detach()[coarse.ray] + coarse.t[:, None] * d.detach()[coarse.ray]
@@ -127,6 +144,11 @@ class Renderer:
         if grad is None:
             grad = c2w_t.requires_grad
         c2w_t = c2w_t.to(torch.float32)
+        if not grad and self.compiled():
+            # All cameras in one call; rays start at the box entry (no ray_bounds needed).
+            bg = self.background if background is None else _background(background)
+            rgb, alpha, depth, (nc, nf) = march.render_views(self._arrays(), self.sampling, c2w_t, intrinsics, bg)
+            return RenderResult(rgb, alpha, depth, {"coarse_samples": nc, "fine_samples": nf})
         outs = {"rgb": [], "alpha": [], "depth": []}
         stats = {"coarse_samples": 0, "fine_samples": 0}
         h, w = intrinsics.height, intrinsics.width
@@ -145,6 +167,28 @@ class Renderer:
                 stats["coarse_samples"] += r["n_coarse"]
                 stats["fine_samples"] += r["n_fine"]
         return RenderResult(torch.cat(outs["rgb"]), torch.cat(outs["alpha"]), torch.cat(outs["depth"]), stats)
+
+    def render_jacobian(self, o, d, dO, dD, background=None):
+        """Rays o, d (R, 3) (unit d) and their derivatives dO, dD (R, 3, P) with respect to P
+        pose parameters -> rgb (R, 3), alpha (R,), J_rgb (R, 3, P), J_alpha (R, P).
+
+        The samples are chosen by the forward pass and held fixed; the derivative flows
+        through the sample positions o + t d, the field and the compositing, as autograd on
+        `render_rays`. Compiled (forward mode) for a NerfTree; otherwise torch autograd with
+        four backward passes (per-ray parameters, one pass an output channel).
+        """
+        bg = self.background if background is None else _background(background)
+        if self.compiled():
+            return march.render_jacobian(self._arrays(), self.sampling, o, d, dO, dD, bg)
+        o, d = torch.as_tensor(o, dtype=torch.float32), torch.as_tensor(d, dtype=torch.float32)
+        dO, dD = torch.as_tensor(dO, dtype=torch.float32), torch.as_tensor(dD, dtype=torch.float32)
+        p = torch.zeros(o.shape[0], dO.shape[-1], requires_grad=True)
+        with torch.enable_grad():
+            r = self.render_rays(o + (dO @ p[:, :, None])[..., 0], d + (dD @ p[:, :, None])[..., 0], bg)
+            outs = [r["rgb"][:, c] for c in range(3)] + [r["alpha"]]
+            grads = [torch.autograd.grad(v.sum(), p, retain_graph=True, allow_unused=True)[0] for v in outs]
+        grads = [torch.zeros_like(p) if g is None else g for g in grads]
+        return r["rgb"].detach(), r["alpha"].detach(), torch.stack(grads[:3], 1), grads[3]
 
     def render_viewpoints(self, viewpoints, size, fov_deg: float, batch_size: int = 8, background=None,
                           intrinsics: Intrinsics | None = None, grad: bool | None = None) -> RenderResult:

@@ -44,6 +44,13 @@ class NerfTree:
     def parameters(self):
         return []
 
+    def arrays(self, occupancy: OccupancyGrid | None = None):
+        """The arrays the compiled marcher reads (`drwlc.nerf.march.TreeArrays`, zero-copy),
+        marched with `occupancy` (default the tree's own coarse grid)."""
+        from drwlc.nerf.march import TreeArrays
+
+        return TreeArrays.of(self, occupancy)
+
     @property
     def bricks(self) -> int:
         return int(self.sigma_pool.shape[0] // (self.subdiv + 1) ** 3)
