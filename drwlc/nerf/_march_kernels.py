@@ -1,19 +1,25 @@
-"""numba kernels of the compiled NerfTree ray marcher (imported only by `drwlc.nerf.march`).
+"""numba kernels of the compiled NerfTree ray marcher; import them through `drwlc.nerf.march`.
 
-Import this module only through `drwlc.nerf.march`, which points numba's on-disk cache
-outside the source tree first and falls back to torch when compilation fails.
+`drwlc.nerf.march` points numba's on-disk cache outside the source tree before this module
+is imported, compiles it once on a toy tree and falls back to torch when that fails. Each
+kernel follows the torch path of `Renderer.render_rays` step by step (`drwlc.nerf.march`
+states the semantics); the arithmetic is float64 on float32 / uint8 stored values, so the two
+paths agree to float32 rounding.
 
-Every kernel follows the torch path of `drwlc.nerf.render.Renderer.render_rays` step by step
-(see `drwlc.nerf.march` for the semantics); the arithmetic is float64, the stored arrays
-float32, so the two agree to float32 rounding.
+Arguments travel as tuples (numba passes them as plain structs):
 
-The tree travels as one tuple `tr` (see `drwlc.nerf.march.TreeArrays`):
+* the tree `tr` = `drwlc.nerf.march.TreeArrays` as a tuple:
+  (occ_mask (Vc,) bool, occ_res (3,) int64, occ_min (3,), occ_voxel (3,),   # coarse occupancy
+   brick_index (Vt,) int32, tree_res (3,) int64, tree_min (3,), tree_voxel (3,),  # tree grid
+   sigma (V,) f32 raw density, sh_q (V, 32) uint8 codes, sh_scale (27,), sh_offset (27,),
+   subdiv, box (2, 3));
+* the sampling `sp` = (step, near, pivot_threshold, per_pivot, dilate, max_pivots, terminate);
+* a ray `ray` = (ox, oy, oz, dx, dy, dz), d unit;
+* the work arrays `wk` of `drwlc.nerf.march.work_arrays` (nothing here allocates).
 
-    (omask (Vc,) bool, ores (3,) int64, oa0 (3,) f64, ovox (3,) f64,    # coarse occupancy
-     bidx (Vt,) int64, tres (3,) int64, ta0 (3,) f64, tvox (3,) f64,    # the tree's own grid
-     sigma (V,) f32, sh (V, 27) f32, subdiv int64, box (2, 3) f64)      # pools, marching box
-
-and the sampling as `sp = (step, near, pivot_threshold, per_pivot, dilate, max_pivots, etr)`.
+Helpers are inlined into the kernels at numba's IR level (numba compiles each function to its
+own LLVM module, so a plain call is never inlined and copies the tuples at every sample), and
+the kernels run without NRT reference counting, which cost ~100 ns an array passed a call.
 """
 
 from __future__ import annotations
@@ -21,224 +27,306 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 RAW_SIGMA_MAX = 12.0  # drwlc.nerf.field.RAW_SIGMA_MAX
-SH_CH = 27
-C0 = 0.28209479177387814
+C0 = 0.28209479177387814  # drwlc.nerf.sh's real SH constants
 C1 = 0.4886025119029199
 C20, C21, C22, C23, C24 = (1.0925484305920792, -1.0925484305920792, 0.31539156525252005,
                            -1.0925484305920792, 0.5462742152960396)
-TILE = 8  # whole views are marched in tiles of TILE x TILE pixels
-SAFE_INV = 1e-12  # drwlc.nerf.rays.intersect_aabb: |d| below this is replaced by +1e-12
+SAFE_DIR = 1e-12  # drwlc.nerf.rays.intersect_aabb: |d| below this is replaced by +1e-12
+SIGMA_SLOT = 7  # a vertex record is 32 bytes: 27 SH codes, 1 spare, the raw density (float32)
+PREFETCH_AHEAD = 8  # a ray's first occupied coarse steps whose records are prefetched
+TILE = 8          # whole views are marched in tiles of TILE x TILE pixels (cache locality)
 
-# No NRT: nothing here allocates (march.py passes every work array in), and without it numba
-# adds no reference counting to each array passed to a helper, which cost ~100 ns a sample.
-_opts = dict(cache=True, nogil=True, error_model="numpy", _nrt=False)
-# Helpers are inlined into the kernels at numba's IR level: numba compiles each function to
-# its own LLVM module, so a plain call is never inlined and copies the tree tuple (12 array
-# structs) on every sample.
+# fastmath "contract" lets LLVM fuse multiply-adds (nothing else: infinities stay meaningful).
+_opts = dict(cache=True, nogil=True, error_model="numpy", _nrt=False, fastmath={"contract"})
 _inline = dict(_opts, inline="always")
 
 
-# ---- geometry ---------------------------------------------------------------------------
+# ---- prefetching ----------------------------------------------------------------------------
+@intrinsic
+def prefetch(typingctx, arr, index):
+    """Ask the CPU to start loading the cache line of arr[index] (1-D arr): llvm.prefetch, a
+    hint with no effect on results. Rays stall on cache misses of the brick pools; asking for
+    a brick's lines during the coarse pass hides most of that latency by the fine pass."""
+    def codegen(context, builder, signature, args):
+        aryty = signature.args[0]
+        ary = context.make_array(aryty)(context, builder, args[0])
+        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [args[1]], wraparound=False)
+        i8p, i32 = ir.IntType(8).as_pointer(), ir.IntType(32)
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32]),
+                                            "llvm.prefetch.p0")
+        # (address, read, locality 3: keep in all cache levels, data cache)
+        builder.call(fn, [builder.bitcast(ptr, i8p), ir.Constant(i32, 0), ir.Constant(i32, 3), ir.Constant(i32, 1)])
+        return context.get_dummy_value()
+    return types.void(arr, index), codegen
+
+
 @njit(**_inline)
-def intersect_box(o, d, box, near):
-    """Entry and exit distances of a ray against `box` (2, 3), entry clamped at `near`."""
+def prefetch_corners(v, tr):
+    """Prefetch the records of the 8 corners v (4 pairs along z, one or two lines each)."""
+    rec = tr[14]
+    width = tr[9].shape[1]
+    for i in range(0, 8, 2):
+        prefetch(rec, v[i] * width)
+        prefetch(rec, v[i] * width + 2 * width - 1)
+
+
+@njit(**_inline)
+def prefetch_brick(base, tr):
+    """Prefetch the SH codes (and raw densities) of the brick holding pool vertex `base`."""
+    k1 = tr[12] + 1
+    n = k1 * k1 * k1
+    first = base - base % n
+    codes = tr[14]  # the records as one flat byte array
+    width = tr[9].shape[1]
+    for off in range(first * width, (first + n) * width, 64):
+        prefetch(codes, off)
+
+
+# ---- geometry and lookups -----------------------------------------------------------------
+@njit(**_inline)
+def intersect_box(ray, box, near):
+    """(t_in, t_out) of a ray against box (2, 3), t_in clamped at `near` (rays.intersect_aabb)."""
     t0 = -np.inf
     t1 = np.inf
     for a in range(3):
-        da = d[a] if abs(d[a]) >= SAFE_INV else SAFE_INV
+        da = ray[3 + a] if abs(ray[3 + a]) >= SAFE_DIR else SAFE_DIR
         inv = 1.0 / da
-        ta = (box[0, a] - o[a]) * inv
-        tb = (box[1, a] - o[a]) * inv
+        ta = (box[0, a] - ray[a]) * inv
+        tb = (box[1, a] - ray[a]) * inv
         t0 = max(t0, min(ta, tb))
         t1 = min(t1, max(ta, tb))
     return max(t0, near), t1
 
 
 @njit(**_inline)
-def sh_basis(d, out):
-    """Degree-2 real SH basis (9,) of a unit direction (drwlc.nerf.sh.sh_basis) into `out`."""
-    x, y, z = d[0], d[1], d[2]
-    out[0] = C0
-    out[1] = -C1 * y
-    out[2] = C1 * z
-    out[3] = -C1 * x
-    out[4] = C20 * x * y
-    out[5] = C21 * y * z
-    out[6] = C22 * (2.0 * z * z - x * x - y * y)
-    out[7] = C23 * x * z
-    out[8] = C24 * (x * x - y * y)
+def grid_ray(ray, lo, vox):
+    """A ray in a grid's units: (origin (x - lo) / voxel, direction / voxel) as 6 scalars, so
+    that a point's grid coordinate is og + t dg (as sampling.valid_samples computes it)."""
+    return ((ray[0] - lo[0]) / vox[0], (ray[1] - lo[1]) / vox[1], (ray[2] - lo[2]) / vox[2],
+            ray[3] / vox[0], ray[4] / vox[1], ray[5] / vox[2])
 
 
 @njit(**_inline)
-def sh_basis_grad(d, out):
-    """d basis / d direction (9, 3) into `out`."""
-    x, y, z = d[0], d[1], d[2]
-    out[:] = 0.0
-    out[1, 1] = -C1
-    out[2, 2] = C1
-    out[3, 0] = -C1
-    out[4, 0] = C20 * y
-    out[4, 1] = C20 * x
-    out[5, 1] = C21 * z
-    out[5, 2] = C21 * y
-    out[6, 0] = -2.0 * C22 * x
-    out[6, 1] = -2.0 * C22 * y
-    out[6, 2] = 4.0 * C22 * z
-    out[7, 0] = C23 * z
-    out[7, 2] = C23 * x
-    out[8, 0] = 2.0 * C24 * x
-    out[8, 1] = -2.0 * C24 * y
-
-
-@njit(**_inline)
-def occupied(x, tr):
-    """Coarse occupancy at a point, as OccupancyGrid.lookup_grid (truncation, clamped cell)."""
-    omask, ores, oa0, ovox = tr[0], tr[1], tr[2], tr[3]
-    flat = 0
-    for a in range(3):
-        c = int((x[a] - oa0[a]) / ovox[a])  # truncation toward zero, as torch's .long()
-        c = min(max(c, 0), ores[a] - 1)
-        flat = flat * ores[a] + c
-    return omask[flat]
+def occupied(g0, g1, g2, tr):
+    """Coarse occupancy at grid coordinates g, as OccupancyGrid.lookup_grid (truncated, clamped)."""
+    mask, res = tr[0], tr[1]
+    c0 = min(max(int(g0), 0), res[0] - 1)  # int(): truncation, as torch's .long()
+    c1 = min(max(int(g1), 0), res[1] - 1)
+    c2 = min(max(int(g2), 0), res[2] - 1)
+    return mask[(c0 * res[1] + c1) * res[2] + c2]
 
 
 @njit(**_inline)
 def axis_cell(g, res, k):
-    """One axis of NerfTree._locate for grid coordinate g: (clamped cell, inside, fine voxel,
-    fraction, unclamped), where `unclamped` says the local coordinate needed no clamp."""
+    """One axis of NerfTree._locate at grid coordinate g: (clamped cell, inside, fine voxel,
+    fraction, unclamped) where `unclamped` says the local coordinate needed no clamp (only
+    then does the fraction move with the point, for gradients)."""
     c = math.floor(g)
     inside = 0.0 <= c < res
     ci = min(max(int(c), 0), res - 1)
     local = (g - ci) * k
     unclamped = 0.0 <= local <= k
     local = min(max(local, 0.0), float(k))
-    fa = min(max(int(math.floor(local)), 0), k - 1)
-    return ci, inside, fa, local - fa, unclamped
+    f = min(max(int(math.floor(local)), 0), k - 1)
+    return ci, inside, f, local - f, unclamped
 
 
 @njit(**_inline)
-def locate(x, tr, frac, unclamped):
-    """First pool vertex of the fine voxel holding `x` (-1 when outside any brick); the
-    trilinear fractions (3,) into `frac`, and whether each axis is unclamped (for gradients)."""
-    bidx, tres, ta0, tvox, k = tr[4], tr[5], tr[6], tr[7], tr[10]
-    c0, in0, f0, frac[0], unclamped[0] = axis_cell((x[0] - ta0[0]) / tvox[0], tres[0], k)
-    c1, in1, f1, frac[1], unclamped[1] = axis_cell((x[1] - ta0[1]) / tvox[1], tres[1], k)
-    c2, in2, f2, frac[2], unclamped[2] = axis_cell((x[2] - ta0[2]) / tvox[2], tres[2], k)
-    brick = bidx[(c0 * tres[1] + c1) * tres[2] + c2]
-    if not (in0 and in1 and in2) or brick < 0:
-        return -1
+def locate(g0, g1, g2, tr):
+    """At tree-grid coordinates g: (first pool vertex of the fine voxel, or -1 outside the
+    bricks; fractions f0, f1, f2; d f_a / d g_a: subdiv, or 0 where clamped)."""
+    bidx, res, k = tr[4], tr[5], tr[12]
+    c0, in0, i0, f0, u0 = axis_cell(g0, res[0], k)
+    c1, in1, i1, f1, u1 = axis_cell(g1, res[1], k)
+    c2, in2, i2, f2, u2 = axis_cell(g2, res[2], k)
+    brick = bidx[(c0 * res[1] + c1) * res[2] + c2]
     k1 = k + 1
-    return brick * k1 * k1 * k1 + (f0 * k1 + f1) * k1 + f2
+    base = -1
+    if in0 and in1 and in2 and brick >= 0:
+        base = brick * k1 * k1 * k1 + (i0 * k1 + i1) * k1 + i2
+    return base, f0, f1, f2, float(k) if u0 else 0.0, float(k) if u1 else 0.0, float(k) if u2 else 0.0
 
 
 @njit(**_inline)
-def corner_weights(frac, w):
-    """Trilinear weights (8,) in corner order (a, b, c) -> 4a + 2b + c."""
-    for a in range(2):
-        wa = frac[0] if a else 1.0 - frac[0]
-        for b in range(2):
-            wb = frac[1] if b else 1.0 - frac[1]
-            for c in range(2):
-                wc = frac[2] if c else 1.0 - frac[2]
-                w[4 * a + 2 * b + c] = wa * wb * wc
+def corner_weights(f0, f1, f2):
+    """Trilinear weights of the 8 corners, corner i = 4a + 2b + c (a: x side, b: y, c: z)."""
+    e0, e1, e2 = 1.0 - f0, 1.0 - f1, 1.0 - f2
+    return (e0 * e1 * e2, e0 * e1 * f2, e0 * f1 * e2, e0 * f1 * f2,
+            f0 * e1 * e2, f0 * e1 * f2, f0 * f1 * e2, f0 * f1 * f2)
 
 
 @njit(**_inline)
-def corner_offset(i, k1):
-    """Pool offset of corner i = 4a + 2b + c of a fine voxel: (a * k1 + b) * k1 + c."""
-    return ((i >> 2) * k1 + ((i >> 1) & 1)) * k1 + (i & 1)
+def corners(base, k1):
+    """Pool indices of the 8 corners of the fine voxel at `base`: (a k1 + b) k1 + c."""
+    kk = k1 * k1
+    return (base, base + 1, base + k1, base + k1 + 1, base + kk, base + kk + 1, base + kk + k1, base + kk + k1 + 1)
 
 
 @njit(**_inline)
-def density_at(x, tr, frac, unc, w):
-    """sigma at a point (0 outside the bricks), as NerfTree.density."""
-    base = locate(x, tr, frac, unc)
+def blend(w, a):
+    """sum_i w_i a_i of two 8-tuples, as a tree (short dependency chains: the loads overlap)."""
+    return ((w[0] * a[0] + w[1] * a[1]) + (w[2] * a[2] + w[3] * a[3])) + ((w[4] * a[4] + w[5] * a[5])
+                                                                        + (w[6] * a[6] + w[7] * a[7]))
+
+
+@njit(**_inline)
+def raw_density(v, w, sigma):
+    """Interpolated raw density at corners v with weights w."""
+    return blend(w, (float(sigma[v[0], SIGMA_SLOT]), float(sigma[v[1], SIGMA_SLOT]), float(sigma[v[2], SIGMA_SLOT]),
+                     float(sigma[v[3], SIGMA_SLOT]), float(sigma[v[4], SIGMA_SLOT]), float(sigma[v[5], SIGMA_SLOT]),
+                     float(sigma[v[6], SIGMA_SLOT]), float(sigma[v[7], SIGMA_SLOT])))
+
+
+@njit(**_inline)
+def interpolate_codes(v, w, q, acc):
+    """acc (32,) float32 = sum_i w_i x corner i's uint8 SH codes (V, 32), at corners v.
+
+    One loop over the channels with the 8 corner rows as operands: LLVM vectorizes it (a loop
+    that accumulates into acc corner by corner does not vectorize: acc might alias q).
+    """
+    r0, r1, r2, r3, r4, r5, r6, r7 = q[v[0]], q[v[1]], q[v[2]], q[v[3]], q[v[4]], q[v[5]], q[v[6]], q[v[7]]
+    w0, w1, w2, w3 = np.float32(w[0]), np.float32(w[1]), np.float32(w[2]), np.float32(w[3])
+    w4, w5, w6, w7 = np.float32(w[4]), np.float32(w[5]), np.float32(w[6]), np.float32(w[7])
+    for c in range(q.shape[1]):  # a runtime trip count, so the loop is vectorized, not unrolled
+        acc[c] = (((w0 * np.float32(r0[c]) + w1 * np.float32(r1[c]))
+                   + (w2 * np.float32(r2[c]) + w3 * np.float32(r3[c])))
+                  + ((w4 * np.float32(r4[c]) + w5 * np.float32(r5[c]))
+                     + (w6 * np.float32(r6[c]) + w7 * np.float32(r7[c]))))
+
+
+@njit(**_inline)
+def density(g0, g1, g2, tr):
+    """sigma at tree-grid coordinates g (0 outside the bricks), as NerfTree.density."""
+    base, f0, f1, f2, _, _, _ = locate(g0, g1, g2, tr)
     if base < 0:
         return 0.0
-    corner_weights(frac, w)
-    sigma, k1 = tr[8], tr[10] + 1
-    raw = 0.0
-    for i in range(8):
-        raw += w[i] * sigma[base + corner_offset(i, k1)]
+    raw = raw_density(corners(base, tr[12] + 1), corner_weights(f0, f1, f2), tr[8])
     return math.exp(min(raw, RAW_SIGMA_MAX))
 
 
+# ---- colour -------------------------------------------------------------------------------
 @njit(**_inline)
-def sample_at(x, basis, tr, frac, unc, w, rgb):
-    """sigma and colour (3,) into `rgb` at a point, as NerfTree.query + sh_to_rgb."""
-    base = locate(x, tr, frac, unc)
-    if base < 0:
-        return 0.0  # no density: the colour never enters the composite
-    corner_weights(frac, w)
-    sigma, sh, k1 = tr[8], tr[9], tr[10] + 1
-    raw = 0.0
-    s0 = 0.0
-    s1 = 0.0
-    s2 = 0.0
-    for i in range(8):
-        v = base + corner_offset(i, k1)
-        raw += w[i] * sigma[v]
-        # This corner's colour logits, then weighted: sum_c w_c (sum_k sh_ck Y_k).
-        q0 = 0.0
-        q1 = 0.0
-        q2 = 0.0
-        for b in range(9):
-            q0 += sh[v, b] * basis[b]
-            q1 += sh[v, 9 + b] * basis[b]
-            q2 += sh[v, 18 + b] * basis[b]
-        s0 += w[i] * q0
-        s1 += w[i] * q1
-        s2 += w[i] * q2
-    rgb[0] = 1.0 / (1.0 + math.exp(-s0))
-    rgb[1] = 1.0 / (1.0 + math.exp(-s1))
-    rgb[2] = 1.0 / (1.0 + math.exp(-s2))
-    return math.exp(min(raw, RAW_SIGMA_MAX))
+def sh_basis(ray, y):
+    """Degree-2 real SH basis (9,) of the ray's direction into y (drwlc.nerf.sh.sh_basis)."""
+    x, yy, z = ray[3], ray[4], ray[5]
+    y[0] = C0
+    y[1] = -C1 * yy
+    y[2] = C1 * z
+    y[3] = -C1 * x
+    y[4] = C20 * x * yy
+    y[5] = C21 * yy * z
+    y[6] = C22 * (2.0 * z * z - x * x - yy * yy)
+    y[7] = C23 * x * z
+    y[8] = C24 * (x * x - yy * yy)
 
 
-# ---- sample selection (coarse + pivots) --------------------------------------------------
 @njit(**_inline)
-def select_samples(o, d, t_lo, t_hi, tr, sp, wbuf, keep, sel, scratch):
-    """Valid (coarse) sampling and pivot selection of one ray.
+def ray_colour_basis(ray, tr, wk):
+    """Per ray: ys (27,) = sh_scale x basis and yoff (3,) = sum_k sh_offset x basis, so that a
+    logit is dot(interpolated uint8 codes, ys) + yoff (trilinear weights sum to 1)."""
+    y, ys, yoff, scale, offset = wk[8], wk[6], wk[7], tr[10], tr[11]
+    sh_basis(ray, y)
+    for ch in range(3):
+        s = 0.0
+        for k in range(9):
+            ys[9 * ch + k] = scale[9 * ch + k] * y[k]
+            s += offset[9 * ch + k] * y[k]
+        yoff[ch] = s
 
-    Fills keep[k] (step k occupied), sel[k] (interval k refined); returns (t_in, n, n_coarse)
-    with n the number of steps looked at (n = 0: the ray misses). The coarse pass stops once
-    transmittance falls below the termination threshold, but still looks `dilate` steps
-    further so that a dilated pivot neighbour is refined as on the torch path.
+
+@njit(**_inline)
+def logits(acc, ys, yoff):
+    """The 3 colour logits of interpolated codes acc (32,): dot(acc, ys) + yoff per channel."""
+    s0 = yoff[0]
+    s1 = yoff[1]
+    s2 = yoff[2]
+    for k in range(9):
+        s0 += acc[k] * ys[k]
+        s1 += acc[9 + k] * ys[9 + k]
+        s2 += acc[18 + k] * ys[18 + k]
+    return s0, s1, s2
+
+
+@njit(**_inline)
+def sigmoid(x):
+    return 1.0 / (1.0 + math.exp(-x))
+
+
+@njit(**_inline)
+def colour(v, w, tr, wk):
+    """rgb at corners v with weights w: sigmoid of the SH logits (sh.sh_to_rgb)."""
+    acc = wk[5]
+    interpolate_codes(v, w, tr[9], acc)
+    s0, s1, s2 = logits(acc, wk[6], wk[7])
+    return sigmoid(s0), sigmoid(s1), sigmoid(s2)
+
+
+# ---- sample selection (coarse + pivots) -----------------------------------------------------
+@njit(**_inline)
+def select_samples(ray, t_lo, t_hi, tr, sp, wk):
+    """Valid (coarse) sampling and pivot selection of one ray: (t_in, n, n_coarse).
+
+    Fills wk[1][k] (step k occupied) and wk[2][k] (interval k refined) for the n steps looked
+    at (n = 0: the ray misses). The coarse pass stops once transmittance falls below the
+    termination threshold (weights after it cannot pass the pivot threshold) but still looks
+    `dilate` steps further, so a dilated pivot neighbour is refined as on the torch path.
     """
-    step, near, thr, dilate, max_piv, etr = sp[0], sp[1], sp[2], int(sp[4]), int(sp[5]), sp[6]
-    t_in, t_out = intersect_box(o, d, tr[11], near)
+    step, near, thr, dilate, max_piv = sp[0], sp[1], sp[2], int(sp[4]), int(sp[5])
+    wbuf, keep, sel = wk[0], wk[1], wk[2]
+    t_in, t_out = intersect_box(ray, tr[13], near)
     t_in = max(t_in, t_lo)
     t_out = min(t_out, t_hi)
     if not t_out > t_in:
         return t_in, 0, 0
     n = min(max(int(math.ceil((t_out - t_in) / step)), 1), wbuf.shape[0])
-    frac, unc, w, x = scratch[0], scratch[1], scratch[2], scratch[3]
-    # Coarse weights stop mattering below the pivot threshold, never later than `etr`.
-    stop = min(etr, thr)
+    stop = min(sp[6], thr)
+    oc = grid_ray(ray, tr[2], tr[3])  # the occupancy grid's units
+    tg = grid_ray(ray, tr[6], tr[7])  # the tree grid's units
+    bases, fracs, k1 = wk[9], wk[10], tr[12] + 1
+    # Pass 1: which steps are occupied, and where they sit in the bricks; ask for the first
+    # occupied steps' records now, so that pass 2's loads overlap instead of stalling one by one.
+    ahead = 0
+    for k in range(n):
+        t = t_in + (k + 0.5) * step
+        occ = occupied(oc[0] + t * oc[3], oc[1] + t * oc[4], oc[2] + t * oc[5], tr)
+        keep[k] = occ
+        wbuf[k] = 0.0
+        if occ:
+            base, f0, f1, f2, _, _, _ = locate(tg[0] + t * tg[3], tg[1] + t * tg[4], tg[2] + t * tg[5], tr)
+            bases[k] = base
+            fracs[k, 0], fracs[k, 1], fracs[k, 2] = f0, f1, f2
+            if base >= 0 and ahead < PREFETCH_AHEAD:
+                prefetch_corners(corners(base, k1), tr)
+                ahead += 1
+    # Pass 2: coarse weights front to back until the ray is opaque.
     trans = 1.0
     n_coarse = 0
-    last = n   # steps to look at; shrinks once the ray is opaque
-    k = 0
-    while k < last:
-        t = t_in + (k + 0.5) * step
-        for a in range(3):
-            x[a] = o[a] + t * d[a]
-        keep[k] = occupied(x, tr)
-        wbuf[k] = 0.0
+    last = n  # steps to look at; shrinks once the ray is opaque
+    for k in range(n):
+        if k >= last:
+            break
         if keep[k] and trans >= stop:
-            tau = density_at(x, tr, frac, unc, w) * step
-            e = math.exp(-tau)
+            base = bases[k]
+            sigma = 0.0
+            if base >= 0:
+                raw = raw_density(corners(base, k1), corner_weights(fracs[k, 0], fracs[k, 1], fracs[k, 2]), tr[8])
+                sigma = math.exp(min(raw, RAW_SIGMA_MAX))
+            e = math.exp(-sigma * step)
+            if base >= 0 and trans * (1.0 - e) > thr:
+                prefetch_brick(base, tr)  # likely a pivot: the fine pass will read this brick
             wbuf[k] = trans * (1.0 - e)
             trans *= e
             n_coarse += 1
             if trans < stop:
                 last = min(n, k + 1 + dilate)
-        k += 1
     n = last
-    # Pivots: weight above the threshold, among the `max_piv` heaviest of the ray.
+    # Pivots: weight above the threshold, and among the `max_piv` heaviest of the ray.
     kth = -np.inf
     if max_piv > 0:
         count = 0
@@ -246,7 +334,7 @@ def select_samples(o, d, t_lo, t_hi, tr, sp, wbuf, keep, sel, scratch):
             if wbuf[k] > thr:
                 count += 1
         if count > max_piv:
-            kth = kth_largest(wbuf, n, max_piv, scratch[4])
+            kth = kth_largest(wbuf, n, max_piv, wk[3])
     for k in range(n):
         sel[k] = False
     for k in range(n):
@@ -272,16 +360,17 @@ def kth_largest(values, n, kk, top):
     return top[kk - 1]
 
 
-# ---- forward ------------------------------------------------------------------------------
+# ---- forward --------------------------------------------------------------------------------
 @njit(**_inline)
-def march_ray(o, d, t_lo, t_hi, bg, tr, sp, bufs, scratch, out):
-    """Render one ray: out = (r, g, b, alpha, t-weighted sum); returns (n_coarse, n_fine)."""
-    wbuf, keep, sel = bufs
-    t_in, n, n_coarse = select_samples(o, d, t_lo, t_hi, tr, sp, wbuf, keep, sel, scratch)
+def march_ray(ray, t_lo, t_hi, bg, tr, sp, wk):
+    """Render one ray: (r, g, b, alpha, sum of w t, n_coarse, n_fine)."""
+    t_in, n, n_coarse = select_samples(ray, t_lo, t_hi, tr, sp, wk)
     step, per, etr = sp[0], int(sp[3]), sp[6]
     sub = step / per
-    frac, unc, w, x, basis, rgb = scratch[0], scratch[1], scratch[2], scratch[3], scratch[5], scratch[6]
-    sh_basis(d, basis)
+    sel, k1 = wk[2], tr[12] + 1
+    tg = grid_ray(ray, tr[6], tr[7])
+    if n > 0:
+        ray_colour_basis(ray, tr, wk)
     trans = 1.0
     alpha = 0.0
     r = 0.0
@@ -295,28 +384,24 @@ def march_ray(o, d, t_lo, t_hi, bg, tr, sp, bufs, scratch, out):
         start = t_in + k * step
         for j in range(per):
             t = start + (j + 0.5) * sub
-            for a in range(3):
-                x[a] = o[a] + t * d[a]
-            sigma = sample_at(x, basis, tr, frac, unc, w, rgb)
+            base, f0, f1, f2, _, _, _ = locate(tg[0] + t * tg[3], tg[1] + t * tg[4], tg[2] + t * tg[5], tr)
             n_fine += 1
-            if sigma == 0.0:
-                continue
-            e = math.exp(-sigma * sub)
+            if base < 0:
+                continue  # no density: nothing to composite
+            v, w = corners(base, k1), corner_weights(f0, f1, f2)
+            e = math.exp(-math.exp(min(raw_density(v, w, tr[8]), RAW_SIGMA_MAX)) * sub)
             wt = trans * (1.0 - e)
+            cr, cg, cb = colour(v, w, tr, wk)
             alpha += wt
-            r += wt * rgb[0]
-            g += wt * rgb[1]
-            b += wt * rgb[2]
+            r += wt * cr
+            g += wt * cg
+            b += wt * cb
             tsum += wt * t
             trans *= e
             if trans < etr:
                 break
-    out[0] = r + (1.0 - alpha) * bg[0]
-    out[1] = g + (1.0 - alpha) * bg[1]
-    out[2] = b + (1.0 - alpha) * bg[2]
-    out[3] = alpha
-    out[4] = tsum
-    return n_coarse, n_fine
+    return (r + (1.0 - alpha) * bg[0], g + (1.0 - alpha) * bg[1], b + (1.0 - alpha) * bg[2],
+            alpha, tsum, n_coarse, n_fine)
 
 
 @njit(**_inline)
@@ -326,38 +411,35 @@ def depth_of(alpha, tsum, zscale):
 
 
 @njit(**_opts)
-def render_rays(o, d, zscale, t_lo, t_hi, bg, tr, sp, work, rgb, alpha, depth):
-    """Rays o, d (R, 3) f64 (unit d), zscale, t_lo, t_hi (R,) -> rgb (R, 3), alpha, depth (R,)
-    (float32 outputs filled in place); returns (coarse, fine) sample counts. `work` is
-    march.work_arrays' (bufs, scratch, out, o, d)."""
-    bufs, scratch, out = work[0], work[1], work[2]
+def render_rays(o, d, zscale, t_lo, t_hi, bg, tr, sp, wk, rgb, alpha, depth):
+    """Rays o, d (R, 3) (unit d), zscale, t_lo, t_hi (R,) -> rgb (R, 3), alpha, depth (R,)
+    filled in place; returns the (coarse, fine) sample counts."""
     nc = 0
     nf = 0
     for i in range(o.shape[0]):
-        c, f = march_ray(o[i], d[i], t_lo[i], t_hi[i], bg, tr, sp, bufs, scratch, out)
+        ray = (o[i, 0], o[i, 1], o[i, 2], d[i, 0], d[i, 1], d[i, 2])
+        cr, cg, cb, a, tsum, c, f = march_ray(ray, t_lo[i], t_hi[i], bg, tr, sp, wk)
+        rgb[i, 0], rgb[i, 1], rgb[i, 2] = cr, cg, cb
+        alpha[i] = a
+        depth[i] = depth_of(a, tsum, zscale[i])
         nc += c
         nf += f
-        rgb[i, 0], rgb[i, 1], rgb[i, 2] = out[0], out[1], out[2]
-        alpha[i] = out[3]
-        depth[i] = depth_of(out[3], out[4], zscale[i])
     return nc, nf
 
 
 @njit(**_opts)
-def render_views(c2w, intr, bg, tr, sp, work, rgb, alpha, depth):
-    """Cameras c2w (N, 4, 4) f64, intr = (fx, fy, cx, cy) -> rgb (N, H, W, 3), alpha, depth
-    (N, H, W) in place. Rays as drwlc.nerf.rays.camera_rays: pixel centres at i + 0.5, the
-    camera looking down -z, +y up; returns (coarse, fine) sample counts."""
-    bufs, scratch, out, o, d = work
+def render_views(c2w, intr, bg, tr, sp, wk, rgb, alpha, depth):
+    """Cameras c2w (N, 4, 4), intr = (fx, fy, cx, cy) -> rgb (N, H, W, 3), alpha, z-depth
+    (N, H, W) in place; returns the (coarse, fine) sample counts. Rays as
+    drwlc.nerf.rays.camera_rays: pixel centres at i + 0.5, the camera looking down -z, +y up."""
     fx, fy, cx, cy = intr[0], intr[1], intr[2], intr[3]
     h, wd = rgb.shape[1], rgb.shape[2]
     nc = 0
     nf = 0
     for n in range(c2w.shape[0]):
-        for a in range(3):
-            o[a] = c2w[n, a, 3]
-        # Tiles of TILE x TILE pixels: neighbouring rays meet the same bricks, and a tile's
-        # bricks stay in cache where a whole image row's would not.
+        m = c2w[n]
+        # Tiles: neighbouring rays meet the same bricks, and a tile's bricks stay in cache
+        # where a whole image row's would not.
         for ty in range(0, h, TILE):
             for tx in range(0, wd, TILE):
                 for j in range(ty, min(ty + TILE, h)):
@@ -365,111 +447,133 @@ def render_views(c2w, intr, bg, tr, sp, work, rgb, alpha, depth):
                     for i in range(tx, min(tx + TILE, wd)):
                         u = (i + 0.5 - cx) / fx
                         norm = math.sqrt(u * u + v * v + 1.0)
-                        for a in range(3):
-                            d[a] = (c2w[n, a, 0] * u + c2w[n, a, 1] * v - c2w[n, a, 2]) / norm
-                        c, f = march_ray(o, d, -np.inf, np.inf, bg, tr, sp, bufs, scratch, out)
+                        ray = (m[0, 3], m[1, 3], m[2, 3],
+                               (m[0, 0] * u + m[0, 1] * v - m[0, 2]) / norm,
+                               (m[1, 0] * u + m[1, 1] * v - m[1, 2]) / norm,
+                               (m[2, 0] * u + m[2, 1] * v - m[2, 2]) / norm)
+                        cr, cg, cb, a, tsum, c, f = march_ray(ray, -np.inf, np.inf, bg, tr, sp, wk)
+                        rgb[n, j, i, 0], rgb[n, j, i, 1], rgb[n, j, i, 2] = cr, cg, cb
+                        alpha[n, j, i] = a
+                        depth[n, j, i] = depth_of(a, tsum, 1.0 / norm)
                         nc += c
                         nf += f
-                        rgb[n, j, i, 0], rgb[n, j, i, 1], rgb[n, j, i, 2] = out[0], out[1], out[2]
-                        alpha[n, j, i] = out[3]
-                        depth[n, j, i] = depth_of(out[3], out[4], 1.0 / norm)
     return nc, nf
 
 
-# ---- forward-mode pose Jacobian -----------------------------------------------------------
+# ---- forward-mode pose Jacobian -------------------------------------------------------------
 @njit(**_inline)
-def sample_jac(x, dd, basis, tr, scratch, js):
-    """sigma and colour at a point x (3,), with their derivatives w.r.t. the pose parameters,
-    given js[0] = dx (3, P) = d x / d p and dd (3, P) = d direction / d p.
+def sh_basis_grad(ray, dy):
+    """d basis / d direction (9, 3) of the ray's direction into dy."""
+    x, y, z = ray[3], ray[4], ray[5]
+    dy[:, :] = 0.0
+    dy[1, 1] = -C1
+    dy[2, 2] = C1
+    dy[3, 0] = -C1
+    dy[4, 0] = C20 * y
+    dy[4, 1] = C20 * x
+    dy[5, 1] = C21 * z
+    dy[5, 2] = C21 * y
+    dy[6, 0] = -2.0 * C22 * x
+    dy[6, 1] = -2.0 * C22 * y
+    dy[6, 2] = 4.0 * C22 * z
+    dy[7, 0] = C23 * z
+    dy[7, 2] = C23 * x
+    dy[8, 0] = 2.0 * C24 * x
+    dy[8, 1] = -2.0 * C24 * y
 
-    Fills scratch[6] = colour (3,), js[2] = d colour / d p (3, P), js[3] = d sigma / d p (P,);
-    returns sigma (0 outside the bricks, and then the derivatives are not filled).
-    """
-    frac, unc, w, rgb = scratch[0], scratch[1], scratch[2], scratch[6]
-    dx, dbasis, drgb, dsig, q, _, gsc, draw, s, ds, dsd = js
-    base = locate(x, tr, frac, unc)
-    if base < 0:
-        return 0.0
-    corner_weights(frac, w)
-    sigma_pool, sh, k = tr[8], tr[9], tr[10]
-    k1 = k + 1
-    tvox = tr[7]
+
+@njit(**_inline)
+def ray_colour_grad(ray, tr, wk, jw):
+    """Per ray: dys[a] (32,) = sh_scale x d basis / d direction_a and dyoff[a] (3,) the offsets'
+    share, so that d logit / d direction_a = logits(codes, dys[a], dyoff[a])."""
+    dy, dys, dyoff, scale, offset = jw[0], jw[1], jw[2], tr[10], tr[11]
+    sh_basis_grad(ray, dy)
     for a in range(3):
-        # d frac_a / d x_a = k / voxel_a, zero where the local coordinate was clamped.
-        gsc[a] = k / tvox[a] if unc[a] else 0.0
-        draw[a] = 0.0  # d raw / d frac
-        s[a] = 0.0     # colour logits
-        for b in range(3):
-            ds[a, b] = 0.0   # d logit_a / d frac_b
-            dsd[a, b] = 0.0  # d logit_a / d direction_b
-    for i in range(27):
-        q[i] = 0.0  # interpolated SH coefficients, for the direction term
-    raw = 0.0
-    for i in range(8):
-        a, b, c = i >> 2, (i >> 1) & 1, i & 1
-        fa = frac[0] if a else 1.0 - frac[0]
-        fb = frac[1] if b else 1.0 - frac[1]
-        fc = frac[2] if c else 1.0 - frac[2]
-        dw0 = (fb * fc) if a else -(fb * fc)
-        dw1 = (fa * fc) if b else -(fa * fc)
-        dw2 = (fa * fb) if c else -(fa * fb)
-        v = base + corner_offset(i, k1)
-        sv = sigma_pool[v]
-        raw += w[i] * sv
-        draw[0] += dw0 * sv
-        draw[1] += dw1 * sv
-        draw[2] += dw2 * sv
         for ch in range(3):
-            lg = 0.0
-            for bb in range(9):
-                cf = sh[v, 9 * ch + bb]
-                lg += cf * basis[bb]
-                q[9 * ch + bb] += w[i] * cf
-            s[ch] += w[i] * lg
-            ds[ch, 0] += dw0 * lg
-            ds[ch, 1] += dw1 * lg
-            ds[ch, 2] += dw2 * lg
-    sigma = math.exp(min(raw, RAW_SIGMA_MAX))
-    live = raw <= RAW_SIGMA_MAX  # the clamp passes no gradient above it
-    for ch in range(3):
-        rgb[ch] = 1.0 / (1.0 + math.exp(-s[ch]))
-        for bb in range(9):
-            cf = q[9 * ch + bb]
-            for a in range(3):
-                dsd[ch, a] += cf * dbasis[bb, a]
-    for p in range(dx.shape[1]):
-        df0 = gsc[0] * dx[0, p]
-        df1 = gsc[1] * dx[1, p]
-        df2 = gsc[2] * dx[2, p]
-        dsig[p] = sigma * (draw[0] * df0 + draw[1] * df1 + draw[2] * df2) if live else 0.0
-        for ch in range(3):
-            dl = (ds[ch, 0] * df0 + ds[ch, 1] * df1 + ds[ch, 2] * df2
-                  + dsd[ch, 0] * dd[0, p] + dsd[ch, 1] * dd[1, p] + dsd[ch, 2] * dd[2, p])
-            drgb[ch, p] = rgb[ch] * (1.0 - rgb[ch]) * dl
-    return sigma
+            s = 0.0
+            for k in range(9):
+                dys[a, 9 * ch + k] = scale[9 * ch + k] * dy[k, a]
+                s += offset[9 * ch + k] * dy[k, a]
+            dyoff[a, ch] = s
 
 
 @njit(**_inline)
-def jacobian_ray(o, d, do, dd, bg, tr, sp, bufs, scratch, js, out, j_rgb, j_alpha):
-    """One ray's rgb and alpha into out[:4], J_rgb (3, P) and J_alpha (P,) in place.
+def weight_grads(f0, f1, f2):
+    """d (trilinear weights) / d f_a for a = 0, 1, 2: three 8-tuples in corner_weights' order."""
+    e0, e1, e2 = 1.0 - f0, 1.0 - f1, 1.0 - f2
+    d0 = (-e1 * e2, -e1 * f2, -f1 * e2, -f1 * f2, e1 * e2, e1 * f2, f1 * e2, f1 * f2)
+    d1 = (-e0 * e2, -e0 * f2, e0 * e2, e0 * f2, -f0 * e2, -f0 * f2, f0 * e2, f0 * f2)
+    d2 = (-e0 * e1, e0 * e1, -e0 * f1, e0 * f1, -f0 * e1, f0 * e1, -f0 * f1, f0 * f1)
+    return d0, d1, d2
 
-    The samples (coarse, pivots, fine t's) are those of the forward pass and held fixed; the
+
+@njit(**_inline)
+def sample_jacobian(v, f0, f1, f2, dfrac, dd, tr, wk, jw):
+    """sigma and colour at corners v with fractions f, and their derivatives with respect to
+    the P pose parameters given dfrac = d f / d p (3, P) and dd = d direction / d p (3, P):
+    returns (sigma, r, g, b) and fills jw[3] = d sigma / d p (P,), jw[4] = d rgb / d p (3, P).
+
+    As torch autograd of NerfTree.query + sh_to_rgb: through the trilinear weights, the
+    clamped exp of the raw density and the SH basis of the direction.
+    """
+    q, sig, acc, ys, yoff = tr[9], tr[8], wk[5], wk[6], wk[7]
+    dys, dyoff, dsig, drgb, dacc, dlog = jw[1], jw[2], jw[3], jw[4], jw[5], jw[6]
+    w = corner_weights(f0, f1, f2)
+    w0, w1, w2 = weight_grads(f0, f1, f2)
+    s = (float(sig[v[0], SIGMA_SLOT]), float(sig[v[1], SIGMA_SLOT]), float(sig[v[2], SIGMA_SLOT]),
+         float(sig[v[3], SIGMA_SLOT]), float(sig[v[4], SIGMA_SLOT]), float(sig[v[5], SIGMA_SLOT]),
+         float(sig[v[6], SIGMA_SLOT]), float(sig[v[7], SIGMA_SLOT]))
+    raw = blend(w, s)
+    dr0, dr1, dr2 = blend(w0, s), blend(w1, s), blend(w2, s)
+    sigma = math.exp(min(raw, RAW_SIGMA_MAX))
+    live = sigma if raw <= RAW_SIGMA_MAX else 0.0  # the clamp passes no gradient above it
+    # Interpolated codes and their derivatives along each fraction (the same blend).
+    interpolate_codes(v, w, q, acc)
+    interpolate_codes(v, w0, q, dacc[0])
+    interpolate_codes(v, w1, q, dacc[1])
+    interpolate_codes(v, w2, q, dacc[2])
+    lg = logits(acc, ys, yoff)
+    zero = (0.0, 0.0, 0.0)
+    for a in range(3):
+        # d logits / d f_a, and d logits / d direction_a (dys, dyoff: the scaled basis' gradient).
+        l0, l1, l2 = logits(dacc[a], ys, zero)
+        dlog[0, a], dlog[1, a], dlog[2, a] = l0, l1, l2
+        m0, m1, m2 = logits(acc, dys[a], dyoff[a])
+        dlog[0, 3 + a], dlog[1, 3 + a], dlog[2, 3 + a] = m0, m1, m2
+    c0, c1, c2 = sigmoid(lg[0]), sigmoid(lg[1]), sigmoid(lg[2])
+    for p in range(dfrac.shape[1]):
+        df0, df1, df2 = dfrac[0, p], dfrac[1, p], dfrac[2, p]
+        dsig[p] = live * (dr0 * df0 + dr1 * df1 + dr2 * df2)
+        for ch in range(3):
+            dl = (dlog[ch, 0] * df0 + dlog[ch, 1] * df1 + dlog[ch, 2] * df2
+                  + dlog[ch, 3] * dd[0, p] + dlog[ch, 4] * dd[1, p] + dlog[ch, 5] * dd[2, p])
+            col = c0 if ch == 0 else (c1 if ch == 1 else c2)
+            drgb[ch, p] = col * (1.0 - col) * dl
+    return sigma, c0, c1, c2
+
+
+@njit(**_inline)
+def jacobian_ray(ray, do, dd, bg, tr, sp, wk, jw, j_rgb, j_alpha):
+    """One ray's (r, g, b, alpha), with J_rgb (3, P) and J_alpha (P,) filled in place.
+
+    The samples (coarse, pivots, fine t's) are the forward pass's and held fixed; the
     derivative flows through x_i = o + t_i d (trilinear interpolation, density activation,
     SH basis of d) and the compositing, as torch autograd does on the torch path.
     """
-    wbuf, keep, sel = bufs
-    t_in, n, _ = select_samples(o, d, -np.inf, np.inf, tr, sp, wbuf, keep, sel, scratch)
+    t_in, n, _ = select_samples(ray, -np.inf, np.inf, tr, sp, wk)
     step, per, etr = sp[0], int(sp[3]), sp[6]
     sub = step / per
-    x, basis, rgb = scratch[3], scratch[5], scratch[6]
-    dx, dbasis, drgb, dsig, dcum = js[0], js[1], js[2], js[3], js[5]
+    sel, k1, tvox = wk[2], tr[12] + 1, tr[7]
+    dfrac, dsig, drgb, dcum = jw[7], jw[3], jw[4], jw[9]
     P = do.shape[1]
-    sh_basis(d, basis)
-    sh_basis_grad(d, dbasis)
+    tg = grid_ray(ray, tr[6], tr[7])
+    if n > 0:
+        ray_colour_basis(ray, tr, wk)
+        ray_colour_grad(ray, tr, wk, jw)
     trans = 1.0
     alpha = 0.0
     r = 0.0
-    g = 0.0
+    gg = 0.0
     b = 0.0
     j_rgb[:, :] = 0.0
     j_alpha[:] = 0.0
@@ -480,46 +584,46 @@ def jacobian_ray(o, d, do, dd, bg, tr, sp, bufs, scratch, js, out, j_rgb, j_alph
         start = t_in + k * step
         for jj in range(per):
             t = start + (jj + 0.5) * sub
-            for a in range(3):
-                x[a] = o[a] + t * d[a]
-                for p in range(P):
-                    dx[a, p] = do[a, p] + t * dd[a, p]
-            sigma = sample_jac(x, dd, basis, tr, scratch, js)
-            if sigma == 0.0:
-                continue
+            base, f0, f1, f2, u0, u1, u2 = locate(tg[0] + t * tg[3], tg[1] + t * tg[4], tg[2] + t * tg[5], tr)
+            if base < 0:
+                continue  # sigma = 0 and no derivative: contributes nothing
+            for p in range(P):
+                # d f_a / d p = (subdiv / voxel_a) d x_a / d p, with d x / d p = dO + t dD.
+                dfrac[0, p] = u0 / tvox[0] * (do[0, p] + t * dd[0, p])
+                dfrac[1, p] = u1 / tvox[1] * (do[1, p] + t * dd[1, p])
+                dfrac[2, p] = u2 / tvox[2] * (do[2, p] + t * dd[2, p])
+            sigma, cr, cg, cb = sample_jacobian(corners(base, k1), f0, f1, f2, dfrac, dd, tr, wk, jw)
             e = math.exp(-sigma * sub)
             a_i = 1.0 - e
             wt = trans * a_i
             alpha += wt
-            r += wt * rgb[0]
-            g += wt * rgb[1]
-            b += wt * rgb[2]
+            r += wt * cr
+            gg += wt * cg
+            b += wt * cb
             for p in range(P):
                 dtau = dsig[p] * sub
-                # w = T a with T = exp(-sum_{j<i} tau_j), a = 1 - exp(-tau_i).
+                # w = T a with T = exp(-sum_{j<i} tau_j) and a = 1 - exp(-tau_i).
                 dw = trans * (e * dtau - dcum[p] * a_i)
                 j_alpha[p] += dw
-                for ch in range(3):
-                    j_rgb[ch, p] += dw * rgb[ch] + wt * drgb[ch, p]
+                j_rgb[0, p] += dw * cr + wt * drgb[0, p]
+                j_rgb[1, p] += dw * cg + wt * drgb[1, p]
+                j_rgb[2, p] += dw * cb + wt * drgb[2, p]
                 dcum[p] += dtau
             trans *= e
             if trans < etr:
                 break
-    out[0] = r + (1.0 - alpha) * bg[0]
-    out[1] = g + (1.0 - alpha) * bg[1]
-    out[2] = b + (1.0 - alpha) * bg[2]
-    out[3] = alpha
     for ch in range(3):
         for p in range(P):
             j_rgb[ch, p] -= j_alpha[p] * bg[ch]  # the background term (1 - alpha) bg
+    return r + (1.0 - alpha) * bg[0], gg + (1.0 - alpha) * bg[1], b + (1.0 - alpha) * bg[2], alpha
 
 
 @njit(**_opts)
-def render_jacobian(o, d, do, dd, bg, tr, sp, work, js, rgb, alpha, j_rgb, j_alpha):
+def render_jacobian(o, d, do, dd, bg, tr, sp, wk, jw, rgb, alpha, j_rgb, j_alpha):
     """Rays o, d (R, 3) and their derivatives dO, dD (R, 3, P) -> rgb (R, 3), alpha (R,),
-    J_rgb (R, 3, P), J_alpha (R, P), all filled in place (`js`: march.jacobian_work_arrays)."""
-    bufs, scratch, out = work[0], work[1], work[2]
+    J_rgb (R, 3, P), J_alpha (R, P) filled in place (jw: march.jacobian_work_arrays)."""
     for i in range(o.shape[0]):
-        jacobian_ray(o[i], d[i], do[i], dd[i], bg, tr, sp, bufs, scratch, js, out, j_rgb[i], j_alpha[i])
-        rgb[i, 0], rgb[i, 1], rgb[i, 2] = out[0], out[1], out[2]
-        alpha[i] = out[3]
+        ray = (o[i, 0], o[i, 1], o[i, 2], d[i, 0], d[i, 1], d[i, 2])
+        cr, cg, cb, a = jacobian_ray(ray, do[i], dd[i], bg, tr, sp, wk, jw, j_rgb[i], j_alpha[i])
+        rgb[i, 0], rgb[i, 1], rgb[i, 2] = cr, cg, cb
+        alpha[i] = a

@@ -49,6 +49,8 @@ TERMINATE_TRANSMITTANCE = 1e-4  # a ray stops once less than this much light get
 # The Jacobian kernel marches further: past a surface T is tiny but d T / d pose is not (it
 # scales with the density gradient), and 1e-4 left errors of ~1e-3 of J's scale.
 JACOBIAN_TERMINATE_TRANSMITTANCE = 1e-6
+RECORD_BYTES = 32  # a vertex: 27 SH codes, 1 spare byte, float32 raw density (vertex_records)
+SH_WIDTH = RECORD_BYTES  # the codes' row as the kernels read it (the density's bytes read as codes 28-31 go unused)
 DISABLE_ENV = "DRWLC_NO_COMPILE"
 
 _kernels = None       # the compiled module once it loaded and ran
@@ -60,10 +62,11 @@ class TreeArrays(NamedTuple):
     """What the kernels read of a NerfTree and the occupancy grid it is marched with.
 
     `occ_mask` (Vc,) bool, flat (ix * ny + iy) * nz + iz, with `occ_res` (3,), `occ_min` (3,),
-    `occ_voxel` (3,) decides where coarse samples go; `brick_index` (Vt,) int64 (-1: empty)
-    over the tree's own grid (`tree_res`, `tree_min`, `tree_voxel`); `sigma` (V,) raw density
-    and `sh` (V, 27) float32 at the bricks' (subdiv + 1)^3 vertices; `box` (2, 3) the marched
-    box (the occupancy grid's).
+    `occ_voxel` (3,) decides where coarse samples go; `brick_index` (Vt,) int32 (-1: empty)
+    over the tree's own grid (`tree_res`, `tree_min`, `tree_voxel`); at the bricks'
+    (subdiv + 1)^3 vertices, `sigma` (V,) float32 raw density and `sh_codes` (V, 32) uint8 with
+    `sh_scale`, `sh_offset` (27,) the SH coefficients (codes padded to (V, 32)); `box` (2, 3) the marched box (the
+    occupancy grid's).
     """
 
     occ_mask: np.ndarray
@@ -75,28 +78,49 @@ class TreeArrays(NamedTuple):
     tree_min: np.ndarray
     tree_voxel: np.ndarray
     sigma: np.ndarray
-    sh: np.ndarray
+    sh_codes: np.ndarray
+    sh_scale: np.ndarray
+    sh_offset: np.ndarray
     subdiv: int
     box: np.ndarray
+    sh_bytes: np.ndarray  # sh_codes as one flat byte array (for prefetching)
 
     @classmethod
     def of(cls, tree, occupancy=None) -> "TreeArrays":
-        """Zero-copy numpy views of `tree` (a NerfTree) marched with `occupancy` (default its own)."""
-        occ = tree.occupancy if occupancy is None else occupancy
+        """numpy views of `tree` (a NerfTree) marched with `occupancy` (default its own)."""
         grid = tree.occupancy
-        f64 = lambda t: np.ascontiguousarray(t.detach().cpu().numpy(), dtype=np.float64)  # noqa: E731
-        return cls(np.ascontiguousarray(occ.mask.reshape(-1).cpu().numpy(), dtype=np.bool_),
-                   np.asarray(occ.res, dtype=np.int64), f64(occ.aabb[0]), f64(occ.voxel),
-                   np.ascontiguousarray(tree.brick_index.cpu().numpy(), dtype=np.int64),
-                   np.asarray(grid.res, dtype=np.int64), f64(grid.aabb[0]), f64(grid.voxel),
-                   np.ascontiguousarray(tree.sigma_pool.cpu().numpy(), dtype=np.float32),
-                   np.ascontiguousarray(tree.sh_pool.cpu().numpy(), dtype=np.float32),
-                   int(tree.subdiv), f64(occ.aabb))
+        records = vertex_records(tree.sigma_pool.cpu().numpy(), tree.sh_codes.cpu().numpy())
+        t = cls(None, None, None, None,
+                np.ascontiguousarray(tree.brick_index.cpu().numpy(), dtype=np.int32),
+                np.asarray(grid.res, dtype=np.int64), _f64(grid.aabb[0]), _f64(grid.voxel),
+                records.view(np.float32), records, _f64(tree.sh_scale), _f64(tree.sh_offset), int(tree.subdiv),
+                None, records.reshape(-1))
+        return t.with_occupancy(grid if occupancy is None else occupancy)
+
+    def with_occupancy(self, occ) -> "TreeArrays":
+        """The same tree marched with occupancy grid `occ` (zero-copy views of its mask)."""
+        if occ is None:
+            return self
+        mask = np.ascontiguousarray(occ.mask.reshape(-1).cpu().numpy(), dtype=np.bool_)
+        return self._replace(occ_mask=mask, occ_res=np.asarray(occ.res, dtype=np.int64), occ_min=_f64(occ.aabb[0]),
+                             occ_voxel=_f64(occ.voxel), box=_f64(occ.aabb))
 
     def max_steps(self, step: float) -> int:
         """Most coarse steps a ray can take through the box (its diagonal / step, rounded up)."""
         diag = float(np.linalg.norm(self.box[1] - self.box[0]))
         return int(math.ceil(diag / step)) + 2
+
+
+def vertex_records(sigma: np.ndarray, codes: np.ndarray) -> np.ndarray:
+    """One 32-byte record a vertex (V, 32) uint8: its 27 SH codes, a spare byte and its raw
+    density as float32 in bytes 28-31 (float32 column 7 of the same memory viewed (V, 8)).
+
+    One pool instead of two: a fine sample's density and colour come from the same cache lines,
+    and the coarse pass's density lookups bring in the lines the fine pass then reads."""
+    out = np.zeros((codes.shape[0], RECORD_BYTES), np.uint8)
+    out[:, :codes.shape[1]] = codes
+    out.view(np.float32)[:, RECORD_BYTES // 4 - 1] = sigma
+    return out
 
 
 # ---- availability -----------------------------------------------------------------------
@@ -157,9 +181,9 @@ def _smoke_test(k) -> None:
     """Compile every kernel on a one-brick tree, so failures show here and not mid-render."""
     z3 = np.zeros(3)
     one = np.ones(3, dtype=np.int64)
-    tr = tuple(TreeArrays(np.ones(1, np.bool_), one, z3, np.ones(3), np.zeros(1, np.int64), one, z3, np.ones(3),
-                          np.zeros(8, np.float32), np.zeros((8, 27), np.float32), 1,
-                          np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]])))
+    tr = tuple(TreeArrays(np.ones(1, np.bool_), one, z3, np.ones(3), np.zeros(1, np.int32), one, z3, np.ones(3),
+                          np.zeros((8, 8), np.float32), np.zeros((8, RECORD_BYTES), np.uint8), np.ones(27), z3.repeat(9), 1,
+                          np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]]), np.zeros(8 * RECORD_BYTES, np.uint8)))
     sp = (0.5, 0.0, 1e-3, 2.0, 1.0, 3.0, TERMINATE_TRANSMITTANCE)
     work = work_arrays(8, 3)
     o, d = np.array([[0.5, 0.5, -1.0]]), np.array([[0.0, 0.0, 1.0]])
@@ -176,25 +200,23 @@ def _smoke_test(k) -> None:
 
 # ---- entry points -----------------------------------------------------------------------
 def work_arrays(max_steps: int, max_pivots: int) -> tuple:
-    """The kernels' work arrays (they allocate nothing): (bufs, scratch, out, o, d) with bufs =
-    coarse weights, occupied and refined flags (max_steps,); scratch = trilinear fractions (3,),
-    unclamped axes (3,), corner weights (8,), a point (3,), the heaviest pivots (max_pivots,),
-    the SH basis (9,), a colour (3,); out (5,) one ray's (r, g, b, alpha, t-weighted sum); a
-    ray's o, d (3,)."""
+    """The kernels' work arrays (they allocate nothing): coarse weights, occupied and refined
+    flags (max_steps,), the heaviest pivots (max_pivots,), one unused (8,), interpolated SH
+    codes (32,) float32, a ray's scaled SH basis (32,) float32 and offset logits (3,), the SH
+    basis (9,), and each coarse step's fine voxel (max_steps,) and fractions (max_steps, 3)."""
     m = int(max_steps)
-    bufs = (np.zeros(m), np.zeros(m, np.bool_), np.zeros(m, np.bool_))
-    scratch = (np.zeros(3), np.zeros(3, np.bool_), np.zeros(8), np.zeros(3), np.zeros(max(1, int(max_pivots))),
-               np.zeros(9), np.zeros(3))
-    return bufs, scratch, np.zeros(5), np.zeros(3), np.zeros(3)
+    return (np.zeros(m), np.zeros(m, np.bool_), np.zeros(m, np.bool_), np.zeros(max(1, int(max_pivots))),
+            np.zeros(8), np.zeros(SH_WIDTH, np.float32), np.zeros(SH_WIDTH, np.float32), np.zeros(3), np.zeros(9),
+            np.zeros(m, np.int64), np.zeros((m, 3)))
 
 
 def jacobian_work_arrays(p: int) -> tuple:
-    """The Jacobian kernel's extra work arrays for P parameters (see _march_kernels.sample_jac):
-    dx (3, P), d basis / d direction (9, 3), d colour (3, P), d sigma (P,), SH coefficients
-    (27,), d tau before the sample (P,), per-axis scale (3,), d raw (3,), logits (3,),
-    d logits / d frac (3, 3), d logits / d direction (3, 3)."""
-    return (np.zeros((3, p)), np.zeros((9, 3)), np.zeros((3, p)), np.zeros(p), np.zeros(27), np.zeros(p),
-            np.zeros(3), np.zeros(3), np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3)))
+    """The Jacobian kernel's extra work arrays for P parameters (_march_kernels.sample_jacobian):
+    d basis / d direction (9, 3), its scaled form (3, 32) float32 and offset share (3, 3) per
+    axis, d sigma (P,), d rgb (3, P), d codes / d fraction (3, 32) float32, d logits (3, 6),
+    d fraction / d p (3, P), one unused (3,), d tau before the sample (P,)."""
+    return (np.zeros((9, 3)), np.zeros((3, SH_WIDTH), np.float32), np.zeros((3, 3)), np.zeros(p), np.zeros((3, p)),
+            np.zeros((3, SH_WIDTH), np.float32), np.zeros((3, 6)), np.zeros((3, p)), np.zeros(3), np.zeros(p))
 
 
 def _params(sampling, terminate: float | None = None) -> tuple:

@@ -271,10 +271,10 @@ def compact_tree(tree: NerfTree, keep_brick: torch.Tensor) -> NerfTree:
     new_index[old[kept]] = torch.arange(int(kept.sum()))
     sel = order[kept]
     sig = tree.sigma_pool.reshape(-1, k3)[sel].reshape(-1)
-    sh = tree.sh_pool.reshape(-1, k3, tree.sh_pool.shape[1])[sel].reshape(-1, tree.sh_pool.shape[1])
+    codes = tree.sh_codes.reshape(-1, k3, tree.sh_codes.shape[1])[sel].reshape(-1, tree.sh_codes.shape[1])
     occ = tree.occupancy
     occ.mask = (new_index >= 0).reshape(occ.res)
-    return NerfTree(occ, tree.subdiv, new_index, sig, sh)
+    return NerfTree(occ, tree.subdiv, new_index, sig, sh_codes=codes, sh_scale=tree.sh_scale, sh_offset=tree.sh_offset)
 
 
 def write_curve(history: list[dict], live_dir: Path) -> None:

@@ -29,17 +29,50 @@ VERSION = 1
 RAW_EMPTY = -30.0
 
 
+SH_LEVELS = 255  # SH coefficients are held as uint8 codes, per channel: offset + code x scale
+
+
+def quantize_sh(sh: torch.Tensor):
+    """uint8 codes (V, 27) and per-channel scale, offset (27,) of SH coefficients (V, 27): each
+    channel's range split in 255 steps (measured: -3e-5 dB held-out PSNR on the demo tree)."""
+    sh = sh.float()
+    if sh.shape[0] == 0:
+        return torch.zeros(0, SH_CHANNELS, dtype=torch.uint8), torch.ones(SH_CHANNELS), torch.zeros(SH_CHANNELS)
+    lo, hi = sh.amin(0), sh.amax(0)
+    scale = torch.where(hi > lo, (hi - lo) / SH_LEVELS, torch.ones_like(lo))
+    codes = torch.round((sh - lo) / scale).clamp(0, SH_LEVELS).to(torch.uint8)
+    return codes, scale, lo
+
+
+def dequantize_sh(codes: torch.Tensor, scale: torch.Tensor, offset: torch.Tensor) -> torch.Tensor:
+    """SH coefficients (V, 27) float32 of uint8 codes (quantize_sh's inverse)."""
+    return (codes.float() * scale.float() + offset.float()).contiguous()
+
+
 class NerfTree:
+    """The tree; immutable once built (the compiled marcher caches views of its arrays).
+
+    SH coefficients are held as uint8 codes with a per-channel scale and offset (`sh_codes`,
+    `sh_scale`, `sh_offset`, what the compiled marcher reads) and, for the torch path, as their
+    float32 values `sh_pool`; float SH given to the constructor are quantized.
+    """
+
     def __init__(self, occupancy: OccupancyGrid, subdiv: int, brick_index: torch.Tensor,
-                 sigma_pool: torch.Tensor, sh_pool: torch.Tensor):
+                 sigma_pool: torch.Tensor, sh_pool: torch.Tensor | None = None, sh_codes=None,
+                 sh_scale=None, sh_offset=None):
         self.occupancy = occupancy
         self.aabb = occupancy.aabb
         self.subdiv = int(subdiv)
         self.brick_index = brick_index.long()
         self.sigma_pool = sigma_pool.float().contiguous()
-        self.sh_pool = sh_pool.float().contiguous()  # stored as float16 on disk
+        if sh_codes is None:
+            sh_codes, sh_scale, sh_offset = quantize_sh(sh_pool)
+        self.sh_codes = sh_codes.to(torch.uint8).contiguous()
+        self.sh_scale, self.sh_offset = sh_scale.float(), sh_offset.float()
+        self.sh_pool = dequantize_sh(self.sh_codes, self.sh_scale, self.sh_offset)
         k1 = self.subdiv + 1
         self._corner = torch.tensor([(a * k1 + b) * k1 + c for a in (0, 1) for b in (0, 1) for c in (0, 1)])
+        self._kernel_arrays = None
 
     def parameters(self):
         return []
@@ -49,7 +82,9 @@ class NerfTree:
         marched with `occupancy` (default the tree's own coarse grid)."""
         from drwlc.nerf.march import TreeArrays
 
-        return TreeArrays.of(self, occupancy)
+        if self._kernel_arrays is None:
+            self._kernel_arrays = TreeArrays.of(self)
+        return self._kernel_arrays.with_occupancy(occupancy)
 
     @property
     def bricks(self) -> int:
