@@ -51,8 +51,9 @@ _inline = dict(_opts, inline="always")
 @intrinsic
 def prefetch(typingctx, arr, index):
     """Ask the CPU to start loading the cache line of arr[index] (1-D arr): llvm.prefetch, a
-    hint with no effect on results. Rays stall on cache misses of the brick pools; asking for
-    a brick's lines during the coarse pass hides most of that latency by the fine pass."""
+    hint with no effect on results. Rays stall on cache misses of the vertex records; asking
+    for the next occupied steps' lines ahead lets those loads overlap. (Prefetching whole
+    bricks of likely pivots measured slower: the prefetches themselves stalled.)"""
     def codegen(context, builder, signature, args):
         aryty = signature.args[0]
         ary = context.make_array(aryty)(context, builder, args[0])
@@ -76,16 +77,32 @@ def prefetch_corners(v, tr):
         prefetch(rec, v[i] * width + 2 * width - 1)
 
 
+# ---- arithmetic ------------------------------------------------------------------------------
+@intrinsic
+def bits_to_float(typingctx, bits):
+    """The float64 whose IEEE bits are the int64 `bits`."""
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.DoubleType())
+    return types.float64(types.int64), codegen
+
+
+LOG2E = 1.4426950408889634
+LN2_HI = 0.6931471803691238   # ln 2 split in two (Cody-Waite), so that x - n ln 2 is exact
+LN2_LO = 1.9082149292705877e-10
+
+
 @njit(**_inline)
-def prefetch_brick(base, tr):
-    """Prefetch the SH codes (and raw densities) of the brick holding pool vertex `base`."""
-    k1 = tr[12] + 1
-    n = k1 * k1 * k1
-    first = base - base % n
-    codes = tr[14]  # the records as one flat byte array
-    width = tr[9].shape[1]
-    for off in range(first * width, (first + n) * width, 64):
-        prefetch(codes, off)
+def fast_exp(x):
+    """exp(x) to 1e-7 relative (exp(-708) below -708): 2^n exp(r), |r| <= ln 2 / 2, with a
+    degree-7 Taylor polynomial evaluated by Estrin's scheme. libm's exp is a call on the
+    critical path of every sample; this inlines to a dozen instructions."""
+    x = min(max(x, -708.0), 709.0)
+    n = math.floor(x * LOG2E + 0.5)
+    r = (x - n * LN2_HI) - n * LN2_LO
+    r2 = r * r
+    p = ((1.0 + r) + r2 * (0.5 + r * (1.0 / 6.0))
+         + (r2 * r2) * ((1.0 / 24.0 + r * (1.0 / 120.0)) + r2 * (1.0 / 720.0 + r * (1.0 / 5040.0))))
+    return p * bits_to_float((int(n) + 1023) << 52)
 
 
 # ---- geometry and lookups -----------------------------------------------------------------
@@ -207,7 +224,7 @@ def density(g0, g1, g2, tr):
     if base < 0:
         return 0.0
     raw = raw_density(corners(base, tr[12] + 1), corner_weights(f0, f1, f2), tr[8])
-    return math.exp(min(raw, RAW_SIGMA_MAX))
+    return fast_exp(min(raw, RAW_SIGMA_MAX))
 
 
 # ---- colour -------------------------------------------------------------------------------
@@ -255,7 +272,7 @@ def logits(acc, ys, yoff):
 
 @njit(**_inline)
 def sigmoid(x):
-    return 1.0 / (1.0 + math.exp(-x))
+    return 1.0 / (1.0 + fast_exp(-x))
 
 
 @njit(**_inline)
@@ -289,54 +306,58 @@ def select_samples(ray, t_lo, t_hi, tr, sp, wk):
     oc = grid_ray(ray, tr[2], tr[3])  # the occupancy grid's units
     tg = grid_ray(ray, tr[6], tr[7])  # the tree grid's units
     bases, fracs, k1 = wk[9], wk[10], tr[12] + 1
-    # Pass 1: which steps are occupied, and where they sit in the bricks; ask for the first
-    # occupied steps' records now, so that pass 2's loads overlap instead of stalling one by one.
-    ahead = 0
-    for k in range(n):
-        t = t_in + (k + 0.5) * step
-        occ = occupied(oc[0] + t * oc[3], oc[1] + t * oc[4], oc[2] + t * oc[5], tr)
-        keep[k] = occ
-        wbuf[k] = 0.0
-        if occ:
-            base, f0, f1, f2, _, _, _ = locate(tg[0] + t * tg[3], tg[1] + t * tg[4], tg[2] + t * tg[5], tr)
-            bases[k] = base
-            fracs[k, 0], fracs[k, 1], fracs[k, 2] = f0, f1, f2
-            if base >= 0 and ahead < PREFETCH_AHEAD:
-                prefetch_corners(corners(base, k1), tr)
-                ahead += 1
-    # Pass 2: coarse weights front to back until the ray is opaque.
     trans = 1.0
     n_coarse = 0
-    last = n  # steps to look at; shrinks once the ray is opaque
+    n_pivots = 0
+    last = n    # steps to look at; shrinks once the ray is opaque
+    scan = 0    # steps scanned (occupancy and brick position), ahead of the weights
+    ahead = 0   # occupied steps scanned but not yet weighed
     for k in range(n):
         if k >= last:
             break
-        if keep[k] and trans >= stop:
-            base = bases[k]
-            sigma = 0.0
-            if base >= 0:
-                raw = raw_density(corners(base, k1), corner_weights(fracs[k, 0], fracs[k, 1], fracs[k, 2]), tr[8])
-                sigma = math.exp(min(raw, RAW_SIGMA_MAX))
-            e = math.exp(-sigma * step)
-            if base >= 0 and trans * (1.0 - e) > thr:
-                prefetch_brick(base, tr)  # likely a pivot: the fine pass will read this brick
-            wbuf[k] = trans * (1.0 - e)
-            trans *= e
-            n_coarse += 1
-            if trans < stop:
-                last = min(n, k + 1 + dilate)
-    n = last
+        # Scan ahead until PREFETCH_AHEAD occupied steps wait, prefetching their records, so
+        # that the density loads below overlap instead of stalling one after the other.
+        while scan < last and (scan <= k or ahead < PREFETCH_AHEAD):
+            t = t_in + (scan + 0.5) * step
+            occ = occupied(oc[0] + t * oc[3], oc[1] + t * oc[4], oc[2] + t * oc[5], tr)
+            keep[scan] = occ
+            wbuf[scan] = 0.0
+            if occ:
+                base, f0, f1, f2, _, _, _ = locate(tg[0] + t * tg[3], tg[1] + t * tg[4], tg[2] + t * tg[5], tr)
+                bases[scan] = base
+                fracs[scan, 0], fracs[scan, 1], fracs[scan, 2] = f0, f1, f2
+                if base >= 0:
+                    prefetch_corners(corners(base, k1), tr)
+                ahead += 1
+            scan += 1
+        if not keep[k]:
+            continue
+        ahead -= 1
+        if trans < stop:
+            continue  # opaque: only the occupancy of the next `dilate` steps is still needed
+        base = bases[k]
+        sigma = 0.0
+        if base >= 0:
+            raw = raw_density(corners(base, k1), corner_weights(fracs[k, 0], fracs[k, 1], fracs[k, 2]), tr[8])
+            sigma = fast_exp(min(raw, RAW_SIGMA_MAX))
+        e = fast_exp(-sigma * step)
+        wt = trans * (1.0 - e)
+        if wt > thr:
+            n_pivots += 1
+        wbuf[k] = wt
+        trans *= e
+        n_coarse += 1
+        if trans < stop:
+            last = min(n, k + 1 + dilate)
+    n = min(last, scan)
     # Pivots: weight above the threshold, and among the `max_piv` heaviest of the ray.
     kth = -np.inf
-    if max_piv > 0:
-        count = 0
-        for k in range(n):
-            if wbuf[k] > thr:
-                count += 1
-        if count > max_piv:
-            kth = kth_largest(wbuf, n, max_piv, wk[3])
+    if 0 < max_piv < n_pivots:
+        kth = kth_largest(wbuf, n, max_piv, wk[3])
     for k in range(n):
         sel[k] = False
+    if n_pivots == 0:
+        return t_in, n, n_coarse
     for k in range(n):
         if wbuf[k] > thr and wbuf[k] >= kth:
             for j in range(max(0, k - dilate), min(n, k + dilate + 1)):
@@ -369,7 +390,7 @@ def march_ray(ray, t_lo, t_hi, bg, tr, sp, wk):
     sub = step / per
     sel, k1 = wk[2], tr[12] + 1
     tg = grid_ray(ray, tr[6], tr[7])
-    if n > 0:
+    if n > 0:  # (rays that miss need neither)
         ray_colour_basis(ray, tr, wk)
     trans = 1.0
     alpha = 0.0
@@ -389,7 +410,7 @@ def march_ray(ray, t_lo, t_hi, bg, tr, sp, wk):
             if base < 0:
                 continue  # no density: nothing to composite
             v, w = corners(base, k1), corner_weights(f0, f1, f2)
-            e = math.exp(-math.exp(min(raw_density(v, w, tr[8]), RAW_SIGMA_MAX)) * sub)
+            e = fast_exp(-fast_exp(min(raw_density(v, w, tr[8]), RAW_SIGMA_MAX)) * sub)
             wt = trans * (1.0 - e)
             cr, cg, cb = colour(v, w, tr, wk)
             alpha += wt
@@ -525,7 +546,7 @@ def sample_jacobian(v, f0, f1, f2, dfrac, dd, tr, wk, jw):
          float(sig[v[6], SIGMA_SLOT]), float(sig[v[7], SIGMA_SLOT]))
     raw = blend(w, s)
     dr0, dr1, dr2 = blend(w0, s), blend(w1, s), blend(w2, s)
-    sigma = math.exp(min(raw, RAW_SIGMA_MAX))
+    sigma = fast_exp(min(raw, RAW_SIGMA_MAX))
     live = sigma if raw <= RAW_SIGMA_MAX else 0.0  # the clamp passes no gradient above it
     # Interpolated codes and their derivatives along each fraction (the same blend).
     interpolate_codes(v, w, q, acc)
@@ -593,7 +614,7 @@ def jacobian_ray(ray, do, dd, bg, tr, sp, wk, jw, j_rgb, j_alpha):
                 dfrac[1, p] = u1 / tvox[1] * (do[1, p] + t * dd[1, p])
                 dfrac[2, p] = u2 / tvox[2] * (do[2, p] + t * dd[2, p])
             sigma, cr, cg, cb = sample_jacobian(corners(base, k1), f0, f1, f2, dfrac, dd, tr, wk, jw)
-            e = math.exp(-sigma * sub)
+            e = fast_exp(-sigma * sub)
             a_i = 1.0 - e
             wt = trans * a_i
             alpha += wt
