@@ -143,14 +143,14 @@ def occupied(g0, g1, g2, tr):
 def axis_cell(g, res, k):
     """One axis of NerfTree._locate at grid coordinate g: (clamped cell, inside, fine voxel,
     fraction, unclamped) where `unclamped` says the local coordinate needed no clamp (only
-    then does the fraction move with the point, for gradients)."""
-    c = math.floor(g)
-    inside = 0.0 <= c < res
-    ci = min(max(int(c), 0), res - 1)
+    then does the fraction move with the point, for gradients). Truncation stands in for
+    floor: it differs only for negative g, which is outside anyway."""
+    inside = g >= 0.0 and g < res
+    ci = min(max(int(g), 0), res - 1)
     local = (g - ci) * k
     unclamped = 0.0 <= local <= k
     local = min(max(local, 0.0), float(k))
-    f = min(max(int(math.floor(local)), 0), k - 1)
+    f = min(int(local), k - 1)
     return ci, inside, f, local - f, unclamped
 
 

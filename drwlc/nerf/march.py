@@ -164,11 +164,12 @@ def available() -> bool:
 
 
 def _warn_once(reason: str) -> None:
+    """One line on stderr (warn_explicit with no source file, so no source line follows)."""
     global _warned
     if not _warned:
         _warned = True
-        warnings.warn(f"drwlc.nerf.march: compiled NerfTree renderer off, using the torch path: {reason}",
-                      RuntimeWarning, stacklevel=3)
+        warnings.warn_explicit(f"compiled NerfTree renderer off, using the torch path: {reason}",
+                               RuntimeWarning, "drwlc.nerf.march", 1)
 
 
 def _reset() -> None:
