@@ -86,23 +86,34 @@ def bits_to_float(typingctx, bits):
     return types.float64(types.int64), codegen
 
 
+@intrinsic
+def float_to_bits(typingctx, x):
+    """The IEEE bits of the float64 `x` as an int64."""
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.IntType(64))
+    return types.int64(types.float64), codegen
+
+
 LOG2E = 1.4426950408889634
 LN2_HI = 0.6931471803691238   # ln 2 split in two (Cody-Waite), so that x - n ln 2 is exact
 LN2_LO = 1.9082149292705877e-10
+ROUNDER = 6755399441055744.0  # 1.5 x 2^52: adding it rounds a double to an integer in its low bits
 
 
 @njit(**_inline)
 def fast_exp(x):
-    """exp(x) to 1e-7 relative (exp(-708) below -708): 2^n exp(r), |r| <= ln 2 / 2, with a
-    degree-7 Taylor polynomial evaluated by Estrin's scheme. libm's exp is a call on the
-    critical path of every sample; this inlines to a dozen instructions."""
+    """exp(x) to 1e-8 relative (exp(-708) below -708): 2^n exp(r) with n = round(x / ln 2),
+    |r| <= ln 2 / 2, and a degree-7 Taylor polynomial by Estrin's scheme. libm's exp is a call
+    on the critical path of every sample (measured: 14 -> 8 ms a view without it); n comes
+    from the 1.5 x 2^52 rounding trick, with no float-integer conversions."""
     x = min(max(x, -708.0), 709.0)
-    n = math.floor(x * LOG2E + 0.5)
+    t = x * LOG2E + ROUNDER
+    n = t - ROUNDER
     r = (x - n * LN2_HI) - n * LN2_LO
     r2 = r * r
     p = ((1.0 + r) + r2 * (0.5 + r * (1.0 / 6.0))
          + (r2 * r2) * ((1.0 / 24.0 + r * (1.0 / 120.0)) + r2 * (1.0 / 720.0 + r * (1.0 / 5040.0))))
-    return p * bits_to_float((int(n) + 1023) << 52)
+    return p * bits_to_float((float_to_bits(t) - float_to_bits(ROUNDER) + 1023) << 52)
 
 
 # ---- geometry and lookups -----------------------------------------------------------------
