@@ -11,8 +11,8 @@ Arguments travel as tuples (numba passes them as plain structs):
 * the tree `tr` = `drwlc.nerf.march.TreeArrays` as a tuple:
   (occ_mask (Vc,) bool, occ_res (3,) int64, occ_min (3,), occ_voxel (3,),   # coarse occupancy
    brick_index (Vt,) int32, tree_res (3,) int64, tree_min (3,), tree_voxel (3,),  # tree grid
-   sigma (V,) f32 raw density, sh_q (V, 32) uint8 codes, sh_scale (27,), sh_offset (27,),
-   subdiv, box (2, 3));
+   density (V, 8) float32 (column SIGMA_SLOT), records (V, 32) uint8 (SH codes 0-26),
+   sh_scale (27,), sh_offset (27,), subdiv, box (2, 3), record_bytes (V * 32,));
 * the sampling `sp` = (step, near, pivot_threshold, per_pivot, dilate, max_pivots, terminate);
 * a ray `ray` = (ox, oy, oz, dx, dy, dz), d unit;
 * the work arrays `wk` of `drwlc.nerf.march.work_arrays` (nothing here allocates).

@@ -50,7 +50,7 @@ TERMINATE_TRANSMITTANCE = 1e-4  # a ray stops once less than this much light get
 # scales with the density gradient), and 1e-4 left errors of ~1e-3 of J's scale.
 JACOBIAN_TERMINATE_TRANSMITTANCE = 1e-6
 RECORD_BYTES = 32  # a vertex: 27 SH codes, 1 spare byte, float32 raw density (vertex_records)
-SH_WIDTH = RECORD_BYTES  # the codes' row as the kernels read it (the density's bytes read as codes 28-31 go unused)
+SH_WIDTH = RECORD_BYTES  # interpolation runs over whole records; entries 27-31 are never used
 DISABLE_ENV = "DRWLC_NO_COMPILE"
 
 _kernels = None       # the compiled module once it loaded and ran
@@ -63,10 +63,11 @@ class TreeArrays(NamedTuple):
 
     `occ_mask` (Vc,) bool, flat (ix * ny + iy) * nz + iz, with `occ_res` (3,), `occ_min` (3,),
     `occ_voxel` (3,) decides where coarse samples go; `brick_index` (Vt,) int32 (-1: empty)
-    over the tree's own grid (`tree_res`, `tree_min`, `tree_voxel`); at the bricks'
-    (subdiv + 1)^3 vertices, `sigma` (V,) float32 raw density and `sh_codes` (V, 32) uint8 with
-    `sh_scale`, `sh_offset` (27,) the SH coefficients (codes padded to (V, 32)); `box` (2, 3) the marched box (the
-    occupancy grid's).
+    over the tree's own grid (`tree_res`, `tree_min`, `tree_voxel`); `records` (V, 32) uint8
+    holds each of the bricks' (subdiv + 1)^3 vertices (vertex_records: 27 SH codes and the raw
+    density), `density` (V, 8) float32 is the same memory (column 7: the raw density) and
+    `record_bytes` (V * 32,) too, flat; the SH coefficients are sh_offset + code x sh_scale
+    (27,); `box` (2, 3) is the marched box (the occupancy grid's).
     """
 
     occ_mask: np.ndarray
@@ -77,13 +78,13 @@ class TreeArrays(NamedTuple):
     tree_res: np.ndarray
     tree_min: np.ndarray
     tree_voxel: np.ndarray
-    sigma: np.ndarray
-    sh_codes: np.ndarray
+    density: np.ndarray
+    records: np.ndarray
     sh_scale: np.ndarray
     sh_offset: np.ndarray
     subdiv: int
     box: np.ndarray
-    sh_bytes: np.ndarray  # sh_codes as one flat byte array (for prefetching)
+    record_bytes: np.ndarray
 
     @classmethod
     def of(cls, tree, occupancy=None) -> "TreeArrays":

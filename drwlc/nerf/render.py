@@ -133,7 +133,8 @@ class Renderer:
     def render_c2w(self, c2w, size, fov_deg: float | None = None, batch_size: int = 8, background=None,
                    intrinsics: Intrinsics | None = None, grad: bool | None = None) -> RenderResult:
         """Render cameras (N, 4, 4) at `size` (int, or (width, height)) with horizontal
-        field of view `fov_deg`, or explicit `intrinsics`."""
+        field of view `fov_deg`, or explicit `intrinsics`. `batch_size` cameras go through the
+        torch path at a time; the compiled path renders all N in one call."""
         if intrinsics is None:
             if fov_deg is None:
                 raise ValueError("render_c2w needs fov_deg or intrinsics")
