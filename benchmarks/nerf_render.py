@@ -51,14 +51,19 @@ def check_viewpoints(n: int, gamma: float, seed: int = 1) -> np.ndarray:
     return np.stack([rng.uniform(0, 360, n), rng.uniform(0, 90, n), gamma * rng.uniform(0.85, 1.15, n)], -1)
 
 
-def timed(renderer, vp, size, fov, batch, torch_path: bool = False):
-    """ms a view and the render; `torch_path` forces the torch path of a tree renderer."""
+CPU_MS = {}  # process CPU ms a view by renderer name (less sensitive to a busy machine than wall time)
+
+
+def timed(renderer, vp, size, fov, batch, torch_path: bool = False, name: str | None = None):
+    """Wall ms a view and the render; `torch_path` forces the torch path of a tree renderer."""
     saved = march.available
     if torch_path:
         march.available = lambda: False
     try:
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         out = renderer.render_viewpoints(vp, size, fov, batch)
+        if name:
+            CPU_MS.setdefault(name, []).append((time.process_time() - c) * 1000.0 / len(vp))
         return (time.perf_counter() - t) * 1000.0 / len(vp), out
     finally:
         march.available = saved
@@ -119,11 +124,11 @@ def main(argv=None) -> int:
     timed(net, vp[:1], args.size, fov, 1)
     t_c, t_t, t_n = [], [], []
     for _ in range(args.repeats):
-        ms, a = timed(tree, vp, args.size, fov, args.batch)
+        ms, a = timed(tree, vp, args.size, fov, args.batch, name="compiled")
         t_c.append(ms)
-        ms, b = timed(tree, vp, args.size, fov, args.batch, torch_path=True)
+        ms, b = timed(tree, vp, args.size, fov, args.batch, torch_path=True, name="torch_tree")
         t_t.append(ms)
-        ms, c = timed(net, vp, args.size, fov, args.batch)
+        ms, c = timed(net, vp, args.size, fov, args.batch, name="network")
         t_n.append(ms)
     comp, tor, netm = statistics.median(t_c), statistics.median(t_t), statistics.median(t_n)
     result = {"size": args.size, "views": args.views, "batch": args.batch, "threads": args.threads,
@@ -131,6 +136,7 @@ def main(argv=None) -> int:
               "compiled_ms_per_view": round(comp, 2), "torch_tree_ms_per_view": round(tor, 2),
               "network_ms_per_view": round(netm, 2),
               "compiled_vs_network": round(netm / comp, 2), "compiled_vs_torch_tree": round(tor / comp, 2),
+              "cpu_ms_per_view": {k: round(statistics.median(v), 2) for k, v in CPU_MS.items()},
               "compiled_vs_torch_psnr": round(psnr(a.rgb, b.rgb), 2),
               "compiled_vs_torch_alpha_max_diff": round(float((a.alpha - b.alpha).abs().max()), 4),
               "torch_tree_vs_network_psnr": round(psnr(b.rgb, c.rgb), 2),
