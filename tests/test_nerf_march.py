@@ -216,3 +216,15 @@ def test_compact_file_round_trip_and_old_format(sparse_tree, tmp_path):
     assert -10 * np.log10(max(float(((a.rgb - b.rgb) ** 2).mean()), 1e-12)) > 45.0
     # Shared faces are stored once.
     assert (tmp_path / "tree.pt").stat().st_size < (tmp_path / "old.pt").stat().st_size / 2
+
+
+def test_numba_cache_stays_out_of_the_source_tree():
+    """DVC hashes drwlc/ as a stage dependency: no cache file may be written inside it."""
+    from pathlib import Path
+
+    from drwlc.nerf import _march_kernels
+
+    package = Path(_march_kernels.__file__).resolve().parents[1]  # drwlc/
+    for kernel in (_march_kernels.render_rays, _march_kernels.render_views, _march_kernels.render_jacobian):
+        assert package not in Path(kernel._cache._cache_path).resolve().parents
+    assert not list(package.rglob("*.nbi")) and not list(package.rglob("*.nbc"))

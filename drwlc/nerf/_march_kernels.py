@@ -27,10 +27,15 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from llvmlite import ir
-from numba import njit, types
-from numba.core import cgutils
-from numba.extending import intrinsic
+
+from drwlc.nerf.march import use_cache_dir
+
+use_cache_dir()  # before the first @njit(cache=True), even when this module is imported directly
+
+from llvmlite import ir  # noqa: E402
+from numba import njit, types  # noqa: E402
+from numba.core import cgutils  # noqa: E402
+from numba.extending import intrinsic  # noqa: E402
 
 RAW_SIGMA_MAX = 12.0  # drwlc.nerf.field.RAW_SIGMA_MAX
 C0 = 0.28209479177387814  # drwlc.nerf.sh's real SH constants

@@ -130,15 +130,20 @@ def _cache_dir() -> str:
     return os.path.join(base, "drwlc", "numba")
 
 
-def _load_kernels():
-    """Import numba and the kernels (cache outside the source tree), run them once on a toy tree."""
-    # DVC hashes drwlc/ as a stage dependency: numba's default cache (__pycache__ beside the
-    # source) must never be used.
+def use_cache_dir() -> None:
+    """Point numba's on-disk cache outside the source tree (NUMBA_CACHE_DIR, default
+    ~/.cache/drwlc/numba) before any kernel is decorated. DVC hashes drwlc/ as a stage
+    dependency: numba's default cache (__pycache__ beside the source) must never be used."""
     os.environ.setdefault("NUMBA_CACHE_DIR", _cache_dir())
     import numba
 
     if not numba.config.CACHE_DIR:  # numba was imported before the variable was set
         numba.config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]
+
+
+def _load_kernels():
+    """Import numba and the kernels (cache outside the source tree), run them once on a toy tree."""
+    use_cache_dir()
     from drwlc.nerf import _march_kernels as k
 
     _smoke_test(k)
