@@ -74,12 +74,12 @@ def prefetch(typingctx, arr, index):
 
 @njit(**_inline)
 def prefetch_corners(v, tr):
-    """Prefetch the records of the 8 corners v (4 pairs along z, one or two lines each)."""
+    """Prefetch the records of the 8 corners v: 4 pairs along z, the first line of each (the
+    CPU's adjacent-line prefetch brings the second, when a pair straddles two)."""
     rec = tr[14]
     width = tr[9].shape[1]
     for i in range(0, 8, 2):
         prefetch(rec, v[i] * width)
-        prefetch(rec, v[i] * width + 2 * width - 1)
 
 
 # ---- arithmetic ------------------------------------------------------------------------------
@@ -292,12 +292,36 @@ def sigmoid(x):
 
 
 @njit(**_inline)
+def logits32(acc, ys, yoff):
+    """logits() in float32, as the torch path's sh_to_rgb (no float64 conversions: a fine
+    sample's colour is the largest share of its instructions)."""
+    s0 = np.float32(yoff[0])
+    s1 = np.float32(yoff[1])
+    s2 = np.float32(yoff[2])
+    for k in range(9):
+        s0 += acc[k] * ys[k]
+        s1 += acc[9 + k] * ys[9 + k]
+        s2 += acc[18 + k] * ys[18 + k]
+    return float(s0), float(s1), float(s2)
+
+
+@njit(**_inline)
+def sigmoid3(x0, x1, x2):
+    """Three sigmoids with one division: 1 / (1 + e^-x) for each, logits clamped to +-80."""
+    a = 1.0 + fast_exp(-min(max(x0, -80.0), 80.0))
+    b = 1.0 + fast_exp(-min(max(x1, -80.0), 80.0))
+    c = 1.0 + fast_exp(-min(max(x2, -80.0), 80.0))
+    inv = 1.0 / (a * b * c)
+    return b * c * inv, a * c * inv, a * b * inv
+
+
+@njit(**_inline)
 def colour(v, w, tr, wk):
     """rgb at corners v with weights w: sigmoid of the SH logits (sh.sh_to_rgb)."""
     acc = wk[5]
     interpolate_codes(v, w, tr[9], acc)
-    s0, s1, s2 = logits(acc, wk[6], wk[7])
-    return sigmoid(s0), sigmoid(s1), sigmoid(s2)
+    s0, s1, s2 = logits32(acc, wk[6], wk[7])
+    return sigmoid3(s0, s1, s2)
 
 
 # ---- sample selection (coarse + pivots) -----------------------------------------------------
