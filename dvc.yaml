@@ -81,6 +81,7 @@ stages:
       python stages/testsets.py --out data/test
     deps:
       - stages/testsets.py
+      - drwlc/bop.py
       - drwlc/boxes.py
       - drwlc/cli_support.py
       - drwlc/coco.py
@@ -88,10 +89,12 @@ stages:
       - drwlc/effects.py
       - drwlc/errors.py
       - drwlc/io.py
+      - drwlc/mesh.py
       - drwlc/poses.py
       - drwlc/rig.py
       - drwlc/scenes.py
       - drwlc/sim.py
+      - drwlc/testsets.py
     params:
       - testsets.clean_count
       - testsets.scenes_count
@@ -99,6 +102,7 @@ stages:
       - testsets.gamma_range
       - testsets.min_visible
       - testsets.seed
+      - testsets.bop
       - testsets.effects.exposure_jitter
       - testsets.effects.white_balance_jitter
       - testsets.effects.noise_std

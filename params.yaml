@@ -43,6 +43,7 @@ testsets:
   gamma_range: [0.85, 1.15]  # camera distance relative to capture.radius
   min_visible: 0.4           # scenes: least visible share of the object when occluded
   seed: 1000
+  bop: true                  # also BOP layout (<set>/bop: scene_gt, scene_camera, targets) and models/ in mm
   effects:
     exposure_jitter: 0.08
     white_balance_jitter: 0.04

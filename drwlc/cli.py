@@ -1,20 +1,29 @@
 """The `drwlc` command line (also `python -m drwlc`).
 
-    drwlc detect IMAGES_OR_FOLDER... --model data/check/model.pt --out predictions.json
-                 [--overlay DIR] [--fov-deg F] [--score-threshold S] [--top-k K]
+    drwlc detect IMAGES_OR_FOLDER... [--model data/check/model.pt | --onnx model.onnx]
+                 [--out predictions.json] [--overlay DIR] [--camera camera.json | --fov-deg F]
+                 [--bop results.csv --obj-id N] [--score-threshold S] [--top-k K]
+    drwlc export --onnx model.onnx [--model data/check/model.pt]
     drwlc summary [--metrics reports/evaluate/metrics.json]
 
-writes COCO results (one entry a detection: image_id, file_name, category_id, bbox in the
-original image's pixels, score, theta, phi, gamma). Images of any size are resized as the
-model needs. An unreadable file is reported on stderr, naming it, and skipped; the rest
-of the folder is still processed and the exit status is 1.
+detect writes COCO results (one entry a detection: image_id, file_name, category_id, bbox in
+the original image's pixels, score, theta, phi, gamma, and the object-to-camera pose R (9
+numbers, row by row) and t (3, scene units) in the OpenCV camera of the images: `--camera`,
+`--fov-deg`, or else the model's training camera); `--bop` also writes them as a BOP results
+CSV. Images of any size are resized as the model needs. An unreadable file is reported on
+stderr, naming it, and skipped; the rest of the folder is still processed and the exit status
+is 1. Bad options or a camera that does not fit an image: one line, exit 2, nothing written.
 """
 
 from __future__ import annotations
 
 import argparse
-import math
+import contextlib
+import os
+import shutil
 import sys
+import tempfile
+import time
 from pathlib import Path
 
 from drwlc.detr.inference import DEFAULT_TOP_K
@@ -35,64 +44,165 @@ def collect_images(inputs: list[str]) -> list[Path]:
     return files
 
 
+DEFAULT_MODEL = "data/check/model.pt"
+
+
 def gamma_scale(model, fov_deg: float | None, width: int, height: int) -> float:
     """Factor from the model's gamma (its training camera) to the user's camera.
 
     The model reads distance from apparent size as if the image's longer side had the
     training field of view; a camera of horizontal field of view `fov_deg` has focal
-    f = W / (2 tan(fov / 2)), so the distance is scaled by f / f_model.
+    f = W / (2 tan(fov / 2)), so the distance is scaled by f / f_model
+    (`drwlc.camera.gamma_scale`, which takes any intrinsics).
     """
-    train_fov = getattr(model, "fov_deg", None)
-    if fov_deg is None or train_fov is None:
+    from drwlc import camera
+    from drwlc.poses import Intrinsics
+
+    if fov_deg is None:
         return 1.0
-    focal = 0.5 * width / math.tan(math.radians(fov_deg) / 2)
-    focal_model = 0.5 * max(width, height) / math.tan(math.radians(train_fov) / 2)
-    return focal / focal_model
+    return camera.gamma_scale(model, Intrinsics.from_fov((width, height), fov_deg))
+
+
+def _check_detect_options(args) -> None:
+    """Every option a run needs, checked before anything is read or written."""
+    if args.fov_deg is not None and args.camera is not None:
+        raise InputError("--camera and --fov-deg both give the camera: use one")
+    if args.fov_deg is not None and not 1.0 <= args.fov_deg <= 170.0:
+        raise InputError(f"--fov-deg={args.fov_deg} must be in [1, 170] degrees")
+    if args.bop is not None and args.obj_id is None:
+        raise InputError("--bop needs --obj-id N, the object's id in the BOP dataset")
+    if args.obj_id is not None and args.obj_id < 1:
+        raise InputError(f"--obj-id={args.obj_id} must be a positive integer")
+    if args.onnx is not None and args.model is not None:
+        raise InputError("--model and --onnx both give the model: use one")
+
+
+def _load_detector(args):
+    """The torch model of --model (default data/check/model.pt) or the onnxruntime one of --onnx."""
+    if args.onnx is not None:
+        from drwlc.onnx_detr import load_onnx
+
+        return load_onnx(args.onnx)
+    from drwlc.detr.inference import load_model
+
+    path = args.model or DEFAULT_MODEL
+    if not Path(path).is_file():
+        raise InputError(f"{path}: model checkpoint not found")
+    return load_model(path)
+
+
+def _image_camera(args, user_camera, model, width: int, height: int):
+    """The intrinsics of one image: --camera (checked against the image), --fov-deg, or the
+    model's training camera (None when unknown)."""
+    from drwlc.camera import model_camera
+    from drwlc.poses import Intrinsics
+
+    if user_camera is not None:
+        user_camera.check_image(width, height, args.camera)
+        return user_camera
+    if args.fov_deg is not None:
+        return Intrinsics.from_fov((width, height), args.fov_deg)
+    return model_camera(model, width, height)
+
+
+@contextlib.contextmanager
+def staged_files(folder: str | os.PathLike):
+    """Yield a temporary folder whose files move into `folder` only if the block succeeds
+    (files already in `folder` and not written again are kept; none is half-written)."""
+    folder = Path(folder)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.", suffix=".tmp"))
+    try:
+        yield tmp
+        folder.mkdir(parents=True, exist_ok=True)
+        for f in sorted(tmp.iterdir()):
+            os.replace(f, folder / f.name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def detect(args) -> int:
     from tqdm import tqdm
 
-    from drwlc.detr.inference import load_model, predict
+    from drwlc.camera import add_Rt, gamma_scale as camera_gamma_scale, read_camera
+    from drwlc.detr.inference import predict
     from drwlc.io import read_rgb, write_json
     from drwlc.overlay import pose_inset
 
-    if args.fov_deg is not None and not 1.0 <= args.fov_deg <= 170.0:
-        raise InputError(f"--fov-deg={args.fov_deg} must be in [1, 170] degrees")
-    if not Path(args.model).is_file():
-        raise InputError(f"{args.model}: model checkpoint not found")
-    model = load_model(args.model)
+    _check_detect_options(args)
+    user_camera = read_camera(args.camera) if args.camera is not None else None
+    model = _load_detector(args)
+    if args.bop is not None and user_camera is None and args.fov_deg is None and getattr(model, "fov_deg", None) is None:
+        raise InputError("--bop: the model does not know its training camera; give --camera or --fov-deg")
     files = collect_images(args.inputs)
+    bop_ids = None
+    if args.bop is not None:
+        from drwlc.bop import bop_image_ids
+
+        bop_ids = dict(enumerate(bop_image_ids(files), start=1))
     renderer = None
     if args.overlay and args.nerf:
         from drwlc.nerf import load_renderer
 
         renderer = load_renderer(args.nerf)
-    results, failed = [], 0
-    for image_id, path in enumerate(tqdm(files, desc="detect", unit="image", disable=len(files) < 2), start=1):
-        try:
-            rgb = read_rgb(path)
-        except InputError as e:
-            print(f"error: {e}", file=sys.stderr)
-            failed += 1
-            continue
-        dets = predict(model, [rgb], score_threshold=args.score_threshold, top_k=args.top_k,
-                       image_ids=[image_id])
-        inset = pose_inset(renderer, dets[0], getattr(model, "fov_deg", None) or 40.0) if renderer is not None and dets else None
-        scale = gamma_scale(model, args.fov_deg, rgb.shape[1], rgb.shape[0])
-        for d in dets:
-            d["gamma"] *= scale
-            d["file_name"] = str(path)
-        results += dets
-        if args.overlay:
-            from drwlc.overlay import draw_detections
-            from drwlc.io import write_png
+    results, times, failed = [], {}, 0
+    with (staged_files(args.overlay) if args.overlay else contextlib.nullcontext()) as overlay_dir:
+        for image_id, path in enumerate(tqdm(files, desc="detect", unit="image", disable=len(files) < 2), start=1):
+            try:
+                rgb = read_rgb(path)
+            except InputError as e:
+                print(f"error: {e}", file=sys.stderr)
+                failed += 1
+                continue
+            intr = _image_camera(args, user_camera, model, rgb.shape[1], rgb.shape[0])
+            start = time.perf_counter()
+            dets = predict(model, [rgb], score_threshold=args.score_threshold, top_k=args.top_k,
+                           image_ids=[image_id])
+            seconds = time.perf_counter() - start
+            # The inset renders the model's own viewpoint (its gamma, its camera), before scaling.
+            inset = pose_inset(renderer, dets[0], getattr(model, "fov_deg", None) or 40.0) \
+                if renderer is not None and dets else None
+            start = time.perf_counter()
+            scale = camera_gamma_scale(model, intr)
+            for d in dets:
+                d["gamma"] *= scale
+                if intr is not None:
+                    add_Rt(d, intr)
+                d["file_name"] = str(path)
+            times[image_id] = seconds + time.perf_counter() - start  # BOP: the image's time, reading excluded
+            results += dets
+            if overlay_dir is not None:
+                from drwlc.io import write_png
+                from drwlc.overlay import draw_detections
 
-            write_png(Path(args.overlay) / f"{path.stem}.png", draw_detections(rgb, dets, inset=inset))
-    write_json(args.out, results)
+                write_png(overlay_dir / f"{path.stem}.png", draw_detections(rgb, dets, inset=inset))
+        if args.bop is not None:
+            _write_bop(args, results, bop_ids, times)
+        write_json(args.out, results)
     print(f"{len(results)} detections in {len(files) - failed} images -> {args.out}"
-          + (f"; {failed} unreadable" if failed else ""), file=sys.stderr)
+          + (f", {args.bop}" if args.bop else "") + (f"; {failed} unreadable" if failed else ""), file=sys.stderr)
     return 1 if failed else 0
+
+
+def _write_bop(args, results: list[dict], ids: dict, times: dict) -> None:
+    from drwlc.bop import result_rows, write_results_csv
+
+    missing = [d["file_name"] for d in results if "R" not in d]
+    if missing:
+        raise InputError(f"--bop: no camera for {missing[0]} (the model does not know its training camera): "
+                         "give --camera or --fov-deg")
+    write_results_csv(args.bop, result_rows(results, ids, args.obj_id, times))
+
+
+def export(args) -> int:
+    """Write a checkpoint as ONNX (`drwlc.detr.onnx`)."""
+    from drwlc.onnx_detr import export_checkpoint
+
+    if not Path(args.model).is_file():
+        raise InputError(f"{args.model}: model checkpoint not found")
+    export_checkpoint(args.model, args.onnx)
+    print(f"{args.model} -> {args.onnx}", file=sys.stderr)
+    return 0
 
 
 def summary(args) -> int:
@@ -112,16 +222,26 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     d = sub.add_parser("detect", help="detect the object and its viewpoint in images")
     d.add_argument("inputs", nargs="+", help="image files and/or folders of images")
-    d.add_argument("--model", default="data/check/model.pt", help="a DETR-DR checkpoint")
+    d.add_argument("--model", default=None, help=f"a DETR-DR checkpoint (default {DEFAULT_MODEL})")
+    d.add_argument("--onnx", default=None, help="an exported model (drwlc export) run with onnxruntime, instead of --model")
     d.add_argument("--out", default="predictions.json", help="COCO results JSON to write")
     d.add_argument("--overlay", default=None, help="folder for images with boxes and poses drawn")
     d.add_argument("--nerf", default=None,
                    help="a nerf_fit output (data/nerf): overlays get the render at the predicted pose as an inset")
     d.add_argument("--fov-deg", type=float, default=None,
                    help="horizontal field of view of the images' camera; gamma is reported for it")
+    d.add_argument("--camera", default=None,
+                   help="the images' intrinsics, JSON: fx, fy, cx, cy, width, height (OpenCV) or fl_x, fl_y, cx, cy, "
+                        "w, h (NeRF); gamma, R and t are reported for it")
+    d.add_argument("--bop", default=None, help="also write the poses as a BOP results CSV (t in mm)")
+    d.add_argument("--obj-id", type=int, default=None, help="the object's BOP id (needed with --bop)")
     d.add_argument("--score-threshold", type=float, default=0.5)
     d.add_argument("--top-k", type=int, default=DEFAULT_TOP_K, help="detections kept per image at most")
     d.set_defaults(func=detect)
+    e = sub.add_parser("export", help="export a model as ONNX (run it with detect --onnx)")
+    e.add_argument("--onnx", required=True, help="the .onnx file to write")
+    e.add_argument("--model", default=DEFAULT_MODEL, help="a DETR-DR checkpoint")
+    e.set_defaults(func=export)
     s = sub.add_parser("summary", help="print the headline numbers of the last evaluate run")
     s.add_argument("--metrics", default="reports/evaluate/metrics.json")
     s.set_defaults(func=summary)

@@ -16,6 +16,20 @@ sets). Inputs are a COCO labels dict (`drwlc.coco`) and a COCO results list
   |dg| / g) and their medians ``gamma_abs_err_median`` / ``gamma_rel_err_median``;
 * ``found_share``: the share of ground-truth objects found; ``n_gt``, ``n_found``.
 
+6-DoF pose metrics (`pose_metrics`, ``POSE_METRIC_NAMES``; `score` adds them when given the
+object's model points and diameter) for annotations and results that carry the object-to-camera
+pose ``R`` (9 numbers, row by row) and ``t`` (3, scene units; `drwlc.poses`), over the same
+matched pairs:
+
+* ``rot_err_mean_deg`` / ``rot_err_median_deg``: geodesic rotation error of found objects;
+* ``trans_err_mean`` / ``trans_err_median``: |t_pred - t_true| of found objects (scene units),
+  ``trans_err_rel_diameter`` the mean as a share of the object's diameter;
+* ``add_mean``: mean ADD of found objects (ADD-S for a symmetric object): the mean distance of
+  the model points under the two poses (ADD-S: to the nearest point under the other pose);
+* ``add_recall``: the share of ground-truth objects whose ADD(-S) is below 0.1 x diameter, and
+  ``acc_5deg_5cm`` of those within 5 degrees and 5 cm (0.05 scene units, metres): a missed
+  object counts as a failure, as in the pose literature.
+
 A value that is undefined (no ground truth, or no object found) is None, JSON null.
 """
 
@@ -29,7 +43,7 @@ import numpy as np
 
 from drwlc.boxes import box_iou
 from drwlc.errors import InputError
-from drwlc.poses import angle_error
+from drwlc.poses import angle_error, rotation_error_deg
 
 MATCH_IOU = 0.5
 METRIC_NAMES = ("map", "ap50", "ap75", "theta_mean_deg", "theta_median_deg", "phi_mean_deg", "phi_median_deg",
@@ -124,7 +138,111 @@ def pose_errors(labels: dict, results: list[dict]) -> dict:
     return out
 
 
-def score(labels: dict, results: list[dict]) -> dict:
-    """All metrics as one flat dict, keys in METRIC_NAMES order."""
+POSE_METRIC_NAMES = ("rot_err_mean_deg", "rot_err_median_deg", "trans_err_mean", "trans_err_median",
+                     "trans_err_rel_diameter", "add_mean", "add_recall", "acc_5deg_5cm", "n_pose")
+ADD_FRACTION = 0.1  # ADD(-S) counts as correct below this x the object's diameter
+DEG_LIMIT, DIST_LIMIT = 5.0, 0.05  # 5 degrees, 5 cm in metres (scene units)
+
+
+def _rt(entry: dict) -> tuple[np.ndarray, np.ndarray]:
+    return (np.asarray(entry["R"], dtype=np.float64).reshape(3, 3),
+            np.asarray(entry["t"], dtype=np.float64).reshape(3))
+
+
+def has_Rt(entries) -> bool:
+    """True when every entry (annotation or result) carries R and t."""
+    return all("R" in e and "t" in e for e in entries)
+
+
+def rotation_errors(r_pred, r_true) -> np.ndarray:
+    """Geodesic angles in degrees between rotation matrices (..., 3, 3)."""
+    return rotation_error_deg(r_pred, r_true)
+
+
+def translation_errors(t_pred, t_true) -> np.ndarray:
+    """|t_pred - t_true| (...,) of translations (..., 3)."""
+    return np.linalg.norm(np.asarray(t_pred, dtype=np.float64) - np.asarray(t_true, dtype=np.float64), axis=-1)
+
+
+def transform_points(points, r, t) -> np.ndarray:
+    """R x + t for points (P, 3) and poses R (..., 3, 3), t (..., 3): (..., P, 3)."""
+    r, t = np.asarray(r, dtype=np.float64), np.asarray(t, dtype=np.float64)
+    return np.asarray(points, dtype=np.float64) @ np.swapaxes(r, -1, -2) + t[..., None, :]
+
+
+def add_errors(r_pred, t_pred, r_true, t_true, points) -> np.ndarray:
+    """ADD (...,): the mean distance between each model point under the two poses."""
+    d = transform_points(points, r_pred, t_pred) - transform_points(points, r_true, t_true)
+    return np.linalg.norm(d, axis=-1).mean(-1)
+
+
+def adds_errors(r_pred, t_pred, r_true, t_true, points) -> np.ndarray:
+    """ADD-S (N,): the mean distance from each model point under the true pose to the nearest
+    model point under the predicted pose (for symmetric objects)."""
+    from scipy.spatial import cKDTree
+
+    pred = transform_points(points, r_pred, t_pred).reshape(-1, len(points), 3)
+    true = transform_points(points, r_true, t_true).reshape(-1, len(points), 3)
+    return np.array([cKDTree(p).query(q, k=1)[0].mean() for p, q in zip(pred, true)])
+
+
+def recall_below(errors, threshold: float, n_total: int) -> float | None:
+    """The share of `n_total` objects whose error is below `threshold` (unlisted objects, i.e.
+    missed ones, count as failures); None when there is no object."""
+    if n_total <= 0:
+        return None
+    return float(np.sum(np.asarray(errors) < threshold) / n_total)
+
+
+def deg_cm_accuracy(rot_err_deg, trans_err, n_total: int, deg: float = DEG_LIMIT,
+                    dist: float = DIST_LIMIT) -> float | None:
+    """The share of `n_total` objects within `deg` degrees and `dist` scene units (5 deg / 5 cm)."""
+    if n_total <= 0:
+        return None
+    ok = (np.asarray(rot_err_deg) < deg) & (np.asarray(trans_err) < dist)
+    return float(ok.sum() / n_total)
+
+
+def pose_metrics(labels: dict, results: list[dict], points, diameter: float, symmetric: bool = False) -> dict:
+    """The 6-DoF pose metrics (POSE_METRIC_NAMES, see the module docstring) of results against
+    labels whose annotations and results carry R and t; `points` (P, 3) are the object's model
+    points and `diameter` its diameter, both in scene units (`drwlc.mesh.ObjectMesh`)."""
+    pairs = match_poses(labels, results)
+    found = [(a, p) for a, p in pairs if p is not None]
+    out: dict = {k: None for k in POSE_METRIC_NAMES}
+    out["n_pose"] = len(found)
+    if not pairs:
+        return out
+    if not has_Rt(a for a, _ in pairs) or not has_Rt(p for _, p in found):
+        raise InputError("pose metrics: every annotation and every matched result needs R and t")
+    if found:
+        r_true, t_true = (np.stack(x) for x in zip(*(_rt(a) for a, _ in found)))
+        r_pred, t_pred = (np.stack(x) for x in zip(*(_rt(p) for _, p in found)))
+        rot = rotation_errors(r_pred, r_true)
+        trans = translation_errors(t_pred, t_true)
+        add = (adds_errors if symmetric else add_errors)(r_pred, t_pred, r_true, t_true, points)
+        out.update({"rot_err_mean_deg": float(rot.mean()), "rot_err_median_deg": float(np.median(rot)),
+                    "trans_err_mean": float(trans.mean()), "trans_err_median": float(np.median(trans)),
+                    "trans_err_rel_diameter": float(trans.mean() / diameter), "add_mean": float(add.mean())})
+    else:
+        rot = trans = add = np.zeros(0)
+    out["add_recall"] = recall_below(add, ADD_FRACTION * diameter, len(pairs))
+    out["acc_5deg_5cm"] = deg_cm_accuracy(rot, trans, len(pairs))
+    return out
+
+
+def score(labels: dict, results: list[dict], points=None, diameter: float | None = None,
+          symmetric: bool = False) -> dict:
+    """All metrics as one flat dict, keys in METRIC_NAMES order; with the object's model
+    `points` and `diameter` also the POSE_METRIC_NAMES of `pose_metrics` (None each when the
+    annotations or results carry no R, t)."""
     merged = {**coco_ap(labels, results), **pose_errors(labels, results)}
-    return {k: merged[k] for k in METRIC_NAMES}
+    out = {k: merged[k] for k in METRIC_NAMES}
+    if points is not None:
+        if diameter is None:
+            raise ValueError("score: points need the object's diameter")
+        if has_Rt(labels["annotations"]) and has_Rt(results):
+            out.update(pose_metrics(labels, results, points, diameter, symmetric))
+        else:
+            out.update({k: None for k in POSE_METRIC_NAMES})
+    return out

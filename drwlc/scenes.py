@@ -9,6 +9,11 @@ truth and their own random streams (see `drwlc.rig.rng_for`):
 * ``scenes``: the object placed in a scene, off-centre, among distractors that may
   occlude it; its box is the box of its visible pixels and its viewpoint is the
   camera's (theta, phi, gamma) in the object's own frame.
+
+Each annotation also carries the exact 6-DoF pose, ``R`` (9 numbers, row by row) and ``t``
+(3, scene units) of the object (rig frame) in the OpenCV camera, and each image its
+intrinsics ``K`` (3 x 3, OpenCV's integer pixel centres, `Intrinsics.opencv_matrix`). With
+``testsets.bop`` the stage (`drwlc.testsets`) also writes each set in BOP layout (`drwlc.bop`).
 """
 
 from __future__ import annotations
@@ -26,7 +31,7 @@ from drwlc.coco import CocoBuilder
 from drwlc.config import knob
 from drwlc.effects import CameraEffects
 from drwlc.io import atomic_dir, list_images, write_png
-from drwlc.poses import c2w_to_viewpoint, camera_position, look_at_c2w, viewpoint_to_c2w
+from drwlc.poses import Intrinsics, c2w_to_Rt, c2w_to_viewpoint, camera_position, look_at_c2w, viewpoint_to_c2w
 from drwlc.rig import STREAM_BACKGROUNDS, STREAM_TEST_CLEAN, STREAM_TEST_SCENES, rng_for
 from drwlc.sim import Lighting, Simulator
 
@@ -155,6 +160,7 @@ class TestsetsConfig:
     gamma_range: list = knob([0.85, 1.15], length=2, items=(1e-3, 100.0))  # camera distance / capture.radius
     min_visible: float = knob(0.4, 0.0, 1.0)  # scenes: least visible share of the object when occluded
     seed: int = knob(1000, 0, 2**31 - 1)
+    bop: bool = knob(True)  # also write each set in BOP layout (<set>/bop) and the model (models/)
     effects: CameraEffects = knob(CameraEffects(exposure_jitter=0.08, white_balance_jitter=0.04, noise_std=0.012,
                                                 blur_sigma=0.5))
 
@@ -205,20 +211,32 @@ def random_viewpoint(rng: np.random.Generator, cfg: SceneSetConfig) -> tuple[flo
             float(rng.uniform(lo, hi) * cfg.radius))
 
 
+def set_intrinsics(cfg: SceneSetConfig) -> Intrinsics:
+    """The camera of a test set's images (square, the capture's field of view)."""
+    return Intrinsics.from_fov(cfg.size, cfg.fov_deg)
+
+
+def pose_fields(r: np.ndarray, t: np.ndarray) -> dict:
+    """An annotation's exact 6-DoF pose: R 9 numbers row by row, t 3 numbers (scene units)."""
+    return {"R": [float(v) for v in np.asarray(r).reshape(-1)], "t": [float(v) for v in np.asarray(t).reshape(-1)]}
+
+
 def make_clean_test(cfg: SceneSetConfig, count: int, out_dir: Path, object_urdf: str) -> None:
     """Random viewpoints of the object alone on the white backdrop, exact boxes and masks."""
     rng = rng_for(cfg.seed, STREAM_TEST_CLEAN)
     coco = CocoBuilder(info={"description": "drwlc clean test set: exact ground truth"})
+    k = set_intrinsics(cfg).opencv_matrix().tolist()
     with atomic_dir(out_dir) as tmp, Simulator(object_urdf) as sim:
         for i in tqdm(range(count), desc="test clean", unit="image"):
             theta, phi, gamma = random_viewpoint(rng, cfg)
-            out = sim.render(viewpoint_to_c2w(theta, phi, gamma), cfg.size, cfg.fov_deg)
+            c2w = viewpoint_to_c2w(theta, phi, gamma)
+            out = sim.render(c2w, cfg.size, cfg.fov_deg)
             box = mask_to_box(out["mask"])
             name, mask_name = f"images/{i:05d}.png", f"masks/{i:05d}.png"
             write_png(tmp / name, out["rgb"])
             write_png(tmp / mask_name, out["mask"].astype(np.uint8) * 255)
-            image_id = coco.add_image(name, cfg.size, cfg.size, mask_file=mask_name)
-            coco.add_annotation(image_id, box, theta, phi, gamma, visible_fraction=1.0)
+            image_id = coco.add_image(name, cfg.size, cfg.size, mask_file=mask_name, K=k)
+            coco.add_annotation(image_id, box, theta, phi, gamma, visible_fraction=1.0, **pose_fields(*c2w_to_Rt(c2w)))
         coco.write(tmp / "annotations.json")
 
 
@@ -227,14 +245,26 @@ def yaw_matrix(yaw_deg: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def viewpoint_in_object_frame(c2w_world: np.ndarray, obj_centre, yaw_deg: float) -> tuple[float, float, float]:
-    """(theta, phi, gamma) of a world camera seen from an object placed at
+def camera_in_object_frame(c2w_world: np.ndarray, obj_centre, yaw_deg: float) -> np.ndarray:
+    """The camera-to-object (4, 4) (OpenGL axes) of a world camera, for an object placed at
     `obj_centre` (its rig centre) and turned by `yaw_deg` about z."""
     rot = yaw_matrix(yaw_deg)
     rel = np.eye(4)
     rel[:3, :3] = rot.T @ c2w_world[:3, :3]
     rel[:3, 3] = rot.T @ (c2w_world[:3, 3] - np.asarray(obj_centre, dtype=np.float64))
-    return tuple(float(v) for v in c2w_to_viewpoint(rel))
+    return rel
+
+
+def viewpoint_in_object_frame(c2w_world: np.ndarray, obj_centre, yaw_deg: float) -> tuple[float, float, float]:
+    """(theta, phi, gamma) of a world camera seen from an object placed at
+    `obj_centre` (its rig centre) and turned by `yaw_deg` about z."""
+    return tuple(float(v) for v in c2w_to_viewpoint(camera_in_object_frame(c2w_world, obj_centre, yaw_deg)))
+
+
+def object_to_camera(c2w_world: np.ndarray, obj_centre, yaw_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """The object's (R, t) in the OpenCV camera of a world camera (same placement as
+    `viewpoint_in_object_frame`): x_cam = R x_obj + t, x_obj in the rig frame."""
+    return c2w_to_Rt(camera_in_object_frame(c2w_world, obj_centre, yaw_deg))
 
 
 def _scene_camera(rng, cfg: SceneSetConfig, obj_centre: np.ndarray, yaw: float):
@@ -253,6 +283,7 @@ def make_scenes_test(cfg: SceneSetConfig, count: int, out_dir: Path, object_urdf
     """The object in cluttered rooms, off-centre and partly occluded; exact visible boxes."""
     rng = rng_for(cfg.seed, STREAM_TEST_SCENES)
     coco = CocoBuilder(info={"description": "drwlc scenes test set: exact ground truth"})
+    k = set_intrinsics(cfg).opencv_matrix().tolist()
     with atomic_dir(out_dir) as tmp, Simulator(object_urdf) as sim, Simulator(object_urdf) as alone:
         builder = SceneBuilder(sim)
         bar = tqdm(total=count, desc="test scenes", unit="image")
@@ -285,10 +316,11 @@ def make_scenes_test(cfg: SceneSetConfig, count: int, out_dir: Path, object_urdf
                 name, mask_name = f"images/{i:05d}.png", f"masks/{i:05d}.png"
                 write_png(tmp / name, effects.apply(out["rgb"], rng))
                 write_png(tmp / mask_name, visible.astype(np.uint8) * 255)
-                image_id = coco.add_image(name, cfg.size, cfg.size, mask_file=mask_name)
+                image_id = coco.add_image(name, cfg.size, cfg.size, mask_file=mask_name, K=k)
                 coco.add_annotation(image_id, mask_to_box(visible), theta, phi, gamma,
                                     visible_fraction=float(visible.sum() / full.sum()),
-                                    amodal_bbox=mask_to_box(full), occluded_by_distractor=bool(occluder))
+                                    amodal_bbox=mask_to_box(full), occluded_by_distractor=bool(occluder),
+                                    **pose_fields(*object_to_camera(c2w, obj_centre, yaw)))
                 i += 1
                 bar.update(1)
         bar.close()
@@ -312,12 +344,3 @@ def import_backgrounds(folder: Path, out_dir: Path) -> None:
     with atomic_dir(out_dir) as tmp:
         for i, path in enumerate(tqdm(files, desc="import backgrounds", unit="image")):
             write_png(tmp / f"{i:05d}.png", read_rgb(path))
-
-
-def run_testsets(cfg: TestsetsConfig, capture, out) -> None:
-    """The testsets stage: `clean` and `scenes` under `out`, from the true object."""
-    geometry = SceneSetConfig(size=cfg.size, fov_deg=capture.fov_deg, radius=capture.radius,
-                              gamma_range=tuple(cfg.gamma_range), seed=cfg.seed)
-    with atomic_dir(Path(out)) as tmp:
-        make_clean_test(geometry, cfg.clean_count, tmp / "clean", capture.object)
-        make_scenes_test(geometry, cfg.scenes_count, tmp / "scenes", capture.object, cfg.effects, cfg.min_visible)

@@ -2,7 +2,8 @@
 
 from drwlc.cli_support import load_config, run_stage, stage_arguments
 from drwlc.rig import CaptureConfig
-from drwlc.scenes import TestsetsConfig, run_testsets
+from drwlc.scenes import TestsetsConfig
+from drwlc.testsets import run_testsets
 
 
 def main(argv=None) -> None:

@@ -1,0 +1,43 @@
+"""The testsets stage: the held-out `clean` and `scenes` sets (`drwlc.scenes`) with exact ground
+truth, and with ``testsets.bop`` the same sets in BOP layout and the object's model (`drwlc.bop`).
+
+Layout under the stage's output (``data/test``)::
+
+    clean/  scenes/             COCO annotations.json (boxes, theta/phi/gamma, R, t; K per image),
+                                images/, masks/
+    clean/bop/  scenes/bop/     test_targets_bop19.json, camera.json,
+                                test/000001/{scene_gt, scene_camera, scene_gt_info}.json, rgb/
+    models/                     obj_000001.ply (millimetres, rig frame), models_info.json
+
+The sets and the model appear together or not at all (one temporary folder, renamed).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from drwlc.io import atomic_dir
+from drwlc.scenes import SceneSetConfig, TestsetsConfig, make_clean_test, make_scenes_test
+
+SETS = ("clean", "scenes")
+
+
+def write_bop(test_dir: Path, object_urdf: str, sets=SETS) -> None:
+    """The BOP layout of each set (``<set>/bop``) and the object's model (``models/``), in mm."""
+    from drwlc.bop import write_bop_model, write_bop_set
+    from drwlc.mesh import object_mesh
+
+    for name in sets:
+        write_bop_set(test_dir / name, test_dir / name / "bop")
+    write_bop_model(test_dir / "models", object_mesh(object_urdf))
+
+
+def run_testsets(cfg: TestsetsConfig, capture, out) -> None:
+    """The testsets stage: `clean` and `scenes` under `out`, from the true object."""
+    geometry = SceneSetConfig(size=cfg.size, fov_deg=capture.fov_deg, radius=capture.radius,
+                              gamma_range=tuple(cfg.gamma_range), seed=cfg.seed)
+    with atomic_dir(Path(out)) as tmp:
+        make_clean_test(geometry, cfg.clean_count, tmp / "clean", capture.object)
+        make_scenes_test(geometry, cfg.scenes_count, tmp / "scenes", capture.object, cfg.effects, cfg.min_visible)
+        if cfg.bop:
+            write_bop(tmp, capture.object)
