@@ -22,6 +22,7 @@ the file and the entry that is wrong.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import shutil
@@ -30,12 +31,22 @@ from pathlib import Path
 import numpy as np
 
 from drwlc.errors import InputError
-from drwlc.io import atomic_write_text, read_json, read_mask, write_json
+from drwlc.io import atomic_write_text, read_json, read_mask
 
 MM_PER_UNIT = 1000.0  # scene units are metres
 HEADER = "scene_id,im_id,obj_id,score,R,t,time"
 DEFAULT_SCENE_ID = 1
 DEFAULT_OBJ_ID = 1
+
+
+def write_json(path: str | os.PathLike, doc) -> None:
+    """JSON as the BOP toolkit writes it: one line for each top-level entry (an image, a target)."""
+    if isinstance(doc, dict):
+        body = ",\n".join(f" {json.dumps(str(k))}: {json.dumps(v, sort_keys=True)}" for k, v in doc.items())
+        text = "{\n" + body + "\n}\n"
+    else:
+        text = "[\n" + ",\n".join(f" {json.dumps(v, sort_keys=True)}" for v in doc) + "\n]\n"
+    atomic_write_text(path, text)
 
 
 def obj_name(obj_id: int) -> str:

@@ -81,6 +81,24 @@ class ObjectMesh:
         corners = self.vertices[self.faces[tri]]  # (n, 3, 3)
         return (w[..., None] * corners).sum(1)
 
+    def silhouette(self, r, t, intr, supersample: int = 4) -> np.ndarray:
+        """The mask (H, W) bool of the mesh seen with pose (R, t) and `intr` (`drwlc.poses`):
+        triangles filled at `supersample` x the resolution, a pixel set when at least half of it
+        is covered. Triangles with a corner behind the camera are left out."""
+        import cv2
+
+        from drwlc.poses import project
+
+        cam = self.vertices @ np.asarray(r, dtype=np.float64).T + np.asarray(t, dtype=np.float64)
+        keep = (cam[self.faces][..., 2] > 1e-9).all(-1)
+        uv = project(cam, intr.scaled(supersample))
+        img = np.zeros((intr.height * supersample, intr.width * supersample), np.uint8)
+        # cv2 puts pixel centres at integers, 4 fractional bits.
+        corners = np.round((uv - 0.5) * 16).astype(np.int32)[self.faces[keep]]
+        for tri in corners:
+            cv2.fillConvexPoly(img, tri, 1, lineType=cv2.LINE_8, shift=4)
+        return img.reshape(intr.height, supersample, intr.width, supersample).mean((1, 3)) >= 0.5
+
     def scaled(self, factor: float) -> "ObjectMesh":
         """The same mesh in other units (e.g. 1000: metres to millimetres)."""
         return ObjectMesh(self.vertices * float(factor), self.faces.copy())

@@ -97,3 +97,49 @@ def test_empty_or_missing_background_folder_is_an_error(tmp_path):
         run_backgrounds(BackgroundsConfig(source="folder", folder=str(tmp_path / "nope")), CaptureConfig(),
                         tmp_path / "out")
     assert not (tmp_path / "out").exists()
+
+
+# ---- exact 6-DoF ground truth (R, t, K) ------------------------------------------------------
+
+from drwlc.camera import intrinsics_from_opencv  # noqa: E402
+from drwlc.mesh import object_mesh  # noqa: E402
+from drwlc.poses import Intrinsics, Rt_to_pose, angle_error, project  # noqa: E402
+
+
+def _pose(img, ann):
+    intr = intrinsics_from_opencv(img["K"], img["width"], img["height"])
+    return np.reshape(ann["R"], (3, 3)), np.asarray(ann["t"]), intr
+
+
+@pytest.mark.parametrize("name", ["clean", "scenes"])
+def test_pose_ground_truth_is_the_viewpoint_exactly(sets, name):
+    doc = json.loads((sets / name / "annotations.json").read_text())
+    for img, ann in zip(doc["images"], doc["annotations"]):
+        r, t, intr = _pose(img, ann)
+        assert intr == Intrinsics.from_fov(CFG.size, CFG.fov_deg)
+        assert np.allclose(r.T @ r, np.eye(3), atol=1e-12) and np.linalg.det(r) == pytest.approx(1.0)
+        p = Rt_to_pose(r, t, intr)
+        assert angle_error(float(p["theta"]), ann["theta"]) < 1e-7
+        assert float(p["phi"]) == pytest.approx(ann["phi"], abs=1e-7)
+        assert float(p["gamma"]) == pytest.approx(ann["gamma"], abs=1e-12)
+        if name == "clean":  # centred, upright: the object's centre on the principal point, no roll
+            assert (float(p["u"]), float(p["v"])) == pytest.approx((intr.cx, intr.cy))
+            assert float(p["roll"]) == pytest.approx(0.0, abs=1e-7)
+
+
+@pytest.mark.parametrize("name", ["clean", "scenes"])
+def test_pose_ground_truth_matches_the_pixels(sets, name):
+    # The object's mesh drawn with the annotated R, t and K covers the simulator's mask.
+    mesh = object_mesh(OBJ)
+    doc = json.loads((sets / name / "annotations.json").read_text())
+    for img, ann in zip(doc["images"], doc["annotations"]):
+        r, t, intr = _pose(img, ann)
+        drawn = mesh.silhouette(r, t, intr)
+        mask = read_mask(sets / name / img["mask_file"])
+        assert (drawn & mask).sum() >= 0.98 * mask.sum()  # every visible pixel is drawn (measured: all)
+        if name == "clean":  # nothing occludes it: the same silhouette
+            assert (drawn & mask).sum() / (drawn | mask).sum() > 0.85  # measured 0.91-0.97 at 64 px
+        # The rig centre (the object frame's origin) projects inside the object's full box.
+        u, v = project(t, intr)
+        x, y, w, h = ann.get("amodal_bbox", ann["bbox"])
+        assert x <= u <= x + w and y <= v <= y + h

@@ -1,0 +1,80 @@
+"""Camera files (both spellings and their pixel conventions) and a detection's pose in that camera."""
+
+import json
+
+import numpy as np
+import pytest
+
+from drwlc import cli
+from drwlc.camera import (add_Rt, camera_dict, detection_Rt, gamma_scale, intrinsics_from_opencv, model_camera,
+                          read_camera)
+from drwlc.errors import InputError
+from drwlc.poses import Intrinsics, Rt_to_pose, angle_error, project
+
+
+def _write(tmp_path, doc, name="camera.json"):
+    (tmp_path / name).write_text(json.dumps(doc))
+    return tmp_path / name
+
+
+def test_opencv_and_nerf_spellings_mean_their_tools_pixel_centres(tmp_path):
+    # OpenCV (and BOP, ROS): the first pixel's centre is 0; the NeRF tools: 0.5.
+    cv = read_camera(_write(tmp_path, {"fx": 500.0, "fy": 510.0, "cx": 319.5, "cy": 239.5, "width": 640,
+                                       "height": 480, "k1": 0.0}))
+    nerf = read_camera(_write(tmp_path, {"fl_x": 500.0, "fl_y": 510.0, "cx": 320.0, "cy": 240.0, "w": 640, "h": 480,
+                                         "camera_angle_x": 1.1, "frames": []}))
+    assert cv == nerf == Intrinsics(640, 480, 500.0, 510.0, 320.0, 240.0)
+    assert np.allclose(cv.opencv_matrix(), [[500, 0, 319.5], [0, 510, 239.5], [0, 0, 1]])
+    assert read_camera(_write(tmp_path, camera_dict(cv))) == cv
+    assert intrinsics_from_opencv(cv.opencv_matrix().reshape(-1).tolist(), 640, 480) == cv
+
+
+@pytest.mark.parametrize("doc, message", [
+    ({"fx": 500, "fy": 500, "cx": 320, "width": 640, "height": 480}, "lacks cy"),
+    ({"fl_x": 500, "cx": 320, "cy": 240, "w": 640, "h": 480}, "lacks fl_y"),
+    ({}, "lacks fx, fy, cx, cy, width, height"),
+    ({"fx": -5, "fy": 500, "cx": 320, "cy": 240, "width": 640, "height": 480}, "must be positive"),
+    ({"fx": "500", "fy": 500, "cx": 320, "cy": 240, "width": 640, "height": 480}, "fx='500'"),
+    ({"fx": 500, "fy": 500, "cx": 320, "cy": 240, "width": 640.5, "height": 480}, "width=640.5"),
+    ({"fx": 500, "fy": 500, "cx": 900, "cy": 240, "width": 640, "height": 480}, "outside the 640x480 image"),
+    ([1, 2], "expected a JSON object"),
+])
+def test_bad_camera_files_are_one_line_naming_the_file(tmp_path, doc, message):
+    path = _write(tmp_path, doc)
+    with pytest.raises(InputError, match=message) as e:
+        read_camera(path)
+    assert str(path) in str(e.value) and "\n" not in str(e.value)
+
+
+def test_missing_or_unparsable_camera_file(tmp_path):
+    with pytest.raises(InputError, match="camera file not found"):
+        read_camera(tmp_path / "nope.json")
+    (tmp_path / "bad.json").write_text("{fx: 1")
+    with pytest.raises(InputError, match="does not parse"):
+        read_camera(tmp_path / "bad.json")
+
+
+class Model:
+    fov_deg = 40.0
+
+
+def test_gamma_scale_agrees_with_the_field_of_view_path():
+    for fov, (w, h) in ((40.0, (128, 128)), (20.0, (128, 128)), (60.0, (640, 480))):
+        intr = Intrinsics.from_fov((w, h), fov)
+        assert gamma_scale(Model(), intr) == pytest.approx(cli.gamma_scale(Model(), fov, w, h))
+    assert gamma_scale(Model(), model_camera(Model(), 640, 480)) == pytest.approx(1.0)
+    assert gamma_scale(object(), Intrinsics.from_fov(128, 40.0)) == 1.0  # unknown training camera
+    assert model_camera(object(), 128, 128) is None
+
+
+def test_a_detection_pose_sits_on_its_box_centre_with_its_viewpoint():
+    intr = Intrinsics(640, 480, 500.0, 520.0, 300.0, 250.0)
+    det = {"bbox": [400.0, 100.0, 60.0, 40.0], "theta": 123.0, "phi": 35.0, "gamma": 1.7}
+    r, t = detection_Rt(det, intr)
+    assert np.allclose(project(t, intr), [430.0, 120.0])
+    assert np.linalg.norm(t) == pytest.approx(1.7)
+    back = Rt_to_pose(r, t, intr)
+    assert angle_error(float(back["theta"]), 123.0) < 1e-9 and float(back["phi"]) == pytest.approx(35.0)
+    assert float(back["roll"]) == pytest.approx(0.0, abs=1e-9)
+    add_Rt(det, intr)
+    assert len(det["R"]) == 9 and np.allclose(np.reshape(det["R"], (3, 3)), r) and np.allclose(det["t"], t)
