@@ -121,6 +121,19 @@ def staged_files(folder: str | os.PathLike):
         shutil.rmtree(tmp, ignore_errors=True)
 
 
+@contextlib.contextmanager
+def _cleared_on_error(bar):
+    """A progress bar that is wiped from the terminal when the run fails, so the error is the
+    only line left."""
+    try:
+        yield bar
+    except BaseException:
+        bar.leave = False
+        bar.close()
+        raise
+    bar.close()
+
+
 def detect(args) -> int:
     from tqdm import tqdm
 
@@ -146,13 +159,16 @@ def detect(args) -> int:
 
         renderer = load_renderer(args.nerf)
     results, times, failed = [], {}, 0
-    with (staged_files(args.overlay) if args.overlay else contextlib.nullcontext()) as overlay_dir:
-        for image_id, path in enumerate(tqdm(files, desc="detect", unit="image", disable=len(files) < 2), start=1):
+    bar = tqdm(total=len(files), desc="detect", unit="image", disable=len(files) < 2)
+    with (staged_files(args.overlay) if args.overlay else contextlib.nullcontext()) as overlay_dir, \
+            _cleared_on_error(bar):
+        for image_id, path in enumerate(files, start=1):
             try:
                 rgb = read_rgb(path)
             except InputError as e:
                 print(f"error: {e}", file=sys.stderr)
                 failed += 1
+                bar.update(1)
                 continue
             intr = _image_camera(args, user_camera, model, rgb.shape[1], rgb.shape[0])
             start = time.perf_counter()
@@ -176,6 +192,7 @@ def detect(args) -> int:
                 from drwlc.overlay import draw_detections
 
                 write_png(overlay_dir / f"{path.stem}.png", draw_detections(rgb, dets, inset=inset))
+            bar.update(1)
         if args.bop is not None:
             _write_bop(args, results, bop_ids, times)
         write_json(args.out, results)

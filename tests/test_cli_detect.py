@@ -69,3 +69,87 @@ def test_bad_input_is_one_line(model_path, tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "no such file or folder" in proc.stderr
     assert not (tmp_path / "p.json").exists()
+
+
+# ---- camera, 6-DoF pose, BOP results ---------------------------------------------------------
+
+from drwlc.bop import read_results_csv  # noqa: E402
+from drwlc.camera import read_camera  # noqa: E402
+from drwlc.poses import Rt_to_pose, angle_error, project  # noqa: E402
+
+
+@pytest.fixture()
+def same_size(tmp_path):
+    d = tmp_path / "same"
+    rng = np.random.default_rng(1)
+    for name in ("000003.png", "000004.png"):
+        write_png(d / "000007" / "rgb" / name, rng.integers(0, 255, (48, 64, 3), dtype=np.uint8))
+    return d / "000007" / "rgb"
+
+
+def _camera(tmp_path, **changes):
+    doc = {"fx": 70.0, "fy": 72.0, "cx": 30.5, "cy": 24.0, "width": 64, "height": 48, **changes}
+    (tmp_path / "camera.json").write_text(json.dumps(doc))
+    return tmp_path / "camera.json"
+
+
+def test_camera_gives_every_detection_R_t_and_a_bop_csv(model_path, same_size, tmp_path):
+    out, csv = tmp_path / "pred.json", tmp_path / "res.csv"
+    cam = _camera(tmp_path)
+    status = cli.main(["detect", str(same_size), "--model", str(model_path), "--out", str(out), "--camera", str(cam),
+                       "--score-threshold", "0", "--top-k", "2", "--bop", str(csv), "--obj-id", "4"])
+    assert status == 0
+    results = json.loads(out.read_text())
+    intr = read_camera(cam)
+    assert len(results) == 4
+    for r in results:
+        rot, t = np.reshape(r["R"], (3, 3)), np.asarray(r["t"])
+        x, y, w, h = r["bbox"]
+        assert np.allclose(project(t, intr), [x + w / 2, y + h / 2])  # the box centre
+        p = Rt_to_pose(rot, t, intr)
+        assert angle_error(float(p["theta"]), r["theta"]) < 1e-6 and float(p["gamma"]) == pytest.approx(r["gamma"])
+    rows = read_results_csv(csv)
+    # Ids from the BOP layout of the paths; one time for all lines of an image; t in millimetres.
+    assert sorted({(b["scene_id"], b["im_id"], b["obj_id"]) for b in rows}) == [(7, 3, 4), (7, 4, 4)]
+    by_image = {}
+    for b in rows:
+        by_image.setdefault(b["im_id"], set()).add(b["time"])
+    assert all(len(times) == 1 and next(iter(times)) > 0 for times in by_image.values())
+    for b, r in zip(rows, results):
+        assert np.allclose(b["R"], np.reshape(r["R"], (3, 3))) and np.allclose(b["t"], np.asarray(r["t"]) * 1000)
+        assert b["score"] == pytest.approx(r["score"])
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--bop", "res.csv"], "--bop needs --obj-id"),
+    (["--camera", "CAM", "--fov-deg", "40"], "use one"),
+    (["--camera", "BADCAM"], "lacks fy"),
+    (["--camera", "SMALLCAM"], "intrinsics are for a 32x48 image, the image is 64x48"),
+    (["--camera", "OUTSIDE"], "outside the 64x48 image"),
+])
+def test_bad_camera_or_bop_options_exit_2_and_write_nothing(model_path, same_size, tmp_path, capsys, extra, message):
+    cams = {"CAM": _camera(tmp_path)}
+    for key, changes in (("BADCAM", {"fy": None}), ("SMALLCAM", {"width": 32, "cx": 15.5}), ("OUTSIDE", {"cx": 80.0})):
+        doc = {"fx": 70.0, "fy": 72.0, "cx": 30.5, "cy": 24.0, "width": 64, "height": 48, **changes}
+        doc = {k: v for k, v in doc.items() if v is not None}
+        (tmp_path / f"{key}.json").write_text(json.dumps(doc))
+        cams[key] = tmp_path / f"{key}.json"
+    extra = [str(cams.get(a, a)) if a in cams else (str(tmp_path / a) if a.endswith(".csv") else a) for a in extra]
+    out = tmp_path / "pred.json"
+    status = cli.main(["detect", str(same_size), "--model", str(model_path), "--out", str(out),
+                       "--overlay", str(tmp_path / "overlay"), *extra])
+    err = capsys.readouterr().err.strip()
+    assert status == 2 and message in err and err.count("\n") == 0, err  # a progress bar is wiped (\r)
+    assert err.split("\r")[-1].startswith("error: ")
+    assert not out.exists() and not (tmp_path / "res.csv").exists()
+    assert not (tmp_path / "overlay").exists() or not any((tmp_path / "overlay").iterdir())
+
+
+def test_missing_camera_key_from_the_command_line_is_one_line(model_path, same_size, tmp_path):
+    cam = tmp_path / "cam.json"
+    cam.write_text(json.dumps({"fl_x": 70.0, "cx": 32.0, "cy": 24.0, "w": 64, "h": 48}))
+    proc = subprocess.run([sys.executable, "-m", "drwlc", "detect", str(same_size), "--model", str(model_path),
+                           "--camera", str(cam), "--out", str(tmp_path / "p.json")], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count("\n") == 0 and "lacks fl_y" in proc.stderr and str(cam) in proc.stderr
+    assert not (tmp_path / "p.json").exists()
