@@ -116,3 +116,25 @@ def add_Rt(det: dict, intr: Intrinsics) -> dict:
     det["R"] = [float(v) for v in r.reshape(-1)]
     det["t"] = [float(v) for v in t]
     return det
+
+
+def labels_intrinsics(labels: dict) -> dict:
+    """{image_id: Intrinsics} of a COCO labels dict whose images carry ``K`` (OpenCV, as the
+    testsets stage writes them); images without K are left out."""
+    return {int(im["id"]): intrinsics_from_opencv(im["K"], im["width"], im["height"])
+            for im in labels["images"] if "K" in im}
+
+
+def with_Rt(results: list[dict], intrinsics: dict, model=None) -> list[dict]:
+    """Copies of COCO results with ``R`` and ``t`` in the camera of each one's image
+    (`intrinsics`: {image_id: Intrinsics}), gamma first scaled from `model`'s training camera to
+    that camera (`gamma_scale`; no scaling without a model). For evaluate: ``with_Rt(results,
+    labels_intrinsics(labels), model)``, then `drwlc.metrics.score` with the model points."""
+    out = []
+    for det in results:
+        intr = intrinsics[int(det["image_id"])]
+        d = dict(det)
+        d["gamma"] = float(d["gamma"]) * (gamma_scale(model, intr) if model is not None else 1.0)
+        out.append(add_Rt(d, intr))
+    return out
+

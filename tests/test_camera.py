@@ -78,3 +78,18 @@ def test_a_detection_pose_sits_on_its_box_centre_with_its_viewpoint():
     assert float(back["roll"]) == pytest.approx(0.0, abs=1e-9)
     add_Rt(det, intr)
     assert len(det["R"]) == 9 and np.allclose(np.reshape(det["R"], (3, 3)), r) and np.allclose(det["t"], t)
+
+
+def test_results_get_R_t_in_their_images_camera():
+    from drwlc.camera import labels_intrinsics, with_Rt
+
+    intr = Intrinsics.from_fov(128, 40.0)
+    labels = {"images": [{"id": 3, "width": 128, "height": 128, "K": intr.opencv_matrix().tolist()}]}
+    det = {"image_id": 3, "bbox": [50.0, 40.0, 20.0, 30.0], "theta": 10.0, "phi": 20.0, "gamma": 1.3}
+    cams = labels_intrinsics(labels)
+    assert cams == {3: intr}
+    (out,) = with_Rt([det], cams, Model())  # the model's training camera is this one: gamma as is
+    assert "R" not in det and out["gamma"] == pytest.approx(1.3)
+    assert np.allclose(project(np.asarray(out["t"]), intr), [60.0, 55.0])
+    (half,) = with_Rt([det], {3: Intrinsics.from_fov(128, 20.0)}, Model())
+    assert half["gamma"] == pytest.approx(1.3 * cli.gamma_scale(Model(), 20.0, 128, 128))
