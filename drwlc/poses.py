@@ -195,13 +195,18 @@ class Intrinsics:
                              f"the image is {width}x{height}")
 
 
+def skew(a) -> np.ndarray:
+    """Cross-product matrices (..., 3, 3) of vectors (..., 3): skew(a) @ b = a x b."""
+    a = np.asarray(a, dtype=np.float64)
+    x, y, z = a[..., 0], a[..., 1], a[..., 2]
+    zero = np.zeros_like(x)
+    return np.stack([np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1), np.stack([-y, x, zero], -1)], -2)
+
+
 def rotation_about(axis, angle_rad) -> np.ndarray:
     """Rotation matrices (..., 3, 3) by `angle_rad` about unit `axis` (..., 3) (Rodrigues)."""
-    axis = np.asarray(axis, dtype=np.float64)
     angle = np.asarray(angle_rad, dtype=np.float64)[..., None, None]
-    x, y, z = axis[..., 0], axis[..., 1], axis[..., 2]
-    zero = np.zeros_like(x)
-    k = np.stack([np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1), np.stack([-y, x, zero], -1)], -2)
+    k = skew(axis)
     eye = np.broadcast_to(np.eye(3), k.shape)
     return eye + np.sin(angle) * k + (1.0 - np.cos(angle)) * (k @ k)
 

@@ -1,0 +1,44 @@
+"""The `refine` section of params.yaml: render-and-compare refinement of a detection's 6-DoF pose.
+
+The defaults are params.yaml's (tests/test_config.py holds them to it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from drwlc.config import knob
+
+
+@dataclass(frozen=True)
+class RefineConfig:
+    # Coarse to fine: a level a list entry. `grids[i]` rays on the crop's longer side (0: the
+    # image's own pixels, every `stride`-th so that at most `max_rays` are rendered), and
+    # `iterations[i]` Levenberg-Marquardt steps at that level.
+    grids: list = knob([24, 0], items=(0, 512))
+    iterations: list = knob([6, 6], items=(0, 200))
+    max_rays: int = knob(1600, 64, 100000)
+    margin: float = knob(0.25, 0.0, 2.0)      # the crop: the box grown by this share of its size on each side
+    damping: float = knob(1e-2, 0.0, 1e6)    # Levenberg-Marquardt's initial damping (its step size)
+    # Starts where the regression may be wrong: the detector's pose, theta + 180 (front / back
+    # look-alikes), the top view when phi is high, the next-best query's pose; each runs the
+    # first level, the best one goes on.
+    flip_start: bool = knob(True)
+    pole_start_above: float = knob(60.0, 0.0, 90.0)  # a top-view start when phi exceeds this (90: never)
+    query_starts: int = knob(1, 0, 8)               # other queries of the detector tried as starts
+    # Loss weights: colour (per-channel affine gain and offset fitted each step), image
+    # gradients (unchanged by the offset: edges and texture), and the silhouette against the
+    # crop's colour segmentation (object colours from inside the render, background from the band).
+    w_colour: float = knob(1.0, 0.0, 1e6)
+    w_gradient: float = knob(1.0, 0.0, 1e6)
+    w_silhouette: float = knob(0.3, 0.0, 1e6)
+    huber: float = knob(0.1, 1e-6, 10.0)      # residuals beyond this (colour units) count linearly
+    min_gain: float = knob(0.0, -1.0, 1.0)    # keep the refined pose only if its score beats the start by this
+    subset: int = knob(0, 0, 10**7)           # evaluate: refine only the first this many images a set (0: all)
+
+    def validate(self, where) -> None:
+        if len(self.grids) != len(self.iterations) or not self.grids:
+            raise where.error(f".grids={self.grids!r} and .iterations={self.iterations!r} must be lists of one "
+                              "length (a level each)")
+        if any(g and g < 4 for g in self.grids):
+            raise where.error(f".grids={self.grids!r}: a level needs at least 4 rays a side (or 0: native pixels)")

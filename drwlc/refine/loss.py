@@ -1,0 +1,168 @@
+"""What refinement minimises: the crop against the NerfTree's render at a pose, robustly.
+
+The render gives, a pixel, the object's premultiplied colour C (3,) and opacity A. The image
+is modelled as ``M = g * C + b * A + (1 - A) * B``: the object under a per-channel affine
+colour change (gain g, offset b: the room's light and the camera's look, fitted in closed form
+at each pose) over a background B estimated from the crop's pixels the render leaves free
+(normalised convolution: a smooth fill of the band around the object). Three terms:
+
+* colour: I - M at every crop pixel;
+* gradient: the horizontal and vertical differences of I - M, where the offset and smooth
+  light cancel and edges and texture remain;
+* silhouette: A against the crop's colour segmentation, the posterior that a pixel's colour
+  is the object's (histograms of the colours inside the render and in the band), weighted by
+  how sure the segmentation is there.
+
+Residuals are Huber-weighted (iteratively reweighted least squares) and each term is a mean
+over its residuals, so the weights of params.yaml mean the same at any crop size. The colour
+model and the segmentation are fitted at the current pose and held fixed while a step is
+judged, so costs compare like with like. `score` is the normalised cross-correlation of the
+crop with M: how well the render at this pose explains the image (1 at a perfect match).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+HIST_BINS = 8  # per channel, for the colour segmentation
+
+
+@dataclass
+class ColourModel:
+    """The pose-dependent parts of the image model, fitted at one render."""
+
+    gain: np.ndarray        # (3,)
+    offset: np.ndarray      # (3,)
+    background: np.ndarray  # (N, 3)
+    p_object: np.ndarray    # (N,) segmentation: the chance each pixel's colour is the object's
+    confidence: np.ndarray  # (N,) |2 p - 1|
+
+
+@dataclass
+class Evaluation:
+    """One pose's render, model, residual cost and Gauss-Newton system."""
+
+    rgb: np.ndarray
+    alpha: np.ndarray
+    model: ColourModel
+    cost: float
+    hessian: np.ndarray     # (6, 6)
+    gradient: np.ndarray    # (6,)
+    score: float
+
+
+def fit_colour_model(image: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, shape) -> ColourModel:
+    """Fit gain, offset, background and segmentation to the crop (N = gh x gw pixels)."""
+    background = fill_background(image, alpha, shape)
+    gain, offset = fit_affine(image - (1.0 - alpha)[:, None] * background, rgb, alpha)
+    p = object_posterior(image, alpha)
+    return ColourModel(gain, offset, background, p, np.abs(2.0 * p - 1.0))
+
+
+def fill_background(image: np.ndarray, alpha: np.ndarray, shape) -> np.ndarray:
+    """A smooth background (N, 3) from the pixels the render leaves free (normalised convolution)."""
+    gh, gw = shape
+    free = np.clip(1.0 - alpha, 0.0, 1.0) ** 2
+    if free.sum() < 1e-3:  # the render covers the crop: no band to learn from
+        return np.tile(np.median(image, axis=0), (image.shape[0], 1))
+    sigma = max(1.0, 0.15 * max(gh, gw))
+    w = cv2.GaussianBlur(free.reshape(gh, gw), (0, 0), sigma)
+    num = cv2.GaussianBlur((image * free[:, None]).reshape(gh, gw, 3), (0, 0), sigma)
+    fill = num / np.maximum(w, 1e-6)[..., None]
+    # Where even the blur finds no free pixel, the mean of the free pixels stands in.
+    mean = (image * free[:, None]).sum(0) / free.sum()
+    return np.where((w > 1e-4)[..., None], fill, mean).reshape(-1, 3)
+
+
+def fit_affine(target: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, ridge: float = 1e-3):
+    """Per channel, gain and offset minimising sum A (target - g C - b A)^2 (a little ridge
+    toward g = 1, b = 0 keeps a flat or tiny object from a degenerate fit)."""
+    w = alpha
+    n = max(float(w.sum()), 1e-6)
+    gain, offset = np.ones(3), np.zeros(3)
+    for c in range(3):
+        x1, x2, y = rgb[:, c], alpha, target[:, c]
+        a = np.array([[np.sum(w * x1 * x1), np.sum(w * x1 * x2)], [np.sum(w * x1 * x2), np.sum(w * x2 * x2)]])
+        rhs = np.array([np.sum(w * x1 * y), np.sum(w * x2 * y)])
+        a += ridge * n * np.eye(2)
+        rhs += ridge * n * np.array([1.0, 0.0])
+        g, b = np.linalg.solve(a, rhs)
+        gain[c], offset[c] = np.clip(g, 0.2, 5.0), np.clip(b, -1.0, 1.0)
+    return gain, offset
+
+
+def object_posterior(image: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+    """P(object | colour) a pixel, from colour histograms weighted by A (object) and 1 - A."""
+    q = np.clip((image * HIST_BINS).astype(np.int64), 0, HIST_BINS - 1)
+    idx = (q[:, 0] * HIST_BINS + q[:, 1]) * HIST_BINS + q[:, 2]
+    bins = HIST_BINS ** 3
+    h_obj = np.bincount(idx, weights=alpha, minlength=bins) + 1e-3
+    h_bg = np.bincount(idx, weights=1.0 - alpha, minlength=bins) + 1e-3
+    f, b = h_obj[idx] / h_obj.sum(), h_bg[idx] / h_bg.sum()
+    return f / (f + b)
+
+
+def huber_weights(r: np.ndarray, k: float) -> np.ndarray:
+    a = np.abs(r)
+    return np.where(a <= k, 1.0, k / np.maximum(a, 1e-12))
+
+
+def huber_cost(r: np.ndarray, k: float) -> float:
+    a = np.abs(r)
+    return float(np.mean(np.where(a <= k, 0.5 * a * a, k * (a - 0.5 * k))))
+
+
+def _differences(field: np.ndarray, shape) -> np.ndarray:
+    """Horizontal and vertical neighbour differences of a per-pixel field (N, ...) on the grid."""
+    gh, gw = shape
+    f = field.reshape(gh, gw, *field.shape[1:])
+    return np.concatenate([(f[:, 1:] - f[:, :-1]).reshape(-1, *field.shape[1:]),
+                           (f[1:] - f[:-1]).reshape(-1, *field.shape[1:])])
+
+
+def terms(image, rgb, alpha, j_rgb, j_alpha, model: ColourModel, shape, cfg):
+    """[(weight, residuals (M,), their Jacobian (M, 6) or None)] of the three terms."""
+    g, b, bg = model.gain, model.offset, model.background
+    pred = g * rgb + b * alpha[:, None] + (1.0 - alpha)[:, None] * bg
+    r_colour = image - pred                                   # (N, 3)
+    out = []
+    j_colour = None
+    if j_rgb is not None:
+        j_colour = -(g[None, :, None] * j_rgb + (b - bg)[:, :, None] * j_alpha[:, None, :])  # (N, 3, 6)
+    if cfg.w_colour:
+        out.append((cfg.w_colour, r_colour.reshape(-1), None if j_colour is None else j_colour.reshape(-1, 6)))
+    if cfg.w_gradient:
+        r_grad = _differences(r_colour, shape)
+        j_grad = None if j_colour is None else _differences(j_colour, shape).reshape(-1, 6)
+        out.append((cfg.w_gradient, r_grad.reshape(-1), j_grad))
+    if cfg.w_silhouette:
+        c = model.confidence
+        out.append((cfg.w_silhouette, c * (alpha - model.p_object), None if j_alpha is None else c[:, None] * j_alpha))
+    return out, pred
+
+
+def evaluate(image, rgb, alpha, j_rgb, j_alpha, shape, cfg, model: ColourModel | None = None) -> Evaluation:
+    """The cost, Gauss-Newton system and score of a render; the colour model is fitted here
+    unless one is given (to judge a step with the model of the pose it started from)."""
+    model = model or fit_colour_model(image, rgb, alpha, shape)
+    parts, pred = terms(image, rgb, alpha, j_rgb, j_alpha, model, shape, cfg)
+    cost, h, grad = 0.0, np.zeros((6, 6)), np.zeros(6)
+    for weight, r, j in parts:
+        if r.size == 0:
+            continue
+        cost += weight * huber_cost(r, cfg.huber)
+        if j is not None:
+            w = weight * huber_weights(r, cfg.huber) / r.size
+            h += (j * w[:, None]).T @ j
+            grad += j.T @ (w * r)
+    return Evaluation(rgb, alpha, model, cost, h, grad, score(image, pred))
+
+
+def score(image: np.ndarray, pred: np.ndarray) -> float:
+    """Normalised cross-correlation of the crop and the modelled image (all channels)."""
+    a, b = image.reshape(-1) - image.mean(), pred.reshape(-1) - pred.mean()
+    den = float(np.sqrt((a * a).sum() * (b * b).sum()))
+    return float((a * b).sum() / den) if den > 1e-12 else 0.0

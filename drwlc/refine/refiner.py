@@ -1,0 +1,137 @@
+"""Render-and-compare refinement of a detection's 6-DoF pose through the NerfTree.
+
+From an image, a detection (box and the regression's theta, phi, gamma) and the camera's
+intrinsics:
+
+1. starts: the detection's pose (`drwlc.poses.pose_to_Rt`, at the box centre, roll 0) and
+   the alternatives the regression may have confused with it (theta + 180, the top view, the
+   detector's next queries);
+2. each start runs the first (coarse) level: Levenberg-Marquardt steps on the pose
+   (`drwlc.refine.crop.step`) against the loss of `drwlc.refine.loss`, with the Jacobians of
+   the NerfTree's render of the crop's rays (`Renderer.render_jacobian`, compiled);
+3. the start of best score goes on through the finer levels;
+4. the refined pose is kept only if its score beats the start's (by `min_gain`) at the finest
+   level; otherwise the unrefined pose stays, flagged.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from drwlc.poses import Intrinsics, Rt_to_pose, pose_to_Rt, wrap_theta
+from drwlc.refine.config import RefineConfig
+from drwlc.refine.crop import Crop, crop_bounds, crop_level, object_rays, step
+from drwlc.refine.loss import Evaluation, evaluate
+
+BLACK = (0.0, 0.0, 0.0)  # renders on black are premultiplied: colour x opacity
+
+
+@dataclass
+class Refined:
+    """A refinement's outcome: the pose kept (R, t and its viewpoint), whether it is the
+    refined one, the scores at the start and at the end, the start that won, and the time."""
+
+    r: np.ndarray
+    t: np.ndarray
+    pose: dict
+    refined: bool
+    score: float
+    start_score: float
+    start: str
+    seconds: float
+
+    def as_result(self) -> dict:
+        """The fields a COCO result gains (R row-major, t in scene units)."""
+        return {"theta": float(self.pose["theta"]), "phi": float(self.pose["phi"]), "gamma": float(self.pose["gamma"]),
+                "roll": float(self.pose["roll"]), "R": self.r.reshape(-1).tolist(), "t": self.t.tolist(),
+                "refined": bool(self.refined), "refine_score": float(self.score),
+                "refine_start_score": float(self.start_score), "refine_start": self.start,
+                "refine_seconds": float(self.seconds)}
+
+
+def detection_pose(det: dict, intr: Intrinsics, box=None) -> tuple[np.ndarray, np.ndarray]:
+    """(R, t) of a detection's (theta, phi, gamma) seen at its box centre, roll 0."""
+    x, y, w, h = det["bbox"] if box is None else box
+    return pose_to_Rt(float(det["theta"]), float(det["phi"]), float(det["gamma"]), 0.0, x + w / 2, y + h / 2, intr)
+
+
+def starts(det: dict, others: list[dict], intr: Intrinsics, cfg: RefineConfig) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """(name, R, t) of the starting poses, the detection's first."""
+    out = [("detection", *detection_pose(det, intr))]
+    if cfg.flip_start:
+        out.append(("theta+180", *detection_pose({**det, "theta": wrap_theta(det["theta"] + 180.0)}, intr)))
+    if det["phi"] > cfg.pole_start_above:
+        out.append(("top view", *detection_pose({**det, "phi": 89.0}, intr)))
+    for k, other in enumerate(others[:cfg.query_starts]):
+        out.append((f"query {k + 2}", *detection_pose(other, intr, box=det["bbox"])))
+    return out
+
+
+class Refiner:
+    """Refines detections with one renderer (a `drwlc.nerf.render.Renderer` of the NerfTree)."""
+
+    def __init__(self, renderer, cfg: RefineConfig):
+        self.renderer, self.cfg = renderer, cfg
+
+    def render(self, r, t, crop: Crop, intr: Intrinsics, jacobian: bool):
+        o, d, d_o, d_d = object_rays(r, t, crop, intr)
+        if jacobian:
+            rgb, alpha, j_rgb, j_alpha = self.renderer.render_jacobian(o, d, d_o, d_d, BLACK)
+            return (rgb.numpy().astype(np.float64), alpha.numpy().astype(np.float64),
+                    j_rgb.numpy().astype(np.float64), j_alpha.numpy().astype(np.float64))
+        out = self.renderer.render_rays(o, d, BLACK)
+        return out["rgb"].numpy().astype(np.float64), out["alpha"].numpy().astype(np.float64), None, None
+
+    def evaluate(self, r, t, crop: Crop, intr: Intrinsics, jacobian: bool = True, model=None) -> Evaluation:
+        rgb, alpha, j_rgb, j_alpha = self.render(r, t, crop, intr, jacobian)
+        return evaluate(crop.image.reshape(-1, 3), rgb, alpha, j_rgb, j_alpha, crop.shape, self.cfg, model)
+
+    def level(self, r, t, crop: Crop, intr: Intrinsics, iterations: int):
+        """Levenberg-Marquardt on one level: (R, t, its evaluation)."""
+        cur = self.evaluate(r, t, crop, intr)
+        lam = self.cfg.damping
+        for _ in range(iterations):
+            a = cur.hessian + lam * np.diag(np.diag(cur.hessian)) + 1e-9 * np.eye(6)
+            xi = -np.linalg.solve(a, cur.gradient)
+            r2, t2 = step(r, t, xi)
+            if t2[2] <= 1e-3:  # the object would pass behind the camera
+                lam *= 4.0
+                continue
+            cand = self.evaluate(r2, t2, crop, intr)
+            # Judged with the colour model of the pose the step started from: like with like.
+            judged = evaluate(crop.image.reshape(-1, 3), cand.rgb, cand.alpha, None, None, crop.shape, self.cfg,
+                              cur.model).cost
+            if judged < cur.cost:
+                r, t, cur, lam = r2, t2, cand, max(lam / 3.0, 1e-7)
+            else:
+                lam *= 4.0
+        return r, t, cur
+
+    def refine(self, image: np.ndarray, det: dict, intr: Intrinsics, others: list[dict] = ()) -> Refined | None:
+        """Refine one detection in a float image (H, W, 3) in [0, 1]; None when its box leaves no crop."""
+        started = time.perf_counter()
+        cfg = self.cfg
+        bounds = crop_bounds(det["bbox"], cfg.margin, intr.width, intr.height)
+        if bounds is None:
+            return None
+        crops = [crop_level(image, bounds, g, cfg.max_rays) for g in cfg.grids]
+        first = starts(det, list(others), intr, cfg)
+        best = None
+        for name, r, t in first:
+            r, t, ev = self.level(r, t, crops[0], intr, cfg.iterations[0])
+            if best is None or ev.score > best[3].score:
+                best = (name, r, t, ev)
+        name, r, t, ev = best
+        for crop, iterations in zip(crops[1:], cfg.iterations[1:]):
+            r, t, ev = self.level(r, t, crop, intr, iterations)
+        r0, t0 = first[0][1], first[0][2]
+        start_score = self.evaluate(r0, t0, crops[-1], intr, jacobian=False).score
+        end_score = ev.score if len(crops) > 1 or cfg.iterations[0] else start_score
+        keep = end_score > start_score + cfg.min_gain
+        if not keep:
+            r, t = r0, t0
+        return Refined(r, t, Rt_to_pose(r, t, intr), keep, end_score if keep else start_score, start_score,
+                       name if keep else "detection", time.perf_counter() - started)
