@@ -12,12 +12,12 @@ from drwlc.config import knob
 
 @dataclass(frozen=True)
 class RefineConfig:
-    # Coarse to fine: a level a list entry. `grids[i]` rays on the crop's longer side (0: the
-    # image's own pixels, every `stride`-th so that at most `max_rays` are rendered), and
-    # `iterations[i]` Levenberg-Marquardt steps at that level.
-    grids: list = knob([24, 0], items=(0, 512))
+    # Coarse to fine, a level a list entry: at most `rays[i]` of the crop's own pixels (every
+    # k-th row and column), compared blurred by `blur[i]` of those pixels, for `iterations[i]`
+    # Levenberg-Marquardt steps.
+    rays: list = knob([400, 1600], items=(16, 100000))
+    blur: list = knob([1.5, 1.0], items=(0.0, 20.0))
     iterations: list = knob([6, 6], items=(0, 200))
-    max_rays: int = knob(1600, 64, 100000)
     margin: float = knob(0.25, 0.0, 2.0)      # the crop: the box grown by this share of its size on each side
     damping: float = knob(1e-2, 0.0, 1e6)    # Levenberg-Marquardt's initial damping (its step size)
     # Starts where the regression may be wrong: the detector's pose, theta + 180 (front / back
@@ -37,8 +37,6 @@ class RefineConfig:
     subset: int = knob(0, 0, 10**7)           # evaluate: refine only the first this many images a set (0: all)
 
     def validate(self, where) -> None:
-        if len(self.grids) != len(self.iterations) or not self.grids:
-            raise where.error(f".grids={self.grids!r} and .iterations={self.iterations!r} must be lists of one "
-                              "length (a level each)")
-        if any(g and g < 4 for g in self.grids):
-            raise where.error(f".grids={self.grids!r}: a level needs at least 4 rays a side (or 0: native pixels)")
+        if not self.rays or not len(self.rays) == len(self.blur) == len(self.iterations):
+            raise where.error(f": rays={self.rays!r}, blur={self.blur!r} and iterations={self.iterations!r} must be "
+                              "lists of one length (a level each)")

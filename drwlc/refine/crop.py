@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from drwlc.poses import Intrinsics, skew, so3_exp
@@ -18,13 +17,15 @@ from drwlc.poses import Intrinsics, skew, so3_exp
 
 @dataclass
 class Crop:
-    """A grid of (gh, gw) pixels: their centres `u`, `v` (gh, gw) in image pixels and the
+    """A grid of (gh, gw) pixels: their centres `u`, `v` (gh, gw) in image pixels, the
     observed colours `image` (gh, gw, 3) in [0, 1] (the image's own pixels, or its area
-    means over each cell of a coarser grid)."""
+    means over each cell of a coarser grid), and `ring` (gh, gw) bool: the pixels outside
+    the detection box, where the background is seen."""
 
     u: np.ndarray
     v: np.ndarray
     image: np.ndarray
+    ring: np.ndarray
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -47,25 +48,21 @@ def crop_bounds(box, margin: float, width: int, height: int) -> tuple[int, int, 
     return (x0, y0, x1, y1) if x1 - x0 >= 2 and y1 - y0 >= 2 else None
 
 
-def crop_level(image: np.ndarray, bounds, grid: int, max_rays: int) -> Crop:
-    """The crop `bounds` of a float image (H, W, 3): resampled so that its longer side has
-    `grid` cells (area means), or with grid 0 the image's own pixels, every `stride`-th
-    (rows and columns) so that at most `max_rays` remain."""
+def crop_level(image: np.ndarray, bounds, max_rays: int, box=None) -> Crop:
+    """The crop `bounds` of a float image (H, W, 3): its own pixels, every k-th row and column
+    so that at most `max_rays` remain. Each ray goes through a pixel's centre and meets that
+    pixel's value: a coarser level samples the image more sparsely, never averages it (a ray
+    is a point sample, an averaged cell is not, and the two disagree at the object's edges).
+    `box` [x, y, w, h] (the detection) marks the ring of background pixels outside it."""
     x0, y0, x1, y1 = bounds
-    cw, ch = x1 - x0, y1 - y0
-    if grid:
-        s = grid / max(cw, ch)
-        gw, gh = max(2, round(cw * s)), max(2, round(ch * s))
-        pixels = cv2.resize(np.ascontiguousarray(image[y0:y1, x0:x1]), (gw, gh), interpolation=cv2.INTER_AREA)
-        u = x0 + (np.arange(gw) + 0.5) * (cw / gw)
-        v = y0 + (np.arange(gh) + 0.5) * (ch / gh)
-    else:
-        stride = max(1, math.ceil(math.sqrt(cw * ch / max_rays)))
-        cols, rows = np.arange(x0, x1, stride), np.arange(y0, y1, stride)
-        pixels = image[rows][:, cols]
-        u, v = cols + 0.5, rows + 0.5
-    uu, vv = np.meshgrid(u, v)
-    return Crop(u=uu, v=vv, image=np.asarray(pixels, dtype=np.float64))
+    stride = max(1, math.ceil(math.sqrt((x1 - x0) * (y1 - y0) / max_rays)))
+    cols, rows = np.arange(x0, x1, stride), np.arange(y0, y1, stride)
+    uu, vv = np.meshgrid(cols + 0.5, rows + 0.5)
+    ring = np.zeros(uu.shape, bool)
+    if box is not None:
+        x, y, w, h = box
+        ring = (uu < x) | (uu > x + w) | (vv < y) | (vv > y + h)
+    return Crop(u=uu, v=vv, image=np.asarray(image[rows][:, cols], dtype=np.float64), ring=ring)
 
 
 def object_rays(r: np.ndarray, t: np.ndarray, crop: Crop, intr: Intrinsics):
@@ -94,3 +91,30 @@ def object_rays(r: np.ndarray, t: np.ndarray, crop: Crop, intr: Intrinsics):
 def step(r: np.ndarray, t: np.ndarray, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The pose after step xi = (omega (3), delta (3)): R' = exp([omega]) R, t' = t + delta."""
     return so3_exp(xi[:3]) @ r, t + xi[3:]
+
+
+def anchor_at_box(o, d, d_o, d_d, box, lead: float):
+    """The same rays, their origins moved to `lead` before where they enter the marched box.
+
+    The renderer places a ray's samples at fixed steps from its box entry, so when a ray
+    moves, its samples move with the entry point. A Jacobian that held the samples fixed in
+    distance from the origin would instead slide them along the ray whenever the camera moves
+    along it, and see the object change where the render does not: depth's derivative came
+    out nearly twice the finite difference's and pointed elsewhere. With the origin at the
+    entry minus `lead` (the entry's derivative included), the kernel's fixed samples are the
+    renderer's. Rays that miss the box keep their origin.
+    """
+    lo, hi = np.asarray(box[0], dtype=np.float64), np.asarray(box[1], dtype=np.float64)
+    safe = np.where(np.abs(d) < 1e-12, 1e-12, d)
+    t_lo, t_hi = (lo - o) / safe, (hi - o) / safe
+    t_near = np.minimum(t_lo, t_hi)
+    axis = np.argmax(t_near, axis=1)
+    rows = np.arange(o.shape[0])
+    t_in = t_near[rows, axis]
+    hit = (t_in < np.minimum(t_lo, t_hi).max(1) + 1e-9) & (t_in < np.maximum(t_lo, t_hi).min(1)) & (t_in > lead)
+    # d t_in = -(d o_a + t_in d d_a) / d_a on the entry face (axis a).
+    dt = -(d_o[rows, axis] + t_in[:, None] * d_d[rows, axis]) / safe[rows, axis][:, None]
+    shift = (t_in - lead)[:, None]
+    o2 = np.where(hit[:, None], o + shift * d, o)
+    d_o2 = np.where(hit[:, None, None], d_o + d[:, :, None] * dt[:, None, :] + shift[:, :, None] * d_d, d_o)
+    return o2, d_o2

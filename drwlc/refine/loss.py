@@ -3,18 +3,23 @@
 The render gives, a pixel, the object's premultiplied colour C (3,) and opacity A. The image
 is modelled as ``M = g * C + b * A + (1 - A) * B``: the object under a per-channel affine
 colour change (gain g, offset b: the room's light and the camera's look, fitted in closed form
-at each pose) over a background B estimated from the crop's pixels the render leaves free
-(normalised convolution: a smooth fill of the band around the object). Three terms:
+at each pose) over a background colour B, the median of the ring of crop pixels outside the
+detection box that the render leaves free. B comes from that ring only: a background filled
+in from every free pixel would copy the object itself wherever the render misses it, and
+explain it away. Three terms:
 
 * colour: I - M at every crop pixel;
 * gradient: the horizontal and vertical differences of I - M, where the offset and smooth
   light cancel and edges and texture remain;
 * silhouette: A against the crop's colour segmentation, the posterior that a pixel's colour
-  is the object's (histograms of the colours inside the render and in the band), weighted by
+  is the object's (histograms of the colours inside the render and in the ring), weighted by
   how sure the segmentation is there.
 
-Residuals are Huber-weighted (iteratively reweighted least squares) and each term is a mean
-over its residuals, so the weights of params.yaml mean the same at any crop size. The colour
+Image and model are compared blurred (a Gaussian of `blur` grid cells, coarse to fine over the
+levels): a render's silhouette is sharp, so unblurred its Jacobian is a few huge values at the
+edges and Gauss-Newton takes tiny steps; blurred, the basin widens and the steps are the ones
+the loss needs. Residuals are Huber-weighted (iteratively reweighted least squares) and each
+term is a mean over its residuals, so the weights of params.yaml mean the same at any crop size. The colour
 model and the segmentation are fitted at the current pose and held fixed while a step is
 judged, so costs compare like with like. `score` is the normalised cross-correlation of the
 crop with M: how well the render at this pose explains the image (1 at a perfect match).
@@ -54,27 +59,16 @@ class Evaluation:
     score: float
 
 
-def fit_colour_model(image: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, shape) -> ColourModel:
-    """Fit gain, offset, background and segmentation to the crop (N = gh x gw pixels)."""
-    background = fill_background(image, alpha, shape)
+def fit_colour_model(image: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, ring: np.ndarray) -> ColourModel:
+    """Fit gain, offset, background and segmentation to the crop (N pixels; `ring` (N,) bool)."""
+    free = ring & (alpha < 0.05)
+    if free.sum() < 4:  # the render covers the ring: any free pixel stands in
+        free = alpha < 0.05
+    background = np.median(image[free], axis=0) if free.any() else np.ones(3)
+    background = np.broadcast_to(background, image.shape)
     gain, offset = fit_affine(image - (1.0 - alpha)[:, None] * background, rgb, alpha)
-    p = object_posterior(image, alpha)
+    p = object_posterior(image, alpha, free)
     return ColourModel(gain, offset, background, p, np.abs(2.0 * p - 1.0))
-
-
-def fill_background(image: np.ndarray, alpha: np.ndarray, shape) -> np.ndarray:
-    """A smooth background (N, 3) from the pixels the render leaves free (normalised convolution)."""
-    gh, gw = shape
-    free = np.clip(1.0 - alpha, 0.0, 1.0) ** 2
-    if free.sum() < 1e-3:  # the render covers the crop: no band to learn from
-        return np.tile(np.median(image, axis=0), (image.shape[0], 1))
-    sigma = max(1.0, 0.15 * max(gh, gw))
-    w = cv2.GaussianBlur(free.reshape(gh, gw), (0, 0), sigma)
-    num = cv2.GaussianBlur((image * free[:, None]).reshape(gh, gw, 3), (0, 0), sigma)
-    fill = num / np.maximum(w, 1e-6)[..., None]
-    # Where even the blur finds no free pixel, the mean of the free pixels stands in.
-    mean = (image * free[:, None]).sum(0) / free.sum()
-    return np.where((w > 1e-4)[..., None], fill, mean).reshape(-1, 3)
 
 
 def fit_affine(target: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, ridge: float = 1e-3):
@@ -94,13 +88,14 @@ def fit_affine(target: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, ridge: fl
     return gain, offset
 
 
-def object_posterior(image: np.ndarray, alpha: np.ndarray) -> np.ndarray:
-    """P(object | colour) a pixel, from colour histograms weighted by A (object) and 1 - A."""
+def object_posterior(image: np.ndarray, alpha: np.ndarray, background: np.ndarray) -> np.ndarray:
+    """P(object | colour) a pixel, from colour histograms of the render (weighted by A) and of
+    the `background` pixels (N,) bool."""
     q = np.clip((image * HIST_BINS).astype(np.int64), 0, HIST_BINS - 1)
     idx = (q[:, 0] * HIST_BINS + q[:, 1]) * HIST_BINS + q[:, 2]
     bins = HIST_BINS ** 3
     h_obj = np.bincount(idx, weights=alpha, minlength=bins) + 1e-3
-    h_bg = np.bincount(idx, weights=1.0 - alpha, minlength=bins) + 1e-3
+    h_bg = np.bincount(idx, weights=background.astype(np.float64), minlength=bins) + 1e-3
     f, b = h_obj[idx] / h_obj.sum(), h_bg[idx] / h_bg.sum()
     return f / (f + b)
 
@@ -115,6 +110,18 @@ def huber_cost(r: np.ndarray, k: float) -> float:
     return float(np.mean(np.where(a <= k, 0.5 * a * a, k * (a - 0.5 * k))))
 
 
+def blur(field: np.ndarray, shape, sigma: float) -> np.ndarray:
+    """A per-pixel field (N, ...) blurred on the (gh, gw) grid by a Gaussian of `sigma` cells."""
+    if sigma <= 0:
+        return field
+    gh, gw = shape
+    flat = field.reshape(gh, gw, -1).astype(np.float64)
+    parts = [cv2.GaussianBlur(flat[..., i:i + 256], (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
+             for i in range(0, flat.shape[-1], 256)]
+    out = np.concatenate([q.reshape(gh, gw, -1) for q in parts], -1)
+    return out.reshape(field.shape)
+
+
 def _differences(field: np.ndarray, shape) -> np.ndarray:
     """Horizontal and vertical neighbour differences of a per-pixel field (N, ...) on the grid."""
     gh, gw = shape
@@ -123,15 +130,16 @@ def _differences(field: np.ndarray, shape) -> np.ndarray:
                            (f[1:] - f[:-1]).reshape(-1, *field.shape[1:])])
 
 
-def terms(image, rgb, alpha, j_rgb, j_alpha, model: ColourModel, shape, cfg):
-    """[(weight, residuals (M,), their Jacobian (M, 6) or None)] of the three terms."""
+def terms(image, rgb, alpha, j_rgb, j_alpha, model: ColourModel, shape, sigma: float, cfg):
+    """[(weight, residuals (M,), their Jacobian (M, 6) or None)] of the three terms, and the
+    modelled image (N, 3); `image` comes blurred by `sigma` already."""
     g, b, bg = model.gain, model.offset, model.background
     pred = g * rgb + b * alpha[:, None] + (1.0 - alpha)[:, None] * bg
-    r_colour = image - pred                                   # (N, 3)
+    r_colour = image - blur(pred, shape, sigma)               # (N, 3)
     out = []
     j_colour = None
     if j_rgb is not None:
-        j_colour = -(g[None, :, None] * j_rgb + (b - bg)[:, :, None] * j_alpha[:, None, :])  # (N, 3, 6)
+        j_colour = -blur(g[None, :, None] * j_rgb + (b - bg)[:, :, None] * j_alpha[:, None, :], shape, sigma)
     if cfg.w_colour:
         out.append((cfg.w_colour, r_colour.reshape(-1), None if j_colour is None else j_colour.reshape(-1, 6)))
     if cfg.w_gradient:
@@ -139,16 +147,19 @@ def terms(image, rgb, alpha, j_rgb, j_alpha, model: ColourModel, shape, cfg):
         j_grad = None if j_colour is None else _differences(j_colour, shape).reshape(-1, 6)
         out.append((cfg.w_gradient, r_grad.reshape(-1), j_grad))
     if cfg.w_silhouette:
-        c = model.confidence
-        out.append((cfg.w_silhouette, c * (alpha - model.p_object), None if j_alpha is None else c[:, None] * j_alpha))
+        c = blur(model.confidence, shape, sigma)
+        r_sil = c * (blur(alpha, shape, sigma) - blur(model.p_object, shape, sigma))
+        out.append((cfg.w_silhouette, r_sil, None if j_alpha is None else c[:, None] * blur(j_alpha, shape, sigma)))
     return out, pred
 
 
-def evaluate(image, rgb, alpha, j_rgb, j_alpha, shape, cfg, model: ColourModel | None = None) -> Evaluation:
-    """The cost, Gauss-Newton system and score of a render; the colour model is fitted here
-    unless one is given (to judge a step with the model of the pose it started from)."""
-    model = model or fit_colour_model(image, rgb, alpha, shape)
-    parts, pred = terms(image, rgb, alpha, j_rgb, j_alpha, model, shape, cfg)
+def evaluate(image, blurred, rgb, alpha, j_rgb, j_alpha, shape, ring, sigma, cfg,
+             model: ColourModel | None = None) -> Evaluation:
+    """The cost, Gauss-Newton system and score of a render of the crop `image` (N, 3) (and the
+    crop blurred by `sigma` cells, `blurred`); the colour model is fitted here unless one is
+    given (to judge a step with the model of the pose it started from)."""
+    model = model or fit_colour_model(image, rgb, alpha, ring)
+    parts, pred = terms(blurred, rgb, alpha, j_rgb, j_alpha, model, shape, sigma, cfg)
     cost, h, grad = 0.0, np.zeros((6, 6)), np.zeros(6)
     for weight, r, j in parts:
         if r.size == 0:

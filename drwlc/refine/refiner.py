@@ -9,7 +9,8 @@ intrinsics:
 2. each start runs the first (coarse) level: Levenberg-Marquardt steps on the pose
    (`drwlc.refine.crop.step`) against the loss of `drwlc.refine.loss`, with the Jacobians of
    the NerfTree's render of the crop's rays (`Renderer.render_jacobian`, compiled);
-3. the start of best score goes on through the finer levels;
+3. the detection's start and the best-scoring other one go on through the finer levels, and
+   the better of the two at the end wins;
 4. the refined pose is kept only if its score beats the start's (by `min_gain`) at the finest
    level; otherwise the unrefined pose stays, flagged.
 """
@@ -20,11 +21,12 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
 from drwlc.poses import Intrinsics, Rt_to_pose, pose_to_Rt, wrap_theta
 from drwlc.refine.config import RefineConfig
-from drwlc.refine.crop import Crop, crop_bounds, crop_level, object_rays, step
-from drwlc.refine.loss import Evaluation, evaluate
+from drwlc.refine.crop import Crop, anchor_at_box, crop_bounds, crop_level, object_rays, step
+from drwlc.refine.loss import Evaluation, blur, evaluate
 
 BLACK = (0.0, 0.0, 0.0)  # renders on black are premultiplied: colour x opacity
 
@@ -75,23 +77,29 @@ class Refiner:
 
     def __init__(self, renderer, cfg: RefineConfig):
         self.renderer, self.cfg = renderer, cfg
+        self.box = renderer.occupancy.aabb.numpy()
+        self.lead = 2.0 * renderer.sampling.near  # ray origins this far before the box: past `near`
 
     def render(self, r, t, crop: Crop, intr: Intrinsics, jacobian: bool):
         o, d, d_o, d_d = object_rays(r, t, crop, intr)
+        o, d_o = anchor_at_box(o, d, d_o, d_d, self.box, self.lead)
         if jacobian:
             rgb, alpha, j_rgb, j_alpha = self.renderer.render_jacobian(o, d, d_o, d_d, BLACK)
             return (rgb.numpy().astype(np.float64), alpha.numpy().astype(np.float64),
                     j_rgb.numpy().astype(np.float64), j_alpha.numpy().astype(np.float64))
-        out = self.renderer.render_rays(o, d, BLACK)
+        out = self.renderer.render_rays(torch.from_numpy(o).float(), torch.from_numpy(d).float(), BLACK)
         return out["rgb"].numpy().astype(np.float64), out["alpha"].numpy().astype(np.float64), None, None
 
-    def evaluate(self, r, t, crop: Crop, intr: Intrinsics, jacobian: bool = True, model=None) -> Evaluation:
+    def evaluate(self, r, t, crop: Crop, intr: Intrinsics, sigma: float, jacobian: bool = True,
+                 model=None) -> Evaluation:
         rgb, alpha, j_rgb, j_alpha = self.render(r, t, crop, intr, jacobian)
-        return evaluate(crop.image.reshape(-1, 3), rgb, alpha, j_rgb, j_alpha, crop.shape, self.cfg, model)
+        image = crop.image.reshape(-1, 3)
+        return evaluate(image, blur(image, crop.shape, sigma), rgb, alpha, j_rgb, j_alpha, crop.shape,
+                        crop.ring.reshape(-1), sigma, self.cfg, model)
 
-    def level(self, r, t, crop: Crop, intr: Intrinsics, iterations: int):
+    def level(self, r, t, crop: Crop, intr: Intrinsics, sigma: float, iterations: int):
         """Levenberg-Marquardt on one level: (R, t, its evaluation)."""
-        cur = self.evaluate(r, t, crop, intr)
+        cur = self.evaluate(r, t, crop, intr, sigma)
         lam = self.cfg.damping
         for _ in range(iterations):
             a = cur.hessian + lam * np.diag(np.diag(cur.hessian)) + 1e-9 * np.eye(6)
@@ -100,10 +108,11 @@ class Refiner:
             if t2[2] <= 1e-3:  # the object would pass behind the camera
                 lam *= 4.0
                 continue
-            cand = self.evaluate(r2, t2, crop, intr)
+            cand = self.evaluate(r2, t2, crop, intr, sigma)
             # Judged with the colour model of the pose the step started from: like with like.
-            judged = evaluate(crop.image.reshape(-1, 3), cand.rgb, cand.alpha, None, None, crop.shape, self.cfg,
-                              cur.model).cost
+            image = crop.image.reshape(-1, 3)
+            judged = evaluate(image, blur(image, crop.shape, sigma), cand.rgb, cand.alpha, None, None, crop.shape,
+                              crop.ring.reshape(-1), sigma, self.cfg, cur.model).cost
             if judged < cur.cost:
                 r, t, cur, lam = r2, t2, cand, max(lam / 3.0, 1e-7)
             else:
@@ -117,19 +126,22 @@ class Refiner:
         bounds = crop_bounds(det["bbox"], cfg.margin, intr.width, intr.height)
         if bounds is None:
             return None
-        crops = [crop_level(image, bounds, g, cfg.max_rays) for g in cfg.grids]
+        crops = [crop_level(image, bounds, n, det["bbox"]) for n in cfg.rays]
         first = starts(det, list(others), intr, cfg)
+        coarse = [(name, *self.level(r, t, crops[0], intr, cfg.blur[0], cfg.iterations[0])) for name, r, t in first]
+        # The detection's own start and the best other one go on: a look-alike can win on the
+        # coarse level and lose once the details show.
+        finalists = coarse[:1] + sorted(coarse[1:], key=lambda c: -c[3].score)[:1]
         best = None
-        for name, r, t in first:
-            r, t, ev = self.level(r, t, crops[0], intr, cfg.iterations[0])
+        for name, r, t, ev in finalists:
+            for crop, sigma, iterations in zip(crops[1:], cfg.blur[1:], cfg.iterations[1:]):
+                r, t, ev = self.level(r, t, crop, intr, sigma, iterations)
             if best is None or ev.score > best[3].score:
                 best = (name, r, t, ev)
         name, r, t, ev = best
-        for crop, iterations in zip(crops[1:], cfg.iterations[1:]):
-            r, t, ev = self.level(r, t, crop, intr, iterations)
         r0, t0 = first[0][1], first[0][2]
-        start_score = self.evaluate(r0, t0, crops[-1], intr, jacobian=False).score
-        end_score = ev.score if len(crops) > 1 or cfg.iterations[0] else start_score
+        start_score = self.evaluate(r0, t0, crops[-1], intr, cfg.blur[-1], jacobian=False).score
+        end_score = ev.score
         keep = end_score > start_score + cfg.min_gain
         if not keep:
             r, t = r0, t0
