@@ -423,6 +423,7 @@ stages:
       - drwlc/nerf
       - drwlc/overlay.py
       - drwlc/poses.py
+      - drwlc/refine
       - drwlc/sim.py
       - drwlc/training
       - drwlc/watch.py
@@ -440,6 +441,21 @@ stages:
       - evaluate.top_k
       - evaluate.figure_count
       - evaluate.threads
+      - evaluate.refine_model
+      - refine.rays
+      - refine.blur
+      - refine.iterations
+      - refine.margin
+      - refine.damping
+      - refine.flip_start
+      - refine.pole_start_above
+      - refine.query_starts
+      - refine.w_colour
+      - refine.w_gradient
+      - refine.w_silhouette
+      - refine.huber
+      - refine.min_gain
+      - refine.subset
       - label_boxes.T_occ
       - label_boxes.T_occ_mode
       - label_boxes.T_single

@@ -230,3 +230,22 @@ evaluate:
   top_k: 1                   # one object to find: the best query an image (as `drwlc detect`)
   figure_count: 12
   threads: 1                 # torch threads: a second one spins when the cores are shared
+  refine_model: check        # the model refined by render-and-compare into `refined` (null: none)
+
+refine:
+  # Render-and-compare refinement of a detection's 6-DoF pose through the NerfTree
+  # (drwlc/refine/): coarse to fine, a level a list entry.
+  rays: [400, 1600]          # at most this many of the crop's own pixels a level
+  blur: [1.5, 1.0]           # image and render compared blurred by this many of those pixels
+  iterations: [6, 6]         # Levenberg-Marquardt steps a level
+  margin: 0.25               # the crop: the detection box grown by this share of its size a side
+  damping: 0.01              # Levenberg-Marquardt's initial damping (its step size)
+  flip_start: true           # also start from theta + 180 (front / back look-alikes)
+  pole_start_above: 60.0     # also start from the top view when phi is above this
+  query_starts: 1            # the detector's next queries tried as starts
+  w_colour: 1.0              # colour, per-channel gain and offset fitted each step
+  w_gradient: 1.0            # image gradients (edges, texture)
+  w_silhouette: 0.0          # silhouette against the crop's colour segmentation
+  huber: 1.0                 # residuals beyond this count linearly
+  min_gain: 0.0              # keep the refined pose only if its score beats the start's by this
+  subset: 0                  # refine only the first this many images a set (0: all)

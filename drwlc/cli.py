@@ -2,7 +2,7 @@
 
     drwlc detect IMAGES_OR_FOLDER... [--model data/check/model.pt | --onnx model.onnx]
                  [--out predictions.json] [--overlay DIR] [--camera camera.json | --fov-deg F]
-                 [--bop results.csv --obj-id N] [--score-threshold S] [--top-k K]
+                 [--bop results.csv --obj-id N] [--refine --nerf data/nerf] [--score-threshold S] [--top-k K]
     drwlc export --onnx model.onnx [--model data/check/model.pt]
     drwlc summary [--metrics reports/evaluate/metrics.json]
 
@@ -10,7 +10,10 @@ detect writes COCO results (one entry a detection: image_id, file_name, category
 the original image's pixels, score, theta, phi, gamma, and the object-to-camera pose R (9
 numbers, row by row) and t (3, scene units) in the OpenCV camera of the images: `--camera`,
 `--fov-deg`, or else the model's training camera); `--bop` also writes them as a BOP results
-CSV. Images of any size are resized as the model needs. An unreadable file is reported on
+CSV. With `--refine`, each image's best detection is refined by render-and-compare through
+the NerfTree of `--nerf` (`drwlc.refine`): its pose, R and t become the refined ones, with a
+score, and `refined` says whether the refined pose was kept. Images of any size are resized
+as the model needs. An unreadable file is reported on
 stderr, naming it, and skipped; the rest of the folder is still processed and the exit status
 is 1. Bad options or a camera that does not fit an image: one line, exit 2, nothing written.
 """
@@ -75,6 +78,8 @@ def _check_detect_options(args) -> None:
         raise InputError(f"--obj-id={args.obj_id} must be a positive integer")
     if args.onnx is not None and args.model is not None:
         raise InputError("--model and --onnx both give the model: use one")
+    if args.refine and not args.nerf:
+        raise InputError("--refine needs --nerf, the fitted NeRF folder the model was trained from (data/nerf)")
 
 
 def _load_detector(args):
@@ -153,11 +158,17 @@ def detect(args) -> int:
         from drwlc.bop import bop_image_ids
 
         bop_ids = dict(enumerate(bop_image_ids(files), start=1))
-    renderer = None
-    if args.overlay and args.nerf:
+    renderer = refiner = None
+    if args.nerf:
         from drwlc.nerf import load_renderer
 
         renderer = load_renderer(args.nerf)
+    if args.refine:
+        from drwlc.refine import RefineConfig, Refiner, check_nerf
+
+        check_nerf(model, args.nerf)
+        refiner = Refiner(renderer, RefineConfig())
+    top_k = max(args.top_k, 1 + refiner.cfg.query_starts) if refiner is not None else args.top_k
     results, times, failed = [], {}, 0
     bar = tqdm(total=len(files), desc="detect", unit="image", disable=len(files) < 2)
     with (staged_files(args.overlay) if args.overlay else contextlib.nullcontext()) as overlay_dir, \
@@ -172,8 +183,7 @@ def detect(args) -> int:
                 continue
             intr = _image_camera(args, user_camera, model, rgb.shape[1], rgb.shape[0])
             start = time.perf_counter()
-            dets = predict(model, [rgb], score_threshold=args.score_threshold, top_k=args.top_k,
-                           image_ids=[image_id])
+            dets = predict(model, [rgb], score_threshold=args.score_threshold, top_k=top_k, image_ids=[image_id])
             seconds = time.perf_counter() - start
             # The inset renders the model's own viewpoint (its gamma, its camera), before scaling.
             inset = pose_inset(renderer, dets[0], getattr(model, "fov_deg", None) or 40.0) \
@@ -185,6 +195,11 @@ def detect(args) -> int:
                 if intr is not None:
                     add_Rt(d, intr)
                 d["file_name"] = str(path)
+            if refiner is not None and dets:
+                if intr is None:
+                    raise InputError("--refine: the model does not know its training camera; give --camera or --fov-deg")
+                dets = refiner.refine_image_results(rgb, dets, intr) + dets[1:]
+            dets = dets[:args.top_k]
             times[image_id] = seconds + time.perf_counter() - start  # BOP: the image's time, reading excluded
             results += dets
             if overlay_dir is not None:
@@ -245,6 +260,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--overlay", default=None, help="folder for images with boxes and poses drawn")
     d.add_argument("--nerf", default=None,
                    help="a nerf_fit output (data/nerf): overlays get the render at the predicted pose as an inset")
+    d.add_argument("--refine", action="store_true",
+                   help="refine each image's best detection by render-and-compare through the NerfTree (--nerf)")
     d.add_argument("--fov-deg", type=float, default=None,
                    help="horizontal field of view of the images' camera; gamma is reported for it")
     d.add_argument("--camera", default=None,

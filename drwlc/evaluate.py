@@ -45,6 +45,7 @@ class EvaluateConfig:
     top_k: int = knob(DEFAULT_TOP_K, 1, 1000)  # one object to find: the best query an image (as `drwlc detect`)
     figure_count: int = knob(12, 1, 200)
     threads: int = knob(1, 1, 256)           # torch threads: a second one spins when the cores are shared
+    refine_model: str | None = knob("check")  # the model refined by render-and-compare (`refined`); null: none
 
     def validate(self, where) -> None:
         if not self.sets or any(s not in SETS for s in self.sets):
@@ -234,6 +235,45 @@ def scenes_figure(model, renderer, eval_set: EvalSet, results: list[dict], path:
     _save(fig, path)
 
 
+def refine_figure(renderer, eval_set: EvalSet, unrefined: list[dict], refined: list[dict], intrinsics: list,
+                  path: Path, count: int = 6) -> None:
+    """Rows of images: the image, the NerfTree's render at the unrefined pose over it, and at
+    the refined pose, each with its (theta, phi) and the truth's."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from drwlc.refine.refiner import detection_pose, render_pose
+
+    first = {}
+    for r in unrefined:
+        first.setdefault(int(r["image_id"]), r)
+    done = {int(r["image_id"]): r for r in refined}
+    truth = {int(a["image_id"]): a for a in eval_set.labels["annotations"]}
+    picks = [i for i, im in enumerate(eval_set.labels["images"]) if int(im["id"]) in done][:count]
+    fig, axes = plt.subplots(len(picks), 3, figsize=(7.5, 2.6 * len(picks)), squeeze=False)
+    for row, i in zip(axes, picks):
+        image_id = int(eval_set.labels["images"][i]["id"])
+        rgb, intr, t = eval_set.images[i], intrinsics[i], truth.get(image_id)
+        for ax in row:
+            ax.axis("off")
+        row[0].imshow(rgb)
+        row[0].set_title(f"image; true {t['theta']:.1f}, {t['phi']:.1f}" if t else "image", fontsize=7)
+        for ax, det, name in ((row[1], first.get(image_id), "check"), (row[2], done[image_id], "refined")):
+            if det is None:
+                continue
+            rot, tr = (np.asarray(det["R"]).reshape(3, 3), np.asarray(det["t"])) if "R" in det else detection_pose(det, intr)
+            pm, alpha = render_pose(renderer, rot, tr, intr)
+            over = pm + (1.0 - alpha[..., None]) * (rgb.astype(np.float64) / 255.0) * 0.5
+            ax.imshow(np.clip(over, 0, 1))
+            ax.set_title(f"{name}: {det['theta']:.1f}, {det['phi']:.1f}", fontsize=7)
+    fig.suptitle(f"{eval_set.name}: the NerfTree at the unrefined and the refined pose, over the image (dimmed)",
+                 fontsize=8)
+    fig.tight_layout()
+    _save(fig, path)
+
+
 def _save(fig, path: Path) -> None:
     import matplotlib.pyplot as plt
 
@@ -266,7 +306,7 @@ def tables_markdown(metrics: dict, paper: dict = PAPER_TABLE2, notes: str = "") 
              "`paper` is that protocol here, `clean` and `scenes` use exact ground truth.", "",
              "| model | set | mAP | AP50 | theta mean | theta median | phi mean | phi median | gamma rel | found | img/s |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
-    for model in ("learn", "check"):
+    for model in metrics:
         ref = paper.get(model)
         if ref:
             lines.append(f"| {model} | **paper (published)** | {_fmt(ref.get('map'))} | - | "
@@ -278,7 +318,7 @@ def tables_markdown(metrics: dict, paper: dict = PAPER_TABLE2, notes: str = "") 
             lines.append(f"| {model} | {set_name} | {_fmt(m['map'])} | {_fmt(m['ap50'])} | "
                          f"{_fmt(m['theta_mean_deg'])} | {_fmt(m['theta_median_deg'])} | "
                          f"{_fmt(m['phi_mean_deg'])} | {_fmt(m['phi_median_deg'])} | "
-                         f"{_fmt(m['gamma_rel_err'])} | {_fmt(m['found_share'])} | {_fmt(m['images_per_s'], 0)} |")
+                         f"{_fmt(m['gamma_rel_err'])} | {_fmt(m['found_share'])} | {_fmt(m.get('images_per_s'), 0)} |")
     if notes:
         lines += ["", notes]
     return "\n".join(lines) + "\n"
@@ -311,6 +351,54 @@ def write_metrics(path: Path, metrics: dict) -> None:
 
 
 
+def set_intrinsics(eval_set: EvalSet, fov_deg: float) -> list:
+    """The camera of each image of a set: its own intrinsics when the labels carry them,
+    else square pixels, the principal point at the centre and `fov_deg` across."""
+    from drwlc.poses import Intrinsics
+
+    out = []
+    for im in eval_set.labels["images"]:
+        k = im.get("K")
+        if k is not None:
+            out.append(Intrinsics(int(im["width"]), int(im["height"]), float(k[0][0]), float(k[1][1]),
+                                  float(k[0][2]) + 0.5, float(k[1][2]) + 0.5))
+        else:
+            out.append(Intrinsics.from_fov((int(im["width"]), int(im["height"])), fov_deg))
+    return out
+
+
+def refined_results(refiner, model, eval_set: EvalSet, cfg: EvaluateConfig, fov_deg: float) -> tuple[EvalSet, list, dict]:
+    """The model's best detection of each image refined (`drwlc.refine`); its next queries
+    serve as extra starts. Returns the set refined (the first `refine.subset` images when
+    set), the refined results and the refinement's stats (time a detection, share kept)."""
+    from drwlc.detr.inference import predict
+
+    n = refiner.cfg.subset or len(eval_set.images)
+    labels = eval_set.labels
+    if n < len(eval_set.images):
+        keep = {int(im["id"]) for im in labels["images"][:n]}
+        labels = {**labels, "images": labels["images"][:n],
+                  "annotations": [a for a in labels["annotations"] if int(a["image_id"]) in keep]}
+    subset = EvalSet(eval_set.name, eval_set.images[:n], labels)
+    ids = [int(im["id"]) for im in labels["images"]]
+    raw = predict(model, subset.images, score_threshold=cfg.score_threshold, top_k=1 + refiner.cfg.query_starts,
+                  batch_size=cfg.batch_size, image_ids=ids)
+    by_image: dict[int, list] = {}
+    for r in raw:
+        by_image.setdefault(int(r["image_id"]), []).append(r)
+    results, seconds = [], []
+    for image, image_id, intr in zip(subset.images, ids, set_intrinsics(subset, fov_deg)):
+        dets = by_image.get(image_id, [])
+        start = time.perf_counter()
+        results += refiner.refine_image_results(image, dets, intr)
+        if dets:
+            seconds.append(time.perf_counter() - start)
+    kept = [r.get("refined", False) for r in results]
+    stats = {"refine_ms_per_detection": 1000.0 * float(np.mean(seconds)) if seconds else None,
+             "refined_share": float(np.mean(kept)) if kept else None, "n_refined_images": len(subset.images)}
+    return subset, results, stats
+
+
 def load_eval_sets(cfg: EvaluateConfig, label_cfg, renderer, watch_meta: dict, test: Path, tmp: Path) -> list[EvalSet]:
     """The sets `cfg.sets` names, in order: the paper protocol rendered under `tmp`, the others from `test`."""
     sets = []
@@ -326,10 +414,11 @@ def load_eval_sets(cfg: EvaluateConfig, label_cfg, renderer, watch_meta: dict, t
     return sets
 
 
-def run_evaluate(cfg: EvaluateConfig, label_cfg, models: dict, nerf, watch, test, reports) -> dict:
-    """The evaluate stage: each model of `models` ({name: checkpoint}) on each set; writes
-    `reports`/evaluate/ (metrics.json, plot tables, figures) and `reports`/tables.md; returns
-    the metrics {model: {set: {metric}}}."""
+def run_evaluate(cfg: EvaluateConfig, label_cfg, refine_cfg, models: dict, nerf, watch, test, reports) -> dict:
+    """The evaluate stage: each model of `models` ({name: checkpoint}) on each set, and
+    `refined`, the model `cfg.refine_model` with render-and-compare refinement (`refine_cfg`,
+    a `drwlc.refine.RefineConfig`); writes `reports`/evaluate/ (metrics.json, plot tables,
+    figures) and `reports`/tables.md; returns the metrics {model: {set: {metric}}}."""
     import torch
 
     from drwlc.detr.inference import load_model
@@ -339,6 +428,9 @@ def run_evaluate(cfg: EvaluateConfig, label_cfg, models: dict, nerf, watch, test
     for name, path in models.items():
         if not Path(path).is_file():
             raise InputError(f"{path}: the {name} model is missing (run the {name} stage)")
+    if cfg.refine_model is not None and cfg.refine_model not in models:
+        raise InputError(f"params.yaml: evaluate.refine_model={cfg.refine_model!r} is not one of the models "
+                         f"{', '.join(models)}")
     torch.set_num_threads(cfg.threads)
     meta = read_watch_meta(watch, require=("size", "fov_deg", "gamma"), stage="evaluate")
     renderer = load_renderer(nerf)
@@ -357,6 +449,20 @@ def run_evaluate(cfg: EvaluateConfig, label_cfg, models: dict, nerf, watch, test
             scene_results.setdefault(model_name, {})[es.name] = (es, results)
             print(f"evaluate: {model_name}/{es.name}: mAP {m['map']:.3f}, AP50 {m['ap50']:.3f}, "
                   f"theta {m['theta_mean_deg']:.2f} deg, phi {m['phi_mean_deg']:.2f} deg")
+    refined_sets = {}
+    if cfg.refine_model is not None:
+        from drwlc.refine import Refiner
+
+        refiner = Refiner(renderer, refine_cfg)
+        for es in eval_sets:
+            subset, results, stats = refined_results(refiner, loaded[cfg.refine_model], es, cfg, meta["fov_deg"])
+            m = {**score(subset.labels, results), **stats}
+            metrics.setdefault("refined", {})[es.name] = m
+            rows += pose_error_rows("refined", subset, results)
+            refined_sets[es.name] = (subset, results)
+            print(f"evaluate: refined/{es.name}: theta {m['theta_mean_deg']:.2f} (median {m['theta_median_deg']:.2f}) "
+                  f"deg, phi {m['phi_mean_deg']:.2f} ({m['phi_median_deg']:.2f}) deg, "
+                  f"{m['refine_ms_per_detection']:.0f} ms a detection")
 
     write_csv(out / "pose_errors.csv", rows)
     write_csv(out / "pr_curve.csv", pr_table(curves))
@@ -371,6 +477,11 @@ def run_evaluate(cfg: EvaluateConfig, label_cfg, models: dict, nerf, watch, test
         es, results = by_set.get("scenes") or list(by_set.values())[-1]
         scenes_figure(loaded[last], renderer, es, results, out / "scenes.png", meta["fov_deg"],
                       count=cfg.figure_count)
+    if refined_sets:
+        es, results = refined_sets.get("scenes") or list(refined_sets.values())[-1]
+        unrefined = scene_results[cfg.refine_model][es.name][1]
+        refine_figure(renderer, es, unrefined, results, set_intrinsics(es, meta["fov_deg"]), out / "refine.png",
+                      count=min(cfg.figure_count, 6))
     atomic_write_text(Path(reports) / "tables.md", tables_markdown(metrics, notes=TABLE_NOTES))
     write_metrics(out / "metrics.json", metrics)
     return metrics

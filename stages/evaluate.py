@@ -7,6 +7,7 @@ from drwlc.cli_support import load_config, run_stage, stage_arguments
 from drwlc.errors import InputError
 from drwlc.evaluate import EvaluateConfig, run_evaluate
 from drwlc.labels import LabelBoxesConfig
+from drwlc.refine.config import RefineConfig
 
 
 def main(argv=None) -> None:
@@ -16,8 +17,8 @@ def main(argv=None) -> None:
     except ValueError:
         raise InputError(f"--models={args.models!r} must be name=checkpoint[,name=checkpoint...]") from None
     run_evaluate(load_config(args.params, "evaluate", EvaluateConfig),
-                 load_config(args.params, "label_boxes", LabelBoxesConfig), models, args.nerf, args.watch,
-                 args.test, args.reports)
+                 load_config(args.params, "label_boxes", LabelBoxesConfig),
+                 load_config(args.params, "refine", RefineConfig), models, args.nerf, args.watch, args.test, args.reports)
 
 
 if __name__ == "__main__":

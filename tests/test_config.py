@@ -16,6 +16,7 @@ from drwlc.errors import InputError
 from drwlc.evaluate import EvaluateConfig
 from drwlc.labels import LabelBoxesConfig
 from drwlc.nerf.config import NerfFitConfig
+from drwlc.refine.config import RefineConfig
 from drwlc.rig import CaptureConfig
 from drwlc.scenes import BackgroundsConfig, TestsetsConfig
 from drwlc.watch import WatchConfig
@@ -24,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PARAMS = yaml.safe_load((ROOT / "params.yaml").read_text())
 SECTIONS = {"capture": CaptureConfig, "backgrounds": BackgroundsConfig, "testsets": TestsetsConfig,
             "nerf_fit": NerfFitConfig, "watch": WatchConfig, "label_boxes": LabelBoxesConfig, "learn": LearnConfig,
-            "check": CheckConfig, "evaluate": EvaluateConfig}
+            "check": CheckConfig, "evaluate": EvaluateConfig, "refine": RefineConfig}
 # Where a default differs from params.yaml on purpose: none today.
 DIFFERENT_ON_PURPOSE: dict[str, object] = {}
 

@@ -31,9 +31,14 @@ def test_every_declared_param_exists_and_is_a_leaf():
             assert not isinstance(_lookup(entry), dict), f"{name}: {entry} is a section; list its leaves"
 
 
+# Sections that belong to no stage of their own, and the stage that reads them.
+READ_BY = {"refine": "evaluate"}
+
+
 def test_every_param_of_a_stage_section_is_declared_by_that_stage():
     for section, values in PARAMS.items():
-        assert section in STAGES, f"params.yaml section {section!r} has no stage"
-        declared = set(STAGES[section].get("params", []))
+        stage = READ_BY.get(section, section)
+        assert stage in STAGES, f"params.yaml section {section!r} has no stage"
+        declared = set(STAGES[stage].get("params", []))
         missing = set(_leaves(values, section)) - declared
         assert not missing, f"stage {section} does not declare {sorted(missing)}"

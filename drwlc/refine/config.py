@@ -31,8 +31,8 @@ class RefineConfig:
     # crop's colour segmentation (object colours from inside the render, background from the band).
     w_colour: float = knob(1.0, 0.0, 1e6)
     w_gradient: float = knob(1.0, 0.0, 1e6)
-    w_silhouette: float = knob(0.3, 0.0, 1e6)
-    huber: float = knob(0.1, 1e-6, 10.0)      # residuals beyond this (colour units) count linearly
+    w_silhouette: float = knob(0.0, 0.0, 1e6)
+    huber: float = knob(1.0, 1e-6, 10.0)      # residuals beyond this (colour units) count linearly
     min_gain: float = knob(0.0, -1.0, 1.0)    # keep the refined pose only if its score beats the start by this
     subset: int = knob(0, 0, 10**7)           # evaluate: refine only the first this many images a set (0: all)
 

@@ -147,3 +147,28 @@ class Refiner:
             r, t = r0, t0
         return Refined(r, t, Rt_to_pose(r, t, intr), keep, end_score if keep else start_score, start_score,
                        name if keep else "detection", time.perf_counter() - started)
+
+
+    def refine_image_results(self, image: np.ndarray, results: list[dict], intr: Intrinsics) -> list[dict]:
+        """One image's COCO results (uint8 RGB image; results best first): the best one refined
+        (the others are its extra starts), as a result with the pose fields of `Refined`. A
+        detection that cannot be refined (its box leaves no crop) comes back unrefined, flagged."""
+        if not results:
+            return []
+        best, others = results[0], results[1:]
+        out = self.refine(image.astype(np.float64) / 255.0, best, intr, others)
+        if out is None:
+            r, t = detection_pose(best, intr)
+            return [{**best, "R": r.reshape(-1).tolist(), "t": t.tolist(), "refined": False,
+                     "refine_error": "the box leaves no crop in the image"}]
+        return [{**best, **out.as_result()}]
+
+
+def render_pose(renderer, r: np.ndarray, t: np.ndarray, intr: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
+    """The whole image (H, W) as the renderer sees the object at pose (R, t): premultiplied
+    rgb (H, W, 3) and alpha (H, W), float, for figures and overlays."""
+    uu, vv = np.meshgrid(np.arange(intr.width) + 0.5, np.arange(intr.height) + 0.5)
+    o, d, _, _ = object_rays(r, t, Crop(uu, vv, None, np.zeros(uu.shape, bool)), intr)
+    out = renderer.render_rays(torch.from_numpy(o).float(), torch.from_numpy(d).float(), BLACK)
+    return (out["rgb"].numpy().reshape(intr.height, intr.width, 3),
+            out["alpha"].numpy().reshape(intr.height, intr.width))
