@@ -447,12 +447,14 @@ stages:
       - refine.iterations
       - refine.margin
       - refine.damping
+      - refine.align_box
       - refine.flip_start
       - refine.pole_start_above
       - refine.query_starts
       - refine.w_colour
       - refine.w_gradient
       - refine.w_silhouette
+      - refine.roll_prior
       - refine.huber
       - refine.min_gain
       - refine.subset

@@ -240,12 +240,14 @@ refine:
   iterations: [6, 6]         # Levenberg-Marquardt steps a level
   margin: 0.25               # the crop: the detection box grown by this share of its size a side
   damping: 0.01              # Levenberg-Marquardt's initial damping (its step size)
+  align_box: true            # first move and scale each start so its silhouette fills the box
   flip_start: true           # also start from theta + 180 (front / back look-alikes)
   pole_start_above: 60.0     # also start from the top view when phi is above this
   query_starts: 1            # the detector's next queries tried as starts
   w_colour: 1.0              # colour, per-channel gain and offset fitted each step
   w_gradient: 1.0            # image gradients (edges, texture)
   w_silhouette: 0.0          # silhouette against the crop's colour segmentation
+  roll_prior: 0.1            # weight of the prior that the view is not rolled (per rad^2): near the top view roll and theta look alike
   huber: 1.0                 # residuals beyond this count linearly
   min_gain: 0.0              # keep the refined pose only if its score beats the start's by this
   subset: 0                  # refine only the first this many images a set (0: all)

@@ -23,6 +23,7 @@ class RefineConfig:
     # Starts where the regression may be wrong: the detector's pose, theta + 180 (front / back
     # look-alikes), the top view when phi is high, the next-best query's pose; each runs the
     # first level, the best one goes on.
+    align_box: bool = knob(True)   # first move and scale each start so its silhouette fills the box
     flip_start: bool = knob(True)
     pole_start_above: float = knob(60.0, 0.0, 90.0)  # a top-view start when phi exceeds this (90: never)
     query_starts: int = knob(1, 0, 8)               # other queries of the detector tried as starts
@@ -32,6 +33,7 @@ class RefineConfig:
     w_colour: float = knob(1.0, 0.0, 1e6)
     w_gradient: float = knob(1.0, 0.0, 1e6)
     w_silhouette: float = knob(0.0, 0.0, 1e6)
+    roll_prior: float = knob(0.1, 0.0, 1e6)  # weight of the prior that the view is not rolled (per rad^2)
     huber: float = knob(1.0, 1e-6, 10.0)      # residuals beyond this (colour units) count linearly
     min_gain: float = knob(0.0, -1.0, 1.0)    # keep the refined pose only if its score beats the start by this
     subset: int = knob(0, 0, 10**7)           # evaluate: refine only the first this many images a set (0: all)

@@ -59,16 +59,31 @@ class Evaluation:
     score: float
 
 
-def fit_colour_model(image: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, ring: np.ndarray) -> ColourModel:
+def fit_colour_model(image: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, ring: np.ndarray, shape) -> ColourModel:
     """Fit gain, offset, background and segmentation to the crop (N pixels; `ring` (N,) bool)."""
     free = ring & (alpha < 0.05)
     if free.sum() < 4:  # the render covers the ring: any free pixel stands in
         free = alpha < 0.05
-    background = np.median(image[free], axis=0) if free.any() else np.ones(3)
-    background = np.broadcast_to(background, image.shape)
+    background = fill_background(image, free, shape)
     gain, offset = fit_affine(image - (1.0 - alpha)[:, None] * background, rgb, alpha)
     p = object_posterior(image, alpha, free)
     return ColourModel(gain, offset, background, p, np.abs(2.0 * p - 1.0))
+
+
+def fill_background(image: np.ndarray, free: np.ndarray, shape) -> np.ndarray:
+    """The background (N, 3): the image where `free`, and inside the detection box a smooth fill
+    from the free pixels around it (normalised convolution), so a patterned floor is followed
+    near the object's edges where a single colour would not be."""
+    gh, gw = shape
+    if not free.any():
+        return np.ones_like(image)
+    sigma = max(1.0, 0.12 * max(gh, gw))
+    w = free.astype(np.float64).reshape(gh, gw)
+    num = cv2.GaussianBlur((image * w.reshape(-1, 1)).reshape(gh, gw, 3), (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
+    den = cv2.GaussianBlur(w, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
+    mean = image[free].mean(0)
+    fill = np.where((den > 1e-3)[..., None], num / np.maximum(den, 1e-3)[..., None], mean).reshape(-1, 3)
+    return np.where(free[:, None], image, fill)
 
 
 def fit_affine(target: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, ridge: float = 1e-3):
@@ -158,7 +173,7 @@ def evaluate(image, blurred, rgb, alpha, j_rgb, j_alpha, shape, ring, sigma, cfg
     """The cost, Gauss-Newton system and score of a render of the crop `image` (N, 3) (and the
     crop blurred by `sigma` cells, `blurred`); the colour model is fitted here unless one is
     given (to judge a step with the model of the pose it started from)."""
-    model = model or fit_colour_model(image, rgb, alpha, ring)
+    model = model or fit_colour_model(image, rgb, alpha, ring, shape)
     parts, pred = terms(blurred, rgb, alpha, j_rgb, j_alpha, model, shape, sigma, cfg)
     cost, h, grad = 0.0, np.zeros((6, 6)), np.zeros(6)
     for weight, r, j in parts:

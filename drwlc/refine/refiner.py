@@ -97,9 +97,24 @@ class Refiner:
         return evaluate(image, blur(image, crop.shape, sigma), rgb, alpha, j_rgb, j_alpha, crop.shape,
                         crop.ring.reshape(-1), sigma, self.cfg, model)
 
+    def roll_prior(self, r, t, intr: Intrinsics):
+        """(cost, gradient (6,), Gauss-Newton matrix (6, 6)) of the prior that the image is not
+        rolled about the ray to the object: the detector learnt upright views, and near the top
+        view a roll and a turn of theta look alike, so the images alone leave them loose."""
+        w = self.cfg.roll_prior
+        if not w:
+            return 0.0, np.zeros(6), np.zeros((6, 6))
+        roll = np.radians(float(Rt_to_pose(r, t, intr)["roll"]))
+        jac = np.zeros(6)
+        for i in range(3):  # the roll depends on the rotation alone
+            xi = np.zeros(6)
+            xi[i] = 1e-4
+            jac[i] = (np.radians(float(Rt_to_pose(*step(r, t, xi), intr)["roll"])) - roll) / 1e-4
+        return 0.5 * w * roll * roll, w * roll * jac, w * np.outer(jac, jac)
+
     def level(self, r, t, crop: Crop, intr: Intrinsics, sigma: float, iterations: int):
         """Levenberg-Marquardt on one level: (R, t, its evaluation)."""
-        cur = self.evaluate(r, t, crop, intr, sigma)
+        cur = self.with_prior(self.evaluate(r, t, crop, intr, sigma), r, t, intr)
         lam = self.cfg.damping
         for _ in range(iterations):
             a = cur.hessian + lam * np.diag(np.diag(cur.hessian)) + 1e-9 * np.eye(6)
@@ -108,16 +123,37 @@ class Refiner:
             if t2[2] <= 1e-3:  # the object would pass behind the camera
                 lam *= 4.0
                 continue
-            cand = self.evaluate(r2, t2, crop, intr, sigma)
+            cand = self.with_prior(self.evaluate(r2, t2, crop, intr, sigma), r2, t2, intr)
             # Judged with the colour model of the pose the step started from: like with like.
             image = crop.image.reshape(-1, 3)
             judged = evaluate(image, blur(image, crop.shape, sigma), cand.rgb, cand.alpha, None, None, crop.shape,
-                              crop.ring.reshape(-1), sigma, self.cfg, cur.model).cost
+                              crop.ring.reshape(-1), sigma, self.cfg, cur.model).cost + self.roll_prior(r2, t2, intr)[0]
             if judged < cur.cost:
                 r, t, cur, lam = r2, t2, cand, max(lam / 3.0, 1e-7)
             else:
                 lam *= 4.0
         return r, t, cur
+
+    def with_prior(self, ev: Evaluation, r, t, intr: Intrinsics) -> Evaluation:
+        cost, grad, h = self.roll_prior(r, t, intr)
+        ev.cost, ev.gradient, ev.hessian = ev.cost + cost, ev.gradient + grad, ev.hessian + h
+        return ev
+
+    def align_to_box(self, r, t, box, crop: Crop, intr: Intrinsics):
+        """The pose moved and scaled so that its silhouette's box sits on the detection box:
+        the box's centre, and its larger side (occlusion shrinks the other first) set the
+        shift across the image and the distance; the viewpoint is kept."""
+        _, alpha, _, _ = self.render(r, t, crop, intr, jacobian=False)
+        inside = alpha.reshape(crop.shape) > 0.5
+        if inside.sum() < 4:
+            return r, t
+        u, v = crop.u[inside], crop.v[inside]
+        x, y, w, h = box
+        scale = max((u.max() - u.min()) / max(w, 1e-6), (v.max() - v.min()) / max(h, 1e-6))
+        pose = Rt_to_pose(r, t, intr)
+        du, dv = x + w / 2 - (u.max() + u.min()) / 2, y + h / 2 - (v.max() + v.min()) / 2
+        return pose_to_Rt(pose["theta"], pose["phi"], pose["gamma"] * float(np.clip(scale, 0.7, 1.4)), pose["roll"],
+                          pose["u"] + du, pose["v"] + dv, intr)
 
     def refine(self, image: np.ndarray, det: dict, intr: Intrinsics, others: list[dict] = ()) -> Refined | None:
         """Refine one detection in a float image (H, W, 3) in [0, 1]; None when its box leaves no crop."""
@@ -128,6 +164,8 @@ class Refiner:
             return None
         crops = [crop_level(image, bounds, n, det["bbox"]) for n in cfg.rays]
         first = starts(det, list(others), intr, cfg)
+        if cfg.align_box:
+            first = [(name, *self.align_to_box(r, t, det["bbox"], crops[0], intr)) for name, r, t in first]
         coarse = [(name, *self.level(r, t, crops[0], intr, cfg.blur[0], cfg.iterations[0])) for name, r, t in first]
         # The detection's own start and the best other one go on: a look-alike can win on the
         # coarse level and lose once the details show.
