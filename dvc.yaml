@@ -394,6 +394,14 @@ stages:
       - check.composite.min_pixels
       - check.composite.background_scale_min
       - check.composite.camera_effects
+      - check.composite.border
+      - check.composite.light
+      - check.composite.colour_cast
+      - check.composite.gamma
+      - check.composite.exposure
+      - check.composite.shadow
+      - check.composite.occluder
+      - check.composite.distractors
     outs:
     - data/check
     metrics:

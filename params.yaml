@@ -220,6 +220,16 @@ check:
     min_pixels: 12
     background_scale_min: 0.4
     camera_effects: true     # learn.augment.effects on each composite (the pasted render is clean)
+    border: 0.33             # share of a pasted object that may lie outside the image, a side
+    # What a real room does to the object (0: off): directional light across it, colour cast,
+    # gamma, exposure; chances of a cast shadow, an occluder, look-alike negatives.
+    light: 0.0
+    colour_cast: 0.0
+    gamma: 0.0
+    exposure: 0.0
+    shadow: 0.0
+    occluder: 0.0
+    distractors: 0.0
 
 evaluate:
   paper_count: 300           # NerfTree views of the paper protocol (the paper: 1800 and 5400)

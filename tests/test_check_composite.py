@@ -1,10 +1,12 @@
 """Composites: the pasted object's label matches its pixels in the composite, to the pixel."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from drwlc.boxes import mask_to_box
-from drwlc.check.composite import CompositeConfig, Cutout, background_crop, compose, cut_out, paste
+from drwlc.check.composite import CompositeConfig, Cutout, background_crop, compose, cut_out, paste, relight
 from drwlc.config import from_params
 from drwlc.errors import InputError
 
@@ -101,3 +103,47 @@ def test_config_validation_names_the_parameter():
         from_params(CompositeConfig, {"close_kernel": 4}, "check.composite")
     with pytest.raises(InputError, match=r"check.composite.scale=\[1.5, 0.5\] has min > max"):
         from_params(CompositeConfig, {"scale": [1.5, 0.5]}, "check.composite")
+
+
+BLUE, GREEN, MAGENTA = (30, 30, 200), (0, 255, 0), (255, 0, 255)
+
+
+def _object_cut():
+    cut = Cutout(rgb=np.zeros((12, 20, 3), np.uint8), mask=np.ones((12, 20), bool))
+    cut.rgb[:] = BLUE
+    return cut
+
+
+@pytest.mark.parametrize("effect, value", [("shadow", 1.0), ("occluder", 1.0), ("distractors", 1.0),
+                                           ("border", 0.8)])
+def test_each_effect_keeps_labels_on_the_visible_object_pixels(effect, value):
+    rng = np.random.default_rng(11)
+    cfg = dataclasses.replace(CompositeConfig(), objects=[1, 1], min_visible=0.0, min_pixels=1, **{effect: value})
+    photos = [np.full((40, 40, 3), MAGENTA, np.uint8)]
+    seen = 0
+    for _ in range(25):
+        placed = []
+        image, boxes = compose(np.full((64, 64, 3), GREEN, np.uint8), [_object_cut()], rng, cfg, placed, photos)
+        object_pixels = (image == BLUE).all(-1)
+        if not object_pixels.any():
+            assert boxes == []
+            continue
+        seen += 1
+        assert boxes == [mask_to_box(object_pixels)], effect
+        assert placed == [(0, placed[0][1])] and cfg.scale[0] <= placed[0][1] <= cfg.scale[1]  # pose unchanged
+    assert seen > 10
+    if effect == "occluder":  # the occluders did cover part of the object
+        assert ((image == MAGENTA).all(-1)).any()
+
+
+def test_relighting_changes_the_object_not_its_mask_or_label():
+    rng = np.random.default_rng(4)
+    cfg = dataclasses.replace(CompositeConfig(), objects=[1, 1], min_visible=0.0, min_pixels=1, light=0.8,
+                              colour_cast=0.3, gamma=0.5, exposure=0.4)
+    lit = relight(_object_cut(), rng, cfg)
+    assert np.array_equal(lit.mask, _object_cut().mask)
+    assert not (lit.rgb == BLUE).all() and lit.rgb.std() > 1.0  # a ramp, not one colour
+    for _ in range(10):
+        image, boxes = compose(np.full((64, 64, 3), GREEN, np.uint8), [_object_cut()], rng, cfg)
+        object_pixels = (image != GREEN).any(-1)
+        assert boxes == [mask_to_box(object_pixels)]

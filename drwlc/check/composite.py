@@ -7,6 +7,14 @@ alpha is offered as the mask too (`mask: alpha`). Each cut-out is scaled, shifte
 pasted into a background crop; objects may overlap each other and leave the image at
 its border. A pasted object's label is the box of its pixels that stay visible in the
 composite, so it matches the composite to the pixel.
+
+What a real room does to the object, each with its knob (0: off): the light on the pasted
+object (a directional ramp across it, a colour cast, a gamma, over- or under-exposure:
+`relight`), a cast shadow on the background under and beside it (`cast_shadow`),
+occluders cut from the background photos pasted over part of it (they hide pixels, so the
+label shrinks to what stays visible), and look-alike negatives under it (patches of other
+photos, blobs in the object's own colours: never labelled). The NeRF bakes the rig's light;
+the detector must not learn that the object always looks like that.
 """
 
 from __future__ import annotations
@@ -36,6 +44,14 @@ class CompositeConfig:
     min_pixels: int = knob(12, 0, None)
     background_scale_min: float = knob(0.4, 1e-3, 1.0)  # background crop side relative to the photo's short side
     camera_effects: bool = knob(True)  # learn.augment.effects on each composite: the pasted render is clean
+    border: float = knob(0.33, 0.0, 0.9)      # share of a pasted object that may lie outside the image (a side)
+    light: float = knob(0.0, 0.0, 2.0)        # directional ramp across the object: gain 1 +- light at its edges
+    colour_cast: float = knob(0.0, 0.0, 1.0)  # per-channel gain on the object in 1 +- this
+    gamma: float = knob(0.0, 0.0, 3.0)        # the object's gamma in [1 / (1 + g), 1 + g]
+    exposure: float = knob(0.0, 0.0, 1.0)     # the object's gain in 1 +- this (over / under exposure)
+    shadow: float = knob(0.0, 0.0, 1.0)       # chance of a cast shadow under and beside each object
+    occluder: float = knob(0.0, 0.0, 1.0)     # chance of an occluder (a background patch) over each object
+    distractors: float = knob(0.0, 0.0, 1.0)  # chance a composite gets look-alike negatives under the objects
 
     def validate(self, where) -> None:
         if self.close_kernel % 2 == 0:
@@ -121,28 +137,133 @@ def paste(canvas: np.ndarray, cutout: Cutout, scale: float, x: int, y: int) -> n
     return full
 
 
+def relight(cut: Cutout, rng: np.random.Generator, cfg: CompositeConfig) -> Cutout:
+    """The cut-out under other light: exposure, colour cast, gamma and a directional ramp (a
+    light from one side), drawn from `cfg`; the mask is unchanged."""
+    if not (cfg.light or cfg.colour_cast or cfg.gamma or cfg.exposure):
+        return cut
+    x = cut.rgb.astype(np.float32) / 255.0
+    g = float(np.exp(rng.uniform(-np.log1p(cfg.gamma), np.log1p(cfg.gamma))))
+    gain = rng.uniform(1 - cfg.exposure, 1 + cfg.exposure) * rng.uniform(1 - cfg.colour_cast, 1 + cfg.colour_cast, 3)
+    h, w = cut.mask.shape
+    a = rng.uniform(0, 2 * np.pi)
+    yy, xx = np.mgrid[0:h, 0:w]
+    ramp = ((xx - w / 2) * np.cos(a) + (yy - h / 2) * np.sin(a)) / (0.5 * max(h, w))
+    shade = 1.0 + rng.uniform(-cfg.light, cfg.light) * ramp
+    out = np.clip(x ** g * gain.astype(np.float32) * shade[..., None].astype(np.float32), 0.0, 1.0)
+    return Cutout(rgb=np.round(out * 255).astype(np.uint8), mask=cut.mask)
+
+
+def scaled_mask(mask: np.ndarray, scale: float) -> np.ndarray:
+    h, w = mask.shape
+    nh, nw = max(1, int(round(h * scale))), max(1, int(round(w * scale)))
+    return cv2.resize(mask.astype(np.uint8), (nw, nh), interpolation=cv2.INTER_NEAREST) > 0
+
+
+def cast_shadow(canvas: np.ndarray, mask: np.ndarray, x: int, y: int, rng: np.random.Generator) -> None:
+    """Darken the canvas (in place) under and beside an object about to be pasted with its
+    top-left corner at (x, y): its silhouette squashed, shifted away from the light, blurred."""
+    H, W = canvas.shape[:2]
+    h, w = mask.shape
+    squash = rng.uniform(0.3, 1.0)
+    sh = max(1, int(round(h * squash)))
+    shadow = cv2.resize(mask.astype(np.float32), (w, sh), interpolation=cv2.INTER_LINEAR)
+    dx, dy = rng.uniform(-0.4, 0.4) * w, rng.uniform(0.1, 0.5) * h
+    layer = np.zeros((H, W), np.float32)
+    x0, y0 = int(round(x + dx)), int(round(y + h - sh + dy))
+    cx0, cy0, cx1, cy1 = max(x0, 0), max(y0, 0), min(x0 + w, W), min(y0 + sh, H)
+    if cx1 <= cx0 or cy1 <= cy0:
+        return
+    layer[cy0:cy1, cx0:cx1] = shadow[cy0 - y0:cy1 - y0, cx0 - x0:cx1 - x0]
+    layer = cv2.GaussianBlur(layer, (0, 0), max(1.0, 0.08 * max(h, w)))
+    dark = 1.0 - rng.uniform(0.3, 0.7) * np.clip(layer, 0, 1)
+    canvas[:] = np.round(canvas.astype(np.float32) * dark[..., None]).astype(np.uint8)
+
+
+def blob_mask(h: int, w: int, rng: np.random.Generator) -> np.ndarray:
+    """A random ellipse or rectangle filling an (h, w) patch."""
+    if rng.random() < 0.5:
+        return np.ones((h, w), bool)
+    yy, xx = np.mgrid[0:h, 0:w]
+    return ((xx + 0.5 - w / 2) / (w / 2)) ** 2 + ((yy + 0.5 - h / 2) / (h / 2)) ** 2 <= 1.0
+
+
+def patch_from(photos, size: int, h: int, w: int, rng: np.random.Generator, fallback: np.ndarray) -> np.ndarray:
+    """An (h, w) patch of a random background photo (or of `fallback`), uint8 RGB."""
+    src = photos[int(rng.integers(len(photos)))] if photos else fallback
+    sh, sw = src.shape[:2]
+    if sh < h or sw < w:
+        src = cv2.resize(src, (max(w, sw), max(h, sh)), interpolation=cv2.INTER_LINEAR)
+        sh, sw = src.shape[:2]
+    y, x = int(rng.integers(0, sh - h + 1)), int(rng.integers(0, sw - w + 1))
+    return src[y:y + h, x:x + w]
+
+
+def paste_patch(canvas: np.ndarray, rgb: np.ndarray, mask: np.ndarray, x: int, y: int) -> np.ndarray:
+    """Paste masked pixels with their top-left corner at (x, y), in place; their canvas mask."""
+    return paste(canvas, Cutout(rgb=np.ascontiguousarray(rgb), mask=mask), 1.0, x, y)
+
+
+def add_distractors(canvas: np.ndarray, cutouts: list[Cutout], photos, rng: np.random.Generator) -> None:
+    """One or two look-alike negatives: a patch of another photo, or a blob in one of the
+    object's own colours (with a little texture), anywhere in the canvas (in place)."""
+    size = canvas.shape[0]
+    for _ in range(int(rng.integers(1, 3))):
+        h, w = (int(rng.integers(max(4, size // 10), max(5, size // 3))) for _ in range(2))
+        mask = blob_mask(h, w, rng)
+        if cutouts and rng.random() < 0.5:
+            cut = cutouts[int(rng.integers(len(cutouts)))]
+            colour = cut.rgb[cut.mask][int(rng.integers(int(cut.mask.sum())))].astype(np.float32)
+            noise = rng.normal(0, 12, (h, w, 3))
+            rgb = np.clip(colour + noise, 0, 255).astype(np.uint8)
+        else:
+            rgb = patch_from(photos, size, h, w, rng, canvas)
+        paste_patch(canvas, rgb, mask, int(rng.integers(-w // 2, size - w // 2)), int(rng.integers(-h // 2, size - h // 2)))
+
+
+def add_occluder(canvas: np.ndarray, box, photos, rng: np.random.Generator) -> np.ndarray:
+    """A background patch over part of an object's box [x0, y0, x1, y1] (in place); its mask."""
+    x0, y0, x1, y1 = box
+    bw, bh = max(2, x1 - x0), max(2, y1 - y0)
+    w, h = max(2, int(bw * rng.uniform(0.25, 0.6))), max(2, int(bh * rng.uniform(0.25, 0.6)))
+    cx, cy = rng.uniform(x0, x1), rng.uniform(y0, y1)
+    rgb = patch_from(photos, canvas.shape[0], h, w, rng, canvas)
+    return paste_patch(canvas, rgb, blob_mask(h, w, rng), int(round(cx - w / 2)), int(round(cy - h / 2)))
+
+
 def compose(background: np.ndarray, cutouts: list[Cutout], rng: np.random.Generator,
-            cfg: CompositeConfig, placed: list | None = None) -> tuple[np.ndarray, list[list[float]]]:
+            cfg: CompositeConfig, placed: list | None = None, photos=None) -> tuple[np.ndarray, list[list[float]]]:
     """Paste cut-outs into a background (S, S, 3) uint8 -> (composite, boxes [x, y, w, h]).
 
-    Later objects may cover earlier ones; each label is the box of the object's pixels
-    still visible at the end, and objects left with too little of themselves are dropped.
-    ``placed``, when given, receives (cutout index, paste scale) of each box, in order.
+    Later objects may cover earlier ones, and occluders cover them all; each label is the box
+    of the object's pixels still visible at the end, and objects left with too little of
+    themselves are dropped. ``placed``, when given, receives (cutout index, paste scale) of
+    each box, in order. `photos` (background images) supply occluders and negatives.
     """
     canvas = background.copy()
     size = canvas.shape[0]
+    if cfg.distractors and rng.random() < cfg.distractors:
+        add_distractors(canvas, cutouts, photos, rng)
     masks = []
     for cut in cutouts:
         scale = rng.uniform(cfg.scale[0], cfg.scale[1])
         h, w = (max(1, int(round(s * scale))) for s in cut.mask.shape)
-        # Anywhere with at least a third of the object inside the canvas: border crops happen.
-        x = int(rng.integers(-w // 3, size - (2 * w) // 3 + 1))
-        y = int(rng.integers(-h // 3, size - (2 * h) // 3 + 1))
-        masks.append((paste(canvas, cut, scale, x, y), cut.mask.sum() * scale * scale, scale))
-    boxes, kept = [], []
+        # Anywhere with at most `border` of the object outside the canvas: border crops happen.
+        out_w, out_h = int(round(cfg.border * w)), int(round(cfg.border * h))
+        x = int(rng.integers(-out_w, size - w + out_w + 1))
+        y = int(rng.integers(-out_h, size - h + out_h + 1))
+        cut = relight(cut, rng, cfg)
+        if cfg.shadow and rng.random() < cfg.shadow:
+            cast_shadow(canvas, scaled_mask(cut.mask, scale), x, y, rng)
+        masks.append((paste(canvas, cut, scale, x, y), cut.mask.sum() * scale * scale, scale, (x, y, x + w, y + h)))
     covered = np.zeros(canvas.shape[:2], bool)
+    if cfg.occluder:
+        for *_, box in masks:
+            if rng.random() < cfg.occluder:
+                covered |= add_occluder(canvas, box, photos, rng)
+    boxes, kept = [], []
     for index in reversed(range(len(masks))):
-        mask, full_area, scale = masks[index]
+        mask, full_area, scale, _ = masks[index]
         visible = mask & ~covered
         covered |= mask
         if visible.sum() >= max(cfg.min_pixels, cfg.min_visible * full_area):

@@ -133,7 +133,7 @@ def composite_items(pool: RenderPool, backgrounds: list[np.ndarray], n: int, rng
                 views.append(pool.viewpoints[i])
         bg = background_crop(backgrounds[int(rng.integers(len(backgrounds)))], pool.size, rng, cc.background_scale_min)
         placed: list = []
-        canvas, boxes = compose(bg, cutouts, rng, cc, placed)
+        canvas, boxes = compose(bg, cutouts, rng, cc, placed, photos=backgrounds)
         pose = np.array([[views[j][0], views[j][1], views[j][2] / s] for j, s in placed]).reshape(-1, 3)
         img, r = resize_square(canvas, input_size)
         if effects is not None and effects.active:
