@@ -368,6 +368,9 @@ stages:
       - check.composite_batch
       - check.pose_augment
       - check.lr
+      - check.shared_lr_scale
+      - check.pose_lr_scale
+      - check.ema
       - check.lr_min_ratio
       - check.warmup_steps
       - check.weight_decay

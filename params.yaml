@@ -192,6 +192,9 @@ check:
   composite_batch: 16        # composites a step: detection branches (and pose, with composite_pose)
   pose_augment: true
   lr: 0.0003                 # 1e-4 measured: scenes AP50 0.53 (0.86 now)
+  shared_lr_scale: 1.0       # lr multiplier of the shared features (backbone, transformer)
+  pose_lr_scale: 1.0         # lr multiplier of the pose head
+  ema: 0.0                   # decay of an average of the weights kept as the model (0: off)
   lr_min_ratio: 0.1
   warmup_steps: 20
   weight_decay: 0.0001

@@ -184,6 +184,35 @@ class CheckBatches:
                                                            [to_device(t, self.device) for t in c_tgt])
 
 
+def parameter_groups(model: DETRDR, cfg: CheckConfig) -> list[dict]:
+    """AdamW groups: the shared features, the pose head and the detection heads, each at its
+    share of the learning rate (one group when the shares are all 1)."""
+    if cfg.shared_lr_scale == 1.0 and cfg.pose_lr_scale == 1.0:
+        return [{"params": list(model.parameters()), "lr": cfg.lr}]
+    pose = [p for n, p in model.named_parameters() if n.startswith("pose_head.")]
+    heads = [p for n, p in model.named_parameters() if n.startswith(("class_head.", "box_head."))]
+    chosen = {id(p) for p in pose + heads}
+    shared = [p for p in model.parameters() if id(p) not in chosen]
+    return [{"params": shared, "lr": cfg.lr * cfg.shared_lr_scale}, {"params": pose, "lr": cfg.lr * cfg.pose_lr_scale},
+            {"params": heads, "lr": cfg.lr}]
+
+
+class WeightAverage:
+    """An exponential moving average of a model's weights (`decay` a step)."""
+
+    def __init__(self, model: DETRDR, decay: float, state: dict | None = None):
+        self.decay = decay
+        self.state = {k: v.detach().clone() for k, v in (state or model.state_dict()).items()}
+
+    @torch.no_grad()
+    def update(self, model: DETRDR) -> None:
+        for k, v in model.state_dict().items():
+            if v.dtype.is_floating_point:
+                self.state[k].mul_(self.decay).add_(v.detach(), alpha=1.0 - self.decay)
+            else:
+                self.state[k].copy_(v)
+
+
 def init_fingerprint(model: DETRDR, tree_path: Path | None) -> str:
     """What a resumed run must share with the checkpoint: the starting weights and the tree."""
     h = hashlib.sha256(weights_fingerprint(model).encode())
@@ -212,15 +241,18 @@ def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[n
         model.category_ids = list(init_state["category_ids"])
         fingerprint = init_fingerprint(model, tree_path)
         model.to(ctx.device)
-        optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+        groups = parameter_groups(model, cfg)
+        optimizer = torch.optim.AdamW(groups, lr=cfg.lr, weight_decay=cfg.weight_decay)
         step = 0
         state = resume_state(checkpoint, CHECKPOINT_FORMAT, to_dict(cfg), fingerprint, cfg.steps, "check",
                              cfg.EXECUTION, data="another learn model or NerfTree", announce=ctx.main,
                              map_location=ctx.device) if resume else None
         if state is not None:
-            model.load_state_dict(state["model"])
+            # With an average, "model" is the average (what inference reads) and "train_model" the weights trained.
+            model.load_state_dict(state.get("train_model", state["model"]))
             optimizer.load_state_dict(state["optimizer"])
             step = int(state["step"])
+        average = WeightAverage(model, cfg.ema, state.get("model") if state else None) if cfg.ema else None
         stop = min(cfg.steps, stop_at if stop_at is not None else cfg.steps)
         summary = {"step": step, "resumed_from": step}
         if step >= stop:
@@ -256,16 +288,21 @@ def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[n
                     "seconds": time.perf_counter() - started}
 
         def on_step(done: int) -> None:
+            if average is not None:
+                average.update(model)
             if ctx.main and (done % cfg.checkpoint_every == 0 or done == stop):
-                save_checkpoint(checkpoint, checkpoint_state(
+                state = checkpoint_state(
                     model, optimizer, done, init_state.get("categories", []), model.category_ids, to_dict(cfg),
                     fingerprint, init_state.get("meta"), learn_config=learn_cfg,
-                    learn_step=int(init_state.get("learn_step", init_state.get("step", 0))), check=render_facts()))
+                    learn_step=int(init_state.get("learn_step", init_state.get("step", 0))), check=render_facts())
+                if average is not None:
+                    state["train_model"], state["model"] = state["model"], average.state
+                save_checkpoint(checkpoint, state)
 
         try:
             step = train_steps(net, criterion, optimizer, batches,
                                Schedule(cfg.steps, cfg.warmup_steps, cfg.lr_min_ratio),
-                               [cfg.lr] * len(optimizer.param_groups), ctx, step, stop, cfg.seed, cfg.grad_clip,
+                               [g["lr"] for g in groups], ctx, step, stop, cfg.seed, cfg.grad_clip,
                                logger, cfg.log_every, "check",
                                f"training stopped, the last checkpoint {checkpoint} was kept (try a lower check.lr)",
                                on_step)
