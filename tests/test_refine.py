@@ -93,10 +93,30 @@ def test_refinement_returns_to_the_truth_on_white(renderer, dtheta, dphi):
     assert abs(float(out.pose["gamma"]) / TRUTH["gamma"] - 1.0) < 0.01
 
 
-def test_refinement_returns_to_the_truth_pasted_on_a_background(renderer):
-    rng = np.random.default_rng(3)
-    coarse = rng.uniform(0.1, 0.9, (8, 8, 3))
-    background = np.kron(coarse, np.ones((8, 8, 1)))  # a tiled, coloured backdrop
+@pytest.fixture(scope="module")
+def room_photo():
+    """A photo of a random pybullet room, as the backgrounds stage makes them."""
+    from drwlc.poses import camera_position, look_at_c2w
+    from drwlc.rig import DEFAULT_OBJECT
+    from drwlc.scenes import SceneBuilder, hide_object
+    from drwlc.sim import Simulator
+
+    rng = np.random.default_rng(8)
+    with Simulator(DEFAULT_OBJECT) as sim:
+        hide_object(sim)
+        lighting = SceneBuilder(sim).build_room(rng)
+        target = np.array([0.4, -0.3, 0.2])
+        eye = target + camera_position(35.0, 30.0, 1.6)
+        return sim.render_world(look_at_c2w(eye, target), 96, 40.0, lighting)["rgb"]
+
+
+def test_refinement_returns_to_the_truth_pasted_on_a_background(renderer, room_photo):
+    from drwlc.check.composite import background_crop
+
+    rng = np.random.default_rng(0)
+    crops = [background_crop(room_photo, 64, rng, 0.4).astype(np.float64) / 255.0 for _ in range(20)]
+    texture = [np.abs(np.diff(c, axis=0)).mean() + np.abs(np.diff(c, axis=1)).mean() for c in crops]
+    background = crops[int(np.argmax(texture))]  # the busiest of the room's crops, furniture in it
     image, box = picture(renderer, background)
     out = Refiner(renderer, config()).refine(image / 255.0, detection(box, 8.0, 6.0), INTR)
     rot, dth, dph = errors(out)

@@ -177,7 +177,7 @@ class Refiner:
             if best is None or ev.score > best[3].score:
                 best = (name, r, t, ev)
         name, r, t, ev = best
-        r0, t0 = first[0][1], first[0][2]
+        r0, t0 = detection_pose(det, intr)  # the unrefined pose, before any alignment
         start_score = self.evaluate(r0, t0, crops[-1], intr, cfg.blur[-1], jacobian=False).score
         end_score = ev.score
         keep = end_score > start_score + cfg.min_gain
