@@ -84,9 +84,10 @@ def paper_set(renderer, out_dir: Path, count: int, seed: int, size: int, fov_deg
     return EvalSet("paper", images, labels)
 
 
-def evaluate_model(model, eval_set: EvalSet, batch_size: int, score_threshold: float,
-                   top_k: int) -> tuple[dict, list[dict]]:
-    """(metrics, results) of one model on one set; throughput is measured on the set."""
+def evaluate_model(model, eval_set: EvalSet, batch_size: int, score_threshold: float, top_k: int,
+                   obj: "ObjectModel | None" = None, fov_deg: float = 40.0) -> tuple[dict, list[dict]]:
+    """(metrics, results) of one model on one set (6-DoF metrics too with the object's model
+    `obj`); throughput is measured on the set."""
     from drwlc.detr.inference import predict
 
     ids = [int(im["id"]) for im in eval_set.labels["images"]]
@@ -94,7 +95,7 @@ def evaluate_model(model, eval_set: EvalSet, batch_size: int, score_threshold: f
     results = predict(model, eval_set.images, score_threshold=score_threshold, top_k=top_k,
                       batch_size=batch_size, image_ids=ids)
     elapsed = time.perf_counter() - start
-    metrics = score(eval_set.labels, results)
+    metrics = scored(eval_set, results, model, obj, fov_deg)
     metrics["images_per_s"] = len(eval_set.images) / elapsed if elapsed > 0 else None
     return metrics, results
 
@@ -319,6 +320,19 @@ def tables_markdown(metrics: dict, paper: dict = PAPER_TABLE2, notes: str = "") 
                          f"{_fmt(m['theta_mean_deg'])} | {_fmt(m['theta_median_deg'])} | "
                          f"{_fmt(m['phi_mean_deg'])} | {_fmt(m['phi_median_deg'])} | "
                          f"{_fmt(m['gamma_rel_err'])} | {_fmt(m['found_share'])} | {_fmt(m.get('images_per_s'), 0)} |")
+    pose_rows = [(model, set_name, m) for model, sets in metrics.items() for set_name, m in sets.items()
+                 if m.get("rot_err_mean_deg") is not None]
+    if pose_rows:
+        lines += ["", "## 6-DoF pose (exact ground truth)", "",
+                  "Rotation error is geodesic; translation error is |t - t_true| in scene units (metres) and as a",
+                  "share of the object's diameter; ADD recall counts a pose whose mean model-point distance is",
+                  "below 0.1 x the diameter; 5 deg / 5 cm is the share within both.", "",
+                  "| model | set | rotation mean | rotation median | translation mean | translation / diameter | "
+                  "ADD-0.1d | 5 deg 5 cm |", "|---|---|---|---|---|---|---|---|"]
+        for model, set_name, m in pose_rows:
+            lines.append(f"| {model} | {set_name} | {_fmt(m['rot_err_mean_deg'])} | {_fmt(m['rot_err_median_deg'])} | "
+                         f"{_fmt(m['trans_err_mean'])} | {_fmt(m['trans_err_rel_diameter'])} | "
+                         f"{_fmt(m['add_recall'])} | {_fmt(m['acc_5deg_5cm'])} |")
     if notes:
         lines += ["", notes]
     return "\n".join(lines) + "\n"
@@ -352,19 +366,52 @@ def write_metrics(path: Path, metrics: dict) -> None:
 
 
 def set_intrinsics(eval_set: EvalSet, fov_deg: float) -> list:
-    """The camera of each image of a set: its own intrinsics when the labels carry them,
-    else square pixels, the principal point at the centre and `fov_deg` across."""
+    """The camera of each image of a set: its own intrinsics when the labels carry them (`K`,
+    as the testsets stage writes), else square pixels, the principal point at the centre and
+    `fov_deg` across (the paper protocol's renders)."""
+    from drwlc.camera import labels_intrinsics
     from drwlc.poses import Intrinsics
 
-    out = []
-    for im in eval_set.labels["images"]:
-        k = im.get("K")
-        if k is not None:
-            out.append(Intrinsics(int(im["width"]), int(im["height"]), float(k[0][0]), float(k[1][1]),
-                                  float(k[0][2]) + 0.5, float(k[1][2]) + 0.5))
-        else:
-            out.append(Intrinsics.from_fov((int(im["width"]), int(im["height"])), fov_deg))
-    return out
+    own = labels_intrinsics(eval_set.labels)
+    return [own.get(int(im["id"])) or Intrinsics.from_fov((int(im["width"]), int(im["height"])), fov_deg)
+            for im in eval_set.labels["images"]]
+
+
+@dataclass
+class ObjectModel:
+    """The object's model points (P, 3) and diameter, scene units, for the 6-DoF metrics."""
+
+    points: np.ndarray
+    diameter: float
+    symmetric: bool = False
+
+
+def load_object_model(test: Path) -> ObjectModel | None:
+    """The mesh the testsets stage wrote in BOP layout (`models/`, millimetres), or None when
+    there is none (a real capture: no exact model, no 6-DoF metrics)."""
+    from drwlc.bop import DEFAULT_OBJ_ID, MM_PER_UNIT, obj_name, read_models_info
+    from drwlc.mesh import read_ply
+
+    models = Path(test) / "models"
+    if not (models / "models_info.json").is_file():
+        return None
+    info = read_models_info(models / "models_info.json")[DEFAULT_OBJ_ID]
+    mesh = read_ply(models / f"{obj_name(DEFAULT_OBJ_ID)}.ply").scaled(1.0 / MM_PER_UNIT)
+    return ObjectModel(np.unique(mesh.vertices, axis=0), float(info["diameter"]) / MM_PER_UNIT)
+
+
+def scored(eval_set: EvalSet, results: list[dict], model, obj: ObjectModel | None, fov_deg: float) -> dict:
+    """`drwlc.metrics.score` of results, with the 6-DoF metrics where the set has exact R, t
+    (results without their own R, t get the detection's: `drwlc.camera.with_Rt`)."""
+    from drwlc.camera import with_Rt
+    from drwlc.metrics import has_Rt
+
+    if obj is None or not has_Rt(eval_set.labels["annotations"]):
+        return score(eval_set.labels, results)
+    cams = dict(zip((int(im["id"]) for im in eval_set.labels["images"]), set_intrinsics(eval_set, fov_deg)))
+    if not has_Rt(results):
+        results = with_Rt(results, cams, model)
+    return score(eval_set.labels, results, obj.points, obj.diameter, obj.symmetric)
 
 
 def refined_results(refiner, model, eval_set: EvalSet, cfg: EvaluateConfig, fov_deg: float) -> tuple[EvalSet, list, dict]:
@@ -436,13 +483,15 @@ def run_evaluate(cfg: EvaluateConfig, label_cfg, refine_cfg, models: dict, nerf,
     renderer = load_renderer(nerf)
     with tempfile.TemporaryDirectory(prefix="drwlc-paper-") as tmp:
         eval_sets = load_eval_sets(cfg, label_cfg, renderer, meta, Path(test), Path(tmp))
+    obj = load_object_model(Path(test))
 
     out = Path(reports) / "evaluate"
     metrics, rows, curves, scene_results, loaded = {}, [], {}, {}, {}
     for model_name, path in models.items():
         model = loaded[model_name] = load_model(path)
         for es in eval_sets:
-            m, results = evaluate_model(model, es, cfg.batch_size, cfg.score_threshold, cfg.top_k)
+            m, results = evaluate_model(model, es, cfg.batch_size, cfg.score_threshold, cfg.top_k, obj,
+                                        meta["fov_deg"])
             metrics.setdefault(model_name, {})[es.name] = m
             rows += pose_error_rows(model_name, es, results)
             curves[f"{model_name}/{es.name}"] = precision_recall(es.labels, results)
@@ -456,7 +505,7 @@ def run_evaluate(cfg: EvaluateConfig, label_cfg, refine_cfg, models: dict, nerf,
         refiner = Refiner(renderer, refine_cfg)
         for es in eval_sets:
             subset, results, stats = refined_results(refiner, loaded[cfg.refine_model], es, cfg, meta["fov_deg"])
-            m = {**score(subset.labels, results), **stats}
+            m = {**scored(subset, results, loaded[cfg.refine_model], obj, meta["fov_deg"]), **stats}
             metrics.setdefault("refined", {})[es.name] = m
             rows += pose_error_rows("refined", subset, results)
             refined_sets[es.name] = (subset, results)

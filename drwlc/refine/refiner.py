@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from drwlc.camera import detection_Rt
 from drwlc.poses import Intrinsics, Rt_to_pose, pose_to_Rt, wrap_theta
 from drwlc.refine.config import RefineConfig
 from drwlc.refine.crop import Crop, anchor_at_box, crop_bounds, crop_level, object_rays, step
@@ -55,9 +56,9 @@ class Refined:
 
 
 def detection_pose(det: dict, intr: Intrinsics, box=None) -> tuple[np.ndarray, np.ndarray]:
-    """(R, t) of a detection's (theta, phi, gamma) seen at its box centre, roll 0."""
-    x, y, w, h = det["bbox"] if box is None else box
-    return pose_to_Rt(float(det["theta"]), float(det["phi"]), float(det["gamma"]), 0.0, x + w / 2, y + h / 2, intr)
+    """(R, t) of a detection's (theta, phi, gamma) seen at the centre of its box (or `box`),
+    roll 0 (`drwlc.camera.detection_Rt`)."""
+    return detection_Rt(det if box is None else {**det, "bbox": box}, intr)
 
 
 def starts(det: dict, others: list[dict], intr: Intrinsics, cfg: RefineConfig) -> list[tuple[str, np.ndarray, np.ndarray]]:
