@@ -456,6 +456,9 @@ stages:
       - refine.rays
       - refine.blur
       - refine.iterations
+      - refine.per_pivot
+      - refine.alternative_iterations
+      - refine.finalist_margin
       - refine.margin
       - refine.damping
       - refine.align_box

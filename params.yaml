@@ -248,9 +248,12 @@ evaluate:
 refine:
   # Render-and-compare refinement of a detection's 6-DoF pose through the NerfTree
   # (drwlc/refine/): coarse to fine, a level a list entry.
-  rays: [400, 1600]          # at most this many of the crop's own pixels a level
-  blur: [1.5, 1.0]           # image and render compared blurred by this many of those pixels
-  iterations: [6, 6]         # Levenberg-Marquardt steps a level
+  rays: [300, 1600, 4000]    # at most this many of the crop's own pixels a level
+  blur: [1.5, 1.0, 0.5]      # image and render compared blurred by this many of those pixels
+  iterations: [6, 5, 2]      # Levenberg-Marquardt steps a level
+  per_pivot: null            # fine samples a pivot interval in its renders (null: the NeRF's; 2 measured worse)
+  alternative_iterations: 4  # first-level steps of the starts other than the detection's
+  finalist_margin: 0.02      # the best other start goes on to the finer levels if within this of the detection's score
   margin: 0.25               # the crop: the detection box grown by this share of its size a side
   damping: 0.01              # Levenberg-Marquardt's initial damping (its step size)
   align_box: true            # first move and scale each start so its silhouette fills the box

@@ -198,6 +198,8 @@ class Intrinsics:
 def skew(a) -> np.ndarray:
     """Cross-product matrices (..., 3, 3) of vectors (..., 3): skew(a) @ b = a x b."""
     a = np.asarray(a, dtype=np.float64)
+    if a.ndim == 1:  # one vector: no batched stacking
+        return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
     x, y, z = a[..., 0], a[..., 1], a[..., 2]
     zero = np.zeros_like(x)
     return np.stack([np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1), np.stack([-y, x, zero], -1)], -2)
@@ -214,6 +216,13 @@ def rotation_about(axis, angle_rad) -> np.ndarray:
 def so3_exp(omega) -> np.ndarray:
     """Rotation matrices (..., 3, 3) of rotation vectors `omega` (..., 3) (axis x angle, radians)."""
     omega = np.asarray(omega, dtype=np.float64)
+    if omega.ndim == 1:  # one rotation: Rodrigues without the batched stacking (refinement's hot loop)
+        angle = float(np.sqrt(omega @ omega))
+        if angle < 1e-12:
+            return np.eye(3)
+        x, y, z = omega / angle
+        k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+        return np.eye(3) + np.sin(angle) * k + (1.0 - np.cos(angle)) * (k @ k)
     angle = np.linalg.norm(omega, axis=-1)
     axis = omega / np.where(angle > 1e-12, angle, 1.0)[..., None]
     return rotation_about(axis, angle)
@@ -268,6 +277,9 @@ def axis_to_ray(ray) -> np.ndarray:
     """The smallest rotations (..., 3, 3) taking the optical axis (0, 0, 1) to unit `ray` (..., 3)
     (Z > 0): how a camera that centres the object turns into the real one."""
     ray = np.asarray(ray, dtype=np.float64)
+    if ray.ndim == 1:  # one ray (refinement's hot loop)
+        s = float(np.hypot(ray[0], ray[1]))
+        return so3_exp(np.array([-ray[1], ray[0], 0.0]) * (np.arctan2(s, ray[2]) / s)) if s > 1e-12 else np.eye(3)
     axis = np.stack([-ray[..., 1], ray[..., 0], np.zeros_like(ray[..., 0])], -1)  # (0, 0, 1) x ray
     s = np.linalg.norm(axis, axis=-1)
     angle = np.arctan2(s, ray[..., 2])
@@ -299,6 +311,20 @@ def pose_to_Rt(theta, phi, gamma, roll, u, v, intr: Intrinsics) -> tuple[np.ndar
     r = q @ _roll(roll) @ r0
     t = np.asarray(gamma, dtype=np.float64)[..., None] * ray
     return r, t
+
+
+def roll_of(r: np.ndarray, t: np.ndarray) -> tuple[float, np.ndarray]:
+    """The roll (radians) of one pose (R (3, 3), t (3,)), as `Rt_to_pose` gives it (in degrees),
+    and its derivative (3,) with respect to a rotation step R' = exp([omega]) R.
+
+    Roll 0 means the object's z axis, seen from the camera turned to centre the object, points
+    straight up in the image: roll = atan2(z_x, -z_y) of that axis in the centred camera."""
+    q = axis_to_ray(t / np.linalg.norm(t))
+    z = q.T @ r[:, 2]
+    dz = -q.T @ skew(r[:, 2])  # d z / d omega
+    n = z[0] * z[0] + z[1] * z[1]
+    roll = float(np.arctan2(z[0], -z[1]))
+    return roll, (-z[1] * dz[0] + z[0] * dz[1]) / max(n, 1e-12)
 
 
 def Rt_to_pose(r, t, intr: Intrinsics) -> dict:

@@ -275,3 +275,21 @@ def test_intrinsics_opencv_matrix_and_checks():
         Intrinsics(10, 10, -1.0, 1.0, 5.0, 5.0).check("camera.json")
     with pytest.raises(InputError, match="160x120"):
         INTR.check_image(128, 128, "camera.json")
+
+
+def test_roll_of_one_pose_and_its_derivative():
+    from drwlc.poses import roll_of
+
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        args = rng.uniform(0, 360), rng.uniform(0, 85), rng.uniform(0.5, 2), rng.uniform(-60, 60), *rng.uniform(10, 110, 2)
+        r, t = pose_to_Rt(*args, INTR)
+        roll, d = roll_of(r, t)
+        assert np.degrees(roll) == pytest.approx(float(Rt_to_pose(r, t, INTR)["roll"]), abs=1e-7)
+        for i in range(3):
+            e = np.zeros(3)
+            e[i] = 1e-6
+            fd = (roll_of(so3_exp(e) @ r, t)[0] - roll_of(so3_exp(-e) @ r, t)[0]) / 2e-6
+            assert d[i] == pytest.approx(fd, abs=1e-5)
+    assert np.allclose(so3_exp(np.zeros(3)), np.eye(3))
+    assert np.allclose(so3_exp(np.array([0.0, 0.0, np.pi / 2])) @ [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])

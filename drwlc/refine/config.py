@@ -15,9 +15,12 @@ class RefineConfig:
     # Coarse to fine, a level a list entry: at most `rays[i]` of the crop's own pixels (every
     # k-th row and column), compared blurred by `blur[i]` of those pixels, for `iterations[i]`
     # Levenberg-Marquardt steps.
-    rays: list = knob([400, 1600], items=(16, 100000))
-    blur: list = knob([1.5, 1.0], items=(0.0, 20.0))
-    iterations: list = knob([6, 6], items=(0, 200))
+    rays: list = knob([300, 1600, 4000], items=(16, 100000))
+    blur: list = knob([1.5, 1.0, 0.5], items=(0.0, 20.0))
+    iterations: list = knob([6, 5, 2], items=(0, 200))
+    per_pivot: int | None = knob(None, 1, 64)  # fine samples a pivot interval in refinement's renders (null: the NeRF's)
+    alternative_iterations: int = knob(4, 0, 200)  # first-level steps of the starts other than the detection's
+    finalist_margin: float = knob(0.02, 0.0, 1.0)  # the best other start goes on if its score is within this of the detection's or above
     margin: float = knob(0.25, 0.0, 2.0)      # the crop: the box grown by this share of its size on each side
     damping: float = knob(1e-2, 0.0, 1e6)    # Levenberg-Marquardt's initial damping (its step size)
     # Starts where the regression may be wrong: the detector's pose, theta + 180 (front / back

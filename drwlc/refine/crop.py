@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drwlc.poses import Intrinsics, skew, so3_exp
+from drwlc.poses import Intrinsics, pixel_ray, skew, so3_exp
 
 
 @dataclass
@@ -34,6 +34,15 @@ class Crop:
     @property
     def size(self) -> int:
         return int(self.u.size)
+
+    def camera_rays(self, intr: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
+        """Unit camera-space (OpenCV) directions (N, 3) through the pixels and their cross-product
+        matrices (N, 3, 3); the same at every pose, so worked out once."""
+        key = (intr.fx, intr.fy, intr.cx, intr.cy)
+        if getattr(self, "_rays", None) is None or self._rays[0] != key:
+            dc = pixel_ray(self.u.ravel(), self.v.ravel(), intr)
+            self._rays = (key, dc, skew(dc))
+        return self._rays[1], self._rays[2]
 
 
 def crop_bounds(box, margin: float, width: int, height: int) -> tuple[int, int, int, int] | None:
@@ -74,17 +83,15 @@ def object_rays(r: np.ndarray, t: np.ndarray, crop: Crop, intr: Intrinsics):
     step R' = exp([omega]) R, t' = t + delta: d/d omega of d is R^T [d_c]x, of o is -R^T [t]x,
     and d/d delta of o is -R^T (d does not move with delta).
     """
-    dc = np.stack([(crop.u.ravel() - intr.cx) / intr.fx, (crop.v.ravel() - intr.cy) / intr.fy,
-                   np.ones(crop.size)], -1)
-    dc /= np.linalg.norm(dc, axis=1, keepdims=True)
+    dc, dc_skew = crop.camera_rays(intr)
     rt = r.T
     o = np.broadcast_to(-rt @ t, (crop.size, 3))
     d = dc @ r  # = (R^T d_c) for each row
-    d_o = np.zeros((crop.size, 3, 6))
+    d_o = np.empty((crop.size, 3, 6))
     d_o[:, :, :3] = -rt @ skew(t)
     d_o[:, :, 3:] = -rt
     d_d = np.zeros((crop.size, 3, 6))
-    d_d[:, :, :3] = rt[None] @ skew(dc)
+    d_d[:, :, :3] = np.einsum("ij,njk->nik", rt, dc_skew)
     return np.ascontiguousarray(o), d, d_o, d_d
 
 

@@ -42,6 +42,7 @@ class ColourModel:
     gain: np.ndarray        # (3,)
     offset: np.ndarray      # (3,)
     background: np.ndarray  # (N, 3)
+    trust: np.ndarray       # (N,) how near the background estimate is to background actually seen
     p_object: np.ndarray    # (N,) segmentation: the chance each pixel's colour is the object's
     confidence: np.ndarray  # (N,) |2 p - 1|
 
@@ -67,7 +68,10 @@ def fit_colour_model(image: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, ring
     background = fill_background(image, free, shape)
     gain, offset = fit_affine(image - (1.0 - alpha)[:, None] * background, rgb, alpha)
     p = object_posterior(image, alpha, free)
-    return ColourModel(gain, offset, background, p, np.abs(2.0 * p - 1.0))
+    gh, gw = shape
+    near = cv2.GaussianBlur(free.astype(np.float64).reshape(gh, gw), (0, 0), max(1.0, 0.05 * max(gh, gw)))
+    trust = np.clip(near.reshape(-1) / max(float(near.max()), 1e-6), 0.0, 1.0)
+    return ColourModel(gain, offset, background, trust, p, np.abs(2.0 * p - 1.0))
 
 
 def fill_background(image: np.ndarray, free: np.ndarray, shape) -> np.ndarray:
@@ -91,16 +95,16 @@ def fit_affine(target: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, ridge: fl
     toward g = 1, b = 0 keeps a flat or tiny object from a degenerate fit)."""
     w = alpha
     n = max(float(w.sum()), 1e-6)
-    gain, offset = np.ones(3), np.zeros(3)
-    for c in range(3):
-        x1, x2, y = rgb[:, c], alpha, target[:, c]
-        a = np.array([[np.sum(w * x1 * x1), np.sum(w * x1 * x2)], [np.sum(w * x1 * x2), np.sum(w * x2 * x2)]])
-        rhs = np.array([np.sum(w * x1 * y), np.sum(w * x2 * y)])
-        a += ridge * n * np.eye(2)
-        rhs += ridge * n * np.array([1.0, 0.0])
-        g, b = np.linalg.solve(a, rhs)
-        gain[c], offset[c] = np.clip(g, 0.2, 5.0), np.clip(b, -1.0, 1.0)
-    return gain, offset
+    # The three channels' 2 x 2 normal equations at once (closed form, Cramer's rule).
+    a11 = w @ (rgb * rgb) + ridge * n
+    a12 = (w * alpha) @ rgb
+    a22 = float(w @ (alpha * alpha)) + ridge * n
+    b1 = w @ (rgb * target) + ridge * n
+    b2 = (w * alpha) @ target
+    det = a11 * a22 - a12 * a12
+    gain = (b1 * a22 - a12 * b2) / det
+    offset = (a11 * b2 - a12 * b1) / det
+    return np.clip(gain, 0.2, 5.0), np.clip(offset, -1.0, 1.0)
 
 
 def object_posterior(image: np.ndarray, alpha: np.ndarray, background: np.ndarray) -> np.ndarray:
@@ -156,7 +160,12 @@ def terms(image, rgb, alpha, j_rgb, j_alpha, model: ColourModel, shape, sigma: f
     if j_rgb is not None:
         j_colour = -blur(g[None, :, None] * j_rgb + (b - bg)[:, :, None] * j_alpha[:, None, :], shape, sigma)
     if cfg.w_colour:
-        out.append((cfg.w_colour, r_colour.reshape(-1), None if j_colour is None else j_colour.reshape(-1, 6)))
+        # A pixel counts as far as the model can say what it shows: the object where the render
+        # has it, the background near where background is seen (`trust`); elsewhere the fill
+        # behind the object is a guess.
+        w = np.sqrt(np.clip(blur(alpha, shape, sigma) + model.trust, 0.0, 1.0))[:, None]
+        out.append((cfg.w_colour, (w * r_colour).reshape(-1),
+                    None if j_colour is None else (w[:, :, None] * j_colour).reshape(-1, 6)))
     if cfg.w_gradient:
         r_grad = _differences(r_colour, shape)
         j_grad = None if j_colour is None else _differences(j_colour, shape).reshape(-1, 6)

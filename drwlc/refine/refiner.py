@@ -18,13 +18,13 @@ intrinsics:
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
 
 from drwlc.camera import detection_Rt
-from drwlc.poses import Intrinsics, Rt_to_pose, pose_to_Rt, wrap_theta
+from drwlc.poses import Intrinsics, Rt_to_pose, pose_to_Rt, roll_of, wrap_theta
 from drwlc.refine.config import RefineConfig
 from drwlc.refine.crop import Crop, anchor_at_box, crop_bounds, crop_level, object_rays, step
 from drwlc.refine.loss import Evaluation, blur, evaluate
@@ -77,6 +77,12 @@ class Refiner:
     """Refines detections with one renderer (a `drwlc.nerf.render.Renderer` of the NerfTree)."""
 
     def __init__(self, renderer, cfg: RefineConfig):
+        if cfg.per_pivot is not None and cfg.per_pivot != renderer.sampling.per_pivot:
+            # Fewer fine samples: alignment needs the surface, not the last decibel of colour.
+            from drwlc.nerf.render import Renderer
+
+            renderer = Renderer(renderer.field, renderer.occupancy, replace(renderer.sampling, per_pivot=cfg.per_pivot),
+                                renderer.background)
         self.renderer, self.cfg = renderer, cfg
         self.box = renderer.occupancy.aabb.numpy()
         self.lead = 2.0 * renderer.sampling.near  # ray origins this far before the box: past `near`
@@ -105,12 +111,8 @@ class Refiner:
         w = self.cfg.roll_prior
         if not w:
             return 0.0, np.zeros(6), np.zeros((6, 6))
-        roll = np.radians(float(Rt_to_pose(r, t, intr)["roll"]))
-        jac = np.zeros(6)
-        for i in range(3):  # the roll depends on the rotation alone
-            xi = np.zeros(6)
-            xi[i] = 1e-4
-            jac[i] = (np.radians(float(Rt_to_pose(*step(r, t, xi), intr)["roll"])) - roll) / 1e-4
+        roll, d_roll = roll_of(r, t)
+        jac = np.concatenate([d_roll, np.zeros(3)])  # the ray's own turn with t is left out: it is small
         return 0.5 * w * roll * roll, w * roll * jac, w * np.outer(jac, jac)
 
     def level(self, r, t, crop: Crop, intr: Intrinsics, sigma: float, iterations: int):
@@ -167,10 +169,13 @@ class Refiner:
         first = starts(det, list(others), intr, cfg)
         if cfg.align_box:
             first = [(name, *self.align_to_box(r, t, det["bbox"], crops[0], intr)) for name, r, t in first]
-        coarse = [(name, *self.level(r, t, crops[0], intr, cfg.blur[0], cfg.iterations[0])) for name, r, t in first]
-        # The detection's own start and the best other one go on: a look-alike can win on the
-        # coarse level and lose once the details show.
-        finalists = coarse[:1] + sorted(coarse[1:], key=lambda c: -c[3].score)[:1]
+        coarse = [(name, *self.level(r, t, crops[0], intr, cfg.blur[0],
+                                     cfg.iterations[0] if k == 0 else cfg.alternative_iterations))
+                  for k, (name, r, t) in enumerate(first)]
+        # The detection's own start goes on, and the best other one if it comes close: a
+        # look-alike can win on the coarse level and lose once the details show.
+        finalists = coarse[:1] + [c for c in sorted(coarse[1:], key=lambda c: -c[3].score)[:1]
+                                  if c[3].score >= coarse[0][3].score - cfg.finalist_margin]
         best = None
         for name, r, t, ev in finalists:
             for crop, sigma, iterations in zip(crops[1:], cfg.blur[1:], cfg.iterations[1:]):
