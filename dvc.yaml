@@ -420,8 +420,10 @@ stages:
       python stages/evaluate.py --models learn=data/learn/model.pt,check=data/check/model.pt --nerf data/nerf --watch data/watch --test data/test --reports reports
     deps:
       - stages/evaluate.py
+      - drwlc/bop.py
       - drwlc/boxes.py
       - drwlc/cli_support.py
+      - drwlc/camera.py
       - drwlc/coco.py
       - drwlc/config.py
       - drwlc/detr
@@ -431,6 +433,7 @@ stages:
       - drwlc/io.py
       - drwlc/labels.py
       - drwlc/metrics.py
+      - drwlc/mesh.py
       - drwlc/nerf
       - drwlc/overlay.py
       - drwlc/poses.py

@@ -331,7 +331,7 @@ def run_watch(cfg: WatchConfig, nerf, rig, out, progress: bool = True) -> int:
     null gamma / fov_deg come from the rig capture in `rig`. Returns the number of views."""
     import torch
 
-    from drwlc.nerf import load_renderer  # lazy: torch and the NeRF only when rendering
+    from drwlc.nerf import load_renderer, read_meta  # lazy: torch and the NeRF only when rendering
 
     if cfg.gamma is None or cfg.fov_deg is None:
         cfg = cfg.resolve(*rig_geometry(Path(rig) / "transforms.json"))
@@ -341,6 +341,7 @@ def run_watch(cfg: WatchConfig, nerf, rig, out, progress: bool = True) -> int:
     torch.set_num_threads(cfg.threads)
     render_views(load_renderer(nerf), viewpoints, cfg.size, cfg.fov_deg, cfg.batch_size, out,
                  meta={"strategy": cfg.strategy, "theta_step": cfg.theta_step, "phi_step": cfg.phi_step,
-                       "gamma": cfg.gamma, "seed": cfg.seed, "random_distribution": cfg.random_distribution},
+                       "gamma": cfg.gamma, "seed": cfg.seed, "random_distribution": cfg.random_distribution,
+                       "nerf_id": read_meta(nerf).get("nerf_id")},
                  progress=progress)
     return len(viewpoints)

@@ -148,3 +148,17 @@ def test_detect_refine_needs_a_nerf(tmp_path, capsys):
     status = cli.main(["detect", str(tmp_path), "--model", str(tmp_path / "m.pt"), "--refine"])
     err = capsys.readouterr().err.strip().splitlines()
     assert status == 2 and len(err) == 1 and "--refine needs --nerf" in err[0]
+
+
+def test_a_nerf_of_another_capture_is_refused(tmp_path):
+    import json
+    import types
+
+    from drwlc.errors import InputError
+    from drwlc.refine import check_nerf
+
+    (tmp_path / "meta.json").write_text(json.dumps({"sampling": {}, "nerf_id": "aaaa"}))
+    check_nerf(types.SimpleNamespace(meta={"nerf_id": "aaaa"}), tmp_path)   # the same NeRF: fine
+    check_nerf(types.SimpleNamespace(meta={}), tmp_path)                     # no id: taken on trust
+    with pytest.raises(InputError, match="not the one the model was trained from"):
+        check_nerf(types.SimpleNamespace(meta={"nerf_id": "bbbb"}), tmp_path)

@@ -269,6 +269,7 @@ def test_watch_stage(tmp_path, monkeypatch):
     loaded = []
     fake = types.ModuleType("drwlc.nerf")
     fake.load_renderer = lambda path: loaded.append(str(path)) or DiscRenderer()
+    fake.read_meta = lambda path: {"nerf_id": "abc"}
     monkeypatch.setitem(sys.modules, "drwlc.nerf", fake)
     frames = [Frame(f"images/{i}.png", viewpoint_to_c2w(i * 90.0, 0.0, 1.3)) for i in range(4)]
     write_transforms(tmp_path / "rig/transforms.json", Transforms(math.radians(35), frames),
@@ -283,7 +284,7 @@ def test_watch_stage(tmp_path, monkeypatch):
     assert loaded == [str(tmp_path / "nerf")]
     ws = read_watch(tmp_path / "watch")
     assert len(ws) == 12 and np.all(ws.viewpoints[:, 2] == 1.3)
-    assert ws.meta["strategy"] == "helix" and ws.meta["fov_deg"] == pytest.approx(35.0)
+    assert ws.meta["strategy"] == "helix" and ws.meta["fov_deg"] == pytest.approx(35.0) and ws.meta["nerf_id"] == "abc"
     (tmp_path / "params.yaml").write_text("watch:\n  theta_step: 7\n")
     with pytest.raises(SystemExit) as e:
         stage.run_stage(stage.main, args)

@@ -256,7 +256,8 @@ def render_meta(labels: dict, root: str | Path) -> dict:
     from drwlc.watch import META_FILE, read_watch_meta
 
     where = Path(root) / META_FILE
-    fov = read_watch_meta(root).get("fov_deg") if where.is_file() else None
+    watch = read_watch_meta(root) if where.is_file() else {}
+    fov = watch.get("fov_deg")
     if fov is None:
         fov = (labels.get("info") or {}).get("fov_deg")
     if isinstance(fov, bool) or not isinstance(fov, (int, float)) or not 0 < fov < 180:
@@ -265,4 +266,7 @@ def render_meta(labels: dict, root: str | Path) -> dict:
     sizes = {max(int(im["width"]), int(im["height"])) for im in labels["images"]}
     if len(sizes) != 1:
         raise InputError(f"COCO labels: the renders mix sizes {sorted(sizes)}; expected one render size")
-    return {"fov_deg": float(fov), "render_size": sizes.pop()}
+    meta = {"fov_deg": float(fov), "render_size": sizes.pop()}
+    if watch.get("nerf_id"):  # the NeRF the renders came from (`drwlc.refine.check_nerf`)
+        meta["nerf_id"] = watch["nerf_id"]
+    return meta

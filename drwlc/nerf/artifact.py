@@ -14,6 +14,7 @@ take the same samples.
 
 from __future__ import annotations
 
+import hashlib
 import io
 from pathlib import Path
 
@@ -52,7 +53,11 @@ def write_artifact(folder: Path, tree: NerfTree, field: GridField, occupancy: Oc
     folder.mkdir(parents=True, exist_ok=True)
     tree.save(folder / TREE_FILE, extra={"sampling": sampling.to_dict()})
     save_network(folder / NETWORK_FILE, field, occupancy, sampling, log_gain)
-    write_json(folder / META_FILE, {**meta, "sampling": sampling.to_dict(), "tree": tree.describe()})
+    # Which NeRF this is: the watch renders and the models trained on them carry it, so a model
+    # is never refined against another object's NeRF (`drwlc.refine.check_nerf`).
+    nerf_id = hashlib.sha256((folder / TREE_FILE).read_bytes()).hexdigest()[:16]
+    write_json(folder / META_FILE, {**meta, "nerf_id": nerf_id, "sampling": sampling.to_dict(),
+                                    "tree": tree.describe()})
 
 
 def read_meta(path="data/nerf") -> dict:
