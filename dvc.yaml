@@ -98,6 +98,7 @@ stages:
     params:
       - testsets.clean_count
       - testsets.scenes_count
+      - testsets.shadows_count
       - testsets.size
       - testsets.gamma_range
       - testsets.min_visible
@@ -514,19 +515,19 @@ plots:
       template: linear
       x: recall
       y:
-        reports/evaluate/pr_curve.csv: [learn_paper, learn_clean, learn_scenes, check_paper, check_clean, check_scenes]
+        reports/evaluate/pr_curve.csv: [learn_paper, learn_clean, learn_scenes, learn_shadows, check_paper, check_clean, check_scenes, check_shadows]
       title: precision-recall at IoU 0.5
   - theta_error_histogram:
       template: linear
       x: error_deg
       y:
-        reports/evaluate/theta_error_hist.csv: [learn_paper, learn_clean, learn_scenes, check_paper, check_clean, check_scenes]
+        reports/evaluate/theta_error_hist.csv: [learn_paper, learn_clean, learn_scenes, learn_shadows, check_paper, check_clean, check_scenes, check_shadows, refined_paper, refined_clean, refined_scenes, refined_shadows]
       title: theta error histogram (deg, clipped at 20)
   - phi_error_histogram:
       template: linear
       x: error_deg
       y:
-        reports/evaluate/phi_error_hist.csv: [learn_paper, learn_clean, learn_scenes, check_paper, check_clean, check_scenes]
+        reports/evaluate/phi_error_hist.csv: [learn_paper, learn_clean, learn_scenes, learn_shadows, check_paper, check_clean, check_scenes, check_shadows, refined_paper, refined_clean, refined_scenes, refined_shadows]
       title: phi error histogram (deg, clipped at 10)
   - theta_error_vs_theta:
       template: scatter

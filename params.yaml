@@ -39,6 +39,7 @@ testsets:
   # are disjoint from every training stream (drwlc.rig.rng_for).
   clean_count: 500
   scenes_count: 300
+  shadows_count: 200         # harsh light: cast shadows, grazing light, patterned floors, the object anywhere
   size: 128
   gamma_range: [0.85, 1.15]  # camera distance relative to capture.radius
   min_visible: 0.4           # scenes: least visible share of the object when occluded
@@ -237,7 +238,7 @@ check:
 evaluate:
   paper_count: 300           # NerfTree views of the paper protocol (the paper: 1800 and 5400)
   paper_seed: 5000
-  sets: [paper, clean, scenes]
+  sets: [paper, clean, scenes, shadows]
   batch_size: 32
   score_threshold: 0.05
   top_k: 1                   # one object to find: the best query an image (as `drwlc detect`)

@@ -5,7 +5,7 @@ Sets:
 * ``paper``: the paper's protocol. Random viewpoints rendered by the NerfTree and boxed
   by the label_boxes algorithm with the same thresholds (the set is a random watch set
   labelled by Eqs. 3 and 4, built with `drwlc.watch` and `drwlc.labels`);
-* ``clean`` and ``scenes``: `data/test/` with exact ground truth from the true object.
+* ``clean``, ``scenes`` and ``shadows``: `data/test/` with exact ground truth from the true object.
 
 Metrics are named ``<model>.<set>.<metric>`` (e.g. ``check.clean.map``), a stable
 interface: the metric names of `drwlc.metrics.score` plus ``images_per_s``.
@@ -30,7 +30,7 @@ from drwlc.io import atomic_write_text, read_rgb, write_json
 from drwlc.metrics import accumulated_cocoeval, match_poses, score
 from drwlc.poses import angle_error
 
-SETS = ("paper", "clean", "scenes")
+SETS = ("paper", "clean", "scenes", "shadows")
 
 
 @dataclass(frozen=True)
@@ -39,7 +39,7 @@ class EvaluateConfig:
 
     paper_count: int = knob(300, 0, 10**6)   # NerfTree views of the paper protocol (the paper: 1800 and 5400)
     paper_seed: int = knob(5000, 0, 2**31 - 1)
-    sets: list = knob(list(SETS))            # which of paper, clean, scenes
+    sets: list = knob(list(SETS))            # which of paper, clean, scenes, shadows
     batch_size: int = knob(32, 1, 4096)
     score_threshold: float = knob(0.05, 0.0, 1.0)
     top_k: int = knob(DEFAULT_TOP_K, 1, 1000)  # one object to find: the best query an image (as `drwlc detect`)

@@ -34,7 +34,8 @@ from drwlc.poses import Frame, Transforms, read_transforms, rig_viewpoints, view
 # The demo object (DESIGN.md): pybullet_data's racecar, loaded at the origin.
 DEFAULT_OBJECT = "racecar/racecar.urdf"
 
-STREAM_CAPTURE, STREAM_HELDOUT, STREAM_BACKGROUNDS, STREAM_TEST_CLEAN, STREAM_TEST_SCENES = range(5)
+(STREAM_CAPTURE, STREAM_HELDOUT, STREAM_BACKGROUNDS, STREAM_TEST_CLEAN, STREAM_TEST_SCENES,
+ STREAM_TEST_SHADOWS) = range(6)
 
 
 def rng_for(seed: int, stream: int) -> np.random.Generator:

@@ -8,7 +8,12 @@ truth and their own random streams (see `drwlc.rig.rng_for`):
 * ``clean``: random viewpoints of the object alone on the white backdrop;
 * ``scenes``: the object placed in a scene, off-centre, among distractors that may
   occlude it; its box is the box of its visible pixels and its viewpoint is the
-  camera's (theta, phi, gamma) in the object's own frame.
+  camera's (theta, phi, gamma) in the object's own frame;
+* ``shadows``: harder rooms, as a real one can be: cast shadows always on, light from any
+  direction down to grazing, strongly textured floors (checkerboards, tiles), the object
+  anywhere in the frame and partly outside it, among distractors.
+
+Distractors are never the object itself.
 
 Each annotation also carries the exact 6-DoF pose, ``R`` (9 numbers, row by row) and ``t``
 (3, scene units) of the object (rig frame) in the OpenCV camera, and each image its
@@ -32,7 +37,7 @@ from drwlc.config import knob
 from drwlc.effects import CameraEffects
 from drwlc.io import atomic_dir, list_images, write_png
 from drwlc.poses import Intrinsics, c2w_to_Rt, c2w_to_viewpoint, camera_position, look_at_c2w, viewpoint_to_c2w
-from drwlc.rig import STREAM_BACKGROUNDS, STREAM_TEST_CLEAN, STREAM_TEST_SCENES, rng_for
+from drwlc.rig import STREAM_BACKGROUNDS, STREAM_TEST_CLEAN, STREAM_TEST_SCENES, STREAM_TEST_SHADOWS, rng_for
 from drwlc.sim import Lighting, Simulator
 
 TEXTURES = ["checker_blue.png", "checker_grid.jpg", "tex256.png", "uvmap.png", "table/table.png",
@@ -60,16 +65,23 @@ def _box_body(client: int, half_extents, position, rgba, texture=None) -> int:
     return body
 
 
-class SceneBuilder:
-    """Builds and tears down random rooms inside a Simulator's world."""
+FLOOR_PATTERNS = ["checker_blue.png", "checker_grid.jpg", "tex256.png"]  # the shadows set's floors
 
-    def __init__(self, sim: Simulator):
+
+class SceneBuilder:
+    """Builds and tears down random rooms inside a Simulator's world; `exclude` (the object's
+    URDF) never appears among the distractors."""
+
+    def __init__(self, sim: Simulator, exclude: str | None = None):
         self.sim = sim
         self.bodies: list[int] = []
         root = Path(pybullet_data.getDataPath())
         self.textures = [pybullet.loadTexture(str(root / t), physicsClientId=sim.client)
                          for t in TEXTURES if (root / t).is_file()]
-        self.distractors = [(u, s) for u, s in DISTRACTORS if (root / u).is_file()]
+        self.patterns = [pybullet.loadTexture(str(root / t), physicsClientId=sim.client)
+                         for t in FLOOR_PATTERNS if (root / t).is_file()]
+        same = {Path(exclude).name} if exclude else set()
+        self.distractors = [(u, s) for u, s in DISTRACTORS if (root / u).is_file() and Path(u).name not in same]
         self.furniture = [(u, s) for u, s in FURNITURE if (root / u).is_file()]
 
     def clear(self) -> None:
@@ -81,14 +93,15 @@ class SceneBuilder:
         return self.textures[rng.integers(len(self.textures))] if rng.random() < 0.5 else None
 
     def build_room(self, rng: np.random.Generator, keep_clear: np.ndarray | None = None,
-                   keep_radius: float = 0.45) -> Lighting:
+                   keep_radius: float = 0.45, patterned_floor: bool = False) -> Lighting:
         """A floor, four walls, furniture and distractors; nothing within `keep_radius`
-        (horizontally) of `keep_clear` except what `place_occluder` adds later."""
+        (horizontally) of `keep_clear` except what `place_occluder` adds later. A
+        `patterned_floor` is always a checkerboard or tile texture."""
         self.clear()
         c = self.sim.client
         half = rng.uniform(2.5, 4.0)
-        self.bodies.append(_box_body(c, [half, half, 0.01], [0, 0, -0.01], _random_rgba(rng),
-                                     self._texture_or_none(rng)))
+        floor = self.patterns[rng.integers(len(self.patterns))] if patterned_floor else self._texture_or_none(rng)
+        self.bodies.append(_box_body(c, [half, half, 0.01], [0, 0, -0.01], _random_rgba(rng), floor))
         for k in range(4):
             angle = k * np.pi / 2
             pos = [half * np.cos(angle), half * np.sin(angle), 1.5]
@@ -125,6 +138,17 @@ class SceneBuilder:
                                          scale * rng.uniform(0.6, 1.0)))
 
     @staticmethod
+    def harsh_lighting(rng: np.random.Generator) -> Lighting:
+        """A strong light from any direction, down to grazing (2 degrees above the floor), over
+        little ambient light, shadows on: what the NeRF's rig light never showed."""
+        a = rng.uniform(0, 2 * np.pi)
+        elevation = rng.uniform(np.radians(2.0), np.radians(80.0))
+        direction = (np.cos(a) * np.cos(elevation), np.sin(a) * np.cos(elevation), np.sin(elevation))
+        tint = 1.0 - rng.uniform(0, 0.3, 3)
+        return Lighting(direction=tuple(direction), color=tuple(tint), ambient=rng.uniform(0.15, 0.45),
+                        diffuse=rng.uniform(0.5, 0.9), specular=rng.uniform(0.0, 0.4), shadow=True)
+
+    @staticmethod
     def random_lighting(rng: np.random.Generator) -> Lighting:
         a = rng.uniform(0, 2 * np.pi)
         elevation = rng.uniform(0.3, 1.4)
@@ -156,6 +180,7 @@ class TestsetsConfig:
 
     clean_count: int = knob(500, 1, 100000)
     scenes_count: int = knob(300, 1, 100000)
+    shadows_count: int = knob(200, 0, 100000)  # the harsh-light set (0: none)
     size: int = knob(128, 16, 2048)
     gamma_range: list = knob([0.85, 1.15], length=2, items=(1e-3, 100.0))  # camera distance / capture.radius
     min_visible: float = knob(0.4, 0.0, 1.0)  # scenes: least visible share of the object when occluded
@@ -267,13 +292,14 @@ def object_to_camera(c2w_world: np.ndarray, obj_centre, yaw_deg: float) -> tuple
     return c2w_to_Rt(camera_in_object_frame(c2w_world, obj_centre, yaw_deg))
 
 
-def _scene_camera(rng, cfg: SceneSetConfig, obj_centre: np.ndarray, yaw: float):
-    """Camera eye and look-at target: the object seen from a random viewpoint, off-centre."""
+def _scene_camera(rng, cfg: SceneSetConfig, obj_centre: np.ndarray, yaw: float, spread: float = 0.3):
+    """Camera eye and look-at target: the object seen from a random viewpoint, off-centre by
+    up to `spread` of the half-width of the view (1: the object's centre at the border)."""
     theta, phi, gamma = random_viewpoint(rng, cfg)
     eye = obj_centre + yaw_matrix(yaw) @ camera_position(theta, phi, gamma)
     # Shift the look-at point across the image plane so the object sits off-centre.
     centred = look_at_c2w(eye, obj_centre)
-    reach = 0.3 * gamma * np.tan(np.deg2rad(cfg.fov_deg) / 2)
+    reach = spread * gamma * np.tan(np.deg2rad(cfg.fov_deg) / 2)
     target = obj_centre + centred[:3, :2] @ rng.uniform(-reach, reach, 2)
     return eye, target
 
@@ -285,7 +311,7 @@ def make_scenes_test(cfg: SceneSetConfig, count: int, out_dir: Path, object_urdf
     coco = CocoBuilder(info={"description": "drwlc scenes test set: exact ground truth"})
     k = set_intrinsics(cfg).opencv_matrix().tolist()
     with atomic_dir(out_dir) as tmp, Simulator(object_urdf) as sim, Simulator(object_urdf) as alone:
-        builder = SceneBuilder(sim)
+        builder = SceneBuilder(sim, exclude=object_urdf)
         bar = tqdm(total=count, desc="test scenes", unit="image")
         i = attempts = 0
         while i < count:
@@ -320,6 +346,65 @@ def make_scenes_test(cfg: SceneSetConfig, count: int, out_dir: Path, object_urdf
                 coco.add_annotation(image_id, mask_to_box(visible), theta, phi, gamma,
                                     visible_fraction=float(visible.sum() / full.sum()),
                                     amodal_bbox=mask_to_box(full), occluded_by_distractor=bool(occluder),
+                                    **pose_fields(*object_to_camera(c2w, obj_centre, yaw)))
+                i += 1
+                bar.update(1)
+        bar.close()
+        coco.write(tmp / "annotations.json")
+
+
+def wide_view(size: int, fov_deg: float) -> tuple[int, float]:
+    """A view twice as wide with the same focal length: its centre is the original view, so
+    the object's whole silhouette shows even where it leaves the original frame."""
+    return 2 * size, float(np.degrees(2 * np.arctan(2 * np.tan(np.radians(fov_deg) / 2))))
+
+
+def make_shadows_test(cfg: SceneSetConfig, count: int, out_dir: Path, object_urdf: str, effects: CameraEffects,
+                      min_visible: float = 0.4, min_pixels: int = 30, spread: float = 1.0) -> None:
+    """The object in harsh rooms (see the module docstring); exact visible boxes. The visible
+    share counts the silhouette outside the frame too (a wide view of the same camera)."""
+    rng = rng_for(cfg.seed, STREAM_TEST_SHADOWS)
+    coco = CocoBuilder(info={"description": "drwlc shadows test set: exact ground truth, harsh light"})
+    k = set_intrinsics(cfg).opencv_matrix().tolist()
+    wide_size, wide_fov = wide_view(cfg.size, cfg.fov_deg)
+    with atomic_dir(out_dir) as tmp, Simulator(object_urdf) as sim, Simulator(object_urdf) as alone:
+        builder = SceneBuilder(sim, exclude=object_urdf)
+        bar = tqdm(total=count, desc="test shadows", unit="image")
+        i = attempts = 0
+        while i < count:
+            attempts += 1
+            if attempts > 20 * count:
+                raise RuntimeError("shadows test set: too few usable views; check the scene parameters")
+            obj_centre = np.array([*rng.uniform(-0.8, 0.8, 2), sim.center[2]])
+            yaw = float(rng.uniform(0, 360))
+            builder.build_room(rng, keep_clear=obj_centre, patterned_floor=True)
+            lighting = builder.harsh_lighting(rng)
+            sim.set_object_pose(obj_centre, yaw)
+            alone.set_object_pose(obj_centre, yaw)
+            for _ in range(3):
+                if i >= count:
+                    break
+                eye, target = _scene_camera(rng, cfg, obj_centre, yaw, spread)
+                occluder = rng.random() < 0.35
+                if occluder:
+                    builder.place_occluder(rng, eye, obj_centre)
+                c2w = look_at_c2w(eye, target)
+                out = sim.render_world(c2w, cfg.size, cfg.fov_deg, lighting)
+                whole = alone.render_world(c2w, wide_size, wide_fov, lighting)["seg"] == alone.object_id
+                visible = out["seg"] == sim.object_id
+                if occluder:
+                    sim.remove(builder.bodies.pop())
+                if whole.sum() < min_pixels or visible.sum() < max(min_pixels, min_visible * whole.sum()):
+                    continue
+                theta, phi, gamma = viewpoint_in_object_frame(c2w, obj_centre, yaw)
+                name, mask_name = f"images/{i:05d}.png", f"masks/{i:05d}.png"
+                write_png(tmp / name, effects.apply(out["rgb"], rng))
+                write_png(tmp / mask_name, visible.astype(np.uint8) * 255)
+                image_id = coco.add_image(name, cfg.size, cfg.size, mask_file=mask_name, K=k)
+                coco.add_annotation(image_id, mask_to_box(visible), theta, phi, gamma,
+                                    visible_fraction=float(visible.sum() / whole.sum()),
+                                    occluded_by_distractor=bool(occluder), light_elevation_deg=float(
+                                        np.degrees(np.arcsin(lighting.direction[2]))),
                                     **pose_fields(*object_to_camera(c2w, obj_centre, yaw)))
                 i += 1
                 bar.update(1)

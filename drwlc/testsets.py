@@ -3,9 +3,9 @@ truth, and with ``testsets.bop`` the same sets in BOP layout and the object's mo
 
 Layout under the stage's output (``data/test``)::
 
-    clean/  scenes/             COCO annotations.json (boxes, theta/phi/gamma, R, t; K per image),
+    clean/  scenes/  shadows/   COCO annotations.json (boxes, theta/phi/gamma, R, t; K per image),
                                 images/, masks/
-    clean/bop/  scenes/bop/     test_targets_bop19.json, camera.json,
+    <set>/bop/                  test_targets_bop19.json, camera.json,
                                 test/000001/{scene_gt, scene_camera, scene_gt_info}.json, rgb/
     models/                     obj_000001.ply (millimetres, rig frame), models_info.json
 
@@ -17,9 +17,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from drwlc.io import atomic_dir
-from drwlc.scenes import SceneSetConfig, TestsetsConfig, make_clean_test, make_scenes_test
+from drwlc.scenes import SceneSetConfig, TestsetsConfig, make_clean_test, make_scenes_test, make_shadows_test
 
-SETS = ("clean", "scenes")
+SETS = ("clean", "scenes", "shadows")
 
 
 def write_bop(test_dir: Path, object_urdf: str, sets=SETS) -> None:
@@ -33,11 +33,14 @@ def write_bop(test_dir: Path, object_urdf: str, sets=SETS) -> None:
 
 
 def run_testsets(cfg: TestsetsConfig, capture, out) -> None:
-    """The testsets stage: `clean` and `scenes` under `out`, from the true object."""
+    """The testsets stage: `clean`, `scenes` and `shadows` under `out`, from the true object."""
     geometry = SceneSetConfig(size=cfg.size, fov_deg=capture.fov_deg, radius=capture.radius,
                               gamma_range=tuple(cfg.gamma_range), seed=cfg.seed)
     with atomic_dir(Path(out)) as tmp:
         make_clean_test(geometry, cfg.clean_count, tmp / "clean", capture.object)
         make_scenes_test(geometry, cfg.scenes_count, tmp / "scenes", capture.object, cfg.effects, cfg.min_visible)
+        if cfg.shadows_count:
+            make_shadows_test(geometry, cfg.shadows_count, tmp / "shadows", capture.object, cfg.effects,
+                              cfg.min_visible)
         if cfg.bop:
-            write_bop(tmp, capture.object)
+            write_bop(tmp, capture.object, sets=[n for n in SETS if (tmp / n).is_dir()])

@@ -143,3 +143,38 @@ def test_pose_ground_truth_matches_the_pixels(sets, name):
         u, v = project(t, intr)
         x, y, w, h = ann.get("amodal_bbox", ann["bbox"])
         assert x <= u <= x + w and y <= v <= y + h
+
+
+@pytest.fixture(scope="module")
+def shadows(tmp_path_factory):
+    from drwlc.scenes import make_shadows_test
+
+    out = tmp_path_factory.mktemp("shadows")
+    make_shadows_test(CFG, 6, out / "shadows", OBJ, CameraEffects())
+    return out / "shadows"
+
+
+def test_shadows_set_ground_truth_is_the_simulators(shadows):
+    from drwlc.poses import Intrinsics, Rt_to_pose, angle_error
+    from drwlc.scenes import wide_view
+
+    doc = json.loads((shadows / "annotations.json").read_text())
+    assert len(doc["images"]) == len(doc["annotations"]) == 6
+    intr = Intrinsics.from_fov(CFG.size, CFG.fov_deg)
+    for img, ann in zip(doc["images"], doc["annotations"]):
+        mask = read_mask(shadows / img["mask_file"])
+        assert ann["bbox"] == mask_to_box(mask)            # the box of the visible pixels
+        assert 0.4 <= ann["visible_fraction"] <= 1.0       # of the whole silhouette, in the frame or not
+        pose = Rt_to_pose(np.reshape(ann["R"], (3, 3)), np.asarray(ann["t"]), intr)
+        assert angle_error(float(pose["theta"]), ann["theta"]) < 1e-6 and abs(float(pose["phi"]) - ann["phi"]) < 1e-6
+        assert -1.0 <= ann["light_elevation_deg"] <= 81.0
+    assert wide_view(64, 40.0)[0] == 128 and np.isclose(np.tan(np.radians(wide_view(64, 40.0)[1]) / 2),
+                                                          2 * np.tan(np.radians(20.0)))
+
+
+def test_distractors_are_never_the_object(shadows):
+    from drwlc.scenes import SceneBuilder
+
+    with Simulator("duck_vhacd.urdf") as sim:
+        names = [u for u, _ in SceneBuilder(sim, exclude="duck_vhacd.urdf").distractors]
+    assert names and "duck_vhacd.urdf" not in names
