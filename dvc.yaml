@@ -289,6 +289,7 @@ stages:
       - learn.model.num_classes
       - learn.model.gamma_ref
       - learn.steps
+      - learn.epochs
       - learn.batch_size
       - learn.lr
       - learn.lr_min_ratio
@@ -437,6 +438,7 @@ stages:
       - drwlc/mesh.py
       - drwlc/nerf
       - drwlc/overlay.py
+      - drwlc/paper.py
       - drwlc/poses.py
       - drwlc/refine
       - drwlc/sim.py

@@ -141,7 +141,8 @@ learn:
     num_queries: 4
     num_classes: 1
     gamma_ref: 1.3           # reference distance of the pose code (the rig radius)
-  steps: 1500
+  steps: 1500                # optimizer steps, when epochs is null
+  epochs: null               # passes over the watch renders instead: steps = ceil(epochs x views / batch_size)
   batch_size: 32
   lr: 0.0005
   lr_min_ratio: 0.05

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drwlc import paper
 from drwlc.coco import read_labels
 from drwlc.config import knob
 from drwlc.detr.inference import DEFAULT_TOP_K
@@ -285,40 +286,58 @@ def _save(fig, path: Path) -> None:
     tmp.replace(path)
 
 
-# The paper's Table 2 (Gao et al.), the bar to beat. Only the after-Checking row could be
-# sourced (the project's issue quotes it); the after-Learning row is not reproduced here.
-PAPER_TABLE2 = {"check": {"map": 0.850, "theta_mean_deg": 1.981, "phi_mean_deg": 0.977}}
-TABLE_NOTES = ("The published after-Checking row (mAP 0.850, theta 1.981, phi 0.977) is quoted from the "
-               "paper's Table 2; its after-Learning row was not available offline and is left out rather "
-               "than guessed. Sets: `paper` = NerfTree renders at random viewpoints boxed by label_boxes "
-               "(the paper's protocol, labels from the NeRF), `clean` and `scenes` = exact ground truth "
-               "from the true object (data/test).")
+# The paper's stage each of our models stands beside: `refined` is the check model with
+# render-and-compare refinement, which the paper does not have, so it faces the paper's Checking.
+PAPER_STAGE = {"learn": "learn", "check": "check", "refined": "check"}
+SET_NOTES = ("Sets: `paper` = NerfTree renders at random viewpoints boxed by label_boxes (the paper's "
+             "protocol, labels from the NeRF); `clean`, `scenes` and `shadows` = exact ground truth from "
+             "the true object (data/test). The paper evaluated on its protocol only (5400 renders for "
+             "Table 2), so the like-for-like cells are the `paper` rows; `refined` (check + refinement, "
+             "which the paper has no counterpart of) is shown beside the paper's after-Checking numbers.")
 
 
-def _fmt(v, digits=3) -> str:
-    return "-" if v is None else f"{v:.{digits}f}"
+_fmt = paper.fmt
 
 
-def tables_markdown(metrics: dict, paper: dict = PAPER_TABLE2, notes: str = "") -> str:
-    """reports/tables.md: the paper's Table 2 beside this project's numbers on every set."""
-    lines = ["# Results", "", "## Table 2: after Learning and after Checking", "",
-             "mAP is COCO mAP (0.5:0.95, pycocotools); errors are means in degrees (theta wrap-aware).",
-             "The paper's numbers are on its own protocol (NeRF renders boxed by its morphology);",
-             "`paper` is that protocol here, `clean` and `scenes` use exact ground truth.", "",
-             "| model | set | mAP | AP50 | theta mean | theta median | phi mean | phi median | gamma rel | found | img/s |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+def paper_setting(watch_meta: dict | None, models: dict | None = None) -> str:
+    """One sentence on what the run trained (its watch setting, the learn and check models'
+    steps and R, from their checkpoints) beside the paper's Table 2 setting."""
+    w = watch_meta or {}
+    ours = [f"the {w.get('strategy', '?')} strategy, {w.get('count', '?')} views (theta step "
+            f"{w.get('theta_step', '?')}, phi step {w.get('phi_step', '?')} deg)"]
+    for name, model in (models or {}).items():
+        config = getattr(model, "training_config", None) or {}
+        if name == "check" and "R" in config:
+            ours.append(f"check {model.trained_steps} steps with R = {config['R']}")
+        elif name == "learn":
+            ours.append(f"learn {model.trained_steps} steps")
+    return (f"ours: {', '.join(ours)}; the paper's: theta {paper.TABLE2_THETA_STEP} / phi "
+            f"{paper.TABLE2_PHI_STEP} deg ({paper.TABLE2_VIEWS} views), Checking with R = {paper.TABLE2_R}, "
+            f"{paper.TRAIN_EPOCHS} training epochs (benchmarks/table2.py runs that setting for all three "
+            "strategies).")
+
+
+def tables_markdown(metrics: dict, strategy: str | None = None, setting: str = "", notes: str = "") -> str:
+    """reports/tables.md: this project's numbers on every set with the paper's Table 2 row of the
+    same watch `strategy` beside each of its four columns (`drwlc.paper`); `setting` says
+    what the run and the paper ran, `notes` follow the table."""
+    lines = ["# Results", "", "## Table 2: after Learning and after Checking, beside the paper's", "",
+             "A cell with a published counterpart reads `ours (paper's)`: the paper's Table 2 row of the "
+             f"same stage and strategy ({strategy or 'unknown: no paper numbers'}).",
+             *([f"Setting: {setting}"] if setting else []), paper.UNITS_NOTE, "",
+             "| model | set | mAP (paper) | AP50 | theta mean (paper) | theta median | phi mean (paper) | "
+             "phi median | gamma abs (paper) | gamma rel | found | img/s |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for model in metrics:
-        ref = paper.get(model)
-        if ref:
-            lines.append(f"| {model} | **paper (published)** | {_fmt(ref.get('map'))} | - | "
-                         f"{_fmt(ref.get('theta_mean_deg'))} | - | {_fmt(ref.get('phi_mean_deg'))} | - | - | - | - |")
+        ref = paper.TABLE2.get((PAPER_STAGE.get(model), strategy))
         for set_name in SETS:
             m = metrics.get(model, {}).get(set_name)
             if not m:
                 continue
-            lines.append(f"| {model} | {set_name} | {_fmt(m['map'])} | {_fmt(m['ap50'])} | "
-                         f"{_fmt(m['theta_mean_deg'])} | {_fmt(m['theta_median_deg'])} | "
-                         f"{_fmt(m['phi_mean_deg'])} | {_fmt(m['phi_median_deg'])} | "
+            cell = {k: paper.beside(m.get(k), paper.paper_value(ref, k)) for k in paper.OUR_METRIC.values()}
+            lines.append(f"| {model} | {set_name} | {cell['map']} | {_fmt(m['ap50'])} | "
+                         f"{cell['theta_mean_deg']} | {_fmt(m['theta_median_deg'])} | "
+                         f"{cell['phi_mean_deg']} | {_fmt(m['phi_median_deg'])} | {cell['gamma_abs_err']} | "
                          f"{_fmt(m['gamma_rel_err'])} | {_fmt(m['found_share'])} | {_fmt(m.get('images_per_s'), 0)} |")
     pose_rows = [(model, set_name, m) for model, sets in metrics.items() for set_name, m in sets.items()
                  if m.get("rot_err_mean_deg") is not None]
@@ -531,6 +550,7 @@ def run_evaluate(cfg: EvaluateConfig, label_cfg, refine_cfg, models: dict, nerf,
         unrefined = scene_results[cfg.refine_model][es.name][1]
         refine_figure(renderer, es, unrefined, results, set_intrinsics(es, meta["fov_deg"]), out / "refine.png",
                       count=min(cfg.figure_count, 6))
-    atomic_write_text(Path(reports) / "tables.md", tables_markdown(metrics, notes=TABLE_NOTES))
+    atomic_write_text(Path(reports) / "tables.md", tables_markdown(metrics, meta.get("strategy"),
+                                                                   paper_setting(meta, loaded), notes=SET_NOTES))
     write_metrics(out / "metrics.json", metrics)
     return metrics

@@ -44,8 +44,12 @@ def test_pose_rows_plot_tables_and_tables_page(tmp_path):
     metrics = {"check": {"clean": {k: 0.5 for k in ("map", "ap50", "theta_mean_deg", "theta_median_deg",
                                                     "phi_mean_deg", "phi_median_deg", "gamma_rel_err",
                                                     "found_share", "images_per_s")}}}
-    page = ev.tables_markdown(metrics, notes="n")
-    assert "| check | **paper (published)** | 0.850 |" in page and "| check | clean | 0.500 |" in page
+    page = ev.tables_markdown(metrics, "random", notes="n")
+    # The paper's Table 2 random row after Checking beside ours, in every column it has.
+    assert "| check | clean | 0.500 (0.850) | 0.500 | 0.500 (1.981) | 0.500 | 0.500 (0.977) |" in page
+    assert "- (0.507)" in page  # no gamma_abs_err of ours: a dash, the paper's still beside it
+    assert "0.500 (0.850)" not in ev.tables_markdown(metrics, None)  # unknown strategy: no paper row
+    assert "| learn | clean | 0.500 (0.772) |" in ev.tables_markdown({"learn": metrics["check"]}, "loop")
     ev.write_metrics(tmp_path / "m.json", metrics)
     assert json.loads((tmp_path / "m.json").read_text())["check"]["clean"]["map"] == 0.5
     metrics["check"]["clean"]["map"] = float("nan")

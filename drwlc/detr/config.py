@@ -12,13 +12,14 @@ oversubscribe the cores and run several times slower.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import ClassVar
 
 from drwlc.config import knob
 from drwlc.detr.augment import AugmentConfig
 from drwlc.detr.criterion import LOSS_TERMS
 from drwlc.training.dist import DEVICES
+from drwlc.training.schedule import steps_for_epochs
 
 INF = math.inf
 
@@ -94,7 +95,10 @@ class LearnConfig:
     nproc: int = knob(1, 1, 256)            # processes (torchrun) for distributed training
     threads: int = knob(1, 0, 1024)         # CPU threads a process; 0: cores / processes
     model: ModelConfig = knob(ModelConfig())
-    steps: int = knob(1500, 1, None)
+    steps: int = knob(1500, 1, None)        # optimizer steps when `epochs` is null
+    # Passes over the training images instead: steps = ceil(epochs x images / batch_size), so runs
+    # on watch sets of different sizes train alike (Table 1); null: `steps` as given.
+    epochs: float | None = knob(None, 1e-6, None)
     batch_size: int = knob(32, 1, None)     # global batch, split across processes
     lr: float = knob(5e-4, 0.0, None)
     lr_min_ratio: float = knob(0.05, 0.0, 1.0)  # cosine decay to lr * lr_min_ratio
@@ -110,4 +114,18 @@ class LearnConfig:
 
     # What changes how a run executes, not what it computes (`drwlc.training.checkpoint`).
     EXECUTION: ClassVar[tuple] = ("device", "nproc", "threads", "num_workers", "checkpoint_every", "log_every",
-                                  "steps")
+                                  "steps", "epochs")
+
+    def steps_for(self, n_images: int) -> int:
+        """The run's optimizer steps on `n_images` training images: `steps`, or with `epochs`
+        set, `drwlc.training.schedule.steps_for_epochs` of them."""
+        if self.epochs is None:
+            return self.steps
+        return steps_for_epochs(self.epochs, n_images, self.batch_size)
+
+    def for_images(self, n_images: int) -> "LearnConfig":
+        """This config with `steps` resolved for `n_images` training images (itself when
+        `epochs` is null), so the schedule, the resume check and the checkpoint see the steps
+        the run takes."""
+        steps = self.steps_for(n_images)
+        return self if steps == self.steps else replace(self, steps=steps)

@@ -33,7 +33,7 @@ DEFAULT_TOP_K = 1
 
 def load_model(checkpoint_path: str | Path, device: str | torch.device = "cpu") -> DETRDR:
     """The trained model of a checkpoint, in eval mode, with its training facts attached:
-    ``category_ids``, ``categories``, ``trained_steps``, ``meta`` (the checkpoint's
+    ``category_ids``, ``categories``, ``trained_steps``, ``training_config``, ``meta`` (the checkpoint's
     render description) and from it ``fov_deg`` and ``render_size`` (None when unknown)."""
     state = read_model_checkpoint(checkpoint_path)
     model = DETRDR.from_config(state["model_config"])
@@ -41,6 +41,7 @@ def load_model(checkpoint_path: str | Path, device: str | torch.device = "cpu") 
     model.category_ids = list(state["category_ids"])
     model.categories = state.get("categories", [])
     model.trained_steps = int(state["step"])
+    model.training_config = dict(state.get("config") or {})  # the params of the stage that trained it
     model.meta = dict(state.get("meta") or {})
     model.fov_deg = model.meta.get("fov_deg")
     model.render_size = model.meta.get("render_size")

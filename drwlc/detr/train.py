@@ -86,6 +86,7 @@ def train(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir=
     started = time.time()
     with Context(cfg.device, cfg.threads, "learn.device") as ctx:
         dataset = RenderDataset(labels, root, cfg.model.input_size, cfg.augment, seed=cfg.seed)
+        cfg = cfg.for_images(len(dataset))  # learn.epochs -> steps for this many images
         num_classes = len(dataset.category_ids)
         if cfg.model.num_classes != num_classes:
             raise InputError(f"params.yaml: learn.model.num_classes={cfg.model.num_classes} but the labels "
@@ -187,7 +188,11 @@ def run_learn(cfg: LearnConfig, labels, watch, out, resume_dir, reports, progres
     tmp = model_path.with_name(".model.pt.tmp")
     shutil.copyfile(resume, tmp)
     os.replace(tmp, model_path)
-    metrics = {"steps": summary["step"], "train_seconds": round(seconds, 1), "n_train_images": len(labels_doc["images"]),
+    n_images = len(labels_doc["images"])
+    # train_epochs: the passes over the training images the steps made (learn.epochs, when set,
+    # chose the steps; `LearnConfig.steps_for`), so a table can show the budget of each run.
+    metrics = {"steps": summary["step"], "train_seconds": round(seconds, 1), "n_train_images": n_images,
+               "train_epochs": round(summary["step"] * cfg.batch_size / max(1, n_images), 3),
                **{f"final_{k}": v for k, v in summary.items() if k in LOG_KEYS}}
     write_json(Path(reports) / "metrics.json", metrics)
     return metrics

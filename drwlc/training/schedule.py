@@ -39,3 +39,18 @@ class Schedule:
         for group, base in zip(optimizer.param_groups, base_rates):
             group["lr"] = self.rate(base, step)
         return optimizer.param_groups[0]["lr"]
+
+
+def steps_for_epochs(epochs: float, n_items: int, batch_size: int) -> int:
+    """Optimizer steps that show `batch_size`-item batches `epochs` x `n_items` items in all:
+    ceil(epochs x n_items / batch_size), at least 1.
+
+    A pass over the data is counted in items seen, not in sampler epochs: the batches drop an
+    epoch's remainder, so 200 epochs of 144 images at batch 32 is 900 steps (28 800 images),
+    not 200 x 4. The quotient is rounded to 9 decimals first so that float noise in an exact
+    product (0.1 x 320 / 32) does not add a step.
+    """
+    if epochs <= 0 or n_items < 1 or batch_size < 1:
+        raise ValueError(f"steps_for_epochs: epochs={epochs}, n_items={n_items}, batch_size={batch_size} "
+                         "must all be positive")
+    return max(1, math.ceil(round(epochs * n_items / batch_size, 9)))
