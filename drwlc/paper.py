@@ -110,11 +110,20 @@ def paper_value(row: Published | None, our_metric: str) -> float | None:
     return None
 
 
+PUBLISHED_DIGITS = 3  # every number of the paper's tables has three decimals
+
+
 def fmt(value: float | None, digits: int = 3) -> str:
     """A table number: `digits` decimals, or "-" when there is none."""
     return "-" if value is None else f"{value:.{digits}f}"
 
 
+def published(value: float) -> str:
+    """A paper number as the paper prints it (three decimals), in parentheses."""
+    return f"({value:.{PUBLISHED_DIGITS}f})"
+
+
 def beside(ours: float | None, theirs: float | None, digits: int = 3) -> str:
-    """A table cell with ours first and the paper's in parentheses: ``0.883 (0.772)``."""
-    return fmt(ours, digits) if theirs is None else f"{fmt(ours, digits)} ({fmt(theirs, digits)})"
+    """A table cell with ours first (`digits` decimals) and the paper's in parentheses:
+    ``0.883 (0.772)``; ours alone where the paper has no number."""
+    return fmt(ours, digits) if theirs is None else f"{fmt(ours, digits)} {published(theirs)}"

@@ -102,6 +102,46 @@ def test_stage_trains_and_resumes(workspace, capsys):
     params.write_text(yaml.safe_dump({"learn": TINY}))
 
 
+def test_epochs_choose_the_steps_from_the_view_count(workspace, tmp_path, capsys):
+    """learn.epochs = 1.5 over the 8 renders at batch 4: ceil(1.5 x 8 / 4) = 3 steps, recorded."""
+    root, labels, watch, _, _ = workspace
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump({"learn": {**TINY, "epochs": 1.5}}))
+    args = ["--params", str(params), "--labels", str(labels), "--watch", str(watch), "--out", str(tmp_path / "out"),
+            "--resume-dir", str(tmp_path / "cache"), "--reports", str(tmp_path / "reports")]
+    code, err = _stage_in_process(args, capsys)
+    assert code == 0, err[-2000:]
+    state = read_checkpoint(tmp_path / "out" / "model.pt")
+    assert state["step"] == 3 and state["config"]["steps"] == 3 and state["config"]["epochs"] == 1.5
+    metrics = json.loads((tmp_path / "reports" / "metrics.json").read_text())
+    assert metrics["steps"] == 3 and metrics["n_train_images"] == 8 and metrics["train_epochs"] == 1.5
+    # Two epochs continue the finished 3-step run to ceil(2 x 8 / 4) = 4 steps.
+    params.write_text(yaml.safe_dump({"learn": {**TINY, "epochs": 2}}))
+    code, err = _stage_in_process(args, capsys)
+    assert code == 0, err[-2000:]
+    assert read_checkpoint(tmp_path / "out" / "model.pt")["step"] == 4
+
+
+def test_steps_for_epochs():
+    from drwlc.config import from_params
+    from drwlc.detr.config import LearnConfig
+    from drwlc.training.schedule import steps_for_epochs
+
+    assert LearnConfig().epochs is None and LearnConfig(steps=1500).steps_for(144) == 1500  # default: steps
+    fair = LearnConfig(epochs=180, batch_size=32)
+    # Table 1's four view counts at 180 epochs (benchmarks/table1.py's fair profile).
+    assert [fair.steps_for(n) for n in (144, 288, 252, 504)] == [810, 1620, 1418, 2835]
+    assert fair.for_images(144).steps == 810 and fair.for_images(144).epochs == 180
+    assert LearnConfig().for_images(144) == LearnConfig()
+    assert steps_for_epochs(2.2, 100, 4) == 55      # 55.00000000000001 in floats: not 56
+    assert steps_for_epochs(2.5, 3, 1) == 8 and steps_for_epochs(1e-6, 10, 32) == 1
+    with pytest.raises(ValueError):
+        steps_for_epochs(1, 0, 32)
+    with pytest.raises(InputError, match=r"learn.epochs=0 must be a number in \[1e-06, inf\] or null"):
+        from_params(LearnConfig, {"epochs": 0}, "learn")
+    assert from_params(LearnConfig, {"epochs": 20}, "learn").steps_for(3420) == 2138  # Table 2's reduced profile
+
+
 def test_stage_bad_params_one_line_and_nothing_written(workspace, tmp_path, capsys):
     root, labels, watch, test, _ = workspace
     params = tmp_path / "params.yaml"

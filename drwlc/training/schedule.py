@@ -48,7 +48,7 @@ def steps_for_epochs(epochs: float, n_items: int, batch_size: int) -> int:
     A pass over the data is counted in items seen, not in sampler epochs: the batches drop an
     epoch's remainder, so 200 epochs of 144 images at batch 32 is 900 steps (28 800 images),
     not 200 x 4. The quotient is rounded to 9 decimals first so that float noise in an exact
-    product (0.1 x 320 / 32) does not add a step.
+    product (2.2 x 100 / 4 = 55.00000000000001) does not add a step.
     """
     if epochs <= 0 or n_items < 1 or batch_size < 1:
         raise ValueError(f"steps_for_epochs: epochs={epochs}, n_items={n_items}, batch_size={batch_size} "
