@@ -50,6 +50,15 @@ def test_pose_rows_plot_tables_and_tables_page(tmp_path):
     assert "- (0.507)" in page  # no gamma_abs_err of ours: a dash, the paper's still beside it
     assert "0.500 (0.850)" not in ev.tables_markdown(metrics, None)  # unknown strategy: no paper row
     assert "| learn | clean | 0.500 (0.772) |" in ev.tables_markdown({"learn": metrics["check"]}, "loop")
+    # The setting sentence: the run's watch views and the models' steps and R, beside the paper's.
+    from types import SimpleNamespace
+
+    models = {"learn": SimpleNamespace(trained_steps=900, training_config={"steps": 900, "epochs": 200}),
+              "check": SimpleNamespace(trained_steps=800, training_config={"R": 2000})}
+    setting = ev.paper_setting({"strategy": "loop", "count": 144, "theta_step": 10, "phi_step": 30}, models)
+    assert setting.startswith("ours: the loop strategy, 144 views (theta step 10, phi step 30 deg), learn 900 "
+                              "steps, check 800 steps with R = 2000; the paper's: theta 2 / phi 5 deg (3420 views)")
+    assert "Setting: " + setting in ev.tables_markdown(metrics, "loop", setting)
     ev.write_metrics(tmp_path / "m.json", metrics)
     assert json.loads((tmp_path / "m.json").read_text())["check"]["clean"]["map"] == 0.5
     metrics["check"]["clean"]["map"] = float("nan")
