@@ -10,6 +10,7 @@ stages:
     deps:
       - stages/capture.py
       - drwlc/boxes.py
+      - drwlc/camera.py
       - drwlc/cli_support.py
       - drwlc/coco.py
       - drwlc/config.py
@@ -27,6 +28,8 @@ stages:
       - capture.size
       - capture.fov_deg
       - capture.radius
+      - capture.fill
+      - capture.symmetry
       - capture.top_elevation
       - capture.light_direction
       - capture.heldout_views
@@ -45,10 +48,11 @@ stages:
 
   backgrounds:
     cmd: >-
-      python stages/backgrounds.py --out data/backgrounds
+      python stages/backgrounds.py --rig data/rig/transforms.json --out data/backgrounds
     deps:
       - stages/backgrounds.py
       - drwlc/boxes.py
+      - drwlc/camera.py
       - drwlc/cli_support.py
       - drwlc/coco.py
       - drwlc/config.py
@@ -60,6 +64,7 @@ stages:
       - drwlc/scenes.py
       - drwlc/sim.py
       - ${backgrounds.folder}
+      - data/rig/transforms.json
     params:
       - backgrounds.source
       - backgrounds.folder
@@ -72,17 +77,17 @@ stages:
       - backgrounds.effects.blur_sigma
       - capture.object
       - capture.fov_deg
-      - capture.radius
     outs:
     - data/backgrounds
 
   testsets:
     cmd: >-
-      python stages/testsets.py --out data/test
+      python stages/testsets.py --rig data/rig/transforms.json --out data/test
     deps:
       - stages/testsets.py
       - drwlc/bop.py
       - drwlc/boxes.py
+      - drwlc/camera.py
       - drwlc/cli_support.py
       - drwlc/coco.py
       - drwlc/config.py
@@ -95,6 +100,7 @@ stages:
       - drwlc/scenes.py
       - drwlc/sim.py
       - drwlc/testsets.py
+      - data/rig/transforms.json
     params:
       - testsets.clean_count
       - testsets.scenes_count
@@ -110,7 +116,6 @@ stages:
       - testsets.effects.blur_sigma
       - capture.object
       - capture.fov_deg
-      - capture.radius
     outs:
     - data/test
 
@@ -215,6 +220,7 @@ stages:
     deps:
       - stages/label_boxes.py
       - drwlc/boxes.py
+      - drwlc/camera.py
       - drwlc/cli_support.py
       - drwlc/coco.py
       - drwlc/config.py
@@ -439,6 +445,7 @@ stages:
       - drwlc/overlay.py
       - drwlc/poses.py
       - drwlc/refine
+      - drwlc/rig.py
       - drwlc/sim.py
       - drwlc/training
       - drwlc/watch.py
@@ -476,6 +483,7 @@ stages:
       - refine.huber
       - refine.min_gain
       - refine.subset
+      - capture.symmetry
       - label_boxes.T_occ
       - label_boxes.T_occ_mode
       - label_boxes.T_single

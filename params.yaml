@@ -4,13 +4,17 @@
 
 capture:
   # simulate: render the demo object with pybullet's CPU renderer (default);
-  # folder: import a real capture (images + transforms.json) from `folder`.
+  # folder: import a real capture from `folder` (nerfstudio / instant-ngp transforms.json,
+  # images of any size and camera, the object's mask in the alpha channel or masks/), resampled
+  # into the rig's size x size camera of fov_deg, the masked object on the white backdrop.
   source: simulate
   folder: data/capture_in
   object: racecar/racecar.urdf   # a URDF inside pybullet_data, or a path
   size: 128            # image width = height in pixels [16, 2048]
   fov_deg: 40.0        # horizontal field of view in degrees [5, 120]
-  radius: 1.3          # rig radius (camera distance, scene units)
+  radius: 1.3          # rig radius (camera distance, scene units) [0.1, 100], or auto: sized to the object
+  fill: 0.6            # radius auto: the bounding sphere's radius as a share of the image half-width (racecar: 1.31)
+  symmetry: null       # null, n (n-fold about the object's up axis) or continuous: evaluate adds errors modulo it
   top_elevation: 90.0  # elevation of the 4-camera top ring, degrees [60, 90]
   light_direction: [0.6, 0.4, 1.0]  # fixed world direction toward the light
   heldout_views: 24    # exact renders at poses off the rig, for NeRF quality
@@ -41,7 +45,7 @@ testsets:
   scenes_count: 300
   shadows_count: 200         # harsh light: cast shadows, grazing light, patterned floors, the object anywhere
   size: 128
-  gamma_range: [0.85, 1.15]  # camera distance relative to capture.radius
+  gamma_range: [0.85, 1.15]  # camera distance relative to the rig radius (data/rig/transforms.json)
   min_visible: 0.4           # scenes: least visible share of the object when occluded
   seed: 1000
   bop: true                  # also BOP layout (<set>/bop: scene_gt, scene_camera, targets) and models/ in mm
@@ -140,7 +144,7 @@ learn:
     dropout: 0.0             # 0.1 cost 15% of a step (CPU) and measured no better
     num_queries: 4
     num_classes: 1
-    gamma_ref: 1.3           # reference distance of the pose code (the rig radius)
+    gamma_ref: null          # reference distance of the pose code; null: the labels' median gamma (the rig radius)
   steps: 1500
   batch_size: 32
   lr: 0.0005

@@ -61,7 +61,7 @@ def main() -> None:
     if args.model:
         model = load_model(args.model)
     else:
-        model = DETRDR(dataclasses.replace(ModelConfig(), input_size=args.size)).eval()
+        model = DETRDR(dataclasses.replace(ModelConfig(), input_size=args.size, gamma_ref=1.3)).eval()
     size = int(model.config["input_size"])
     with tempfile.TemporaryDirectory() as tmp:
         runner = load_onnx(export_onnx(model, Path(tmp) / "model.onnx"), threads=args.threads)

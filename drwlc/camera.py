@@ -13,6 +13,13 @@ Both become a `drwlc.poses.Intrinsics` (the NeRF convention: pixel (i, j) has it
 (distortion, ``camera_angle_x``, frames) are ignored; a missing key, a value that is not a
 camera's, or a principal point outside the image is an `InputError` naming the file.
 
+A user's capture (`drwlc.rig.import_capture`) states its camera in transforms.json the way
+nerfstudio and instant-ngp write it (`frame_camera`): ``fl_x, fl_y, cx, cy, w, h`` (NeRF pixel
+convention) and optionally OpenCV's ``k1, k2, p1, p2, k3`` distortion, globally or per frame
+(a frame's own keys win), or a field of view ``camera_angle_x`` (and ``camera_angle_y``) with
+the principal point at the centre. `remap_to_camera` resamples such an image into another
+pinhole camera (undistorted, anti-aliased): the rig's square render camera.
+
 A detection's 6-DoF pose without refinement (`detection_Rt`) is
 ``pose_to_Rt(theta, phi, gamma, 0, u, v, intrinsics)`` at the box centre (u, v), with gamma
 first scaled from the model's training camera to this one (`gamma_scale`).
@@ -22,6 +29,7 @@ from __future__ import annotations
 
 import math
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -62,6 +70,121 @@ def read_camera(path: str | os.PathLike) -> Intrinsics:
     if not (0.0 < intr.cx < width and 0.0 < intr.cy < height):
         raise InputError(f"{path}: principal point ({cx}, {cy}) lies outside the {width}x{height} image")
     return intr
+
+
+DISTORTION_KEYS = ("k1", "k2", "p1", "p2", "k3")  # OpenCV's order (cv2.undistort's distCoeffs)
+UNSUPPORTED_MODELS = ("OPENCV_FISHEYE", "EQUIRECTANGULAR", "FISHEYE", "FOV")
+
+
+@dataclass(frozen=True)
+class FrameCamera:
+    """One frame's camera in a user's transforms.json: pinhole intrinsics for the image as
+    stored, and OpenCV distortion (k1, k2, p1, p2, k3), None when there is none."""
+
+    intrinsics: Intrinsics
+    distortion: tuple | None = None
+
+    def widest_square_fov(self) -> float:
+        """The widest field of view (degrees) of a square camera with the principal point
+        centred that stays inside this image (ignoring distortion)."""
+        k = self.intrinsics
+        half_x = math.atan(min(k.cx, k.width - k.cx) / k.fx)
+        half_y = math.atan(min(k.cy, k.height - k.cy) / k.fy)
+        return math.degrees(2.0 * min(half_x, half_y))
+
+
+def frame_camera(doc: dict, frame: dict, width: int, height: int, where: str) -> FrameCamera:
+    """The camera of one frame of a nerfstudio / instant-ngp transforms.json (`doc`, the frame's
+    entry `frame`) whose image is `width` x `height`; see the module docstring for the keys.
+
+    Intrinsics stated for another image size of the same shape (a downscaled copy, as
+    nerfstudio's images_2 folders) are scaled to the image; another shape, missing
+    intrinsics, or numbers that are not a camera's are an InputError naming `where`.
+    """
+    def value(key):
+        return frame.get(key, doc.get(key))
+
+    model = value("camera_model")
+    if isinstance(model, str) and model.upper() in UNSUPPORTED_MODELS:
+        raise InputError(f"{where}: camera_model {model} is not supported (pinhole, optionally with OpenCV "
+                         f"distortion {', '.join(DISTORTION_KEYS)})")
+    if value("k4"):
+        raise InputError(f"{where}: k4 (fisheye distortion) is not supported (OpenCV {', '.join(DISTORTION_KEYS)} only)")
+    w, h = value("w"), value("h")
+    for name, v in (("w", w), ("h", h)):
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 1):
+            raise InputError(f"{where}: {name}={v!r} must be a positive number of pixels")
+    w, h = float(w or width), float(h or height)
+    fx, fy = value("fl_x"), value("fl_y")
+    if fx is None and fy is None:
+        fx, fy = _focals_from_angles(value("camera_angle_x"), value("camera_angle_y"), w, h, where)
+    fx, fy = (fy if fx is None else fx), (fx if fy is None else fy)  # one focal given: square pixels
+    cx, cy = value("cx"), value("cy")
+    intr = Intrinsics(int(round(w)), int(round(h)), _number(fx, "fl_x", where), _number(fy, "fl_y", where),
+                      w / 2.0 if cx is None else _number(cx, "cx", where),
+                      h / 2.0 if cy is None else _number(cy, "cy", where))
+    intr.check(where)
+    if (intr.width, intr.height) != (width, height):
+        if abs(width * intr.height - height * intr.width) > max(intr.width, intr.height):
+            raise InputError(f"{where}: intrinsics are for a {intr.width}x{intr.height} image, the image is "
+                             f"{width}x{height} (another shape)")
+        intr = intr.scaled(width / intr.width, height / intr.height)
+        intr = Intrinsics(width, height, intr.fx, intr.fy, intr.cx, intr.cy)
+    distortion = tuple(float(_number(value(k) or 0.0, k, where)) for k in DISTORTION_KEYS)
+    return FrameCamera(intr, distortion if any(distortion) else None)
+
+
+def _focals_from_angles(ax, ay, w: float, h: float, where: str) -> tuple[float | None, float | None]:
+    """(fx, fy) of the fields of view camera_angle_x / camera_angle_y (radians) across a w x h
+    image; one missing: the other's (square pixels); both missing: an InputError."""
+    if ax is None and ay is None:
+        raise InputError(f"{where}: no intrinsics: needs fl_x, fl_y, cx, cy, w, h or camera_angle_x "
+                         f"(in the file or in the frame)")
+    for name, v in (("camera_angle_x", ax), ("camera_angle_y", ay)):
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < math.pi):
+            raise InputError(f"{where}: {name}={v!r} must be a number of radians in (0, pi)")
+    fx = 0.5 * w / math.tan(ax / 2.0) if ax is not None else None
+    fy = 0.5 * h / math.tan(ay / 2.0) if ay is not None else None
+    return fx, fy
+
+
+def _number(v, name: str, where: str) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise InputError(f"{where}: {name}={v!r} must be a finite number")
+    return float(v)
+
+
+def _source_map(source: FrameCamera, target: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
+    """For each target pixel, the source pixel (OpenCV coordinates) the same ray meets."""
+    import cv2
+
+    dist = np.asarray(source.distortion or (0.0,) * len(DISTORTION_KEYS), dtype=np.float64)
+    return cv2.initUndistortRectifyMap(source.intrinsics.opencv_matrix(), dist, None, target.opencv_matrix(),
+                                       (target.width, target.height), cv2.CV_32FC1)
+
+
+def remap_to_camera(image: np.ndarray, source: FrameCamera, target: Intrinsics, border: float = 0.0) -> np.ndarray:
+    """`image` (H, W[, C], float32) of the `source` camera as the `target` pinhole camera (same
+    centre and orientation) would see it: undistorted, area-averaged first where the target
+    is coarser (no aliasing), bilinear after; what the source does not show is `border`."""
+    import cv2
+
+    src = source.intrinsics
+    scale_x, scale_y = min(1.0, target.fx / src.fx), min(1.0, target.fy / src.fy)
+    if scale_x < 1.0 or scale_y < 1.0:
+        size = (max(1, int(round(src.width * scale_x))), max(1, int(round(src.height * scale_y))))
+        image = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+        source = FrameCamera(src.scaled(size[0] / src.width, size[1] / src.height), source.distortion)
+    map_x, map_y = _source_map(source, target)
+    return cv2.remap(image, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                     borderValue=(float(border),) * 4)
+
+
+def reaches_outside(source: FrameCamera, target: Intrinsics) -> bool:
+    """True when part of the `target` camera's view lies outside the `source` image."""
+    map_x, map_y = _source_map(source, target)
+    w, h = source.intrinsics.width, source.intrinsics.height
+    return bool((map_x < -0.5).any() or (map_x > w - 0.5).any() or (map_y < -0.5).any() or (map_y > h - 0.5).any())
 
 
 def camera_dict(intr: Intrinsics) -> dict:

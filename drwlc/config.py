@@ -114,7 +114,7 @@ def _check(value, kind, meta, where: Where):
     """`value` if it is a `kind` within the field's limits; InputError naming it otherwise."""
     options = _union(kind)
     if value is None:
-        if type(None) in options:
+        if type(None) in options or Any in options or object in options:  # Any: checked by validate()
             return None
         raise _bad(value, kind, meta, where)
     for option in options:

@@ -8,7 +8,9 @@ Sets:
 * ``clean``, ``scenes`` and ``shadows``: `data/test/` with exact ground truth from the true object.
 
 Metrics are named ``<model>.<set>.<metric>`` (e.g. ``check.clean.map``), a stable
-interface: the metric names of `drwlc.metrics.score` plus ``images_per_s``.
+interface: the metric names of `drwlc.metrics.score` plus ``images_per_s``. With a declared
+symmetry of the object (``capture.symmetry``) every set also gets the theta and rotation errors
+modulo it (``theta_sym_*``, ``rot_sym_err_*``) beside the plain ones, and ADD-S for ADD.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from drwlc.detr.inference import DEFAULT_TOP_K
 from drwlc.errors import InputError
 from drwlc.io import atomic_write_text, read_rgb, write_json
 from drwlc.metrics import accumulated_cocoeval, match_poses, score
-from drwlc.poses import angle_error
+from drwlc.poses import angle_error, symmetric_theta_error, symmetry_period
 
 SETS = ("paper", "clean", "scenes", "shadows")
 
@@ -85,9 +87,9 @@ def paper_set(renderer, out_dir: Path, count: int, seed: int, size: int, fov_deg
 
 
 def evaluate_model(model, eval_set: EvalSet, batch_size: int, score_threshold: float, top_k: int,
-                   obj: "ObjectModel | None" = None, fov_deg: float = 40.0) -> tuple[dict, list[dict]]:
+                   obj: "ObjectModel | None" = None, fov_deg: float = 40.0, symmetry=None) -> tuple[dict, list[dict]]:
     """(metrics, results) of one model on one set (6-DoF metrics too with the object's model
-    `obj`); throughput is measured on the set."""
+    `obj`; errors modulo a declared `symmetry` too); throughput is measured on the set."""
     from drwlc.detr.inference import predict
 
     ids = [int(im["id"]) for im in eval_set.labels["images"]]
@@ -95,7 +97,7 @@ def evaluate_model(model, eval_set: EvalSet, batch_size: int, score_threshold: f
     results = predict(model, eval_set.images, score_threshold=score_threshold, top_k=top_k,
                       batch_size=batch_size, image_ids=ids)
     elapsed = time.perf_counter() - start
-    metrics = scored(eval_set, results, model, obj, fov_deg)
+    metrics = scored(eval_set, results, model, obj, fov_deg, symmetry)
     metrics["images_per_s"] = len(eval_set.images) / elapsed if elapsed > 0 else None
     return metrics, results
 
@@ -114,17 +116,21 @@ def precision_recall(labels: dict, results: list[dict], iou: float = 0.5) -> tup
     return recall, precision
 
 
-def pose_error_rows(model_name: str, eval_set: EvalSet, results: list[dict]) -> list[dict]:
-    """One row a found object: its true pose and the pose errors (for plots)."""
+def pose_error_rows(model_name: str, eval_set: EvalSet, results: list[dict], symmetry=None) -> list[dict]:
+    """One row a found object: its true pose and the pose errors (for plots); with a declared
+    `symmetry` also the theta error modulo it (``theta_sym_err``)."""
     rows = []
     for ann, det in match_poses(eval_set.labels, results):
         if det is None:
             continue
-        rows.append({"model": model_name, "set": eval_set.name, "theta": ann["theta"], "phi": ann["phi"],
-                     "gamma": ann["gamma"],
-                     "theta_err": float(angle_error(det["theta"], ann["theta"])),
-                     "phi_err": abs(det["phi"] - ann["phi"]),
-                     "gamma_rel_err": abs(det["gamma"] - ann["gamma"]) / ann["gamma"]})
+        row = {"model": model_name, "set": eval_set.name, "theta": ann["theta"], "phi": ann["phi"],
+               "gamma": ann["gamma"],
+               "theta_err": float(angle_error(det["theta"], ann["theta"])),
+               "phi_err": abs(det["phi"] - ann["phi"]),
+               "gamma_rel_err": abs(det["gamma"] - ann["gamma"]) / ann["gamma"]}
+        if symmetry_period(symmetry) is not None:
+            row["theta_sym_err"] = float(symmetric_theta_error(det["theta"], ann["theta"], symmetry))
+        rows.append(row)
     return rows
 
 
@@ -333,6 +339,17 @@ def tables_markdown(metrics: dict, paper: dict = PAPER_TABLE2, notes: str = "") 
             lines.append(f"| {model} | {set_name} | {_fmt(m['rot_err_mean_deg'])} | {_fmt(m['rot_err_median_deg'])} | "
                          f"{_fmt(m['trans_err_mean'])} | {_fmt(m['trans_err_rel_diameter'])} | "
                          f"{_fmt(m['add_recall'])} | {_fmt(m['acc_5deg_5cm'])} |")
+    sym_rows = [(model, set_name, m) for model, sets in metrics.items() for set_name, m in sets.items()
+                if m.get("theta_sym_median_deg") is not None]
+    if sym_rows:
+        lines += ["", "## Modulo the object's symmetry (capture.symmetry)", "",
+                  "The same errors with the poses the object's declared symmetry makes alike counted as one.", "",
+                  "| model | set | theta mean | theta median | theta sym mean | theta sym median | rotation sym median |",
+                  "|---|---|---|---|---|---|---|"]
+        for model, set_name, m in sym_rows:
+            lines.append(f"| {model} | {set_name} | {_fmt(m['theta_mean_deg'])} | {_fmt(m['theta_median_deg'])} | "
+                         f"{_fmt(m['theta_sym_mean_deg'])} | {_fmt(m['theta_sym_median_deg'])} | "
+                         f"{_fmt(m.get('rot_sym_err_median_deg'))} |")
     if notes:
         lines += ["", notes]
     return "\n".join(lines) + "\n"
@@ -386,9 +403,10 @@ class ObjectModel:
     symmetric: bool = False
 
 
-def load_object_model(test: Path) -> ObjectModel | None:
+def load_object_model(test: Path, symmetric: bool = False) -> ObjectModel | None:
     """The mesh the testsets stage wrote in BOP layout (`models/`, millimetres), or None when
-    there is none (a real capture: no exact model, no 6-DoF metrics)."""
+    there is none (a real capture: no exact model, no 6-DoF metrics); `symmetric`: score
+    ADD-S (a declared symmetry)."""
     from drwlc.bop import DEFAULT_OBJ_ID, MM_PER_UNIT, obj_name, read_models_info
     from drwlc.mesh import read_ply
 
@@ -397,21 +415,23 @@ def load_object_model(test: Path) -> ObjectModel | None:
         return None
     info = read_models_info(models / "models_info.json")[DEFAULT_OBJ_ID]
     mesh = read_ply(models / f"{obj_name(DEFAULT_OBJ_ID)}.ply").scaled(1.0 / MM_PER_UNIT)
-    return ObjectModel(np.unique(mesh.vertices, axis=0), float(info["diameter"]) / MM_PER_UNIT)
+    return ObjectModel(np.unique(mesh.vertices, axis=0), float(info["diameter"]) / MM_PER_UNIT, symmetric)
 
 
-def scored(eval_set: EvalSet, results: list[dict], model, obj: ObjectModel | None, fov_deg: float) -> dict:
+def scored(eval_set: EvalSet, results: list[dict], model, obj: ObjectModel | None, fov_deg: float,
+           symmetry=None) -> dict:
     """`drwlc.metrics.score` of results, with the 6-DoF metrics where the set has exact R, t
-    (results without their own R, t get the detection's: `drwlc.camera.with_Rt`)."""
+    (results without their own R, t get the detection's: `drwlc.camera.with_Rt`), and the
+    errors modulo a declared `symmetry`."""
     from drwlc.camera import with_Rt
     from drwlc.metrics import has_Rt
 
     if obj is None or not has_Rt(eval_set.labels["annotations"]):
-        return score(eval_set.labels, results)
+        return score(eval_set.labels, results, symmetry=symmetry)
     cams = dict(zip((int(im["id"]) for im in eval_set.labels["images"]), set_intrinsics(eval_set, fov_deg)))
     if not has_Rt(results):
         results = with_Rt(results, cams, model)
-    return score(eval_set.labels, results, obj.points, obj.diameter, obj.symmetric)
+    return score(eval_set.labels, results, obj.points, obj.diameter, obj.symmetric, symmetry)
 
 
 def refined_results(refiner, model, eval_set: EvalSet, cfg: EvaluateConfig, fov_deg: float) -> tuple[EvalSet, list, dict]:
@@ -461,11 +481,13 @@ def load_eval_sets(cfg: EvaluateConfig, label_cfg, renderer, watch_meta: dict, t
     return sets
 
 
-def run_evaluate(cfg: EvaluateConfig, label_cfg, refine_cfg, models: dict, nerf, watch, test, reports) -> dict:
+def run_evaluate(cfg: EvaluateConfig, label_cfg, refine_cfg, models: dict, nerf, watch, test, reports,
+                 symmetry=None) -> dict:
     """The evaluate stage: each model of `models` ({name: checkpoint}) on each set, and
     `refined`, the model `cfg.refine_model` with render-and-compare refinement (`refine_cfg`,
     a `drwlc.refine.RefineConfig`); writes `reports`/evaluate/ (metrics.json, plot tables,
-    figures) and `reports`/tables.md; returns the metrics {model: {set: {metric}}}."""
+    figures) and `reports`/tables.md; returns the metrics {model: {set: {metric}}}. A declared
+    `symmetry` (``capture.symmetry``) adds the errors modulo it."""
     import torch
 
     from drwlc.detr.inference import load_model
@@ -483,7 +505,7 @@ def run_evaluate(cfg: EvaluateConfig, label_cfg, refine_cfg, models: dict, nerf,
     renderer = load_renderer(nerf)
     with tempfile.TemporaryDirectory(prefix="drwlc-paper-") as tmp:
         eval_sets = load_eval_sets(cfg, label_cfg, renderer, meta, Path(test), Path(tmp))
-    obj = load_object_model(Path(test))
+    obj = load_object_model(Path(test), symmetric=symmetry_period(symmetry) is not None)
 
     out = Path(reports) / "evaluate"
     metrics, rows, curves, scene_results, loaded = {}, [], {}, {}, {}
@@ -491,9 +513,9 @@ def run_evaluate(cfg: EvaluateConfig, label_cfg, refine_cfg, models: dict, nerf,
         model = loaded[model_name] = load_model(path)
         for es in eval_sets:
             m, results = evaluate_model(model, es, cfg.batch_size, cfg.score_threshold, cfg.top_k, obj,
-                                        meta["fov_deg"])
+                                        meta["fov_deg"], symmetry)
             metrics.setdefault(model_name, {})[es.name] = m
-            rows += pose_error_rows(model_name, es, results)
+            rows += pose_error_rows(model_name, es, results, symmetry)
             curves[f"{model_name}/{es.name}"] = precision_recall(es.labels, results)
             scene_results.setdefault(model_name, {})[es.name] = (es, results)
             print(f"evaluate: {model_name}/{es.name}: mAP {m['map']:.3f}, AP50 {m['ap50']:.3f}, "
@@ -505,9 +527,9 @@ def run_evaluate(cfg: EvaluateConfig, label_cfg, refine_cfg, models: dict, nerf,
         refiner = Refiner(renderer, refine_cfg)
         for es in eval_sets:
             subset, results, stats = refined_results(refiner, loaded[cfg.refine_model], es, cfg, meta["fov_deg"])
-            m = {**scored(subset, results, loaded[cfg.refine_model], obj, meta["fov_deg"]), **stats}
+            m = {**scored(subset, results, loaded[cfg.refine_model], obj, meta["fov_deg"], symmetry), **stats}
             metrics.setdefault("refined", {})[es.name] = m
-            rows += pose_error_rows("refined", subset, results)
+            rows += pose_error_rows("refined", subset, results, symmetry)
             refined_sets[es.name] = (subset, results)
             print(f"evaluate: refined/{es.name}: theta {m['theta_mean_deg']:.2f} (median {m['theta_median_deg']:.2f}) "
                   f"deg, phi {m['phi_mean_deg']:.2f} ({m['phi_median_deg']:.2f}) deg, "

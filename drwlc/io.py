@@ -85,7 +85,17 @@ def write_png(path: str | os.PathLike, rgb: np.ndarray) -> None:
 
 
 def read_rgb(path: str | os.PathLike) -> np.ndarray:
-    """Read an image as RGB uint8 (H, W, 3); InputError if missing or unreadable."""
+    """Read an image as RGB uint8 (H, W, 3); InputError if missing or unreadable.
+    An alpha channel is composited on the white backdrop."""
+    rgb, alpha = read_rgba(path)
+    if alpha is not None:
+        rgb = _composite_on_white(rgb, alpha)
+    return rgb
+
+
+def read_rgba(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | None]:
+    """Read an image as RGB uint8 (H, W, 3) and its alpha channel uint8 (H, W), None when it
+    has none; InputError if missing or unreadable."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: image not found")
@@ -96,19 +106,26 @@ def read_rgb(path: str | os.PathLike) -> np.ndarray:
     if img.dtype != np.uint8:
         img = (img / (65535.0 if img.dtype == np.uint16 else img.max() or 1) * 255).astype(np.uint8)
     if img.ndim == 2:
-        img = cv2.cvtColor(img, cv2.COLOR_GRAY2RGB)
-    elif img.shape[2] == 4:
-        img = _composite_on_white(img)
-    else:
-        img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
-    return img
+        return cv2.cvtColor(img, cv2.COLOR_GRAY2RGB), None
+    if img.shape[2] == 4:
+        return np.ascontiguousarray(img[..., 2::-1]), np.ascontiguousarray(img[..., 3])
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB), None
 
 
-def _composite_on_white(bgra: np.ndarray) -> np.ndarray:
+def _composite_on_white(rgb: np.ndarray, alpha: np.ndarray) -> np.ndarray:
     # A NeRF-synthetic RGBA image has a transparent backdrop; the rig's backdrop is white.
-    a = bgra[..., 3:4].astype(np.float32) / 255.0
-    rgb = bgra[..., 2::-1].astype(np.float32)
-    return np.clip(rgb * a + 255.0 * (1 - a), 0, 255).round().astype(np.uint8)
+    a = alpha[..., None].astype(np.float32) / 255.0
+    return np.clip(rgb.astype(np.float32) * a + 255.0 * (1 - a), 0, 255).round().astype(np.uint8)
+
+
+def read_gray(path: str | os.PathLike, what: str = "mask") -> np.ndarray:
+    """Read an image as gray uint8 (H, W) (a soft mask: 255 the object); InputError naming it."""
+    path = Path(path)
+    data = np.fromfile(str(path), dtype=np.uint8) if path.is_file() else np.zeros(0, np.uint8)
+    img = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE) if data.size else None
+    if img is None:
+        raise InputError(f"{path}: {what} not found or unreadable")
+    return img
 
 
 def read_mask(path: str | os.PathLike) -> np.ndarray:

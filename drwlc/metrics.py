@@ -14,7 +14,11 @@ sets). Inputs are a COCO labels dict (`drwlc.coco`) and a COCO results list
   ``theta_median_deg`` (wrap-aware, `drwlc.poses.angle_error`), ``phi_mean_deg`` /
   ``phi_median_deg``, ``gamma_abs_err`` / ``gamma_rel_err`` (means of |dg| and
   |dg| / g) and their medians ``gamma_abs_err_median`` / ``gamma_rel_err_median``;
-* ``found_share``: the share of ground-truth objects found; ``n_gt``, ``n_found``.
+* ``found_share``: the share of ground-truth objects found; ``n_gt``, ``n_found``;
+* with a declared symmetry of the object about its up axis (``capture.symmetry``: n-fold or
+  ``"continuous"``, `drwlc.poses.symmetry_period`) also ``theta_sym_mean_deg`` /
+  ``theta_sym_median_deg``: the theta error modulo the symmetry
+  (`drwlc.poses.symmetric_theta_error`), beside the plain one.
 
 6-DoF pose metrics (`pose_metrics`, ``POSE_METRIC_NAMES``; `score` adds them when given the
 object's model points and diameter) for annotations and results that carry the object-to-camera
@@ -26,6 +30,8 @@ matched pairs:
   ``trans_err_rel_diameter`` the mean as a share of the object's diameter;
 * ``add_mean``: mean ADD of found objects (ADD-S for a symmetric object): the mean distance of
   the model points under the two poses (ADD-S: to the nearest point under the other pose);
+* with a declared symmetry ``rot_sym_err_mean_deg`` / ``rot_sym_err_median_deg``: the rotation
+  error modulo it (`drwlc.poses.symmetric_rotation_error_deg`);
 * ``add_recall``: the share of ground-truth objects whose ADD(-S) is below 0.1 x diameter, and
   ``acc_5deg_5cm`` of those within 5 degrees and 5 cm (0.05 scene units, metres): a missed
   object counts as a failure, as in the pose literature.
@@ -43,12 +49,14 @@ import numpy as np
 
 from drwlc.boxes import box_iou
 from drwlc.errors import InputError
-from drwlc.poses import angle_error, rotation_error_deg
+from drwlc.poses import (angle_error, rotation_error_deg, symmetric_rotation_error_deg, symmetric_theta_error,
+                         symmetry_period)
 
 MATCH_IOU = 0.5
 METRIC_NAMES = ("map", "ap50", "ap75", "theta_mean_deg", "theta_median_deg", "phi_mean_deg", "phi_median_deg",
                 "gamma_abs_err", "gamma_rel_err", "gamma_abs_err_median", "gamma_rel_err_median",
                 "found_share", "n_gt", "n_found")
+SYMMETRY_METRIC_NAMES = ("theta_sym_mean_deg", "theta_sym_median_deg")  # with a declared symmetry only
 
 
 def cocoeval_ground_truth(labels: dict) -> dict:
@@ -114,15 +122,18 @@ def match_poses(labels: dict, results: list[dict], iou_threshold: float = MATCH_
     return pairs
 
 
-def pose_errors(labels: dict, results: list[dict]) -> dict:
-    """The pose part of `score`: errors over found objects and the share found."""
+def pose_errors(labels: dict, results: list[dict], symmetry=None) -> dict:
+    """The pose part of `score`: errors over found objects and the share found (and the theta
+    error modulo a declared `symmetry`, see the module docstring)."""
     pairs = match_poses(labels, results)
     found = [(a, p) for a, p in pairs if p is not None]
     out: dict = {"n_gt": len(pairs), "n_found": len(found),
                  "found_share": (len(found) / len(pairs)) if pairs else None}
+    symmetric = symmetry_period(symmetry) is not None
     if not found:
         for k in ("theta_mean_deg", "theta_median_deg", "phi_mean_deg", "phi_median_deg", "gamma_abs_err",
-                  "gamma_rel_err", "gamma_abs_err_median", "gamma_rel_err_median"):
+                  "gamma_rel_err", "gamma_abs_err_median", "gamma_rel_err_median") + (
+                      SYMMETRY_METRIC_NAMES if symmetric else ()):
             out[k] = None
         return out
     gt = np.array([[a["theta"], a["phi"], a["gamma"]] for a, _ in found], dtype=np.float64)
@@ -135,11 +146,15 @@ def pose_errors(labels: dict, results: list[dict]) -> dict:
                 "phi_mean_deg": float(phi.mean()), "phi_median_deg": float(np.median(phi)),
                 "gamma_abs_err": float(g_abs.mean()), "gamma_rel_err": float(g_rel.mean()),
                 "gamma_abs_err_median": float(np.median(g_abs)), "gamma_rel_err_median": float(np.median(g_rel))})
+    if symmetric:
+        theta_sym = symmetric_theta_error(pr[:, 0], gt[:, 0], symmetry)
+        out.update({"theta_sym_mean_deg": float(theta_sym.mean()), "theta_sym_median_deg": float(np.median(theta_sym))})
     return out
 
 
 POSE_METRIC_NAMES = ("rot_err_mean_deg", "rot_err_median_deg", "trans_err_mean", "trans_err_median",
                      "trans_err_rel_diameter", "add_mean", "add_recall", "acc_5deg_5cm", "n_pose")
+SYMMETRY_POSE_METRIC_NAMES = ("rot_sym_err_mean_deg", "rot_sym_err_median_deg")  # with a declared symmetry only
 ADD_FRACTION = 0.1  # ADD(-S) counts as correct below this x the object's diameter
 DEG_LIMIT, DIST_LIMIT = 5.0, 0.05  # 5 degrees, 5 cm in metres (scene units)
 
@@ -203,13 +218,16 @@ def deg_cm_accuracy(rot_err_deg, trans_err, n_total: int, deg: float = DEG_LIMIT
     return float(ok.sum() / n_total)
 
 
-def pose_metrics(labels: dict, results: list[dict], points, diameter: float, symmetric: bool = False) -> dict:
+def pose_metrics(labels: dict, results: list[dict], points, diameter: float, symmetric: bool = False,
+                 symmetry=None) -> dict:
     """The 6-DoF pose metrics (POSE_METRIC_NAMES, see the module docstring) of results against
     labels whose annotations and results carry R and t; `points` (P, 3) are the object's model
-    points and `diameter` its diameter, both in scene units (`drwlc.mesh.ObjectMesh`)."""
+    points and `diameter` its diameter, both in scene units (`drwlc.mesh.ObjectMesh`); ADD-S
+    when `symmetric`, and the rotation error modulo a declared `symmetry` too."""
     pairs = match_poses(labels, results)
     found = [(a, p) for a, p in pairs if p is not None]
-    out: dict = {k: None for k in POSE_METRIC_NAMES}
+    declared = symmetry_period(symmetry) is not None
+    out: dict = {k: None for k in POSE_METRIC_NAMES + (SYMMETRY_POSE_METRIC_NAMES if declared else ())}
     out["n_pose"] = len(found)
     if not pairs:
         return out
@@ -224,6 +242,10 @@ def pose_metrics(labels: dict, results: list[dict], points, diameter: float, sym
         out.update({"rot_err_mean_deg": float(rot.mean()), "rot_err_median_deg": float(np.median(rot)),
                     "trans_err_mean": float(trans.mean()), "trans_err_median": float(np.median(trans)),
                     "trans_err_rel_diameter": float(trans.mean() / diameter), "add_mean": float(add.mean())})
+        if declared:
+            rot_sym = symmetric_rotation_error_deg(r_pred, r_true, symmetry)
+            out.update({"rot_sym_err_mean_deg": float(rot_sym.mean()),
+                        "rot_sym_err_median_deg": float(np.median(rot_sym))})
     else:
         rot = trans = add = np.zeros(0)
     out["add_recall"] = recall_below(add, ADD_FRACTION * diameter, len(pairs))
@@ -232,17 +254,19 @@ def pose_metrics(labels: dict, results: list[dict], points, diameter: float, sym
 
 
 def score(labels: dict, results: list[dict], points=None, diameter: float | None = None,
-          symmetric: bool = False) -> dict:
-    """All metrics as one flat dict, keys in METRIC_NAMES order; with the object's model
-    `points` and `diameter` also the POSE_METRIC_NAMES of `pose_metrics` (None each when the
-    annotations or results carry no R, t)."""
-    merged = {**coco_ap(labels, results), **pose_errors(labels, results)}
-    out = {k: merged[k] for k in METRIC_NAMES}
+          symmetric: bool = False, symmetry=None) -> dict:
+    """All metrics as one flat dict, keys in METRIC_NAMES order (then SYMMETRY_METRIC_NAMES with
+    a declared `symmetry`); with the object's model `points` and `diameter` also the
+    POSE_METRIC_NAMES of `pose_metrics` (None each when the annotations or results carry no R, t)."""
+    merged = {**coco_ap(labels, results), **pose_errors(labels, results, symmetry)}
+    names = METRIC_NAMES + (SYMMETRY_METRIC_NAMES if symmetry_period(symmetry) is not None else ())
+    out = {k: merged[k] for k in names}
     if points is not None:
         if diameter is None:
             raise ValueError("score: points need the object's diameter")
         if has_Rt(labels["annotations"]) and has_Rt(results):
-            out.update(pose_metrics(labels, results, points, diameter, symmetric))
+            out.update(pose_metrics(labels, results, points, diameter, symmetric, symmetry))
         else:
-            out.update({k: None for k in POSE_METRIC_NAMES})
+            names = POSE_METRIC_NAMES + (SYMMETRY_POSE_METRIC_NAMES if symmetry_period(symmetry) is not None else ())
+            out.update({k: None for k in names})
     return out

@@ -64,6 +64,43 @@ def angle_error(pred, true, periodic: bool = True):
     return lib.minimum(d, 360.0 - d)
 
 
+# capture.symmetry's value for an object that looks the same from every azimuth (a bottle).
+CONTINUOUS = "continuous"
+
+
+def symmetry_period(symmetry) -> float | None:
+    """The azimuth period in degrees of a declared symmetry about the object's up axis (z):
+    360 / n for n-fold, 0 for ``"continuous"``, None for none (null or 1)."""
+    if symmetry is None or symmetry == 1:
+        return None
+    if symmetry == CONTINUOUS:
+        return 0.0
+    return 360.0 / int(symmetry)
+
+
+def check_symmetry(symmetry, where: str) -> None:
+    """InputError unless `symmetry` is null, an integer n >= 1 (n-fold) or "continuous"."""
+    if symmetry is None or symmetry == CONTINUOUS:
+        return
+    if isinstance(symmetry, bool) or not isinstance(symmetry, int) or not 1 <= symmetry <= 360:
+        raise InputError(f"{where}={symmetry!r} must be null, an integer n in [1, 360] (n-fold symmetry "
+                         f"about the object's up axis) or {CONTINUOUS}")
+
+
+def symmetric_theta_error(pred, true, symmetry):
+    """Azimuth error in degrees modulo the object's symmetry (`symmetry_period`): the least
+    wrap-aware error over the turns about z that leave the object unchanged; plain
+    `angle_error` without a symmetry, 0 for a continuous one."""
+    period = symmetry_period(symmetry)
+    if period is None:
+        return angle_error(pred, true)
+    lib = _lib(pred)
+    if period == 0.0:
+        return lib.zeros_like(lib.abs(pred - true))
+    d = lib.remainder(lib.abs(pred - true), period)
+    return lib.minimum(d, period - d)
+
+
 def camera_position(theta, phi, gamma):
     """Camera centre(s) (..., 3) for viewpoints in degrees and scene units."""
     lib = _lib(theta)
@@ -127,6 +164,21 @@ def rig_viewpoints(radius: float, top_elevation: float = 90.0,
     rows = [(i * 360.0 / loop_cameras, phi, radius) for phi in loop_elevations for i in range(loop_cameras)]
     rows += [(i * 360.0 / top_cameras, top_elevation, radius) for i in range(top_cameras)]
     return np.asarray(rows, dtype=np.float64)
+
+
+def common_centre(c2w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares point nearest to every camera's optical axis (c2w (N, 4, 4), OpenGL axes),
+    and each axis' distance to it (inf for a camera that has the point behind it)."""
+    o = c2w[:, :3, 3]
+    a = -c2w[:, :3, 2]
+    a = a / np.linalg.norm(a, axis=1, keepdims=True)
+    proj = np.eye(3)[None] - a[:, :, None] * a[:, None, :]
+    p = np.linalg.lstsq(proj.sum(0), (proj @ o[:, :, None]).sum(0)[:, 0], rcond=None)[0]
+    off = p - o
+    along = (off * a).sum(1)
+    dist = np.linalg.norm(off - along[:, None] * a, axis=1)
+    dist = np.where(along > 0, dist, np.inf)  # behind the camera: not looked at
+    return p, dist
 
 
 def focal_from_fov(fov_deg: float, width: int) -> float:
@@ -233,6 +285,22 @@ def rotation_error_deg(r_pred, r_true) -> np.ndarray:
     rel = np.swapaxes(np.asarray(r_pred, dtype=np.float64), -1, -2) @ np.asarray(r_true, dtype=np.float64)
     cos = (np.trace(rel, axis1=-2, axis2=-1) - 1.0) / 2.0
     return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+def symmetric_rotation_error_deg(r_pred, r_true, symmetry) -> np.ndarray:
+    """Geodesic angle (degrees) between rotations (..., 3, 3) modulo the object's symmetry about
+    its z axis (`symmetry_period`): the least error over the object's turns that leave it
+    unchanged, R_true Rz(k period); for a continuous symmetry the angle between the two poses'
+    z axes (the least over every turn about z). Plain `rotation_error_deg` without a symmetry."""
+    period = symmetry_period(symmetry)
+    r_pred, r_true = np.asarray(r_pred, dtype=np.float64), np.asarray(r_true, dtype=np.float64)
+    if period is None:
+        return rotation_error_deg(r_pred, r_true)
+    if period == 0.0:
+        cos = (r_pred[..., :, 2] * r_true[..., :, 2]).sum(-1)
+        return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    turns = [rotation_about(np.array([0.0, 0.0, 1.0]), np.radians(k * period)) for k in range(int(round(360 / period)))]
+    return np.min([rotation_error_deg(r_pred, r_true @ turn) for turn in turns], axis=0)
 
 
 # OpenGL camera axes (x right, y up, looking down -z) to OpenCV's (x right, y down, z forward).
@@ -409,6 +477,24 @@ def read_transforms(path: str | os.PathLike, check_images: bool = True) -> Trans
     fov = doc["camera_angle_x"]
     if not isinstance(fov, (int, float)) or not (0.0 < fov < math.pi):
         raise InputError(f"{path}: camera_angle_x={fov!r} must be a number of radians in (0, pi)")
+    return Transforms(camera_angle_x=float(fov), frames=read_frames(path, doc, check_images))
+
+
+def read_capture_transforms(path: str | os.PathLike) -> tuple[dict, list[Frame]]:
+    """A user's transforms.json (nerfstudio / instant-ngp): the parsed document and its
+    frames, checked as `read_transforms` checks them, with no demand on the intrinsics'
+    fields (`drwlc.camera.frame_intrinsics` reads those, globally or per frame)."""
+    path = Path(path)
+    doc = read_json(path, "transforms.json")
+    if not isinstance(doc, dict):
+        raise InputError(f"{path}: expected a JSON object with frames")
+    return doc, read_frames(path, doc)
+
+
+def read_frames(path: Path, doc: dict, check_images: bool = True) -> list[Frame]:
+    """The frames of a transforms.json document `doc` read from `path`: each one's
+    file_path (resolved against the file's folder when `check_images`) and its
+    camera-to-world transform_matrix (4 x 4, or 3 x 4 with the last row implied)."""
     frames_doc = doc.get("frames")
     if not isinstance(frames_doc, list) or not frames_doc:
         raise InputError(f"{path}: missing or empty field frames")
@@ -432,7 +518,20 @@ def read_transforms(path: str | os.PathLike, check_images: bool = True) -> Trans
         if check_images:
             file_path = _resolve_image(path.parent, file_path, where)
         frames.append(Frame(file_path=file_path, c2w=m))
-    return Transforms(camera_angle_x=float(fov), frames=frames)
+    return frames
+
+
+def rig_geometry(transforms_path: str | os.PathLike) -> tuple[float, float]:
+    """(radius, fov_deg) of a rig capture's transforms.json: the rig radius the capture stage
+    resolved and recorded (`rig_radius`), or the median camera distance of its frames where it
+    is absent, and its horizontal field of view. Every stage after the capture reads the rig's
+    size here rather than re-deriving it from params."""
+    path = Path(transforms_path)
+    transforms = read_transforms(path, check_images=False)
+    radius = read_json(path, "transforms.json").get("rig_radius")
+    if isinstance(radius, bool) or not isinstance(radius, (int, float)) or not radius > 0:
+        radius = float(np.median([f.viewpoint[2] for f in transforms.frames]))
+    return float(radius), transforms.fov_deg
 
 
 def _resolve_image(root: Path, file_path: str, where: str) -> str:

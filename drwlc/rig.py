@@ -8,8 +8,14 @@ balance, sensor noise, slight blur, light from a fixed direction). It writes
 * ``<gt>/masks/NNN.png`` and ``<gt>/boxes.json`` (COCO): exact ground truth for tests
   and evaluation only; a separate folder so no training stage can depend on it.
 
-`import_capture` validates a user's folder (images + transforms.json, any resolution)
-and writes it into the same ``<rig>`` layout.
+The rig radius is resolved once, here (``capture.radius``: a number, or ``auto`` to size the
+rig to the object's bounding sphere, `CaptureConfig.rig_radius`), and recorded in
+``<rig>/transforms.json`` as ``rig_radius``: watch, check, learn's pose code, the test sets and
+the backgrounds read it there (`drwlc.poses.rig_geometry`) instead of re-deriving it.
+
+`import_capture` validates a user's folder (nerfstudio / instant-ngp transforms.json, images of
+any size and camera, masks in the alpha channel or ``masks/``) and writes it into the same
+``<rig>`` layout: the masked object on the white backdrop, in the rig's render camera.
 """
 
 from __future__ import annotations
@@ -17,6 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
@@ -26,8 +33,9 @@ from drwlc.coco import CocoBuilder
 from drwlc.config import knob
 from drwlc.effects import CameraEffects
 from drwlc.errors import InputError
-from drwlc.io import atomic_dir, read_rgb, write_png
-from drwlc.poses import Frame, Transforms, read_transforms, rig_viewpoints, viewpoint_to_c2w, write_transforms
+from drwlc.io import atomic_dir, read_rgb, read_rgba, write_png
+from drwlc.poses import (Frame, Intrinsics, Transforms, check_symmetry, common_centre, read_capture_transforms,
+                         read_transforms, rig_geometry, rig_viewpoints, viewpoint_to_c2w, write_transforms)
 
 # Distinct purposes get distinct random streams from one seed, so the held-out
 # and test sets can never share draws with anything used for training.
@@ -42,6 +50,9 @@ def rng_for(seed: int, stream: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([int(seed), int(stream)]))
 
 
+AUTO = "auto"  # capture.radius: sized to the object (`rig_radius`)
+
+
 @dataclass(frozen=True)
 class CaptureConfig:
     """The `capture` section of params.yaml (defaults: params.yaml's)."""
@@ -52,7 +63,11 @@ class CaptureConfig:
     object: str = knob(DEFAULT_OBJECT)       # a URDF inside pybullet_data, or a path
     size: int = knob(128, 16, 2048)          # image width = height in pixels
     fov_deg: float = knob(40.0, 5.0, 120.0)  # horizontal field of view
-    radius: float = knob(1.3, 0.1, 100.0)    # rig radius (camera distance, scene units)
+    # rig radius (camera distance, scene units) in [0.1, 100], or auto: sized to the object (`rig_radius`)
+    radius: Any = knob(1.3)
+    fill: float = knob(0.6, 0.05, 1.0)       # radius auto: bounding sphere radius / the image's half-width there
+    # null, n (n-fold symmetry about the object's up axis, z) or continuous: evaluate also scores theta modulo it
+    symmetry: Any = knob(None)
     top_elevation: float = knob(90.0, 60.0, 90.0)  # elevation of the 4-camera top ring
     light_direction: list = knob([0.6, 0.4, 1.0], length=3, items=(-1e6, 1e6))  # world direction toward the light
     heldout_views: int = knob(24, 1, 10000)  # exact renders at poses off the rig, for NeRF quality
@@ -62,22 +77,39 @@ class CaptureConfig:
     def validate(self, where) -> None:
         if not np.linalg.norm(self.light_direction) > 0:
             raise where.error(".light_direction must be a non-zero 3-vector")
+        r = self.radius
+        if r != AUTO and (isinstance(r, bool) or not isinstance(r, (int, float)) or not 0.1 <= r <= 100.0):
+            raise where.error(f".radius={r!r} must be a number in [0.1, 100] (scene units) or {AUTO}")
+        check_symmetry(self.symmetry, f"{where}.symmetry")
 
     def lighting(self):
         from drwlc.sim import Lighting  # lazy: pybullet only where the simulator runs
 
         return Lighting(direction=tuple(float(v) for v in self.light_direction))
 
+    def rig_radius(self, bounding_radius: float) -> float:
+        """The rig radius for an object whose bounding sphere has `bounding_radius`: the number
+        given, or with ``radius: auto`` the distance at which that sphere's radius is `fill` of
+        the image's half-width (so any object fills a similar share of the image and never
+        leaves it; the demo racecar gets 1.31 at the default fill and field of view)."""
+        if self.radius != AUTO:
+            return float(self.radius)
+        return float(bounding_radius / (self.fill * math.tan(math.radians(self.fov_deg) / 2.0)))
+
 
 def simulate_capture(cfg: CaptureConfig, rig_dir: Path, gt_dir: Path) -> Transforms:
-    """Render the rig's 52 views with camera effects; write images, poses and ground truth."""
+    """Render the rig's 52 views with camera effects; write images, poses and ground truth.
+
+    The rig radius is resolved here, once (`CaptureConfig.rig_radius`), and recorded in
+    transforms.json (``rig_radius``, with the object's ``object_radius``) for every later stage."""
     from drwlc.sim import Simulator
 
-    viewpoints = rig_viewpoints(cfg.radius, cfg.top_elevation)
     rng = rng_for(cfg.seed, STREAM_CAPTURE)
     frames, gt = [], CocoBuilder(info={"description": "exact ground truth of the rig capture"})
     with atomic_dir(rig_dir) as rig_tmp, atomic_dir(gt_dir) as gt_tmp, Simulator(cfg.object, cfg.lighting()) as sim:
-        for i, (theta, phi, gamma) in enumerate(tqdm(viewpoints, desc="capture", unit="view")):
+        radius = cfg.rig_radius(sim.bounding_radius)
+        for i, (theta, phi, gamma) in enumerate(tqdm(rig_viewpoints(radius, cfg.top_elevation), desc="capture",
+                                                     unit="view")):
             c2w = viewpoint_to_c2w(theta, phi, gamma)
             out = sim.render(c2w, cfg.size, cfg.fov_deg)
             name = f"images/{i:03d}.png"
@@ -90,29 +122,29 @@ def simulate_capture(cfg: CaptureConfig, rig_dir: Path, gt_dir: Path) -> Transfo
                 gt.add_annotation(image_id, box, theta, phi, gamma)
         transforms = Transforms(camera_angle_x=math.radians(cfg.fov_deg), frames=frames)
         write_transforms(rig_tmp / "transforms.json", transforms,
-                         extra={"rig_radius": cfg.radius, "source": "simulate"})
+                         extra={"rig_radius": radius, "object_radius": sim.bounding_radius, "source": "simulate"})
         gt.write(gt_tmp / "boxes.json")
     return transforms
 
 
-def heldout_viewpoints(cfg: CaptureConfig) -> np.ndarray:
-    """Random poses off the rig's loops (for NeRF quality), from their own random stream."""
+def heldout_viewpoints(cfg: CaptureConfig, radius: float) -> np.ndarray:
+    """Random poses off the rig's loops at the rig `radius` (for NeRF quality), from their own random stream."""
     rng = rng_for(cfg.seed, STREAM_HELDOUT)
     theta = rng.uniform(0.0, 360.0, cfg.heldout_views)
     # Elevations between and around the loops, never exactly on a rig loop.
     phi = rng.uniform(5.0, 85.0, cfg.heldout_views)
     on_loop = np.isin(np.round(phi, 3), (0.0, 30.0, 60.0, 90.0))
     phi[on_loop] += 1.0
-    return np.stack([theta, phi, np.full_like(theta, cfg.radius)], 1)
+    return np.stack([theta, phi, np.full_like(theta, radius)], 1)
 
 
-def render_heldout(cfg: CaptureConfig, out_dir: Path) -> None:
+def render_heldout(cfg: CaptureConfig, out_dir: Path, radius: float) -> None:
     """Exact renders (no camera effects) and masks at held-out poses, as transforms.json."""
     from drwlc.sim import Simulator
 
     frames = []
     with atomic_dir(out_dir) as tmp, Simulator(cfg.object, cfg.lighting()) as sim:
-        for i, (theta, phi, gamma) in enumerate(tqdm(heldout_viewpoints(cfg), desc="heldout", unit="view")):
+        for i, (theta, phi, gamma) in enumerate(tqdm(heldout_viewpoints(cfg, radius), desc="heldout", unit="view")):
             c2w = viewpoint_to_c2w(theta, phi, gamma)
             out = sim.render(c2w, cfg.size, cfg.fov_deg)
             write_png(tmp / f"images/{i:03d}.png", out["rgb"])
@@ -122,24 +154,102 @@ def render_heldout(cfg: CaptureConfig, out_dir: Path) -> None:
                          extra={"ground_truth": True, "masks": "masks"})
 
 
-def import_capture(folder: Path, rig_dir: Path) -> Transforms:
-    """Validate a user's capture (images + transforms.json) and copy it into the rig layout."""
+MASK_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".webp", ".tif", ".tiff")
+
+
+def frame_mask_path(folder: Path, frame_doc: dict, file_path: str) -> Path | None:
+    """Where a frame's object mask is: its ``mask_path`` (nerfstudio), else a file of the
+    image's name (any image suffix) in ``<folder>/masks/``, else None (the alpha channel, if any)."""
+    if frame_doc.get("mask_path"):
+        return folder / str(frame_doc["mask_path"])
+    stem = Path(file_path).stem
+    for suffix in MASK_SUFFIXES:
+        candidate = folder / "masks" / f"{stem}{suffix}"
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def frame_alpha(folder: Path, frame_doc: dict, file_path: str, rgba_alpha) -> tuple[np.ndarray | None, str]:
+    """A frame's object mask as float32 (H, W) in [0, 1] and where it came from ("masks",
+    "alpha" or "none"): a mask file wins over the image's alpha channel."""
+    from drwlc.io import read_gray
+
+    path = frame_mask_path(folder, frame_doc, file_path)
+    if path is not None:
+        return read_gray(path, "mask").astype(np.float32) / 255.0, "masks"
+    if rgba_alpha is not None:
+        return rgba_alpha.astype(np.float32) / 255.0, "alpha"
+    return None, "none"
+
+
+def on_white(rgb: np.ndarray, alpha: np.ndarray | None, source, target, where: str) -> np.ndarray:
+    """A frame (uint8 RGB, object mask `alpha` or None) seen by the rig's `target` camera, the
+    object on the white backdrop. Premultiplied, so no backdrop colour bleeds into the edge.
+    Where the target sees past the image, the backdrop is white: true only when the object lies
+    wholly inside the image, so a mask touching the border there is refused."""
+    from drwlc.camera import reaches_outside, remap_to_camera
+
+    if alpha is None:  # no mask: the capture's backdrop is white already
+        return to_uint8(remap_to_camera(rgb.astype(np.float32), source, target, border=255.0))
+    if reaches_outside(source, target) and _touches_border(alpha):
+        raise InputError(f"{where}: the object touches the image border and the rig's view reaches past it; "
+                         f"lower capture.fov_deg to at most {source.widest_square_fov():.1f}")
+    a = remap_to_camera(alpha, source, target, border=0.0)
+    premultiplied = remap_to_camera(rgb.astype(np.float32) * alpha[..., None], source, target, border=0.0)
+    return to_uint8(premultiplied + 255.0 * (1.0 - a[..., None]))
+
+
+def _touches_border(alpha: np.ndarray, level: float = 0.5) -> bool:
+    return bool((alpha[0] > level).any() or (alpha[-1] > level).any() or (alpha[:, 0] > level).any()
+                or (alpha[:, -1] > level).any())
+
+
+def to_uint8(image: np.ndarray) -> np.ndarray:
+    return np.clip(np.round(image), 0, 255).astype(np.uint8)
+
+
+def import_capture(folder: Path, rig_dir: Path, size: int = 128, fov_deg: float = 40.0) -> Transforms:
+    """A user's capture (nerfstudio / instant-ngp transforms.json and images of any size and
+    camera, see `drwlc.camera.frame_camera`; the object's mask in each image's alpha channel or
+    in ``masks/``, any backdrop) in the rig layout: every frame resampled into the rig's square
+    `size` camera of `fov_deg`, the masked object on the white backdrop, and the poses moved so
+    that the point every camera looks at is the origin (the rig centre). Without masks the
+    images' backdrop must be white already. Nothing is written unless every frame imports."""
+    from drwlc.camera import frame_camera
+
     folder = Path(folder)
-    transforms = read_transforms(folder / "transforms.json")
-    shapes, frames = set(), []
+    if not folder.is_dir():
+        raise InputError(f"{folder}: capture folder not found (capture.folder)")
+    tf_path = folder / "transforms.json"
+    doc, frames_in = read_capture_transforms(tf_path)
+    target = Intrinsics.from_fov(size, fov_deg)
+    centre, _ = common_centre(np.stack([f.c2w for f in frames_in]))
+    frames, sources = [], set()
     with atomic_dir(rig_dir) as tmp:
-        for i, frame in enumerate(tqdm(transforms.frames, desc="import capture", unit="image")):
-            rgb = read_rgb(folder / frame.file_path)
-            shapes.add(rgb.shape)
-            if len(shapes) > 1:
-                raise InputError(f"{folder / frame.file_path}: image size {rgb.shape[1]}x{rgb.shape[0]} "
-                                 f"differs from the capture's other images")
+        for i, (frame, frame_doc) in enumerate(zip(tqdm(frames_in, desc="import capture", unit="image"), doc["frames"])):
+            where = f"{tf_path}: frames[{i}] ({frame.file_path})"
+            rgb, rgba_alpha = read_rgba(folder / frame.file_path)
+            alpha, source = frame_alpha(folder, frame_doc, frame.file_path, rgba_alpha)
+            if alpha is not None and alpha.shape != rgb.shape[:2]:
+                raise InputError(f"{frame_mask_path(folder, frame_doc, frame.file_path) or folder / frame.file_path}: "
+                                 f"mask is {alpha.shape[1]}x{alpha.shape[0]}, its image {frame.file_path} is "
+                                 f"{rgb.shape[1]}x{rgb.shape[0]}")
+            sources.add(source)
+            if len(sources) > 1:
+                raise InputError(f"{where}: mask from {source}, the frames before from {sorted(sources - {source})[0]}; "
+                                 f"give every frame a mask the same way (alpha channel or masks/) or none")
+            camera = frame_camera(doc, frame_doc, rgb.shape[1], rgb.shape[0], where)
             name = f"images/{i:03d}.png"
-            write_png(tmp / name, rgb)
-            frames.append(Frame(file_path=name, c2w=frame.c2w))
+            write_png(tmp / name, on_white(rgb, alpha, camera, target, where))
+            c2w = np.array(frame.c2w, dtype=np.float64)
+            c2w[:3, 3] -= centre
+            frames.append(Frame(file_path=name, c2w=c2w))
         radius = float(np.median([f.viewpoint[2] for f in frames]))
-        out = Transforms(transforms.camera_angle_x, frames)
-        write_transforms(tmp / "transforms.json", out, extra={"rig_radius": radius, "source": str(folder)})
+        out = Transforms(math.radians(fov_deg), frames)
+        write_transforms(tmp / "transforms.json", out,
+                         extra={"rig_radius": radius, "source": str(folder), "masks": sources.pop(),
+                                "centre_offset": [float(v) for v in centre]})
     return out
 
 
@@ -180,9 +290,9 @@ def run_capture(cfg: CaptureConfig, rig, rig_gt, heldout, sheet) -> None:
     rig_dir, gt_dir, heldout_dir, sheet = Path(rig), Path(rig_gt), Path(heldout), Path(sheet)
     if cfg.source == "simulate":
         simulate_capture(cfg, rig_dir, gt_dir)
-        render_heldout(cfg, heldout_dir)
+        render_heldout(cfg, heldout_dir, rig_geometry(rig_dir / "transforms.json")[0])
     else:
-        import_capture(Path(cfg.folder), rig_dir)
+        import_capture(Path(cfg.folder), rig_dir, cfg.size, cfg.fov_deg)
         reason = f"real capture from {cfg.folder}: no exact ground truth"
         write_no_ground_truth(gt_dir, reason)
         write_no_ground_truth(heldout_dir, reason)

@@ -13,7 +13,15 @@ truth and their own random streams (see `drwlc.rig.rng_for`):
   direction down to grazing, strongly textured floors (checkerboards, tiles), the object
   anywhere in the frame and partly outside it, among distractors.
 
-Distractors are never the object itself.
+Distractors are never the object itself (`same_object`: the same URDF file name, or a URDF
+that draws any of the object's visual meshes).
+
+Rooms are laid out around the demo racecar at the reference rig radius (`REFERENCE_RADIUS`);
+for a rig of another radius (``capture.radius: auto`` sizes it to the object) everything in a
+room (its size, furniture, distractors and where they stand, occluders, the backgrounds'
+cameras) is scaled by rig radius / REFERENCE_RADIUS, so the object, the clutter and the camera
+keep the racecar's proportions whatever the object's size. The object stands on the floor
+(`drwlc.sim.Simulator.resting_height`).
 
 Each annotation also carries the exact 6-DoF pose, ``R`` (9 numbers, row by row) and ``t``
 (3, scene units) of the object (rig frame) in the OpenCV camera, and each image its
@@ -36,7 +44,8 @@ from drwlc.coco import CocoBuilder
 from drwlc.config import knob
 from drwlc.effects import CameraEffects
 from drwlc.io import atomic_dir, list_images, write_png
-from drwlc.poses import Intrinsics, c2w_to_Rt, c2w_to_viewpoint, camera_position, look_at_c2w, viewpoint_to_c2w
+from drwlc.poses import (Intrinsics, c2w_to_Rt, c2w_to_viewpoint, camera_position, look_at_c2w, rig_geometry,
+                         viewpoint_to_c2w)
 from drwlc.rig import STREAM_BACKGROUNDS, STREAM_TEST_CLEAN, STREAM_TEST_SCENES, STREAM_TEST_SHADOWS, rng_for
 from drwlc.sim import Lighting, Simulator
 
@@ -68,20 +77,52 @@ def _box_body(client: int, half_extents, position, rgba, texture=None) -> int:
 FLOOR_PATTERNS = ["checker_blue.png", "checker_grid.jpg", "tex256.png"]  # the shadows set's floors
 
 
+REFERENCE_RADIUS = 1.3  # the rig radius the rooms are laid out for (the demo racecar's)
+
+
+def urdf_file(urdf: str) -> Path:
+    """A URDF's file: a path as given, else inside pybullet_data (as pybullet resolves it)."""
+    path = Path(urdf)
+    return path if path.is_file() else Path(pybullet_data.getDataPath()) / urdf
+
+
+def visual_meshes(urdf: str) -> frozenset[Path]:
+    """The mesh files a URDF draws (its visual elements), resolved; empty when unreadable."""
+    import xml.etree.ElementTree as ET
+
+    path = urdf_file(urdf)
+    try:
+        root = ET.parse(path).getroot()
+    except (OSError, ET.ParseError):
+        return frozenset()
+    return frozenset((path.parent / m.get("filename", "")).resolve()
+                     for m in root.iterfind(".//visual/geometry/mesh") if m.get("filename"))
+
+
+def same_object(urdf: str, other: str) -> bool:
+    """True when `other` would show the object `urdf`: the same file name, or a shared visual mesh
+    (pybullet_data's teddy_vhacd.urdf and teddy_large.urdf are one teddy at two sizes)."""
+    if Path(urdf).name == Path(other).name:
+        return True
+    return bool(visual_meshes(urdf) & visual_meshes(other))
+
+
 class SceneBuilder:
     """Builds and tears down random rooms inside a Simulator's world; `exclude` (the object's
-    URDF) never appears among the distractors."""
+    URDF) never appears among the distractors (`same_object`); `scale` sizes the rooms (see
+    the module docstring)."""
 
-    def __init__(self, sim: Simulator, exclude: str | None = None):
+    def __init__(self, sim: Simulator, exclude: str | None = None, scale: float = 1.0):
         self.sim = sim
+        self.scale = float(scale)
         self.bodies: list[int] = []
         root = Path(pybullet_data.getDataPath())
         self.textures = [pybullet.loadTexture(str(root / t), physicsClientId=sim.client)
                          for t in TEXTURES if (root / t).is_file()]
         self.patterns = [pybullet.loadTexture(str(root / t), physicsClientId=sim.client)
                          for t in FLOOR_PATTERNS if (root / t).is_file()]
-        same = {Path(exclude).name} if exclude else set()
-        self.distractors = [(u, s) for u, s in DISTRACTORS if (root / u).is_file() and Path(u).name not in same]
+        self.distractors = [(u, s) for u, s in DISTRACTORS
+                            if (root / u).is_file() and not (exclude and same_object(exclude, u))]
         self.furniture = [(u, s) for u, s in FURNITURE if (root / u).is_file()]
 
     def clear(self) -> None:
@@ -98,22 +139,24 @@ class SceneBuilder:
         (horizontally) of `keep_clear` except what `place_occluder` adds later. A
         `patterned_floor` is always a checkerboard or tile texture."""
         self.clear()
-        c = self.sim.client
-        half = rng.uniform(2.5, 4.0)
+        c, k = self.sim.client, self.scale
+        keep_radius *= k
+        half = rng.uniform(2.5, 4.0) * k
         floor = self.patterns[rng.integers(len(self.patterns))] if patterned_floor else self._texture_or_none(rng)
-        self.bodies.append(_box_body(c, [half, half, 0.01], [0, 0, -0.01], _random_rgba(rng), floor))
-        for k in range(4):
-            angle = k * np.pi / 2
-            pos = [half * np.cos(angle), half * np.sin(angle), 1.5]
-            ext = [0.02, half, 1.5] if k % 2 == 0 else [half, 0.02, 1.5]
+        self.bodies.append(_box_body(c, [half, half, 0.01 * k], [0, 0, -0.01 * k], _random_rgba(rng), floor))
+        for side in range(4):
+            angle = side * np.pi / 2
+            pos = [half * np.cos(angle), half * np.sin(angle), 1.5 * k]
+            ext = [0.02 * k, half, 1.5 * k] if side % 2 == 0 else [half, 0.02 * k, 1.5 * k]
             self.bodies.append(_box_body(c, ext, pos, _random_rgba(rng), self._texture_or_none(rng)))
-        self.bodies.append(_box_body(c, [half, half, 0.01], [0, 0, 3.0], _random_rgba(rng)))
+        self.bodies.append(_box_body(c, [half, half, 0.01 * k], [0, 0, 3.0 * k], _random_rgba(rng)))
         for _ in range(rng.integers(1, 3)):
             urdf, scale = self.furniture[rng.integers(len(self.furniture))]
-            self._place(urdf, scale * rng.uniform(0.8, 1.2), rng, 0.9, 2.2, keep_clear, keep_radius + 0.5)
+            self._place(urdf, scale * rng.uniform(0.8, 1.2) * k, rng, 0.9 * k, 2.2 * k, keep_clear,
+                        keep_radius + 0.5 * k)
         for _ in range(rng.integers(4, 10)):
             urdf, scale = self.distractors[rng.integers(len(self.distractors))]
-            self._place(urdf, scale * rng.uniform(0.7, 1.3), rng, 0.3, 1.8, keep_clear, keep_radius)
+            self._place(urdf, scale * rng.uniform(0.7, 1.3) * k, rng, 0.3 * k, 1.8 * k, keep_clear, keep_radius)
         return self.random_lighting(rng)
 
     def _place(self, urdf, scale, rng, r_min, r_max, keep_clear, keep_radius) -> None:
@@ -129,13 +172,14 @@ class SceneBuilder:
 
     def place_occluder(self, rng: np.random.Generator, eye: np.ndarray, target: np.ndarray) -> None:
         """A distractor on the line of sight, between the camera and the object."""
+        k = self.scale
         t = rng.uniform(0.3, 0.6)
         pos = target + t * (eye - target)
-        pos[:2] += rng.normal(0, 0.05, 2)
+        pos[:2] += rng.normal(0, 0.05, 2) * k
         urdf, scale = self.distractors[rng.integers(len(self.distractors))]
         q = pybullet.getQuaternionFromEuler([0, 0, rng.uniform(0, 2 * np.pi)])
-        self.bodies.append(self.sim.load(urdf, [pos[0], pos[1], max(pos[2] - 0.1, 0.0)], q,
-                                         scale * rng.uniform(0.6, 1.0)))
+        self.bodies.append(self.sim.load(urdf, [pos[0], pos[1], max(pos[2] - 0.1 * k, 0.0)], q,
+                                         scale * rng.uniform(0.6, 1.0) * k))
 
     @staticmethod
     def harsh_lighting(rng: np.random.Generator) -> Lighting:
@@ -200,9 +244,14 @@ class SceneSetConfig:
 
     size: int = 128
     fov_deg: float = 40.0
-    radius: float = 1.3
+    radius: float = REFERENCE_RADIUS   # the rig radius (transforms.json's rig_radius)
     gamma_range: tuple = (0.85, 1.15)  # relative to the rig radius
     seed: int = 1000
+
+    @property
+    def scale(self) -> float:
+        """How much larger than the reference rooms this rig's rooms are (module docstring)."""
+        return self.radius / REFERENCE_RADIUS
 
 
 def hide_object(sim: Simulator) -> None:
@@ -215,16 +264,17 @@ def make_backgrounds(cfg: SceneSetConfig, count: int, out_dir: Path, object_urdf
                      effects: CameraEffects) -> None:
     """Environment photographs without the object: random rooms and cameras."""
     rng = rng_for(cfg.seed, STREAM_BACKGROUNDS)
+    k = cfg.scale
     with atomic_dir(out_dir) as tmp, Simulator(object_urdf) as sim:
         hide_object(sim)
-        builder = SceneBuilder(sim)
+        builder = SceneBuilder(sim, exclude=object_urdf, scale=k)  # photos without the object: no look-alike either
         lighting = None
         for i in tqdm(range(count), desc="backgrounds", unit="image"):
             if i % 4 == 0:
                 lighting = builder.build_room(rng)
-            target = np.array([*rng.uniform(-1.0, 1.0, 2), rng.uniform(0.0, 0.6)])
-            eye = target + camera_position(rng.uniform(0, 360), rng.uniform(5, 80), rng.uniform(0.8, 2.5))
-            eye[2] = max(eye[2], 0.05)
+            target = np.array([*rng.uniform(-1.0, 1.0, 2), rng.uniform(0.0, 0.6)]) * k
+            eye = target + camera_position(rng.uniform(0, 360), rng.uniform(5, 80), rng.uniform(0.8, 2.5) * k)
+            eye[2] = max(eye[2], 0.05 * k)
             out = sim.render_world(look_at_c2w(eye, target), cfg.size, cfg.fov_deg, lighting)
             write_png(tmp / f"{i:05d}.png", effects.apply(out["rgb"], rng))
 
@@ -311,14 +361,14 @@ def make_scenes_test(cfg: SceneSetConfig, count: int, out_dir: Path, object_urdf
     coco = CocoBuilder(info={"description": "drwlc scenes test set: exact ground truth"})
     k = set_intrinsics(cfg).opencv_matrix().tolist()
     with atomic_dir(out_dir) as tmp, Simulator(object_urdf) as sim, Simulator(object_urdf) as alone:
-        builder = SceneBuilder(sim, exclude=object_urdf)
+        builder = SceneBuilder(sim, exclude=object_urdf, scale=cfg.scale)
         bar = tqdm(total=count, desc="test scenes", unit="image")
         i = attempts = 0
         while i < count:
             attempts += 1
             if attempts > 20 * count:
                 raise RuntimeError("scenes test set: too few usable views; check the scene parameters")
-            obj_centre = np.array([*rng.uniform(-0.8, 0.8, 2), sim.center[2]])
+            obj_centre = np.array([*(rng.uniform(-0.8, 0.8, 2) * cfg.scale), sim.resting_height])
             yaw = float(rng.uniform(0, 360))
             lighting = builder.build_room(rng, keep_clear=obj_centre)
             sim.set_object_pose(obj_centre, yaw)
@@ -368,14 +418,14 @@ def make_shadows_test(cfg: SceneSetConfig, count: int, out_dir: Path, object_urd
     k = set_intrinsics(cfg).opencv_matrix().tolist()
     wide_size, wide_fov = wide_view(cfg.size, cfg.fov_deg)
     with atomic_dir(out_dir) as tmp, Simulator(object_urdf) as sim, Simulator(object_urdf) as alone:
-        builder = SceneBuilder(sim, exclude=object_urdf)
+        builder = SceneBuilder(sim, exclude=object_urdf, scale=cfg.scale)
         bar = tqdm(total=count, desc="test shadows", unit="image")
         i = attempts = 0
         while i < count:
             attempts += 1
             if attempts > 20 * count:
                 raise RuntimeError("shadows test set: too few usable views; check the scene parameters")
-            obj_centre = np.array([*rng.uniform(-0.8, 0.8, 2), sim.center[2]])
+            obj_centre = np.array([*(rng.uniform(-0.8, 0.8, 2) * cfg.scale), sim.resting_height])
             yaw = float(rng.uniform(0, 360))
             builder.build_room(rng, keep_clear=obj_centre, patterned_floor=True)
             lighting = builder.harsh_lighting(rng)
@@ -412,10 +462,11 @@ def make_shadows_test(cfg: SceneSetConfig, count: int, out_dir: Path, object_urd
         coco.write(tmp / "annotations.json")
 
 
-def run_backgrounds(cfg: BackgroundsConfig, capture, out) -> None:
-    """The backgrounds stage: generate pybullet rooms, or import a folder of photos."""
+def run_backgrounds(cfg: BackgroundsConfig, capture, rig, out) -> None:
+    """The backgrounds stage: generate pybullet rooms sized to the rig (its transforms.json `rig`,
+    `drwlc.poses.rig_geometry`), or import a folder of photos."""
     if cfg.source == "simulate":
-        geometry = SceneSetConfig(size=cfg.size, fov_deg=capture.fov_deg, radius=capture.radius, seed=cfg.seed)
+        geometry = SceneSetConfig(size=cfg.size, fov_deg=capture.fov_deg, radius=rig_geometry(rig)[0], seed=cfg.seed)
         make_backgrounds(geometry, cfg.count, Path(out), capture.object, cfg.effects)
     else:
         import_backgrounds(Path(cfg.folder), Path(out))

@@ -19,6 +19,7 @@ from drwlc.errors import InputError
 from drwlc.poses import viewpoint_to_c2w
 
 NEAR, FAR = 0.02, 20.0
+FLOOR_SLACK = 0.05  # share of its height an object's box may reach below the floor it stands on
 
 
 @dataclass
@@ -85,6 +86,22 @@ class Simulator:
         self.center = (lo + hi) / 2.0
         self.extent = hi - lo
         self.lighting = lighting or Lighting()
+
+    @property
+    def bounding_radius(self) -> float:
+        """The radius of the object's bounding sphere about the rig centre (half its box's diagonal)."""
+        return float(np.linalg.norm(self.extent) / 2.0)
+
+    @property
+    def resting_height(self) -> float:
+        """The height of the rig centre above a floor at z = 0 the object stands on: where the
+        URDF puts it (the racecar's wheels touch z = 0) unless its box reaches below the floor
+        by more than FLOOR_SLACK of its height (a robot whose base link is its body, legs
+        below), then lifted so that its lowest point touches the floor."""
+        bottom = float(self.center[2] - self.extent[2] / 2.0)
+        if bottom >= -FLOOR_SLACK * float(self.extent[2]):
+            return float(self.center[2])
+        return float(self.extent[2] / 2.0)
 
     def close(self) -> None:
         if self.client is not None:

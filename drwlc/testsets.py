@@ -17,6 +17,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from drwlc.io import atomic_dir
+from drwlc.poses import rig_geometry
 from drwlc.scenes import SceneSetConfig, TestsetsConfig, make_clean_test, make_scenes_test, make_shadows_test
 
 SETS = ("clean", "scenes", "shadows")
@@ -32,9 +33,11 @@ def write_bop(test_dir: Path, object_urdf: str, sets=SETS) -> None:
     write_bop_model(test_dir / "models", object_mesh(object_urdf))
 
 
-def run_testsets(cfg: TestsetsConfig, capture, out) -> None:
-    """The testsets stage: `clean`, `scenes` and `shadows` under `out`, from the true object."""
-    geometry = SceneSetConfig(size=cfg.size, fov_deg=capture.fov_deg, radius=capture.radius,
+def run_testsets(cfg: TestsetsConfig, capture, rig, out) -> None:
+    """The testsets stage: `clean`, `scenes` and `shadows` under `out`, from the true object, at
+    distances around the rig radius the capture recorded in its transforms.json `rig`
+    (`drwlc.poses.rig_geometry`), in rooms sized to it."""
+    geometry = SceneSetConfig(size=cfg.size, fov_deg=capture.fov_deg, radius=rig_geometry(rig)[0],
                               gamma_range=tuple(cfg.gamma_range), seed=cfg.seed)
     with atomic_dir(Path(out)) as tmp:
         make_clean_test(geometry, cfg.clean_count, tmp / "clean", capture.object)

@@ -31,7 +31,6 @@ from __future__ import annotations
 import contextlib
 import csv
 import io
-import json
 import math
 import os
 from dataclasses import dataclass, replace
@@ -44,6 +43,7 @@ from tqdm import tqdm
 from drwlc.config import knob
 from drwlc.errors import InputError
 from drwlc.io import atomic_dir, atomic_write_text, read_json, write_json, write_png
+from drwlc.poses import rig_geometry  # the rig's radius and field of view, as the capture recorded them
 
 STRATEGIES = ("loop", "helix", "random")
 RANDOM_DISTRIBUTIONS = ("angles", "sphere")
@@ -166,20 +166,6 @@ def watch_viewpoints(strategy: str, theta_step, phi_step, gamma: float, seed: in
     if strategy == "random":
         return random_viewpoints(theta_step, phi_step, gamma, seed, random_distribution, where)
     raise InputError(f"{where}.strategy={strategy!r} must be one of {', '.join(STRATEGIES)}")
-
-
-def rig_geometry(transforms_path: str | os.PathLike) -> tuple[float, float]:
-    """(radius, fov_deg) of a rig capture's transforms.json: its `rig_radius` field, or
-    the median camera distance of its frames, and its horizontal field of view."""
-    from drwlc.poses import read_transforms
-
-    path = Path(transforms_path)
-    transforms = read_transforms(path, check_images=False)
-    doc = json.loads(path.read_text())
-    radius = doc.get("rig_radius")
-    if not _is_number(radius) or radius <= 0:
-        radius = float(np.median([f.viewpoint[2] for f in transforms.frames]))
-    return float(radius), transforms.fov_deg
 
 
 def check_render_args(size, fov_deg, batch_size, where: str = DEFAULT_WHERE) -> None:

@@ -1,4 +1,5 @@
-"""DVC stage `backgrounds`: unlabeled environment images without the object."""
+"""DVC stage `backgrounds`: unlabeled environment images without the object, in rooms sized to
+the rig radius the capture recorded (`--rig`, its transforms.json)."""
 
 from drwlc.cli_support import load_config, run_stage, stage_arguments
 from drwlc.rig import CaptureConfig
@@ -6,9 +7,9 @@ from drwlc.scenes import BackgroundsConfig, run_backgrounds
 
 
 def main(argv=None) -> None:
-    args = stage_arguments(__doc__, "out", argv=argv)
+    args = stage_arguments(__doc__, "rig", "out", argv=argv)
     run_backgrounds(load_config(args.params, "backgrounds", BackgroundsConfig),
-                    load_config(args.params, "capture", CaptureConfig), args.out)
+                    load_config(args.params, "capture", CaptureConfig), args.rig, args.out)
 
 
 if __name__ == "__main__":

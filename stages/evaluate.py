@@ -1,4 +1,5 @@
-"""DVC stage `evaluate`: the learn and check models on the paper, clean and scenes sets.
+"""DVC stage `evaluate`: the learn and check models on the paper, clean, scenes and shadows sets
+(with the object's declared symmetry, capture.symmetry, also the errors modulo it).
 
 `--models` names each model and its checkpoint: learn=data/learn/model.pt,check=data/check/model.pt.
 """
@@ -8,6 +9,7 @@ from drwlc.errors import InputError
 from drwlc.evaluate import EvaluateConfig, run_evaluate
 from drwlc.labels import LabelBoxesConfig
 from drwlc.refine.config import RefineConfig
+from drwlc.rig import CaptureConfig
 
 
 def main(argv=None) -> None:
@@ -18,7 +20,8 @@ def main(argv=None) -> None:
         raise InputError(f"--models={args.models!r} must be name=checkpoint[,name=checkpoint...]") from None
     run_evaluate(load_config(args.params, "evaluate", EvaluateConfig),
                  load_config(args.params, "label_boxes", LabelBoxesConfig),
-                 load_config(args.params, "refine", RefineConfig), models, args.nerf, args.watch, args.test, args.reports)
+                 load_config(args.params, "refine", RefineConfig), models, args.nerf, args.watch, args.test, args.reports,
+                 symmetry=load_config(args.params, "capture", CaptureConfig).symmetry)
 
 
 if __name__ == "__main__":

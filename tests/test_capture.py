@@ -107,11 +107,13 @@ def test_import_real_capture(tmp_path):
     assert json.loads((tmp_path / "rig" / "transforms.json").read_text())["rig_radius"] == pytest.approx(2.0)
 
 
-def test_import_rejects_corrupt_and_mixed_images_without_output(tmp_path):
+def test_import_resamples_mixed_sizes_into_the_rig_camera(tmp_path):
     _real_capture(tmp_path / "in", sizes=[32, 32, 40])
-    with pytest.raises(InputError, match="img_2.png.*differs"):
-        import_capture(tmp_path / "in", tmp_path / "rig")
-    assert not (tmp_path / "rig").exists()
+    import_capture(tmp_path / "in", tmp_path / "rig", size=24, fov_deg=40.0)
+    assert {read_rgb(p).shape for p in (tmp_path / "rig" / "images").glob("*.png")} == {(24, 24, 3)}
+
+
+def test_import_rejects_corrupt_and_missing_images_without_output(tmp_path):
     _real_capture(tmp_path / "in2")
     (tmp_path / "in2" / "img_1.png").write_bytes(b"not a png")
     with pytest.raises(InputError, match="img_1.png: not a readable image"):

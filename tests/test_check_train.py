@@ -26,7 +26,7 @@ from drwlc.nerf.sh import rgb_to_sh_dc
 from drwlc.nerf.tree import NerfTree
 
 TINY_MODEL = {"input_size": 48, "channels": [8, 16, 16, 32], "d_model": 32, "nhead": 4, "ffn_dim": 64,
-              "num_queries": 4, "enc_layers": 1, "dec_layers": 1}
+              "num_queries": 4, "enc_layers": 1, "dec_layers": 1, "gamma_ref": 1.3}
 SIZE, FOV, RADIUS = 48, 40.0, 1.3
 
 

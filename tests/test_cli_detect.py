@@ -14,7 +14,7 @@ from drwlc import cli
 from drwlc.io import write_png
 
 TINY_MODEL = {"input_size": 32, "channels": [8, 8, 16, 16], "d_model": 16, "nhead": 2, "ffn_dim": 32,
-              "num_queries": 3, "enc_layers": 1, "dec_layers": 1}
+              "num_queries": 3, "enc_layers": 1, "dec_layers": 1, "gamma_ref": 1.3}
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,7 @@ from drwlc.detr.matcher import HungarianMatcher, assign
 from drwlc.detr.model import DETRDR
 
 TINY = dict(input_size=32, channels=[8, 8, 16, 16], d_model=16, nhead=2, enc_layers=1, dec_layers=2,
-            ffn_dim=32, num_queries=4, dropout=0.0)
+            ffn_dim=32, num_queries=4, dropout=0.0, gamma_ref=1.3)
 
 
 def test_box_conversion_round_trip():

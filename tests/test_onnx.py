@@ -16,7 +16,7 @@ from drwlc.io import write_png
 from drwlc.onnx_detr import OUTPUTS, export_checkpoint, export_onnx, load_onnx
 
 TINY_MODEL = {"input_size": 32, "channels": [8, 8, 16], "d_model": 16, "nhead": 2, "ffn_dim": 32,
-              "num_queries": 3, "enc_layers": 1, "dec_layers": 2}
+              "num_queries": 3, "enc_layers": 1, "dec_layers": 2, "gamma_ref": 1.3}
 TOLERANCE = 1e-4  # the bound on boxes and pose outputs
 
 

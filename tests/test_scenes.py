@@ -92,10 +92,10 @@ def test_empty_or_missing_background_folder_is_an_error(tmp_path):
     (tmp_path / "empty" / "README.md").write_text("no images")
     with pytest.raises(InputError, match="empty: background folder has no images"):
         run_backgrounds(BackgroundsConfig(source="folder", folder=str(tmp_path / "empty")), CaptureConfig(),
-                        tmp_path / "out")
+                        tmp_path / "transforms.json", tmp_path / "out")
     with pytest.raises(InputError, match="not found"):
         run_backgrounds(BackgroundsConfig(source="folder", folder=str(tmp_path / "nope")), CaptureConfig(),
-                        tmp_path / "out")
+                        tmp_path / "transforms.json", tmp_path / "out")
     assert not (tmp_path / "out").exists()
 
 

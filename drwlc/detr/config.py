@@ -37,7 +37,8 @@ class ModelConfig:
     dropout: float = knob(0.0, 0.0, 0.9)
     num_queries: int = knob(4, 1, None)
     num_classes: int = knob(1, 1, None)
-    gamma_ref: float = knob(1.3, 1e-6, None)        # reference distance of the pose code (the rig radius)
+    # reference distance of the pose code; null: the training labels' median gamma (the watch distance, the rig radius)
+    gamma_ref: float | None = knob(None, 1e-6, None)
 
     @property
     def stride(self) -> int:

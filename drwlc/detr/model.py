@@ -17,6 +17,7 @@ from drwlc.detr.config import ModelConfig
 from drwlc.detr.backbone import Backbone
 from drwlc.detr.position_encoding import PositionEmbeddingSine
 from drwlc.detr.transformer import Transformer
+from drwlc.errors import InputError
 
 class MLP(nn.Module):
     """`num_layers` linear layers with ReLU between them."""
@@ -43,6 +44,9 @@ class DETRDR(nn.Module):
         super().__init__()
         self.config = to_dict(cfg)
         self.num_classes = cfg.num_classes
+        if cfg.gamma_ref is None:
+            raise InputError("learn.model.gamma_ref is null: learn resolves it from its training labels "
+                             "(drwlc.detr.train.with_gamma_ref); a model built without them needs a number")
         self.gamma_ref = float(cfg.gamma_ref)
         self.backbone = Backbone(cfg.channels)
         self.input_proj = nn.Conv2d(self.backbone.num_channels, cfg.d_model, 1)

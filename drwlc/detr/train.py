@@ -35,8 +35,10 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import torch
 from torch.nn.parallel import DistributedDataParallel
 
@@ -64,6 +66,19 @@ def learn_config(cfg: LearnConfig | dict | None) -> LearnConfig:
     return cfg if isinstance(cfg, LearnConfig) else from_params(LearnConfig, cfg or {}, "learn")
 
 
+def with_gamma_ref(cfg: LearnConfig, labels: dict) -> LearnConfig:
+    """`cfg` with a null ``model.gamma_ref`` filled in: the median gamma of the labels (the watch
+    renders' distance, which is the rig radius the capture recorded), so the pose code's log
+    distance is near 0 whatever the object's size."""
+    if cfg.model.gamma_ref is not None:
+        return cfg
+    gammas = [float(a["gamma"]) for a in labels.get("annotations", []) if a.get("gamma") is not None]
+    if not gammas:
+        raise InputError("params.yaml: learn.model.gamma_ref is null and the training labels carry no gamma: "
+                         "set learn.model.gamma_ref")
+    return replace(cfg, model=replace(cfg.model, gamma_ref=float(np.median(gammas))))
+
+
 def build_criterion(cfg: LearnConfig, num_classes: int) -> SetCriterion:
     return SetCriterion(num_classes, HungarianMatcher.from_config(cfg.matcher), weights=cfg.loss.weights(),
                         eos_coef=cfg.loss.eos_coef, aux=cfg.loss.aux, gamma_ref=cfg.model.gamma_ref)
@@ -86,6 +101,7 @@ def train(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir=
     started = time.time()
     with Context(cfg.device, cfg.threads, "learn.device") as ctx:
         dataset = RenderDataset(labels, root, cfg.model.input_size, cfg.augment, seed=cfg.seed)
+        cfg = with_gamma_ref(cfg, dataset.labels)
         num_classes = len(dataset.category_ids)
         if cfg.model.num_classes != num_classes:
             raise InputError(f"params.yaml: learn.model.num_classes={cfg.model.num_classes} but the labels "

@@ -17,7 +17,7 @@ import torch.nn.functional as F
 from drwlc.errors import InputError
 from drwlc.io import read_mask, read_rgb
 from drwlc.nerf.rays import Intrinsics
-from drwlc.poses import read_transforms
+from drwlc.poses import common_centre, read_transforms
 
 
 @dataclass
@@ -35,20 +35,6 @@ class Capture:
     @property
     def count(self) -> int:
         return int(self.images.shape[0])
-
-
-def common_centre(c2w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Least-squares point nearest to every camera's optical axis, and each axis' distance to it."""
-    o = c2w[:, :3, 3]
-    a = -c2w[:, :3, 2]
-    a = a / np.linalg.norm(a, axis=1, keepdims=True)
-    proj = np.eye(3)[None] - a[:, :, None] * a[:, None, :]
-    p = np.linalg.lstsq(proj.sum(0), (proj @ o[:, :, None]).sum(0)[:, 0], rcond=None)[0]
-    off = p - o
-    along = (off * a).sum(1)
-    dist = np.linalg.norm(off - along[:, None] * a, axis=1)
-    dist = np.where(along > 0, dist, np.inf)  # behind the camera: not looked at
-    return p, dist
 
 
 def load_capture(folder, min_frames: int = 8, centre_tolerance: float = 0.1, masks: bool = False) -> Capture:
