@@ -1,10 +1,11 @@
 """What the table benchmarks share: queueing DVC experiments, waiting for them, reading them back.
 
-`benchmarks/table1.py` and `benchmarks/table2.py` each plan a grid of experiments (a name and
-``-S section.key=value`` overrides each), `run_plan` queues the ones not yet run and runs
-the queue, and their `table` reads every finished experiment back from ``dvc exp show --json
---all-commits`` (`experiments`), keeps those of the profile (`matches`), the newest of each
-cell and seed (`newest`), and summarises seeds as mean and half-range (`Spread`).
+`benchmarks/table1.py`, `benchmarks/table2.py` and `benchmarks/objects.py` each plan a grid of
+experiments (a name and ``-S section.key=value`` overrides each), `run_plan` queues the ones not
+yet run and runs the queue, and their `table` reads every finished experiment back from
+``dvc exp show --json --all-commits`` (`experiments`), keeps those of the profile (`matches`),
+the newest of each cell and seed (`newest`), and summarises seeds as mean and half-range
+(`Spread`).
 
 The ``dvc exp show --json`` layout (DVC 3.x, read on a real repository): a list with the
 workspace and each baseline commit, each ``{"rev", "name", "data", "error", "experiments"}``;
@@ -32,7 +33,8 @@ import yaml
 from drwlc.paper import published
 
 METRICS_FILES = {"evaluate": "reports/evaluate/metrics.json", "learn": "reports/learn/metrics.json",
-                 "check": "reports/check/metrics.json"}
+                 "check": "reports/check/metrics.json", "nerf_fit": "reports/nerf_fit/metrics.json",
+                 "label_boxes": "reports/label_boxes/metrics.json"}
 FINISHED = (None, "success")   # executor states of an experiment whose metrics are its own
 SEED_KEYS = ("learn.seed", "check.seed", "watch.seed")  # watch.seed draws the random strategy's views
 POLL_SECONDS = 30
@@ -243,12 +245,13 @@ def ranking(named: dict, higher_is_better: bool, digits: int = 3) -> str:
 
 
 def cli(doc: str, profiles: dict, default_profile: str, default_out: str, plan, table_text, argv=None,
-        choices: dict | None = None) -> None:
+        choices: dict | None = None, assets=None) -> None:
     """The table benchmarks' command line: ``run`` (queue the plan, run it, write the table) and
     ``table`` (write the table from the experiments already run).
 
     plan(profile, seeds, **choices) -> [(name, overrides)]; table_text(experiments, profile) -> markdown.
     choices: extra ``--<name>`` options of ``run`` as {name: (allowed values, help)}, all allowed by default.
+    assets(folder): writes the files the table links to into `folder`, the table's own, before the table.
     """
     ap = argparse.ArgumentParser(description=doc.strip().splitlines()[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=doc)
@@ -268,5 +271,7 @@ def cli(doc: str, profiles: dict, default_profile: str, default_out: str, plan, 
         run_plan(plan(args.profile, args.seeds, **picked), args.jobs)
     text = table_text(show(all_commits=True), args.profile)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    if assets is not None:
+        assets(Path(args.out).parent)
     Path(args.out).write_text(text)
     print(text)
