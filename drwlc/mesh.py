@@ -142,6 +142,13 @@ def _shape_mesh(shape, urdf_dir: Path | None, where: str):
     return mesh
 
 
+def _is_empty(shape) -> bool:
+    """True for a primitive shape of zero size (its dimensions are all it has)."""
+    geom, dims = shape[2], np.asarray(shape[3], dtype=np.float64)
+    sizes = {GEOM_BOX: dims[:3], GEOM_SPHERE: dims[:1], GEOM_CYLINDER: dims[:2], GEOM_CAPSULE: dims[:2]}.get(geom)
+    return sizes is not None and bool((sizes <= 0).any())
+
+
 def _matrix(position, orientation) -> np.ndarray:
     import pybullet
 
@@ -172,6 +179,8 @@ def body_mesh(client: int, body: int, origin, where: str = "object", urdf_dir: P
     parts = []
     for shape in pybullet.getVisualShapeData(body, physicsClientId=client):
         link = int(shape[1])
+        if _is_empty(shape):
+            continue  # a zero-size primitive (laikago's toes) draws nothing; trimesh would give NaN vertices
         local = _shape_mesh(shape, urdf_dir, where)
         world = _link_frame(client, body, link) @ _matrix(shape[5], shape[6])
         v = np.asarray(local.vertices, dtype=np.float64) @ world[:3, :3].T + world[:3, 3]

@@ -43,3 +43,35 @@ def test_gradient_points_toward_the_target_across_the_seam():
     pred = torch.tensor([[20.0, 50.0]], requires_grad=True)
     iou_pose_loss(pred, torch.tensor([[20.0, 40.0]])).sum().backward()
     assert pred.grad[0, 1] > 0 and torch.isfinite(pred.grad).all()
+
+
+def _phi_gradient(cfg, phi_true: float, error: float = 2.0) -> float:
+    """d(pose loss)/d(predicted phi) in 1/deg, through `CheckCriterion` as Checking runs it: one
+    render, one query at the target's box, the prediction `error` degrees below the target's phi."""
+    from drwlc.check.criterion import CheckCriterion
+    from drwlc.detr import pose as pose_code
+    from drwlc.detr.config import MatcherConfig
+    from drwlc.detr.matcher import HungarianMatcher
+
+    crit = CheckCriterion(cfg, 1, HungarianMatcher.from_config(MatcherConfig()), 1.3)
+    box = torch.tensor([[[0.5, 0.5, 0.3, 0.2]]])
+    phi = torch.tensor(phi_true - error, requires_grad=True)
+    raw = pose_code.encode(torch.stack([torch.tensor(40.0), phi, torch.tensor(1.3)]), 1.3).reshape(1, 1, 4)
+    outputs = {"pred_logits": torch.tensor([[[4.0, -4.0]]]), "pred_boxes": box, "pred_pose": raw}
+    target = {"labels": torch.zeros(1, dtype=torch.int64), "boxes": box[0], "pose": torch.tensor([[40.0, phi_true, 1.3]])}
+    losses = crit.pose_losses(outputs, [target])
+    sum(losses[k] for k in ("iou", "code") if k in losses).backward()
+    return abs(float(phi.grad))
+
+
+def test_default_pose_loss_keeps_its_phi_gradient_near_the_top_views():
+    """Eq. 5 alone pulls phi ~ 1 / phi: 85-degree views got a fraction of the gradient of
+    low ones and stayed the worst (median phi error 8.3 deg in [75, 90)). The default loss must
+    pull as hard at the top as low down."""
+    from drwlc.check.config import CheckConfig
+
+    paper = CheckConfig(pose_loss="iou")
+    assert _phi_gradient(paper, 85.0) < 0.25 * _phi_gradient(paper, 15.0)  # the fade, measured
+    default = CheckConfig()
+    assert _phi_gradient(default, 85.0) > 0.5 * _phi_gradient(default, 15.0)
+    assert _phi_gradient(default, 85.0) > 0.0

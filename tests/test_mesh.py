@@ -84,3 +84,18 @@ def test_a_missing_mesh_file_names_it(tmp_path):
     with pytest.raises(InputError) as e:
         object_mesh(str(urdf))
     assert "\n" not in str(e.value) and ("gone.obj" in str(e.value) or "cannot load" in str(e.value))
+
+
+def test_a_zero_size_shape_draws_nothing_and_exports_nothing(tmp_path):
+    """laikago's toes are spheres of radius 0: they must not put NaN vertices in the model."""
+    urdf = tmp_path / "toes.urdf"
+    urdf.write_text(PRIMITIVES_URDF.replace('<sphere radius="0.04"/>', '<sphere radius="0"/>'))
+    mesh = object_mesh(str(urdf))
+    assert np.isfinite(mesh.vertices).all()
+    whole = object_mesh(_write(tmp_path / "whole.urdf", PRIMITIVES_URDF))
+    assert len(mesh.vertices) < len(whole.vertices)  # the ball is gone, the box and cylinder stay
+
+
+def _write(path, text):
+    path.write_text(text)
+    return str(path)
