@@ -64,14 +64,17 @@ def _phi_gradient(cfg, phi_true: float, error: float = 2.0) -> float:
     return abs(float(phi.grad))
 
 
-def test_default_pose_loss_keeps_its_phi_gradient_near_the_top_views():
-    """Eq. 5 alone pulls phi ~ 1 / phi: 85-degree views got a fraction of the gradient of
-    low ones and stayed the worst (median phi error 8.3 deg in [75, 90)). The default loss must
-    pull as hard at the top as low down."""
-    from drwlc.check.config import CheckConfig
+def test_pose_losses_phi_gradient_near_the_top_views():
+    """Eq. 5 pulls phi ~ 1 / phi: an 85-degree view gets a sixth of the gradient of a 15-degree
+    one. `check.pose_loss: code` (learn's L1 of phi / 90) pulls as hard at the top as low down,
+    and `iou+code` adds that pull to Eq. 5's, so near 90 it never falls to Eq. 5's alone."""
+    from drwlc.check.config import CheckConfig, CheckLossConfig
 
     paper = CheckConfig(pose_loss="iou")
-    assert _phi_gradient(paper, 85.0) < 0.25 * _phi_gradient(paper, 15.0)  # the fade, measured
-    default = CheckConfig()
-    assert _phi_gradient(default, 85.0) > 0.5 * _phi_gradient(default, 15.0)
-    assert _phi_gradient(default, 85.0) > 0.0
+    assert _phi_gradient(paper, 85.0) == pytest.approx(_phi_gradient(paper, 15.0) * 15 / 85, rel=0.05)  # the fade
+    code = CheckConfig(pose_loss="code")
+    assert _phi_gradient(code, 85.0) == pytest.approx(_phi_gradient(code, 15.0), rel=1e-4)
+    assert _phi_gradient(code, 85.0) > 0
+    both = CheckConfig(pose_loss="iou+code", loss=CheckLossConfig(code=5.0))
+    assert _phi_gradient(both, 85.0) > 0.5 * _phi_gradient(both, 15.0)
+    assert _phi_gradient(both, 89.0) > 4 * _phi_gradient(paper, 89.0)
