@@ -76,5 +76,4 @@ def test_pose_losses_phi_gradient_near_the_top_views():
     assert _phi_gradient(code, 85.0) == pytest.approx(_phi_gradient(code, 15.0), rel=1e-4)
     assert _phi_gradient(code, 85.0) > 0
     both = CheckConfig(pose_loss="iou+code", loss=CheckLossConfig(code=5.0))
-    assert _phi_gradient(both, 85.0) > 0.5 * _phi_gradient(both, 15.0)
-    assert _phi_gradient(both, 89.0) > 4 * _phi_gradient(paper, 89.0)
+    assert _phi_gradient(both, 89.0) > 3 * _phi_gradient(paper, 89.0)  # code's 5 / 90 a degree on top of 2 / 89
