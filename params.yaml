@@ -198,7 +198,7 @@ check:
   composite_batch: 16        # composites a step: detection branches (and pose, with composite_pose)
   pose_augment: true
   lr: 0.0003                 # 1e-4 measured: scenes AP50 0.53 (0.86 now)
-  shared_lr_scale: 1.0       # lr multiplier of the shared features (backbone, transformer)
+  shared_lr_scale: 0.5       # lr multiplier of the shared features (backbone, transformer); 1.0: clean theta mean 4.15, 0.3: scenes AP50 0.80
   pose_lr_scale: 1.0         # lr multiplier of the pose head
   ema: 0.0                   # decay of an average of the weights kept as the model (0: off)
   lr_min_ratio: 0.1
