@@ -518,6 +518,8 @@ stages:
         cache: false
     - reports/evaluate/scenes.png:
         cache: false
+    - reports/evaluate/refine.png:
+        cache: false
 
 # Plots of the evaluate tables (`dvc plots show`); columns are <model>_<set>.
 plots:
