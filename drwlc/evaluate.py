@@ -305,6 +305,19 @@ SET_NOTES = ("Sets: `paper` = NerfTree renders at random viewpoints boxed by lab
 _fmt = paper.fmt
 
 
+def shown(m: dict, key: str, digits: int) -> str:
+    """m[key] to `digits` decimals; a metric the set gave no value for (no object found, so no
+    pose error) reads n/a."""
+    value = m.get(key)
+    return "n/a" if value is None or value != value else f"{value:.{digits}f}"
+
+
+def progress_line(name: str, m: dict) -> str:
+    """The line evaluate prints for a model on a set."""
+    return (f"evaluate: {name}: mAP {shown(m, 'map', 3)}, AP50 {shown(m, 'ap50', 3)}, "
+            f"theta {shown(m, 'theta_mean_deg', 2)} deg, phi {shown(m, 'phi_mean_deg', 2)} deg")
+
+
 def paper_setting(watch_meta: dict | None, models: dict | None = None) -> str:
     """One sentence on what the run trained (its watch setting, the learn and check models'
     steps and R, from their checkpoints) beside the paper's Table 2 setting."""
@@ -537,8 +550,7 @@ def run_evaluate(cfg: EvaluateConfig, label_cfg, refine_cfg, models: dict, nerf,
             rows += pose_error_rows(model_name, es, results, symmetry)
             curves[f"{model_name}/{es.name}"] = precision_recall(es.labels, results)
             scene_results.setdefault(model_name, {})[es.name] = (es, results)
-            print(f"evaluate: {model_name}/{es.name}: mAP {m['map']:.3f}, AP50 {m['ap50']:.3f}, "
-                  f"theta {m['theta_mean_deg']:.2f} deg, phi {m['phi_mean_deg']:.2f} deg")
+            print(progress_line(f"{model_name}/{es.name}", m))
     refined_sets = {}
     if cfg.refine_model is not None:
         from drwlc.refine import Refiner
@@ -550,9 +562,9 @@ def run_evaluate(cfg: EvaluateConfig, label_cfg, refine_cfg, models: dict, nerf,
             metrics.setdefault("refined", {})[es.name] = m
             rows += pose_error_rows("refined", subset, results, symmetry)
             refined_sets[es.name] = (subset, results)
-            print(f"evaluate: refined/{es.name}: theta {m['theta_mean_deg']:.2f} (median {m['theta_median_deg']:.2f}) "
-                  f"deg, phi {m['phi_mean_deg']:.2f} ({m['phi_median_deg']:.2f}) deg, "
-                  f"{m['refine_ms_per_detection']:.0f} ms a detection")
+            print(f"evaluate: refined/{es.name}: theta {shown(m, 'theta_mean_deg', 2)} (median "
+                  f"{shown(m, 'theta_median_deg', 2)}) deg, phi {shown(m, 'phi_mean_deg', 2)} "
+                  f"({shown(m, 'phi_median_deg', 2)}) deg, {shown(m, 'refine_ms_per_detection', 0)} ms a detection")
 
     write_csv(out / "pose_errors.csv", rows)
     write_csv(out / "pr_curve.csv", pr_table(curves))

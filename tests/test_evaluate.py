@@ -64,3 +64,12 @@ def test_pose_rows_plot_tables_and_tables_page(tmp_path):
     metrics["check"]["clean"]["map"] = float("nan")
     with pytest.raises(InputError, match="non-finite"):
         ev.write_metrics(tmp_path / "bad.json", metrics)
+
+
+def test_progress_line_survives_a_set_where_nothing_was_found():
+    """A model that finds no object on a set has no pose errors (None): evaluate must still print
+    its line and go on (an objects-benchmark run crashed there)."""
+    line = ev.progress_line("check/scenes", {"map": 0.0, "ap50": 0.0, "theta_mean_deg": None,
+                                             "phi_mean_deg": float("nan")})
+    assert line == "evaluate: check/scenes: mAP 0.000, AP50 0.000, theta n/a deg, phi n/a deg"
+    assert "theta 1.50 deg" in ev.progress_line("x", {"map": 0.5, "ap50": 1.0, "theta_mean_deg": 1.5, "phi_mean_deg": 2})
