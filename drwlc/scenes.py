@@ -354,53 +354,69 @@ def _scene_camera(rng, cfg: SceneSetConfig, obj_centre: np.ndarray, yaw: float, 
     return eye, target
 
 
-def make_scenes_test(cfg: SceneSetConfig, count: int, out_dir: Path, object_urdf: str,
-                     effects: CameraEffects, min_visible: float = 0.4, min_pixels: int = 30) -> None:
-    """The object in cluttered rooms, off-centre and partly occluded; exact visible boxes."""
-    rng = rng_for(cfg.seed, STREAM_TEST_SCENES)
-    coco = CocoBuilder(info={"description": "drwlc scenes test set: exact ground truth"})
+def _make_room_test(cfg: SceneSetConfig, count: int, out_dir: Path, object_urdf: str, effects: CameraEffects,
+                    stream: int, name: str, description: str, room, annotate, min_visible: float,
+                    min_pixels: int, spread: float, whole_view: tuple[int, float]) -> None:
+    """A test set of the object in rooms, a few camera views a room, partly occluded; exact
+    visible boxes. `room(rng, builder, obj_centre)` builds a room and returns its lighting;
+    the object's whole silhouette is rendered alone at `whole_view` (size, fov) for the visible
+    share; `annotate(lighting, whole, visible_fraction, occluded)` gives the annotation's fields
+    beyond the box and pose, in the set's order."""
+    rng = rng_for(cfg.seed, stream)
+    coco = CocoBuilder(info={"description": description})
     k = set_intrinsics(cfg).opencv_matrix().tolist()
     with atomic_dir(out_dir) as tmp, Simulator(object_urdf) as sim, Simulator(object_urdf) as alone:
         builder = SceneBuilder(sim, exclude=object_urdf, scale=cfg.scale)
-        bar = tqdm(total=count, desc="test scenes", unit="image")
+        bar = tqdm(total=count, desc=f"test {name}", unit="image")
         i = attempts = 0
         while i < count:
             attempts += 1
             if attempts > 20 * count:
-                raise RuntimeError("scenes test set: too few usable views; check the scene parameters")
+                raise RuntimeError(f"{name} test set: too few usable views; check the scene parameters")
             obj_centre = np.array([*(rng.uniform(-0.8, 0.8, 2) * cfg.scale), sim.resting_height])
             yaw = float(rng.uniform(0, 360))
-            lighting = builder.build_room(rng, keep_clear=obj_centre)
+            lighting = room(rng, builder, obj_centre)
             sim.set_object_pose(obj_centre, yaw)
             alone.set_object_pose(obj_centre, yaw)
             for _ in range(3):  # a few camera views per room
                 if i >= count:
                     break
-                eye, target = _scene_camera(rng, cfg, obj_centre, yaw)
+                eye, target = _scene_camera(rng, cfg, obj_centre, yaw, spread)
                 occluder = rng.random() < 0.35
                 if occluder:
                     builder.place_occluder(rng, eye, obj_centre)
                 c2w = look_at_c2w(eye, target)
                 out = sim.render_world(c2w, cfg.size, cfg.fov_deg, lighting)
-                full = alone.render_world(c2w, cfg.size, cfg.fov_deg, lighting)["seg"] == alone.object_id
+                whole = alone.render_world(c2w, *whole_view, lighting)["seg"] == alone.object_id
                 visible = out["seg"] == sim.object_id
                 if occluder:
                     sim.remove(builder.bodies.pop())
-                if full.sum() < min_pixels or visible.sum() < max(min_pixels, min_visible * full.sum()):
+                if whole.sum() < min_pixels or visible.sum() < max(min_pixels, min_visible * whole.sum()):
                     continue
                 theta, phi, gamma = viewpoint_in_object_frame(c2w, obj_centre, yaw)
-                name, mask_name = f"images/{i:05d}.png", f"masks/{i:05d}.png"
-                write_png(tmp / name, effects.apply(out["rgb"], rng))
-                write_png(tmp / mask_name, visible.astype(np.uint8) * 255)
-                image_id = coco.add_image(name, cfg.size, cfg.size, mask_file=mask_name, K=k)
+                image, mask = f"images/{i:05d}.png", f"masks/{i:05d}.png"
+                write_png(tmp / image, effects.apply(out["rgb"], rng))
+                write_png(tmp / mask, visible.astype(np.uint8) * 255)
+                image_id = coco.add_image(image, cfg.size, cfg.size, mask_file=mask, K=k)
                 coco.add_annotation(image_id, mask_to_box(visible), theta, phi, gamma,
-                                    visible_fraction=float(visible.sum() / full.sum()),
-                                    amodal_bbox=mask_to_box(full), occluded_by_distractor=bool(occluder),
+                                    **annotate(lighting, whole, float(visible.sum() / whole.sum()), bool(occluder)),
                                     **pose_fields(*object_to_camera(c2w, obj_centre, yaw)))
                 i += 1
                 bar.update(1)
         bar.close()
         coco.write(tmp / "annotations.json")
+
+
+def make_scenes_test(cfg: SceneSetConfig, count: int, out_dir: Path, object_urdf: str,
+                     effects: CameraEffects, min_visible: float = 0.4, min_pixels: int = 30) -> None:
+    """The object in cluttered rooms, off-centre and partly occluded; exact visible boxes."""
+    _make_room_test(cfg, count, out_dir, object_urdf, effects, STREAM_TEST_SCENES, "scenes",
+                    "drwlc scenes test set: exact ground truth",
+                    room=lambda rng, builder, centre: builder.build_room(rng, keep_clear=centre),
+                    annotate=lambda lighting, whole, share, occluded: {
+                        "visible_fraction": share, "amodal_bbox": mask_to_box(whole),
+                        "occluded_by_distractor": occluded},
+                    min_visible=min_visible, min_pixels=min_pixels, spread=0.3, whole_view=(cfg.size, cfg.fov_deg))
 
 
 def wide_view(size: int, fov_deg: float) -> tuple[int, float]:
@@ -413,53 +429,17 @@ def make_shadows_test(cfg: SceneSetConfig, count: int, out_dir: Path, object_urd
                       min_visible: float = 0.4, min_pixels: int = 30, spread: float = 1.0) -> None:
     """The object in harsh rooms (see the module docstring); exact visible boxes. The visible
     share counts the silhouette outside the frame too (a wide view of the same camera)."""
-    rng = rng_for(cfg.seed, STREAM_TEST_SHADOWS)
-    coco = CocoBuilder(info={"description": "drwlc shadows test set: exact ground truth, harsh light"})
-    k = set_intrinsics(cfg).opencv_matrix().tolist()
-    wide_size, wide_fov = wide_view(cfg.size, cfg.fov_deg)
-    with atomic_dir(out_dir) as tmp, Simulator(object_urdf) as sim, Simulator(object_urdf) as alone:
-        builder = SceneBuilder(sim, exclude=object_urdf, scale=cfg.scale)
-        bar = tqdm(total=count, desc="test shadows", unit="image")
-        i = attempts = 0
-        while i < count:
-            attempts += 1
-            if attempts > 20 * count:
-                raise RuntimeError("shadows test set: too few usable views; check the scene parameters")
-            obj_centre = np.array([*(rng.uniform(-0.8, 0.8, 2) * cfg.scale), sim.resting_height])
-            yaw = float(rng.uniform(0, 360))
-            builder.build_room(rng, keep_clear=obj_centre, patterned_floor=True)
-            lighting = builder.harsh_lighting(rng)
-            sim.set_object_pose(obj_centre, yaw)
-            alone.set_object_pose(obj_centre, yaw)
-            for _ in range(3):
-                if i >= count:
-                    break
-                eye, target = _scene_camera(rng, cfg, obj_centre, yaw, spread)
-                occluder = rng.random() < 0.35
-                if occluder:
-                    builder.place_occluder(rng, eye, obj_centre)
-                c2w = look_at_c2w(eye, target)
-                out = sim.render_world(c2w, cfg.size, cfg.fov_deg, lighting)
-                whole = alone.render_world(c2w, wide_size, wide_fov, lighting)["seg"] == alone.object_id
-                visible = out["seg"] == sim.object_id
-                if occluder:
-                    sim.remove(builder.bodies.pop())
-                if whole.sum() < min_pixels or visible.sum() < max(min_pixels, min_visible * whole.sum()):
-                    continue
-                theta, phi, gamma = viewpoint_in_object_frame(c2w, obj_centre, yaw)
-                name, mask_name = f"images/{i:05d}.png", f"masks/{i:05d}.png"
-                write_png(tmp / name, effects.apply(out["rgb"], rng))
-                write_png(tmp / mask_name, visible.astype(np.uint8) * 255)
-                image_id = coco.add_image(name, cfg.size, cfg.size, mask_file=mask_name, K=k)
-                coco.add_annotation(image_id, mask_to_box(visible), theta, phi, gamma,
-                                    visible_fraction=float(visible.sum() / whole.sum()),
-                                    occluded_by_distractor=bool(occluder), light_elevation_deg=float(
-                                        np.degrees(np.arcsin(lighting.direction[2]))),
-                                    **pose_fields(*object_to_camera(c2w, obj_centre, yaw)))
-                i += 1
-                bar.update(1)
-        bar.close()
-        coco.write(tmp / "annotations.json")
+    def room(rng, builder, centre):
+        builder.build_room(rng, keep_clear=centre, patterned_floor=True)
+        return builder.harsh_lighting(rng)
+
+    _make_room_test(cfg, count, out_dir, object_urdf, effects, STREAM_TEST_SHADOWS, "shadows",
+                    "drwlc shadows test set: exact ground truth, harsh light", room=room,
+                    annotate=lambda lighting, whole, share, occluded: {
+                        "visible_fraction": share, "occluded_by_distractor": occluded,
+                        "light_elevation_deg": float(np.degrees(np.arcsin(lighting.direction[2])))},
+                    min_visible=min_visible, min_pixels=min_pixels, spread=spread,
+                    whole_view=wide_view(cfg.size, cfg.fov_deg))
 
 
 def run_backgrounds(cfg: BackgroundsConfig, capture, rig, out) -> None:
