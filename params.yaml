@@ -63,7 +63,7 @@ nerf_fit:
   min_frames: 8              # fewer rig frames is an error
   centre_tolerance: 0.1      # optical axes may miss the common centre by this x camera distance
   aabb: auto                 # auto (silhouette visual hull) or [[xmin, ymin, zmin], [xmax, ymax, zmax]]
-  aabb_margin: 0.02          # scene units around the hull's box
+  aabb_margin: 0.02          # around the hull's box; this and near in units of a 1.3 rig radius (x rig radius / 1.3)
   hull: true                 # occupancy restricted to the silhouettes' visual hull
   hull_threshold: 0.08       # colour distance from the backdrop that counts as foreground
   hull_dilate_px: 2          # silhouettes grown by this many pixels
@@ -77,7 +77,7 @@ nerf_fit:
   fine_per_pivot: 4          # fine samples in each pivot interval
   pivot_dilate: 1            # neighbouring intervals refined on each side of a pivot
   max_pivots: 3              # heaviest pivots kept a ray (0: all)
-  near: 0.05                 # nothing rendered nearer than this to a camera
+  near: 0.05                 # nothing rendered nearer than this to a camera (x rig radius / 1.3)
   occupancy_momentum: 0.95   # occupancy density <- max(momentum * old, network)
   occupancy_threshold: 0.01  # opacity of one coarse step that marks a voxel occupied
   occupancy_interval: 16     # training steps between occupancy updates

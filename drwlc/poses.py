@@ -521,6 +521,12 @@ def read_frames(path: Path, doc: dict, check_images: bool = True) -> list[Frame]
     return frames
 
 
+# The rig radius the scene-unit defaults were set for (the demo racecar's rig): the NeRF's near
+# plane, box margin and initial density, the rooms' layout. A rig of another radius scales them
+# by rig radius / REFERENCE_RADIUS, so an object of any size is fitted and placed as the racecar is.
+REFERENCE_RADIUS = 1.3
+
+
 def rig_geometry(transforms_path: str | os.PathLike) -> tuple[float, float]:
     """(radius, fov_deg) of a rig capture's transforms.json: the rig radius the capture stage
     resolved and recorded (`rig_radius`), or the median camera distance of its frames where it

@@ -44,8 +44,8 @@ from drwlc.coco import CocoBuilder
 from drwlc.config import knob
 from drwlc.effects import CameraEffects
 from drwlc.io import atomic_dir, list_images, write_png
-from drwlc.poses import (Intrinsics, c2w_to_Rt, c2w_to_viewpoint, camera_position, look_at_c2w, rig_geometry,
-                         viewpoint_to_c2w)
+from drwlc.poses import (REFERENCE_RADIUS, Intrinsics, c2w_to_Rt, c2w_to_viewpoint, camera_position, look_at_c2w,
+                         rig_geometry, viewpoint_to_c2w)
 from drwlc.rig import STREAM_BACKGROUNDS, STREAM_TEST_CLEAN, STREAM_TEST_SCENES, STREAM_TEST_SHADOWS, rng_for
 from drwlc.sim import Lighting, Simulator
 
@@ -77,7 +77,6 @@ def _box_body(client: int, half_extents, position, rgba, texture=None) -> int:
 FLOOR_PATTERNS = ["checker_blue.png", "checker_grid.jpg", "tex256.png"]  # the shadows set's floors
 
 
-REFERENCE_RADIUS = 1.3  # the rig radius the rooms are laid out for (the demo racecar's)
 
 
 def urdf_file(urdf: str) -> Path:

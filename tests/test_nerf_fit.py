@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -112,6 +113,33 @@ def test_checkpoint_resume_continues_exactly(toy, tmp_path, monkeypatch):
     other = train_mod.fit(cap, fit_config(steps=30, checkpoint_every=10, seed=1), resume_dir=tmp_path,
                           progress=False)
     assert other.resumed_from == 0
+
+
+def _scaled_copy(src: Path, dst: Path, scale: float) -> Path:
+    """`src` capture with the scene `scale` times the size: the same images (a uniform scale of
+    scene and cameras leaves every pixel as it is), camera positions and rig radius x scale."""
+    shutil.copytree(src, dst)
+    doc = json.loads((dst / "transforms.json").read_text())
+    for fr in doc["frames"]:
+        m = np.asarray(fr["transform_matrix"])
+        m[:3, 3] *= scale
+        fr["transform_matrix"] = m.tolist()
+    doc["rig_radius"] = 1.3 * scale
+    (dst / "transforms.json").write_text(json.dumps(doc))
+    return dst
+
+
+@pytest.mark.parametrize("scale", [0.1, 4.0])
+def test_a_scaled_scene_fits_as_the_reference_one(toy, tmp_path, scale):
+    # The scene-unit knobs (near, aabb_margin) and the initial density are for the reference rig;
+    # an object of another size used to collapse to an empty scene (occupancy 0) when it was small.
+    d, m, _ = toy
+    rig, held = _scaled_copy(d / "rig", tmp_path / "rig", scale), _scaled_copy(d / "heldout", tmp_path / "held", scale)
+    cfg = fit_config()
+    scaled = run_nerf_fit(cfg, rig, held, tmp_path / "nerf", tmp_path / "reports", tmp_path / "cache", progress=False)
+    assert abs(read_meta(tmp_path / "nerf")["rig_radius"] - 1.3 * scale) < 1e-6
+    assert scaled["tree"]["mask_iou"] > 0.7
+    assert abs(scaled["tree"]["psnr"] - m["tree"]["psnr"]) < 1.5
 
 
 def test_too_few_frames(tmp_path):

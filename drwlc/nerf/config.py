@@ -21,7 +21,7 @@ class NerfFitConfig:
     centre_tolerance: float = knob(0.1, 0.0, 10.0)  # optical axes may miss the common centre by this x distance
     # scene box and silhouette prior
     aabb: object = knob("auto")       # "auto" (visual hull) or [[xmin, ymin, zmin], [xmax, ymax, zmax]]
-    aabb_margin: float = knob(0.02, 0.0, 100.0)  # scene units added around the hull's box
+    aabb_margin: float = knob(0.02, 0.0, 100.0)  # added around the hull's box (reference-rig units, `train.scene_scale`)
     hull: bool = knob(True)           # restrict occupancy to the silhouettes' visual hull
     hull_threshold: float = knob(0.08, 0.0, 1.0)  # colour distance from the backdrop that is foreground
     hull_dilate_px: int = knob(2, 0, 64)          # grow silhouettes by this many pixels
@@ -37,7 +37,7 @@ class NerfFitConfig:
     fine_per_pivot: int = knob(4, 1, 64)       # fine samples in each pivot interval
     pivot_dilate: int = knob(1, 0, 8)          # neighbouring intervals refined on each side of a pivot
     max_pivots: int = knob(3, 0, 1024)         # at most this many pivots a ray (the heaviest); 0: no limit
-    near: float = knob(0.05, 0.0, 1e6)
+    near: float = knob(0.05, 0.0, 1e6)         # nothing nearer a camera (reference-rig units, `train.scene_scale`)
     # occupancy grid updates
     occupancy_momentum: float = knob(0.95, 0.0, 1.0)
     occupancy_threshold: float = knob(0.01, 1e-6, 0.99)  # opacity of one coarse step that marks a voxel occupied

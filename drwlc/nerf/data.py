@@ -17,7 +17,7 @@ import torch.nn.functional as F
 from drwlc.errors import InputError
 from drwlc.io import read_mask, read_rgb
 from drwlc.nerf.rays import Intrinsics
-from drwlc.poses import common_centre, read_transforms
+from drwlc.poses import common_centre, read_transforms, rig_geometry
 
 
 @dataclass
@@ -29,6 +29,7 @@ class Capture:
     intrinsics: Intrinsics
     files: list[str]
     centre: np.ndarray         # the common point the cameras look at
+    radius: float              # the rig radius (`drwlc.poses.rig_geometry`), scene units
     masks: torch.Tensor | None = None   # (N, H, W) bool, ground truth (held-out sets only)
     extra: dict = field(default_factory=dict)
 
@@ -79,7 +80,7 @@ def load_capture(folder, min_frames: int = 8, centre_tolerance: float = 0.1, mas
     intr = Intrinsics.from_fov((w, h), tf.fov_deg)
     return Capture(root=root, images=torch.from_numpy(np.stack(images)).float() / 255.0,
                    c2w=torch.from_numpy(c2w).float(), fov_deg=tf.fov_deg, intrinsics=intr,
-                   files=[f.file_path for f in tf.frames], centre=p,
+                   files=[f.file_path for f in tf.frames], centre=p, radius=rig_geometry(tf_path)[0],
                    masks=torch.from_numpy(np.stack(mask_list)) if masks else None)
 
 

@@ -21,6 +21,7 @@ import torch.nn.functional as F
 
 from drwlc.nerf.sh import SH_CHANNELS
 
+INIT_DENSITY = 2.0  # sigma everywhere at the start, per scene unit of the reference rig (`train.scene_scale`)
 RAW_SIGMA_MAX = 12.0  # exp(12) ~ 1.6e5: far more than opaque at any step used here
 
 
@@ -54,7 +55,7 @@ class GridField(nn.Module):
     """
 
     def __init__(self, aabb, levels: Sequence[int] = (16, 32, 64, 128), features: int = 4,
-                 hidden: int = 64, init_density: float = 2.0):
+                 hidden: int = 64, init_density: float = INIT_DENSITY):
         super().__init__()
         aabb = torch.as_tensor(aabb, dtype=torch.float32).reshape(2, 3)
         self.register_buffer("aabb", aabb)

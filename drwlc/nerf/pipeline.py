@@ -8,7 +8,6 @@ the resumable checkpoint in `resume_dir`, which is not an output.
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -23,18 +22,6 @@ from drwlc.nerf.data import load_capture
 from drwlc.nerf.report import evaluate, heldout_available, heldout_figure, load_heldout
 from drwlc.nerf.train import bake_tree, clear_checkpoint, fit, select_device
 from drwlc.training.log import write_curve
-
-
-def rig_radius(rig: Path, capture) -> float:
-    """The rig radius: transforms.json's rig_radius (an imported capture) or the median camera distance."""
-    try:
-        doc = json.loads((Path(rig) / "transforms.json").read_text())
-        if isinstance(doc.get("rig_radius"), (int, float)):
-            return float(doc["rig_radius"])
-    except (OSError, json.JSONDecodeError):
-        pass
-    centre = torch.as_tensor(capture.centre, dtype=torch.float32)
-    return float((capture.c2w[:, :3, 3] - centre).norm(dim=1).median())
 
 
 def run_nerf_fit(cfg: NerfFitConfig, rig, heldout, out, reports, resume_dir, progress: bool = True) -> dict:
@@ -83,7 +70,7 @@ def run_nerf_fit(cfg: NerfFitConfig, rig, heldout, out, reports, resume_dir, pro
     metrics["tree_ms_per_view_128"] = round(ms, 1)
     metrics["image_size"] = capture.intrinsics.width
 
-    meta = {"fov_deg": capture.fov_deg, "rig_radius": rig_radius(rig, capture),
+    meta = {"fov_deg": capture.fov_deg, "rig_radius": capture.radius,
             "image_size": [capture.intrinsics.width, capture.intrinsics.height],
             "centre": [float(v) for v in capture.centre], "aabb": result.field.aabb.tolist(),
             "frames": capture.count, "config": to_dict(cfg),

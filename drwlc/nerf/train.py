@@ -24,12 +24,13 @@ from drwlc.config import to_dict
 from drwlc.errors import InputError
 from drwlc.nerf.config import NerfFitConfig
 from drwlc.nerf.data import Capture, carve, estimate_aabb, foreground_masks
-from drwlc.nerf.field import GridField
+from drwlc.nerf.field import INIT_DENSITY, GridField
 from drwlc.nerf.occupancy import OccupancyGrid
 from drwlc.nerf.rays import camera_rays
 from drwlc.nerf.render import Renderer, SamplingConfig
 from drwlc.nerf.sampling import packed_weights, ray_bounds, valid_samples
 from drwlc.nerf.tree import NerfTree
+from drwlc.poses import REFERENCE_RADIUS
 from drwlc.training.checkpoint import resume_state, save_checkpoint
 from drwlc.training.schedule import Schedule
 from drwlc.training.step import optimiser_step
@@ -65,10 +66,20 @@ def psnr_from_mse(mse: float) -> float:
     return -10.0 * math.log10(max(mse, 1e-12))
 
 
+def scene_scale(capture: Capture) -> float:
+    """Rig radius / `REFERENCE_RADIUS`: the factor from the scene-unit knobs (near, aabb_margin,
+    the initial density's unit) to this capture's units. Densities are per unit length, so a
+    small object's coarse steps are short and the reference rig's initial density would leave
+    them below the occupancy threshold: the grid empties and the fit collapses. With the knobs
+    scaled, an object of any size trains as the same object at the reference size would."""
+    return capture.radius / REFERENCE_RADIUS
+
+
 def scene_box(capture: Capture, cfg: NerfFitConfig, masks: torch.Tensor | None) -> torch.Tensor:
     if cfg.aabb != "auto":
         return torch.tensor(cfg.aabb, dtype=torch.float32)
-    return estimate_aabb(capture, masks, cfg.aabb_margin, min_background_views=cfg.hull_min_background_views)
+    return estimate_aabb(capture, masks, cfg.aabb_margin * scene_scale(capture),
+                         min_background_views=cfg.hull_min_background_views)
 
 
 def make_occupancy(capture: Capture, cfg: NerfFitConfig, aabb: torch.Tensor, masks) -> OccupancyGrid:
@@ -99,12 +110,13 @@ def fit(capture: Capture, cfg: NerfFitConfig, resume_dir: Path | None = None, pr
     gen = torch.Generator().manual_seed(cfg.seed)
     need_masks = cfg.hull or cfg.aabb == "auto"
     masks = foreground_masks(capture.images, cfg.hull_threshold, cfg.hull_dilate_px) if need_masks else None
+    scale = scene_scale(capture)
     aabb = scene_box(capture, cfg, masks)
     occ = make_occupancy(capture, cfg, aabb, masks)
     step_len = float(cfg.coarse_step * occ.voxel.min())
     sampling = SamplingConfig(step=step_len, pivot_threshold=cfg.pivot_threshold, per_pivot=cfg.fine_per_pivot,
-                              dilate=cfg.pivot_dilate, max_pivots=cfg.max_pivots, near=cfg.near)
-    field = GridField(aabb, cfg.grid_levels, cfg.grid_features, cfg.hidden)
+                              dilate=cfg.pivot_dilate, max_pivots=cfg.max_pivots, near=cfg.near * scale)
+    field = GridField(aabb, cfg.grid_levels, cfg.grid_features, cfg.hidden, init_density=INIT_DENSITY / scale)
     # Start every prior voxel just occupied, so momentum empties unsupported voxels quickly.
     occ.density = occ.prior.float() * (-1.01 * math.log(1.0 - cfg.occupancy_threshold) / step_len)
     occ.set_threshold(cfg.occupancy_threshold, step_len)
@@ -115,7 +127,7 @@ def fit(capture: Capture, cfg: NerfFitConfig, resume_dir: Path | None = None, pr
     origins = capture.c2w[:, :3, 3]
     dirs = d_img.reshape(-1, 3)
     pixels = capture.images.reshape(-1, 3)
-    cand = candidate_rays(occ, origins, d_img, step_len, cfg.near)
+    cand = candidate_rays(occ, origins, d_img, step_len, sampling.near)
     if cand.numel() == 0:
         raise InputError(f"{capture.root}: no camera ray meets the scene box {aabb.tolist()} (check poses / nerf_fit.aabb)")
 
@@ -157,7 +169,7 @@ def fit(capture: Capture, cfg: NerfFitConfig, resume_dir: Path | None = None, pr
         # Bounds follow the occupancy every `bounds_every` updates; a resumed run restores the
         # bounds it was using, so it continues exactly as the uninterrupted run would.
         if bounds is None or step % (cfg.occupancy_interval * cfg.bounds_every) == 0:
-            bounds = [b.reshape(-1) for b in ray_bounds(occ, capture.c2w, capture.intrinsics, cfg.near)]
+            bounds = [b.reshape(-1) for b in ray_bounds(occ, capture.c2w, capture.intrinsics, sampling.near)]
         sel = cand[torch.randint(0, cand.numel(), (cfg.batch_rays,), generator=gen)]
         img = sel // (h * w)
         out = renderer.render_rays(origins[img], dirs[sel], t_lo=bounds[0][sel], t_hi=bounds[1][sel],
