@@ -243,10 +243,11 @@ def scenes_figure(model, renderer, eval_set: EvalSet, results: list[dict], path:
     _save(fig, path)
 
 
-def refine_figure(renderer, eval_set: EvalSet, unrefined: list[dict], refined: list[dict], intrinsics: list,
-                  path: Path, count: int = 6) -> None:
+def refine_figure(renderer, eval_set: EvalSet, unrefined: list[dict], refined: list[dict] | None, intrinsics: list,
+                  path: Path, count: int = 6, model_name: str = "check") -> None:
     """Rows of images: the image, the NerfTree's render at the unrefined pose over it, and at
-    the refined pose, each with its (theta, phi) and the truth's."""
+    the refined pose, each with its (theta, phi) and the truth's. With `refined` None
+    (``evaluate.refine_model: null``) the model's poses alone, so the declared figure exists."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -257,18 +258,21 @@ def refine_figure(renderer, eval_set: EvalSet, unrefined: list[dict], refined: l
     first = {}
     for r in unrefined:
         first.setdefault(int(r["image_id"]), r)
-    done = {int(r["image_id"]): r for r in refined}
+    done = {int(r["image_id"]): r for r in refined or []}
     truth = {int(a["image_id"]): a for a in eval_set.labels["annotations"]}
-    picks = [i for i, im in enumerate(eval_set.labels["images"]) if int(im["id"]) in done][:count]
-    fig, axes = plt.subplots(len(picks), 3, figsize=(7.5, 2.6 * len(picks)), squeeze=False)
+    shown_ids = done if refined is not None else first
+    picks = [i for i, im in enumerate(eval_set.labels["images"]) if int(im["id"]) in shown_ids][:count]
+    columns = 3 if refined is not None else 2
+    fig, axes = plt.subplots(max(1, len(picks)), columns, figsize=(2.5 * columns, 2.6 * max(1, len(picks))),
+                             squeeze=False)
+    for ax in axes.ravel():
+        ax.axis("off")
     for row, i in zip(axes, picks):
         image_id = int(eval_set.labels["images"][i]["id"])
         rgb, intr, t = eval_set.images[i], intrinsics[i], truth.get(image_id)
-        for ax in row:
-            ax.axis("off")
         row[0].imshow(rgb)
         row[0].set_title(f"image; true {t['theta']:.1f}, {t['phi']:.1f}" if t else "image", fontsize=7)
-        for ax, det, name in ((row[1], first.get(image_id), "check"), (row[2], done[image_id], "refined")):
+        for ax, det, name in zip(row[1:], (first.get(image_id), done.get(image_id)), (model_name, "refined")):
             if det is None:
                 continue
             rot, tr = (np.asarray(det["R"]).reshape(3, 3), np.asarray(det["t"])) if "R" in det else detection_pose(det, intr)
@@ -276,8 +280,9 @@ def refine_figure(renderer, eval_set: EvalSet, unrefined: list[dict], refined: l
             over = pm + (1.0 - alpha[..., None]) * (rgb.astype(np.float64) / 255.0) * 0.5
             ax.imshow(np.clip(over, 0, 1))
             ax.set_title(f"{name}: {det['theta']:.1f}, {det['phi']:.1f}", fontsize=7)
-    fig.suptitle(f"{eval_set.name}: the NerfTree at the unrefined and the refined pose, over the image (dimmed)",
-                 fontsize=8)
+    title = ("the NerfTree at the unrefined and the refined pose" if refined is not None else
+             f"the NerfTree at the {model_name} model's pose (refinement off: evaluate.refine_model null)")
+    fig.suptitle(f"{eval_set.name}: {title}, over the image (dimmed)", fontsize=8)
     fig.tight_layout()
     _save(fig, path)
 
@@ -579,11 +584,16 @@ def run_evaluate(cfg: EvaluateConfig, label_cfg, refine_cfg, models: dict, nerf,
         es, results = by_set.get("scenes") or list(by_set.values())[-1]
         scenes_figure(loaded[last], renderer, es, results, out / "scenes.png", meta["fov_deg"],
                       count=cfg.figure_count)
+    # refine.png is a declared output: without refinement it shows the last model's poses alone.
     if refined_sets:
         es, results = refined_sets.get("scenes") or list(refined_sets.values())[-1]
         unrefined = scene_results[cfg.refine_model][es.name][1]
         refine_figure(renderer, es, unrefined, results, set_intrinsics(es, meta["fov_deg"]), out / "refine.png",
-                      count=min(cfg.figure_count, 6))
+                      count=min(cfg.figure_count, 6), model_name=cfg.refine_model)
+    elif by_set:
+        es, results = by_set.get("scenes") or list(by_set.values())[-1]
+        refine_figure(renderer, es, results, None, set_intrinsics(es, meta["fov_deg"]), out / "refine.png",
+                      count=min(cfg.figure_count, 6), model_name=last)
     atomic_write_text(Path(reports) / "tables.md", tables_markdown(metrics, meta.get("strategy"),
                                                                    paper_setting(meta, loaded), notes=SET_NOTES))
     write_metrics(out / "metrics.json", metrics)

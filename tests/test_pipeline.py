@@ -110,3 +110,17 @@ def test_second_repro_runs_nothing_and_a_test_set_change_reruns_only_what_reads_
     out = _dvc(repo, "repro")
     ran = sorted(line.split("'")[1] for line in out.splitlines() if line.startswith("Running stage"))
     assert ran == ["evaluate", "testsets"]
+
+
+def test_evaluate_without_refinement_writes_every_declared_output(repo):
+    # Table 1 and 2 run evaluate with refinement off; a declared figure it did not write failed
+    # every such experiment at its last step.
+    params = yaml.safe_load((repo / "params.yaml").read_text())
+    params["evaluate"]["refine_model"] = None
+    (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    (repo / "reports/evaluate/refine.png").unlink()
+    out = _dvc(repo, "repro")
+    ran = sorted(line.split("'")[1] for line in out.splitlines() if line.startswith("Running stage"))
+    assert ran == ["evaluate"] and (repo / "reports/evaluate/refine.png").stat().st_size > 0
+    metrics = json.loads((repo / "reports/evaluate/metrics.json").read_text())
+    assert "refined" not in metrics and "check" in metrics
