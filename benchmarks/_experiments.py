@@ -38,14 +38,20 @@ METRICS_FILES = {"evaluate": "reports/evaluate/metrics.json", "learn": "reports/
 FINISHED = (None, "success")   # executor states of an experiment whose metrics are its own
 SEED_KEYS = ("learn.seed", "check.seed", "watch.seed")  # watch.seed draws the random strategy's views
 POLL_SECONDS = 30
+STATUS_TRIES = 5  # consecutive failures of `dvc queue status` before a run gives up waiting
 
 
-def dvc(*args: str, capture: bool = False) -> str:
-    """Run ``python -m dvc <args>`` (this interpreter's DVC); exit with its message if it fails."""
-    proc = subprocess.run([sys.executable, "-m", "dvc", *args], capture_output=capture, text=True)
-    if proc.returncode != 0:
-        sys.exit(f"dvc {' '.join(args)} failed: {(proc.stderr or '').strip()}")
-    return proc.stdout or ""
+def dvc(*args: str, capture: bool = False, tries: int = 1) -> str:
+    """Run ``python -m dvc <args>`` (this interpreter's DVC); exit with its message if it fails
+    `tries` times in a row (a read-only command can be retried: ``dvc queue status`` fails now
+    and then while a worker writes the queue's state)."""
+    for attempt in range(1, tries + 1):
+        proc = subprocess.run([sys.executable, "-m", "dvc", *args], capture_output=capture, text=True)
+        if proc.returncode == 0:
+            return proc.stdout or ""
+        if attempt < tries:
+            time.sleep(POLL_SECONDS)
+    sys.exit(f"dvc {' '.join(args)} failed: {(proc.stderr or '').strip()}")
 
 
 def parse_override(text: str) -> tuple[tuple[str, ...], object]:
@@ -184,7 +190,7 @@ def run_plan(plan: list[tuple[str, list[str]]], jobs: int) -> None:
         return
     start = time.time()
     dvc("queue", "start", "-j", str(jobs))
-    while any(word in dvc("queue", "status", capture=True) for word in ("Queued", "Running")):
+    while any(word in dvc("queue", "status", capture=True, tries=STATUS_TRIES) for word in ("Queued", "Running")):
         time.sleep(POLL_SECONDS)
     print(f"queue finished in {(time.time() - start) / 60:.1f} min", file=sys.stderr)
     names = {name for name, _ in plan}

@@ -171,3 +171,21 @@ def test_table2_setting_gives_the_papers_view_count():
     for (t, p), views in paper.TABLE1_VIEWS.items():
         n, m = view_counts(t, p)
         assert n * m == views
+
+
+def test_dvc_retries_a_failing_read_and_then_gives_up(monkeypatch):
+    # `dvc queue status` failed once mid-run (the queue's state half-written) and ended a benchmark.
+    calls = []
+
+    def flaky(cmd, **kw):
+        calls.append(cmd)
+        ok = len(calls) >= 3
+        return ex.subprocess.CompletedProcess(cmd, 0 if ok else 255, "Running\n" if ok else "", "" if ok else "bad json")
+
+    monkeypatch.setattr(ex.subprocess, "run", flaky)
+    monkeypatch.setattr(ex, "POLL_SECONDS", 0)
+    assert ex.dvc("queue", "status", capture=True, tries=3) == "Running\n" and len(calls) == 3
+    calls.clear()
+    with pytest.raises(SystemExit, match="queue status failed: bad json"):
+        ex.dvc("queue", "status", capture=True, tries=2)
+    assert len(calls) == 2
