@@ -121,6 +121,9 @@ COLUMNS = (
     ("check scenes AP50", metric("evaluate", "check", "scenes", "ap50"), 3),
     ("check scenes theta med", metric("evaluate", "check", "scenes", "theta_median_deg"), 2),
     ("learn clean mAP", metric("evaluate", "learn", "clean", "map"), 3),
+    # Whether the pose heads learned at all: the theta term starts near 8 (weight 5 x an L1 of
+    # (sin, cos) between unrelated angles) and the racecar's ends under 1.
+    ("learn final theta loss", metric("learn", "final_theta"), 2),
     ("timed stages (min)", timed_minutes, 1),
 )
 
@@ -174,7 +177,8 @@ def table(exps, profile: str) -> str:
              "theta also modulo the declared symmetry. `refined`: the check model's poses refined by "
              "render-and-compare (evaluate.refine_model), where evaluate refined. Timed stages: nerf_fit, learn and "
              "check as each records its seconds (capture, backgrounds, test sets, watch, label_boxes and evaluate "
-             "record none).", "",
+             "record none). Learn final theta loss: learn's theta term at its last step (about 8 before the pose "
+             "heads learn anything).", "",
              "| | object | URDF | symmetry | " + " | ".join(label for label, _, _ in COLUMNS) + " |",
              "|---|---|---|---|" + "---|" * len(COLUMNS)]
     for obj in OBJECTS:

@@ -15,7 +15,7 @@ from benchmarks import objects
 from drwlc.io import read_rgb
 
 FILES = ex.METRICS_FILES
-DASHES = 14 * " - |"   # a row's metric cells, all missing
+DASHES = len(objects.COLUMNS) * " - |" + "\n"   # a row's metric cells, all missing, to its end
 
 
 def test_plan_puts_every_object_on_an_auto_rig_with_its_declared_symmetry():
@@ -50,7 +50,7 @@ def metrics_of(psnr: float, map_: float, refined: bool = False, symmetric: bool 
     return {FILES["nerf_fit"]: {"tree": {"psnr": psnr, "mask_iou": 0.97}, "stage_seconds": 700.0},
             FILES["label_boxes"]: {"box_iou_mean": 0.98},
             FILES["evaluate"]: evaluate_metrics(values),
-            FILES["learn"]: {"train_seconds": 740.0}, FILES["check"]: {"seconds": 620.0}}
+            FILES["learn"]: {"train_seconds": 740.0, "final_theta": 0.9}, FILES["check"]: {"seconds": 620.0}}
 
 
 def experiment(profile: str, name: str, seed: int, metrics: dict, state="success", error=None) -> dict:
@@ -77,17 +77,17 @@ def test_table_has_a_row_an_object_over_its_seeds():
     assert "Profile `full` of benchmarks/objects.py: params.yaml as is" in text and "Seeds: 0, 1" in text
     assert ("| ![racecar](objects/racecar.png) | racecar | `racecar/racecar.urdf` | - | 27.50 ± 0.50 "
             "| 0.970 ± 0.000 | 0.980 ± 0.000 | 0.820 ± 0.020 | 1.000 ± 0.000 | 40.00 ± 0.00 | - | 3.00 ± 0.00 | - | - "
-            "| 0.800 ± 0.000 | 9.00 ± 0.00 | 0.870 ± 0.020 | 34.3 ± 0.0 |") in text
+            "| 0.800 ± 0.000 | 9.00 ± 0.00 | 0.870 ± 0.020 | 0.90 ± 0.00 | 34.3 ± 0.0 |") in text
     # Declared symmetry: theta modulo it, and the refined model's medians.
     assert ("| table_square | `table_square/table_square.urdf` | 2 | 25.00 | 0.970 | 0.980 | 0.700 | 1.000 | 40.00 "
-            "| 2.00 | 3.00 | 1.50 | 1.25 | 0.800 | 9.00 | 0.750 | 34.3 |") in text
+            "| 2.00 | 3.00 | 1.50 | 1.25 | 0.800 | 9.00 | 0.750 | 0.90 | 34.3 |") in text
     header = next(line for line in text.splitlines() if line.startswith("| | object |"))
     assert header.count("|") - 1 == 4 + len(objects.COLUMNS)
 
 
 def test_missing_metrics_and_objects_not_run_are_dashes():
     text = fabricated_table()
-    assert "| mug | `objects/mug.urdf` | - |" + 3 * " - |" + " 0.600 |" + 10 * " - |" + "\n" in text
+    assert "| mug | `objects/mug.urdf` | - |" + 3 * " - |" + " 0.600 |" + 11 * " - |" + "\n" in text
     assert "| a1 | `a1/a1.urdf` | - |" + DASHES in text                   # not run at all
     assert "| teddy | `teddy_vhacd.urdf` | - |" + DASHES in text            # failed
     assert "| kuka | `kuka_iiwa/model.urdf` | - |" + DASHES in text         # only another profile's run
