@@ -151,6 +151,25 @@ def test_criterion_zero_for_perfect_predictions():
     assert 0 < near < 0.05 < far
 
 
+def test_theta_loss_sees_the_raw_pair_not_its_direction():
+    # The loss is on the head's raw (sin, cos), so a pose head that starts near the origin has a
+    # finite gradient there and a pair of the right direction but the wrong length still costs:
+    # a loss on the normalised pair is blind to the length and undefined at the origin.
+    t = _targets()
+    crit = set_criterion(ce=0, bbox=0, giou=0, theta=1.0, phi=0, gamma=0)
+    out = _perfect_outputs(t)
+    right = crit(out, t)["theta"].item()
+    long = out["pred_pose"].clone()
+    long[..., :2] *= 2.0
+    assert right == pytest.approx(0.0, abs=1e-5) and crit({**out, "pred_pose": long}, t)["theta"].item() > 0.5
+    origin = out["pred_pose"].clone()
+    origin[..., :2] = 0.0
+    origin.requires_grad_(True)
+    loss = crit({**out, "pred_pose": origin}, t)["theta"]
+    loss.backward()
+    assert torch.isfinite(origin.grad).all() and origin.grad[..., :2].abs().sum() > 0
+
+
 def test_criterion_switchable_terms_and_pose_weight():
     t = _targets()
     out = _perfect_outputs(t)

@@ -5,8 +5,9 @@ After Hungarian matching, the loss has these terms, each with its own weight:
 * ``ce``: cross-entropy of every query's class, the "no object" class down-weighted
   by ``eos_coef`` (most queries are unmatched);
 * ``bbox``, ``giou``: L1 and generalized-IoU losses of the matched boxes;
-* ``theta``, ``phi``, ``gamma``: L1 losses of the matched queries' pose codes
-  (`drwlc.detr.pose`): (sin, cos) of theta, phi / 90 and log(gamma / gamma_ref).
+* ``theta``, ``phi``, ``gamma``: L1 losses of the matched queries' raw pose outputs against
+  the targets' pose codes (`drwlc.detr.pose`): (sin, cos) of theta, phi / 90 and
+  log(gamma / gamma_ref).
 
 A term whose weight is 0 is not computed at all, so detection-only training (pose
 weights 0, e.g. on composites whose pose is unknown) and pose-only training
@@ -86,7 +87,8 @@ class SetCriterion(nn.Module):
         return F.cross_entropy(logits.transpose(1, 2), target_classes, self.class_weight.to(logits))
 
     def loss_pose(self, raw: torch.Tensor, targets, matches, num_boxes: float) -> dict:
-        """L1 of pose codes: theta as (sin, cos) (summed over both), phi / 90, log-gamma ratio."""
+        """L1 of the raw pose outputs against the target codes: theta as (sin, cos) (summed over
+        both, the pair not normalised), phi / 90, log-gamma ratio."""
         pose = torch.cat([t["pose"][j] for t, (_, j) in zip(targets, matches)]).to(raw)
         weight = torch.cat([t["pose_weight"][j] if "pose_weight" in t else torch.ones(len(j))
                             for t, (_, j) in zip(targets, matches)]).to(raw)
@@ -94,7 +96,9 @@ class SetCriterion(nn.Module):
         # so neither the loss nor its gradient sees a NaN.
         placeholder = torch.tensor([0.0, 45.0, self.gamma_ref]).to(pose)
         pose = torch.where((weight > 0)[:, None], pose, placeholder)
-        err = (pose_code.activate(raw) - pose_code.encode(pose, self.gamma_ref)).abs()
+        # The raw head output, not its `activate`d code (whose (sin, cos) is normalised): see
+        # `drwlc.detr.pose` on why the loss must not normalise. phi and gamma are the same in both.
+        err = (raw - pose_code.encode(pose, self.gamma_ref)).abs()
         parts = {"theta": err[:, 0] + err[:, 1], "phi": err[:, 2], "gamma": err[:, 3]}
         return {k: self.weights[k] * (weight * v).sum() / num_boxes for k, v in parts.items() if self.weights[k]}
 

@@ -15,6 +15,16 @@ encoded as a 4-vector, the pose code:
 
 The head's raw output (..., 4) becomes a code with `activate`, a code becomes a
 viewpoint with `decode`; `encode` maps labels to codes for the loss.
+
+The loss (`drwlc.detr.criterion`) compares the raw output with the target code, the
+(sin, cos) pair not normalised; decoding with atan2 ignores its length anyway. With the
+pair normalised first, a pose head whose output does not yet depend on the image sits
+where the loss's gradient, averaged over azimuths spread round the circle, cancels:
+on the teddy, the mug, the A1 and the Kuka it never left that point (theta loss at its
+random-guess 8, errors uniform over 0-180 on the training views themselves) and only
+the racecar's strong colour cues broke out. The raw pair starts near the origin, L1's
+best constant, and any feature that correlates with the azimuth pulls it out: the same
+teddy run fell to a theta loss of 1.3 and a 4.3 degree median error on its training views.
 """
 
 from __future__ import annotations
