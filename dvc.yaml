@@ -310,6 +310,7 @@ stages:
       - learn.loss.gamma
       - learn.loss.eos_coef
       - learn.loss.aux
+      - learn.loss.pose_delay
       - learn.matcher.cost_class
       - learn.matcher.cost_bbox
       - learn.matcher.cost_giou

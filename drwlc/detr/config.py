@@ -67,6 +67,10 @@ class LossConfig:
     gamma: float = knob(2.0, 0.0, None)
     eos_coef: float = knob(0.1, 0.0, 1.0)   # weight of the "no object" class
     aux: bool = knob(True)                  # the loss on every decoder layer
+    # Share of the run's steps before the pose terms enter the loss; they then ramp in linearly
+    # over as many steps (`drwlc.training.schedule.delayed_ramp`). Detection first: an unlearnt pose
+    # head's gradient drowned the box and class gradients of the shared features on the Kuka.
+    pose_delay: float = knob(0.0, 0.0, 0.5)
 
     def weights(self) -> dict:
         return {k: getattr(self, k) for k in LOSS_TERMS}

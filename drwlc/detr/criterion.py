@@ -14,6 +14,8 @@ weights 0, e.g. on composites whose pose is unknown) and pose-only training
 (detection weights 0) are the same loss with different weights. A target may carry
 ``pose_weight`` (n,) to switch the pose terms per object within a mixed batch.
 With ``aux`` the loss is added for every decoder layer (keys suffixed ``_0``, ``_1``...).
+``pose_scale`` (set by the training loop, 1 by default) multiplies the pose terms in the sum
+``loss`` only, so the terms as returned and logged stay comparable while it ramps in.
 Box and pose terms are averaged over the number of objects (across processes when
 running distributed), as in DETR.
 """
@@ -30,6 +32,7 @@ from drwlc.detr.box_ops import box_cxcywh_to_xyxy, generalized_box_iou
 from drwlc.detr.matcher import HungarianMatcher
 
 LOSS_TERMS = ("ce", "bbox", "giou", "theta", "phi", "gamma")
+POSE_TERMS = ("theta", "phi", "gamma")
 
 
 class SetCriterion(nn.Module):
@@ -42,6 +45,7 @@ class SetCriterion(nn.Module):
             raise ValueError(f"loss weights {sorted(weights)} must name exactly the terms {LOSS_TERMS}")
         self.num_classes, self.matcher, self.weights = num_classes, matcher, weights
         self.aux, self.gamma_ref = aux, gamma_ref
+        self.pose_scale = 1.0
         class_weight = torch.ones(num_classes + 1)
         class_weight[-1] = eos_coef
         self.register_buffer("class_weight", class_weight)
@@ -55,7 +59,9 @@ class SetCriterion(nn.Module):
         if self.aux:
             for i, aux_out in enumerate(outputs.get("aux_outputs", [])):
                 losses.update({f"{k}_{i}": v for k, v in self.layer_losses(aux_out, targets, num_boxes).items()})
-        losses["loss"] = sum(losses.values()) if losses else outputs["pred_boxes"].sum() * 0
+        scale = lambda key: self.pose_scale if key.split("_")[0] in POSE_TERMS else 1.0  # noqa: E731
+        losses["loss"] = (sum(v * scale(k) for k, v in losses.items()) if losses
+                          else outputs["pred_boxes"].sum() * 0)
         return losses
 
     def layer_losses(self, outputs: dict, targets: list[dict], num_boxes: float) -> dict:

@@ -56,7 +56,7 @@ from drwlc.io import write_json
 from drwlc.training.checkpoint import json_fingerprint, resume_state, save_checkpoint, weights_fingerprint
 from drwlc.training.dist import Context, to_device
 from drwlc.training.log import Logger
-from drwlc.training.schedule import Schedule
+from drwlc.training.schedule import Schedule, delayed_ramp
 
 LOG_KEYS = ("loss",) + LOSS_TERMS
 
@@ -142,6 +142,9 @@ def train(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir=
         logger = Logger(LOG_KEYS, live_dir, start=step, total=stop, progress=progress, desc="learn", main=ctx.main,
                         resumed=step > 0)
 
+        def ramp_pose(at: int) -> None:
+            criterion.pose_scale = delayed_ramp(at, cfg.steps, cfg.loss.pose_delay)
+
         def on_step(done: int) -> None:
             if ctx.main and (done % cfg.checkpoint_every == 0 or done == stop):
                 save_checkpoint(checkpoint, checkpoint_state(model, optimizer, done, dataset.labels["categories"],
@@ -152,7 +155,7 @@ def train(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir=
                                [cfg.lr] * len(optimizer.param_groups), ctx, step, stop, cfg.seed, cfg.grad_clip,
                                logger, cfg.log_every, "learn",
                                f"training stopped, the last checkpoint {checkpoint} was kept (try a lower learn.lr)",
-                               on_step, batches.epoch_end)
+                               on_step, batches.epoch_end, before_step=ramp_pose)
         finally:
             logger.close(step)
         ctx.barrier()

@@ -54,3 +54,13 @@ def steps_for_epochs(epochs: float, n_items: int, batch_size: int) -> int:
         raise ValueError(f"steps_for_epochs: epochs={epochs}, n_items={n_items}, batch_size={batch_size} "
                          "must all be positive")
     return max(1, math.ceil(round(epochs * n_items / batch_size, 9)))
+
+
+def delayed_ramp(step: int, steps: int, delay: float) -> float:
+    """A loss term's weight factor before step `step` (0-based) of `steps`: 0 for the first
+    `delay` share of the steps, then rising linearly to 1 over as many steps (1 throughout
+    when `delay` is 0)."""
+    if delay <= 0:
+        return 1.0
+    start = delay * steps
+    return min(1.0, max(0.0, (step - start) / start))
