@@ -177,8 +177,9 @@ def table(exps, profile: str) -> str:
              "theta also modulo the declared symmetry. `refined`: the check model's poses refined by "
              "render-and-compare (evaluate.refine_model), where evaluate refined. Timed stages: nerf_fit, learn and "
              "check as each records its seconds (capture, backgrounds, test sets, watch, label_boxes and evaluate "
-             "record none). Learn final theta loss: learn's theta term at its last step (about 8 before the pose "
-             "heads learn anything).", "",
+             "record none). Learn final theta loss: learn's theta term at its last step (about 6.4, the L1 distance "
+             "of the raw (sin, cos) pair's start at the origin, before the pose heads learn anything; 8.1 on runs "
+             "from before 2099402, whose loss normalised the pair).", "",
              "| | object | URDF | symmetry | " + " | ".join(label for label, _, _ in COLUMNS) + " |",
              "|---|---|---|---|" + "---|" * len(COLUMNS)]
     for obj in OBJECTS:
