@@ -21,10 +21,11 @@ The loss (`drwlc.detr.criterion`) compares the raw output with the target code, 
 pair normalised first, a pose head whose output does not yet depend on the image sits
 where the loss's gradient, averaged over azimuths spread round the circle, cancels:
 on the teddy, the mug, the A1 and the Kuka it never left that point (theta loss at its
-random-guess 8, errors uniform over 0-180 on the training views themselves) and only
-the racecar's strong colour cues broke out. The raw pair starts near the origin, L1's
-best constant, and any feature that correlates with the azimuth pulls it out: the same
-teddy run fell to a theta loss of 1.3 and a 4.3 degree median error on its training views.
+random-guess 8.1, clean theta errors spread evenly over 0-180 degrees) and only the
+racecar's strong colour cues broke out. The raw pair starts near the origin, L1's best
+constant, and any feature that correlates with the azimuth pulls it out: in the objects
+benchmark (README) the teddy's theta loss ended at 1.3 and its clean theta median went
+from 89 to 6.5 degrees.
 """
 
 from __future__ import annotations
