@@ -311,6 +311,7 @@ stages:
       - learn.loss.eos_coef
       - learn.loss.aux
       - learn.loss.pose_delay
+      - learn.loss.pose_delay_mode
       - learn.matcher.cost_class
       - learn.matcher.cost_bbox
       - learn.matcher.cost_giou

@@ -199,6 +199,24 @@ def test_criterion_switchable_terms_and_pose_weight():
     assert torch.isfinite(losses["loss"]) and torch.isfinite(raw.grad).all()
 
 
+def test_detached_pose_features_train_the_pose_head_alone():
+    torch.manual_seed(0)
+    model = DETRDR.from_config({**TINY, "num_classes": 1})
+    images = torch.rand(2, 3, 32, 32)
+
+    def grads(detach: bool):
+        model.zero_grad()
+        model.detach_pose_features = detach
+        model(images)["pred_pose"].square().sum().backward()
+        backbone = sum(p.grad.abs().sum() for p in model.backbone.parameters() if p.grad is not None)
+        head = sum(p.grad.abs().sum() for p in model.pose_head.parameters())
+        return float(backbone), float(head)
+
+    assert all(g > 0 for g in grads(False))
+    backbone, head = grads(True)
+    assert backbone == 0 and head > 0
+
+
 def test_model_shapes_and_aux_losses():
     torch.manual_seed(0)
     model = DETRDR.from_config({**TINY, "num_classes": 2})

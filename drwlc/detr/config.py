@@ -71,6 +71,10 @@ class LossConfig:
     # over as many steps (`drwlc.training.schedule.delayed_ramp`). Detection first: an unlearnt pose
     # head's gradient drowned the box and class gradients of the shared features on the Kuka.
     pose_delay: float = knob(0.0, 0.0, 0.5)
+    # What the delay holds back: "loss" (the pose terms out of the sum, ramped in) or "features"
+    # (the pose head trains from the start on features the pose gradient does not reach, until
+    # the delay's end; `DETRDR.detach_pose_features`).
+    pose_delay_mode: str = knob("loss", choices=("loss", "features"))
 
     def weights(self) -> dict:
         return {k: getattr(self, k) for k in LOSS_TERMS}

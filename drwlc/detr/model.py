@@ -57,6 +57,8 @@ class DETRDR(nn.Module):
         self.class_head = nn.Linear(cfg.d_model, cfg.num_classes + 1)
         self.box_head = MLP(cfg.d_model, cfg.d_model, 4, 3)
         self.pose_head = MLP(cfg.d_model, cfg.d_model, 4, 3)
+        # Training may keep the pose gradient out of the shared features for a while (learn.loss.pose_delay).
+        self.detach_pose_features = False
         self.register_buffer("pixel_mean", torch.tensor([0.5, 0.5, 0.5]).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("pixel_std", torch.tensor([0.25, 0.25, 0.25]).view(1, 3, 1, 1), persistent=False)
 
@@ -80,7 +82,8 @@ class DETRDR(nn.Module):
         features = self.input_proj(self.backbone(x))
         pos = self.position(features)
         hs = self.transformer(features, pos, self.query_embed.weight)  # (L, B, Q, d)
-        logits, boxes, poses = self.class_head(hs), self.box_head(hs).sigmoid(), self.pose_head(hs)
+        pose_in = hs.detach() if self.detach_pose_features else hs
+        logits, boxes, poses = self.class_head(hs), self.box_head(hs).sigmoid(), self.pose_head(pose_in)
         layers = [{"pred_logits": a, "pred_boxes": b, "pred_pose": c}
                   for a, b, c in zip(logits, boxes, poses)]
         return {**layers[-1], "aux_outputs": layers[:-1]}

@@ -143,7 +143,10 @@ def train(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir=
                         resumed=step > 0)
 
         def ramp_pose(at: int) -> None:
-            criterion.pose_scale = delayed_ramp(at, cfg.steps, cfg.loss.pose_delay)
+            if cfg.loss.pose_delay_mode == "loss":
+                criterion.pose_scale = delayed_ramp(at, cfg.steps, cfg.loss.pose_delay)
+            else:
+                model.detach_pose_features = at < cfg.loss.pose_delay * cfg.steps
 
         def on_step(done: int) -> None:
             if ctx.main and (done % cfg.checkpoint_every == 0 or done == stop):
