@@ -121,8 +121,8 @@ COLUMNS = (
     ("check scenes AP50", metric("evaluate", "check", "scenes", "ap50"), 3),
     ("check scenes theta med", metric("evaluate", "check", "scenes", "theta_median_deg"), 2),
     ("learn clean mAP", metric("evaluate", "learn", "clean", "map"), 3),
-    # Whether the pose heads learned at all: the theta term starts near 8 (weight 5 x an L1 of
-    # (sin, cos) between unrelated angles) and the racecar's ends under 1.
+    # Whether the pose heads learned at all: the theta term starts near 6.4 (weight 5 x the L1 of
+    # a target's (sin, cos) from the raw pair's start at the origin) and the racecar's ends under 1.
     ("learn final theta loss", metric("learn", "final_theta"), 2),
     ("timed stages (min)", timed_minutes, 1),
 )
