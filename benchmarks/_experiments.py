@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import subprocess
 import sys
 import time
@@ -46,7 +47,8 @@ def dvc(*args: str, capture: bool = False, tries: int = 1) -> str:
     `tries` times in a row (a read-only command can be retried: ``dvc queue status`` fails now
     and then while a worker writes the queue's state)."""
     for attempt in range(1, tries + 1):
-        proc = subprocess.run([sys.executable, "-m", "dvc", *args], capture_output=capture, text=True)
+        proc = subprocess.run([sys.executable, "-m", "dvc", *args], capture_output=capture, text=True,
+                              env=_env_with_this_dvc())
         if proc.returncode == 0:
             return proc.stdout or ""
         if attempt < tries:
@@ -169,28 +171,44 @@ def require_committed(*files: str) -> None:
                  "(every queued experiment would carry them)")
 
 
+def _env_with_this_dvc() -> dict:
+    """The environment with this interpreter's scripts first on PATH: the queue's workers start
+    ``dvc`` by name, so a benchmark run as ``.venv/bin/python`` without the venv activated
+    would otherwise spawn workers that die at once (or run another DVC)."""
+    env = dict(os.environ)
+    env["PATH"] = os.pathsep.join([str(Path(sys.executable).parent), env.get("PATH", "")])
+    return env
+
+
+def _queue_busy() -> bool:
+    """Whether any experiment is still queued or running (one ``dvc queue status`` a poll)."""
+    status = dvc("queue", "status", capture=True, tries=STATUS_TRIES)
+    return "Queued" in status or "Running" in status
+
+
 def run_plan(plan: list[tuple[str, list[str]]], jobs: int) -> None:
     """Queue each (name, overrides) of `plan` that HEAD has not run yet, run the queue with
     `jobs` workers and wait for it. A finished experiment of that name is kept (re-running a
     command resumes the grid); a failed one is removed and queued again."""
     require_committed("params.yaml", "dvc.yaml")
     existing = {e.name: e for e in show(all_commits=False)}
-    queued = 0
+    queued = waiting = 0
     for name, overrides in plan:
         old = existing.get(name)
         if old is not None and (old.finished or old.state in ("queued", "running")):
             print(f"{name}: {'already run' if old.finished else old.state}, not queued again", file=sys.stderr)
+            waiting += old.state == "queued"
             continue
         if old is not None:
             dvc("exp", "remove", name)
         dvc("exp", "run", "--queue", "-n", name, *[a for s in overrides for a in ("-S", s)])
         queued += 1
-    print(f"queued {queued} of {len(plan)} experiments", file=sys.stderr)
-    if not queued:
+    print(f"queued {queued} of {len(plan)} experiments, {waiting} waiting from before", file=sys.stderr)
+    if not queued + waiting:
         return
     start = time.time()
     dvc("queue", "start", "-j", str(jobs))
-    while any(word in dvc("queue", "status", capture=True, tries=STATUS_TRIES) for word in ("Queued", "Running")):
+    while _queue_busy():
         time.sleep(POLL_SECONDS)
     print(f"queue finished in {(time.time() - start) / 60:.1f} min", file=sys.stderr)
     names = {name for name, _ in plan}

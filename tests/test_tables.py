@@ -189,3 +189,42 @@ def test_dvc_retries_a_failing_read_and_then_gives_up(monkeypatch):
     with pytest.raises(SystemExit, match="queue status failed: bad json"):
         ex.dvc("queue", "status", capture=True, tries=2)
     assert len(calls) == 2
+
+
+def test_dvc_puts_this_interpreters_dvc_first_on_path(monkeypatch):
+    # The queue's workers start `dvc` by name: run as .venv/bin/python without the venv
+    # activated, a benchmark's workers died at once with "No such file or directory: 'dvc'".
+    seen = {}
+
+    def record(cmd, **kw):
+        seen.update(kw)
+        return ex.subprocess.CompletedProcess(cmd, 0, "", "")
+
+    monkeypatch.setattr(ex.subprocess, "run", record)
+    monkeypatch.setenv("PATH", "/usr/bin")
+    ex.dvc("queue", "start", "-j", "2")
+    assert seen["env"]["PATH"].split(ex.os.pathsep)[0] == str(ex.Path(ex.sys.executable).parent)
+    assert seen["env"]["PATH"].endswith("/usr/bin")
+
+
+def test_run_plan_starts_the_queue_for_experiments_queued_before(monkeypatch):
+    # A run stopped after queueing left its experiments queued; the next run queued none and
+    # returned without starting the queue, so they never ran.
+    calls = []
+    states = iter(["Queued\n", ""])
+
+    def fake_dvc(*args, capture=False, tries=1):
+        calls.append(args[:2])
+        return next(states) if args[:2] == ("queue", "status") else ""
+
+    monkeypatch.setattr(ex, "require_committed", lambda *files: None)
+    monkeypatch.setattr(ex, "show", lambda all_commits=True: [ex.Experiment("a", "r1", {}, state="queued")])
+    monkeypatch.setattr(ex, "dvc", fake_dvc)
+    monkeypatch.setattr(ex, "POLL_SECONDS", 0)
+    ex.run_plan([("a", ["learn.steps=1"])], jobs=2)
+    assert ("queue", "start") in calls and ("exp", "run") not in calls
+    calls.clear()
+    monkeypatch.setattr(ex, "show", lambda all_commits=True: [ex.Experiment("a", "r1", {"x": 1}, {"learn": {"s": 1}},
+                                                                            state="success")])
+    ex.run_plan([("a", ["learn.steps=1"])], jobs=2)
+    assert calls == []
