@@ -180,10 +180,22 @@ def _env_with_this_dvc() -> dict:
     return env
 
 
-def _queue_busy() -> bool:
-    """Whether any experiment is still queued or running (one ``dvc queue status`` a poll)."""
-    status = dvc("queue", "status", capture=True, tries=STATUS_TRIES)
-    return "Queued" in status or "Running" in status
+def _wait_for_queue(jobs: int) -> None:
+    """Poll ``dvc queue status`` until nothing is queued or running. Experiments still queued
+    with no worker left, two polls in a row, get `jobs` new workers: DVC's workers have exited
+    after their first task and left the rest of a grid queued for ever."""
+    stranded = 0
+    while True:
+        status = dvc("queue", "status", capture=True, tries=STATUS_TRIES)
+        if "Queued" not in status and "Running" not in status:
+            return
+        no_worker = "Queued" in status and "Running" not in status and "0 active, 0 idle" in status
+        stranded = stranded + 1 if no_worker else 0
+        if stranded == 2:
+            print("experiments queued and no worker: starting the workers again", file=sys.stderr)
+            dvc("queue", "start", "-j", str(jobs))
+            stranded = 0
+        time.sleep(POLL_SECONDS)
 
 
 def run_plan(plan: list[tuple[str, list[str]]], jobs: int) -> None:
@@ -208,8 +220,7 @@ def run_plan(plan: list[tuple[str, list[str]]], jobs: int) -> None:
         return
     start = time.time()
     dvc("queue", "start", "-j", str(jobs))
-    while _queue_busy():
-        time.sleep(POLL_SECONDS)
+    _wait_for_queue(jobs)
     print(f"queue finished in {(time.time() - start) / 60:.1f} min", file=sys.stderr)
     names = {name for name, _ in plan}
     failed = [e.name for e in show(all_commits=False) if e.name in names and not e.finished]
