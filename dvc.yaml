@@ -312,6 +312,7 @@ stages:
       - learn.loss.aux
       - learn.loss.pose_delay
       - learn.loss.pose_delay_mode
+      - learn.loss.pose_feature_grad
       - learn.matcher.cost_class
       - learn.matcher.cost_bbox
       - learn.matcher.cost_giou

@@ -217,6 +217,30 @@ def test_detached_pose_features_train_the_pose_head_alone():
     assert backbone == 0 and head > 0
 
 
+def test_pose_feature_grad_scales_only_the_shared_layers_gradient():
+    torch.manual_seed(0)
+    model = DETRDR.from_config({**TINY, "num_classes": 1})
+    images = torch.rand(2, 3, 32, 32)
+
+    def run(scale: float):
+        model.zero_grad()
+        model.pose_feature_grad = scale
+        out = model(images)["pred_pose"]
+        out.square().sum().backward()
+        backbone = [p.grad.clone() for p in model.backbone.parameters() if p.grad is not None]
+        head = [p.grad.clone() for p in model.pose_head.parameters()]
+        return out.detach(), backbone, head
+
+    full, backbone_full, head_full = run(1.0)
+    scaled, backbone_scaled, head_scaled = run(0.25)
+    assert torch.equal(full, scaled)                      # the forward pass is untouched
+    assert all(torch.allclose(a, b) for a, b in zip(head_full, head_scaled))
+    assert all(torch.allclose(0.25 * a, b, atol=1e-7) for a, b in zip(backbone_full, backbone_scaled))
+    assert any(a.abs().sum() > 0 for a in backbone_full)
+    _, backbone_none, _ = run(0.0)
+    assert all(b.abs().sum() == 0 for b in backbone_none)
+
+
 def test_model_shapes_and_aux_losses():
     torch.manual_seed(0)
     model = DETRDR.from_config({**TINY, "num_classes": 2})

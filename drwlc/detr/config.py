@@ -75,6 +75,9 @@ class LossConfig:
     # (the pose head trains from the start on features the pose gradient does not reach, until
     # the delay's end; `DETRDR.detach_pose_features`).
     pose_delay_mode: str = knob("loss", choices=("loss", "features"))
+    # Scale of the pose gradient that reaches the shared layers (the pose head's own weights
+    # train at full rate): the Kuka's unlearnable-at-first pose drowned its detection gradient.
+    pose_feature_grad: float = knob(1.0, 0.0, 1.0)
 
     def weights(self) -> dict:
         return {k: getattr(self, k) for k in LOSS_TERMS}

@@ -57,8 +57,10 @@ class DETRDR(nn.Module):
         self.class_head = nn.Linear(cfg.d_model, cfg.num_classes + 1)
         self.box_head = MLP(cfg.d_model, cfg.d_model, 4, 3)
         self.pose_head = MLP(cfg.d_model, cfg.d_model, 4, 3)
-        # Training may keep the pose gradient out of the shared features for a while (learn.loss.pose_delay).
+        # Training may keep the pose gradient out of the shared features for a while (learn.loss.pose_delay)
+        # or scale it down (learn.loss.pose_feature_grad).
         self.detach_pose_features = False
+        self.pose_feature_grad = 1.0
         self.register_buffer("pixel_mean", torch.tensor([0.5, 0.5, 0.5]).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("pixel_std", torch.tensor([0.25, 0.25, 0.25]).view(1, 3, 1, 1), persistent=False)
 
@@ -82,11 +84,21 @@ class DETRDR(nn.Module):
         features = self.input_proj(self.backbone(x))
         pos = self.position(features)
         hs = self.transformer(features, pos, self.query_embed.weight)  # (L, B, Q, d)
-        pose_in = hs.detach() if self.detach_pose_features else hs
+        pose_in = self._pose_features(hs)
         logits, boxes, poses = self.class_head(hs), self.box_head(hs).sigmoid(), self.pose_head(pose_in)
         layers = [{"pred_logits": a, "pred_boxes": b, "pred_pose": c}
                   for a, b, c in zip(logits, boxes, poses)]
         return {**layers[-1], "aux_outputs": layers[:-1]}
+
+    def _pose_features(self, hs: torch.Tensor) -> torch.Tensor:
+        """The decoder output the pose head reads: the same values, its gradient into the shared
+        layers scaled by `pose_feature_grad` (0 while `detach_pose_features`)."""
+        if self.detach_pose_features or self.pose_feature_grad == 0:
+            return hs.detach()
+        if self.pose_feature_grad == 1:
+            return hs
+        frozen = hs.detach()
+        return frozen + self.pose_feature_grad * (hs - frozen)
 
     def decode_pose(self, raw: torch.Tensor) -> torch.Tensor:
         """Raw pose outputs (..., 4) -> (theta deg, phi deg, gamma) (..., 3)."""

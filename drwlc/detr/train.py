@@ -142,6 +142,8 @@ def train(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir=
         logger = Logger(LOG_KEYS, live_dir, start=step, total=stop, progress=progress, desc="learn", main=ctx.main,
                         resumed=step > 0)
 
+        model.pose_feature_grad = cfg.loss.pose_feature_grad
+
         def ramp_pose(at: int) -> None:
             if cfg.loss.pose_delay_mode == "loss":
                 criterion.pose_scale = delayed_ramp(at, cfg.steps, cfg.loss.pose_delay)
