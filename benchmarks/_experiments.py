@@ -23,6 +23,7 @@ import argparse
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 import time
@@ -181,20 +182,21 @@ def _env_with_this_dvc() -> dict:
 
 
 def _wait_for_queue(jobs: int) -> None:
-    """Poll ``dvc queue status`` until nothing is queued or running. Experiments still queued
-    with no worker left, two polls in a row, get `jobs` new workers: DVC's workers have exited
-    after their first task and left the rest of a grid queued for ever."""
-    stranded = 0
+    """Poll ``dvc queue status`` until nothing is queued or running. While experiments wait
+    with fewer than `jobs` workers, two polls in a row, ``dvc queue start -j jobs`` tops the
+    workers up: DVC's workers have exited after one task each, leaving a grid to run on one
+    core, then on none."""
+    short = 0
     while True:
         status = dvc("queue", "status", capture=True, tries=STATUS_TRIES)
         if "Queued" not in status and "Running" not in status:
             return
-        no_worker = "Queued" in status and "Running" not in status and "0 active, 0 idle" in status
-        stranded = stranded + 1 if no_worker else 0
-        if stranded == 2:
-            print("experiments queued and no worker: starting the workers again", file=sys.stderr)
+        workers = re.search(r"Worker status: (\d+) active", status)
+        short = short + 1 if "Queued" in status and workers and int(workers.group(1)) < jobs else 0
+        if short == 2:
+            print(f"experiments queued and {workers.group(1)} of {jobs} workers: starting more", file=sys.stderr)
             dvc("queue", "start", "-j", str(jobs))
-            stranded = 0
+            short = 0
         time.sleep(POLL_SECONDS)
 
 

@@ -223,12 +223,12 @@ def test_run_plan_starts_the_queue_for_experiments_queued_before(monkeypatch):
     monkeypatch.setattr(ex, "POLL_SECONDS", 0)
     ex.run_plan([("a", ["learn.steps=1"])], jobs=2)
     assert ("queue", "start") in calls and ("exp", "run") not in calls
-    # Queued tasks and no worker (DVC's workers exited after their first task): new workers.
+    # Queued tasks and fewer workers than jobs (DVC's workers exited after one task each): more.
     calls.clear()
-    stranded = "a  Queued\n\nWorker status: 0 active, 0 idle\n"
-    states = iter([stranded, "a  Running\n\nWorker status: 1 active, 0 idle\n", stranded, stranded, ""])
+    one_left = "a  Queued\nb  Running\n\nWorker status: 1 active, 0 idle\n"
+    states = iter([one_left, "a  Running\nb  Running\n\nWorker status: 2 active, 0 idle\n", one_left, one_left, ""])
     ex.run_plan([("a", ["learn.steps=1"])], jobs=2)
-    assert calls.count(("queue", "start")) == 2    # one stranded poll is not enough, two are
+    assert calls.count(("queue", "start")) == 2    # one short poll is not enough, two are
     calls.clear()
     monkeypatch.setattr(ex, "show", lambda all_commits=True: [ex.Experiment("a", "r1", {"x": 1}, {"learn": {"s": 1}},
                                                                             state="success")])
