@@ -99,8 +99,8 @@ nerf_fit:
 watch:
   # loop: theta_step x phi_step grid (the paper's loops); helix: one spiral; random: uniform draws
   strategy: loop
-  theta_step: 10             # degrees between views in azimuth
-  phi_step: 30               # degrees between loops in elevation
+  theta_step: 2              # degrees between views in azimuth; 2 / 5: the paper's Table 2 setting, 3420 views
+  phi_step: 5                # degrees between loops in elevation; against 10 / 30 (144 views), learn clean mAP 0.849 -> 0.896, theta median 1.48 -> 1.17 at 1500 steps (README)
   gamma: null                # camera distance; null: the rig radius (data/rig/transforms.json)
   fov_deg: null              # null: the rig's field of view
   size: 128
