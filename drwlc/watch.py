@@ -124,8 +124,8 @@ class WatchConfig:
 
     strategy: str = knob("loop", choices=STRATEGIES)
     # Degrees between views in azimuth / loops in elevation; `view_counts` checks they divide 360 / 90.
-    theta_step: object = knob(10.0)
-    phi_step: object = knob(30.0)
+    theta_step: object = knob(2.0)
+    phi_step: object = knob(5.0)
     gamma: float | None = knob(None, 1e-6, 1e6)   # camera distance; null: the rig radius
     fov_deg: float | None = knob(None, 1e-3, 179.999)  # null: the rig's field of view
     size: int = knob(128, 8, 4096)
