@@ -199,18 +199,26 @@ def test_criterion_switchable_terms_and_pose_weight():
     assert torch.isfinite(losses["loss"]) and torch.isfinite(raw.grad).all()
 
 
+def _pose_gradients(model, images, scale: float):
+    """The pose output and the backbone's and pose head's gradients of a pose-only loss, with
+    the pose gradient into the shared layers scaled by `scale` (`DETRDR.pose_feature_grad`)."""
+    model.zero_grad()
+    model.pose_feature_grad = scale
+    out = model(images)["pred_pose"]
+    out.square().sum().backward()
+    backbone = [p.grad.clone() for p in model.backbone.parameters() if p.grad is not None]
+    head = [p.grad.clone() for p in model.pose_head.parameters()]
+    return out.detach(), backbone, head
+
+
 def test_detached_pose_features_train_the_pose_head_alone():
     torch.manual_seed(0)
     model = DETRDR.from_config({**TINY, "num_classes": 1})
     images = torch.rand(2, 3, 32, 32)
 
     def grads(detach: bool):
-        model.zero_grad()
-        model.detach_pose_features = detach
-        model(images)["pred_pose"].square().sum().backward()
-        backbone = sum(p.grad.abs().sum() for p in model.backbone.parameters() if p.grad is not None)
-        head = sum(p.grad.abs().sum() for p in model.pose_head.parameters())
-        return float(backbone), float(head)
+        _, backbone, head = _pose_gradients(model, images, 0.0 if detach else 1.0)
+        return float(sum(g.abs().sum() for g in backbone)), float(sum(g.abs().sum() for g in head))
 
     assert all(g > 0 for g in grads(False))
     backbone, head = grads(True)
@@ -223,13 +231,7 @@ def test_pose_feature_grad_scales_only_the_shared_layers_gradient():
     images = torch.rand(2, 3, 32, 32)
 
     def run(scale: float):
-        model.zero_grad()
-        model.pose_feature_grad = scale
-        out = model(images)["pred_pose"]
-        out.square().sum().backward()
-        backbone = [p.grad.clone() for p in model.backbone.parameters() if p.grad is not None]
-        head = [p.grad.clone() for p in model.pose_head.parameters()]
-        return out.detach(), backbone, head
+        return _pose_gradients(model, images, scale)
 
     full, backbone_full, head_full = run(1.0)
     scaled, backbone_scaled, head_scaled = run(0.25)

@@ -73,7 +73,7 @@ class LossConfig:
     pose_delay: float = knob(0.0, 0.0, 0.5)
     # What the delay holds back: "loss" (the pose terms out of the sum, ramped in) or "features"
     # (the pose head trains from the start on features the pose gradient does not reach, until
-    # the delay's end; `DETRDR.detach_pose_features`).
+    # the delay's end; `DETRDR.pose_feature_grad` 0).
     pose_delay_mode: str = knob("loss", choices=("loss", "features"))
     # Scale of the pose gradient that reaches the shared layers (the pose head's own weights
     # train at full rate): the Kuka's unlearnable-at-first pose drowned its detection gradient.

@@ -57,9 +57,8 @@ class DETRDR(nn.Module):
         self.class_head = nn.Linear(cfg.d_model, cfg.num_classes + 1)
         self.box_head = MLP(cfg.d_model, cfg.d_model, 4, 3)
         self.pose_head = MLP(cfg.d_model, cfg.d_model, 4, 3)
-        # Training may keep the pose gradient out of the shared features for a while (learn.loss.pose_delay)
-        # or scale it down (learn.loss.pose_feature_grad).
-        self.detach_pose_features = False
+        # Training scales the pose gradient into the shared features (learn.loss.pose_feature_grad),
+        # or keeps it out for a while (0, learn.loss.pose_delay_mode: features).
         self.pose_feature_grad = 1.0
         self.register_buffer("pixel_mean", torch.tensor([0.5, 0.5, 0.5]).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("pixel_std", torch.tensor([0.25, 0.25, 0.25]).view(1, 3, 1, 1), persistent=False)
@@ -92,8 +91,8 @@ class DETRDR(nn.Module):
 
     def _pose_features(self, hs: torch.Tensor) -> torch.Tensor:
         """The decoder output the pose head reads: the same values, its gradient into the shared
-        layers scaled by `pose_feature_grad` (0 while `detach_pose_features`)."""
-        if self.detach_pose_features or self.pose_feature_grad == 0:
+        layers scaled by `pose_feature_grad` (0: detached)."""
+        if self.pose_feature_grad == 0:
             return hs.detach()
         if self.pose_feature_grad == 1:
             return hs

@@ -148,7 +148,8 @@ def train(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir=
             if cfg.loss.pose_delay_mode == "loss":
                 criterion.pose_scale = delayed_ramp(at, cfg.steps, cfg.loss.pose_delay)
             else:
-                model.detach_pose_features = at < cfg.loss.pose_delay * cfg.steps
+                held = at < cfg.loss.pose_delay * cfg.steps
+                model.pose_feature_grad = 0.0 if held else cfg.loss.pose_feature_grad
 
         def on_step(done: int) -> None:
             if ctx.main and (done % cfg.checkpoint_every == 0 or done == stop):
