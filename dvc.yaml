@@ -313,6 +313,7 @@ stages:
       - learn.loss.pose_delay
       - learn.loss.pose_delay_mode
       - learn.loss.pose_feature_grad
+      - learn.loss.pose_feature_grad_ramp
       - learn.matcher.cost_class
       - learn.matcher.cost_bbox
       - learn.matcher.cost_giou
@@ -488,6 +489,7 @@ stages:
       - refine.huber
       - refine.min_gain
       - refine.subset
+      - refine.workers
       - capture.symmetry
       - label_boxes.T_occ
       - label_boxes.T_occ_mode

@@ -476,6 +476,7 @@ def refined_results(refiner, model, eval_set: EvalSet, cfg: EvaluateConfig, fov_
     serve as extra starts. Returns the set refined (the first `refine.subset` images when
     set), the refined results and the refinement's stats (time a detection, share kept)."""
     from drwlc.detr.inference import predict
+    from drwlc.refine.parallel import refine_images
 
     n = refiner.cfg.subset or len(eval_set.images)
     labels = eval_set.labels
@@ -490,13 +491,13 @@ def refined_results(refiner, model, eval_set: EvalSet, cfg: EvaluateConfig, fov_
     by_image: dict[int, list] = {}
     for r in raw:
         by_image.setdefault(int(r["image_id"]), []).append(r)
+    items = [(image, by_image.get(image_id, []), intr)
+             for image, image_id, intr in zip(subset.images, ids, set_intrinsics(subset, fov_deg))]
     results, seconds = [], []
-    for image, image_id, intr in zip(subset.images, ids, set_intrinsics(subset, fov_deg)):
-        dets = by_image.get(image_id, [])
-        start = time.perf_counter()
-        results += refiner.refine_image_results(image, dets, intr)
+    for (_, dets, _), (refined, took) in zip(items, refine_images(refiner, items, refiner.cfg.workers)):
+        results += refined
         if dets:
-            seconds.append(time.perf_counter() - start)
+            seconds.append(took)
     kept = [r.get("refined", False) for r in results]
     stats = {"refine_ms_per_detection": 1000.0 * float(np.mean(seconds)) if seconds else None,
              "refined_share": float(np.mean(kept)) if kept else None, "n_refined_images": len(subset.images)}

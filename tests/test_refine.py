@@ -144,6 +144,24 @@ def test_a_box_outside_the_image_comes_back_unrefined_and_flagged(renderer):
         assert out["refined"] is False and "no crop" in out["refine_error"] and len(out["R"]) == 9
 
 
+def test_two_workers_refine_as_one_process_does_in_order(renderer):
+    from drwlc.refine.parallel import refine_images
+
+    image, box = picture(renderer)
+    items = [(image, [detection(box, dtheta, dphi)], INTR) for dtheta, dphi in ((9.0, -7.0), (-6.0, 4.0), (3.0, 8.0))]
+    items.append((image, [], INTR))  # an image without a detection gives no result
+    refiner = Refiner(renderer, config())
+    one = refine_images(refiner, items, workers=1)
+    two = refine_images(refiner, items, workers=2)
+    def untimed(runs):
+        return [[{k: v for k, v in r.items() if k != "refine_seconds"} for r in results] for results, _ in runs]
+
+    assert untimed(two) == untimed(one)
+    assert [len(results) for results, _ in one] == [1, 1, 1, 0]
+    assert len({tuple(results[0]["R"]) for results, _ in one[:3]}) == 3  # three starts, three refinements
+    assert all(seconds > 0 for _, seconds in two)
+
+
 def test_detect_refine_needs_a_nerf(tmp_path, capsys):
     status = cli.main(["detect", str(tmp_path), "--model", str(tmp_path / "m.pt"), "--refine"])
     err = capsys.readouterr().err.strip().splitlines()

@@ -78,6 +78,9 @@ class LossConfig:
     # Scale of the pose gradient that reaches the shared layers (the pose head's own weights
     # train at full rate): the Kuka's unlearnable-at-first pose drowned its detection gradient.
     pose_feature_grad: float = knob(1.0, 0.0, 1.0)
+    # Share of the steps over which that scale rises linearly to 1 (0: held all run): the
+    # detector takes off at a small scale, the pose then gets the shared features it needs.
+    pose_feature_grad_ramp: float = knob(0.0, 0.0, 1.0)
 
     def weights(self) -> dict:
         return {k: getattr(self, k) for k in LOSS_TERMS}

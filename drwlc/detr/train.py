@@ -56,7 +56,7 @@ from drwlc.io import write_json
 from drwlc.training.checkpoint import json_fingerprint, resume_state, save_checkpoint, weights_fingerprint
 from drwlc.training.dist import Context, to_device
 from drwlc.training.log import Logger
-from drwlc.training.schedule import Schedule, delayed_ramp
+from drwlc.training.schedule import Schedule, delayed_ramp, ramp_to_one
 
 LOG_KEYS = ("loss",) + LOSS_TERMS
 
@@ -142,14 +142,13 @@ def train(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir=
         logger = Logger(LOG_KEYS, live_dir, start=step, total=stop, progress=progress, desc="learn", main=ctx.main,
                         resumed=step > 0)
 
-        model.pose_feature_grad = cfg.loss.pose_feature_grad
-
         def ramp_pose(at: int) -> None:
+            feature_grad = ramp_to_one(at, cfg.steps, cfg.loss.pose_feature_grad, cfg.loss.pose_feature_grad_ramp)
             if cfg.loss.pose_delay_mode == "loss":
                 criterion.pose_scale = delayed_ramp(at, cfg.steps, cfg.loss.pose_delay)
-            else:
-                held = at < cfg.loss.pose_delay * cfg.steps
-                model.pose_feature_grad = 0.0 if held else cfg.loss.pose_feature_grad
+            elif at < cfg.loss.pose_delay * cfg.steps:
+                feature_grad = 0.0
+            model.pose_feature_grad = feature_grad
 
         def on_step(done: int) -> None:
             if ctx.main and (done % cfg.checkpoint_every == 0 or done == stop):

@@ -40,6 +40,9 @@ class RefineConfig:
     huber: float = knob(1.0, 1e-6, 10.0)      # residuals beyond this (colour units) count linearly
     min_gain: float = knob(0.0, -1.0, 1.0)    # keep the refined pose only if its score beats the start by this
     subset: int = knob(0, 0, 10**7)           # evaluate: refine only the first this many images a set (0: all)
+    # evaluate: processes refining a set's images side by side (the stage is otherwise one core;
+    # the results are the same at any count, `drwlc.refine.parallel`).
+    workers: int = knob(2, 1, 64)
 
     def validate(self, where) -> None:
         if not self.rays or not len(self.rays) == len(self.blur) == len(self.iterations):

@@ -64,3 +64,12 @@ def delayed_ramp(step: int, steps: int, delay: float) -> float:
         return 1.0
     start = delay * steps
     return min(1.0, max(0.0, (step - start) / start))
+
+
+def ramp_to_one(step: int, steps: int, start: float, share: float) -> float:
+    """A factor before step `step` (0-based) of `steps` that rises linearly from `start` at
+    step 0 to 1 at the `share` of the steps and stays there (`start` throughout when `share`
+    is 0)."""
+    if share <= 0:
+        return start
+    return start + (1.0 - start) * min(1.0, step / (share * steps))
