@@ -314,6 +314,7 @@ stages:
       - learn.loss.pose_delay_mode
       - learn.loss.pose_feature_grad
       - learn.loss.pose_feature_grad_ramp
+      - learn.loss.pose_feature_grad_gate
       - learn.matcher.cost_class
       - learn.matcher.cost_bbox
       - learn.matcher.cost_giou

@@ -166,6 +166,7 @@ learn:
     pose_delay_mode: loss      # loss: the pose terms held out of the loss; features: the pose head trains, its gradient kept out of the shared features (README)
     pose_feature_grad: 1.0     # scale of the pose gradient into the shared layers (the pose head's own at full rate); 0.1: the kuka's detector took off (README)
     pose_feature_grad_ramp: 0.0  # share of the steps over which that scale rises linearly to 1 (0: held all run); 1.0 from 0.1: kuka mAP 0 to 0.81, racecar theta median 1.5 to 2.1 (README)
+    pose_feature_grad_gate: 0.0  # class loss (logged window mean) under which that ramp starts (0: no gate, it starts at step 0)
   matcher:                   # costs of the Hungarian matching of queries to objects
     cost_class: 1.0
     cost_bbox: 5.0

@@ -59,6 +59,27 @@ def test_resume_equals_straight_run(renders, tmp_path):
     assert shorter["weights_sha256"] != straight["weights_sha256"]
 
 
+def test_class_loss_gate_opens_once_and_resumes(renders, tmp_path):
+    """learn.loss.pose_feature_grad_gate: the pose gradient into the shared layers stays at
+    pose_feature_grad until a logged class-loss mean falls under the gate."""
+    labels, root = renders
+    held = {**TINY, "loss": {"pose_feature_grad": 0.2}}
+    constant = train(held, labels, root, tmp_path / "held.pt", progress=False)
+    # A gate no class loss passes holds the scale all run: the same weights as no gate.
+    shut = train({**held, "loss": {"pose_feature_grad": 0.2, "pose_feature_grad_gate": 1e-9}}, labels, root,
+                 tmp_path / "shut.pt", progress=False)
+    assert shut["weights_sha256"] == constant["weights_sha256"] and shut["pose_gate_opened_at"] is None
+    assert "pose_gate_opened_at" not in constant
+    # A gate every loss passes opens after the first logged window (log_every 2), at step 2.
+    gated = {**held, "loss": {"pose_feature_grad": 0.2, "pose_feature_grad_gate": 1e9}}
+    straight = train(gated, labels, root, tmp_path / "open.pt", progress=False)
+    assert straight["pose_gate_opened_at"] == 2 and straight["weights_sha256"] != constant["weights_sha256"]
+    first = train(gated, labels, root, tmp_path / "part.pt", stop_at=4, progress=False)
+    assert read_checkpoint(tmp_path / "part.pt")["pose_gate_opened_at"] == 2 and first["step"] == 4
+    resumed = train(gated, labels, root, tmp_path / "part.pt", progress=False)
+    assert resumed["resumed_from"] == 4 and resumed["weights_sha256"] == straight["weights_sha256"]
+
+
 def test_nan_loss_raises_and_keeps_checkpoint(renders, tmp_path, monkeypatch):
     labels, root = renders
     ckpt = tmp_path / "m.pt"

@@ -10,7 +10,7 @@ import torch
 from drwlc.errors import InputError
 from drwlc.training.checkpoint import (first_difference, read_checkpoint, resume_reason, resume_state,
                                        save_checkpoint)
-from drwlc.training.schedule import Schedule, delayed_ramp, ramp_to_one
+from drwlc.training.schedule import Schedule, delayed_ramp, ramp_to_one, released_ramp
 from drwlc.training.step import NonFiniteLossError, optimiser_step
 
 
@@ -33,6 +33,12 @@ def test_delayed_ramp_is_off_then_linear_then_full():
 def test_ramp_to_one_rises_from_its_start_then_holds():
     assert [ramp_to_one(s, 100, 0.2, 0.5) for s in (0, 25, 50, 99)] == pytest.approx([0.2, 0.6, 1.0, 1.0])
     assert ramp_to_one(80, 100, 0.1, 0.0) == 0.1
+
+
+def test_released_ramp_holds_until_the_gate_opens_then_rises():
+    assert released_ramp(90, 100, 0.1, 0.5, None) == 0.1
+    assert [released_ramp(s, 100, 0.2, 0.5, 20) for s in (20, 45, 70, 99)] == pytest.approx([0.2, 0.6, 1.0, 1.0])
+    assert released_ramp(20, 100, 0.2, 0.0, 20) == 1.0
 
 
 def test_exponential_decay_and_groups():

@@ -56,7 +56,7 @@ from drwlc.io import write_json
 from drwlc.training.checkpoint import json_fingerprint, resume_state, save_checkpoint, weights_fingerprint
 from drwlc.training.dist import Context, to_device
 from drwlc.training.log import Logger
-from drwlc.training.schedule import Schedule, delayed_ramp, ramp_to_one
+from drwlc.training.schedule import Schedule, delayed_ramp, ramp_to_one, released_ramp
 
 LOG_KEYS = ("loss",) + LOSS_TERMS
 
@@ -142,18 +142,34 @@ def train(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir=
         logger = Logger(LOG_KEYS, live_dir, start=step, total=stop, progress=progress, desc="learn", main=ctx.main,
                         resumed=step > 0)
 
+        loss = cfg.loss
+        # The step the class-loss gate opened (learn.loss.pose_feature_grad_gate); a checkpoint
+        # keeps it so a resumed run ramps as the uninterrupted one would (only when gated: an
+        # ungated run's checkpoint stays byte-for-byte what it was).
+        gate = {"opened_at": (state or {}).get("pose_gate_opened_at")}
+
+        def gate_state() -> dict:
+            return {"pose_gate_opened_at": gate["opened_at"]} if loss.pose_feature_grad_gate > 0 else {}
+
         def ramp_pose(at: int) -> None:
-            feature_grad = ramp_to_one(at, cfg.steps, cfg.loss.pose_feature_grad, cfg.loss.pose_feature_grad_ramp)
-            if cfg.loss.pose_delay_mode == "loss":
-                criterion.pose_scale = delayed_ramp(at, cfg.steps, cfg.loss.pose_delay)
-            elif at < cfg.loss.pose_delay * cfg.steps:
+            if loss.pose_feature_grad_gate <= 0:
+                feature_grad = ramp_to_one(at, cfg.steps, loss.pose_feature_grad, loss.pose_feature_grad_ramp)
+            else:
+                if gate["opened_at"] is None and logger.last.get("ce", float("inf")) < loss.pose_feature_grad_gate:
+                    gate["opened_at"] = at
+                feature_grad = released_ramp(at, cfg.steps, loss.pose_feature_grad, loss.pose_feature_grad_ramp,
+                                             gate["opened_at"])
+            if loss.pose_delay_mode == "loss":
+                criterion.pose_scale = delayed_ramp(at, cfg.steps, loss.pose_delay)
+            elif at < loss.pose_delay * cfg.steps:
                 feature_grad = 0.0
             model.pose_feature_grad = feature_grad
 
         def on_step(done: int) -> None:
             if ctx.main and (done % cfg.checkpoint_every == 0 or done == stop):
                 save_checkpoint(checkpoint, checkpoint_state(model, optimizer, done, dataset.labels["categories"],
-                                                             dataset.category_ids, to_dict(cfg), fingerprint, meta))
+                                                             dataset.category_ids, to_dict(cfg), fingerprint, meta,
+                                                             **gate_state()))
 
         try:
             step = train_steps(net, criterion, optimizer, data, Schedule(cfg.steps, cfg.warmup_steps, cfg.lr_min_ratio),
@@ -165,7 +181,7 @@ def train(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir=
             logger.close(step)
         ctx.barrier()
         return {**summary, "step": step, **logger.last, "weights_sha256": weights_fingerprint(model),
-                "seconds": time.time() - started}
+                "seconds": time.time() - started, **gate_state()}
 
 
 def launch(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir=None, resume: bool = True,
@@ -206,7 +222,9 @@ def run_learn(cfg: LearnConfig, labels, watch, out, resume_dir, reports, progres
     summary = launch(cfg, labels, watch, resume, live_dir=Path(reports) / "live", progress=progress, meta=meta)
     seconds = time.time() - started
     # Under torchrun (nproc > 1) the processes return nothing here: read the checkpoint.
-    summary = summary or {"step": int(read_model_checkpoint(resume)["step"])}
+    if summary is None:
+        saved = read_model_checkpoint(resume)
+        summary = {"step": int(saved["step"]), "pose_gate_opened_at": saved.get("pose_gate_opened_at")}
     model_path = Path(out) / "model.pt"
     model_path.parent.mkdir(parents=True, exist_ok=True)
     tmp = model_path.with_name(".model.pt.tmp")
@@ -218,6 +236,9 @@ def run_learn(cfg: LearnConfig, labels, watch, out, resume_dir, reports, progres
     metrics = {"steps": summary["step"], "train_seconds": round(seconds, 1), "n_train_images": n_images,
                "train_epochs": round(summary["step"] * cfg.batch_size / max(1, n_images), 3),
                **{f"final_{k}": v for k, v in summary.items() if k in LOG_KEYS}}
+    # The step learn.loss.pose_feature_grad_gate opened at, when it did.
+    if summary.get("pose_gate_opened_at") is not None:
+        metrics["pose_gate_opened_at"] = summary["pose_gate_opened_at"]
     write_json(Path(reports) / "metrics.json", metrics)
     return metrics
 

@@ -73,3 +73,13 @@ def ramp_to_one(step: int, steps: int, start: float, share: float) -> float:
     if share <= 0:
         return start
     return start + (1.0 - start) * min(1.0, step / (share * steps))
+
+
+def released_ramp(step: int, steps: int, start: float, share: float, released_at: int | None) -> float:
+    """`ramp_to_one` counted from the step `released_at` a gate opened: `start` while it is
+    closed (None), then rising to 1 over the `share` of `steps` (at once when `share` is 0)."""
+    if released_at is None:
+        return start
+    if share <= 0:
+        return 1.0
+    return ramp_to_one(step - released_at, steps, start, share)
