@@ -164,9 +164,9 @@ learn:
     aux: true
     pose_delay: 0.0            # share of the steps before the pose terms enter the loss, then ramped in over as many; 0.1 / 0.25: the kuka's detector took off (learn mAP 0 to 0.72 / 0.80), racecar mAP 0.85 to 0.85 / 0.71 (README)
     pose_delay_mode: loss      # loss: the pose terms held out of the loss; features: the pose head trains, its gradient kept out of the shared features (README)
-    pose_feature_grad: 1.0     # scale of the pose gradient into the shared layers (the pose head's own at full rate); 0.1: the kuka's detector took off (README)
-    pose_feature_grad_ramp: 0.0  # share of the steps over which that scale rises linearly to 1 (0: held all run); 1.0 from 0.1: kuka mAP 0 to 0.81, racecar theta median 1.5 to 2.1 (README)
-    pose_feature_grad_gate: 0.0  # class loss (logged window mean) under which that ramp starts (0: no gate, it starts at step 0)
+    pose_feature_grad: 0.1     # scale of the pose gradient into the shared layers (the pose head's own at full rate) until the gate opens; 1.0 all run: the kuka's detector never took off (README)
+    pose_feature_grad_ramp: 0.2  # share of the steps over which that scale then rises linearly to 1 (0 and no gate: held all run)
+    pose_feature_grad_gate: 0.3  # class loss (logged window mean) under which the ramp starts (0: no gate, it starts at step 0); against 1.0 / 0 / 0: kuka learn mAP 0 to 0.79, racecar (144 views) 0.849 to 0.868, theta median 1.48 to 1.36 (README)
   matcher:                   # costs of the Hungarian matching of queries to objects
     cost_class: 1.0
     cost_bbox: 5.0

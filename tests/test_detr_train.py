@@ -63,15 +63,15 @@ def test_class_loss_gate_opens_once_and_resumes(renders, tmp_path):
     """learn.loss.pose_feature_grad_gate: the pose gradient into the shared layers stays at
     pose_feature_grad until a logged class-loss mean falls under the gate."""
     labels, root = renders
-    held = {**TINY, "loss": {"pose_feature_grad": 0.2}}
+    held = {**TINY, "loss": {"pose_feature_grad": 0.2, "pose_feature_grad_ramp": 0.0, "pose_feature_grad_gate": 0.0}}
     constant = train(held, labels, root, tmp_path / "held.pt", progress=False)
     # A gate no class loss passes holds the scale all run: the same weights as no gate.
-    shut = train({**held, "loss": {"pose_feature_grad": 0.2, "pose_feature_grad_gate": 1e-9}}, labels, root,
+    shut = train({**held, "loss": {**held["loss"], "pose_feature_grad_gate": 1e-9}}, labels, root,
                  tmp_path / "shut.pt", progress=False)
     assert shut["weights_sha256"] == constant["weights_sha256"] and shut["pose_gate_opened_at"] is None
     assert "pose_gate_opened_at" not in constant
     # A gate every loss passes opens after the first logged window (log_every 2), at step 2.
-    gated = {**held, "loss": {"pose_feature_grad": 0.2, "pose_feature_grad_gate": 1e9}}
+    gated = {**held, "loss": {**held["loss"], "pose_feature_grad_gate": 1e9}}
     straight = train(gated, labels, root, tmp_path / "open.pt", progress=False)
     assert straight["pose_gate_opened_at"] == 2 and straight["weights_sha256"] != constant["weights_sha256"]
     first = train(gated, labels, root, tmp_path / "part.pt", stop_at=4, progress=False)
