@@ -166,7 +166,7 @@ learn:
     pose_delay_mode: loss      # loss: the pose terms held out of the loss; features: the pose head trains, its gradient kept out of the shared features (README)
     pose_feature_grad: 0.1     # scale of the pose gradient into the shared layers (the pose head's own at full rate) until the gate opens; 1.0 all run: the kuka's detector never took off (README)
     pose_feature_grad_ramp: 0.2  # share of the steps over which that scale then rises linearly to 1 (0 and no gate: held all run)
-    pose_feature_grad_gate: 0.3  # class loss (logged window mean) under which the ramp starts (0: no gate, it starts at step 0); against 1.0 / 0 / 0: kuka learn mAP 0 to 0.79, racecar (144 views) 0.849 to 0.868, theta median 1.48 to 1.36 (README)
+    pose_feature_grad_gate: 0.3  # class loss (logged window mean) under which the ramp starts (0: no gate, it starts at step 0); against 1.0 / 0 / 0: kuka learn mAP 0 to 0.79, racecar at 144 views 0.849 to 0.868, theta median 1.48 to 1.36, at 3420 views mAP 0.896 both, theta median 1.17 to 1.43 (README)
   matcher:                   # costs of the Hungarian matching of queries to objects
     cost_class: 1.0
     cost_bbox: 5.0
