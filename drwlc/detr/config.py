@@ -78,12 +78,15 @@ class LossConfig:
     # Scale of the pose gradient that reaches the shared layers (the pose head's own weights
     # train at full rate): the Kuka's unlearnable-at-first pose drowned its detection gradient.
     pose_feature_grad: float = knob(0.1, 0.0, 1.0)
-    # Share of the steps over which that scale rises linearly to 1 (0: held all run): the
-    # detector takes off at a small scale, the pose then gets the shared features it needs.
+    # Share of the steps over which that scale rises linearly to 1 (0: held all run, or with a
+    # gate a jump to 1 when it opens): the detector takes off at a small scale, the pose then
+    # gets the shared features it needs.
     pose_feature_grad_ramp: float = knob(0.2, 0.0, 1.0)
     # Class loss (learn's logged window mean of the `ce` term) under which that ramp starts (0: no
     # gate, the ramp starts at step 0). The ramp then begins when the detector has taken off: early
     # on an object whose detector learns at once, late on one whose pose gradient would hold it.
+    # It reads logged windows: a resumed run opens it where an uninterrupted one would when
+    # checkpoint_every is a multiple of log_every (as by default), its windows then the same.
     pose_feature_grad_gate: float = knob(0.3, 0.0, None)
 
     def weights(self) -> dict:
