@@ -33,6 +33,7 @@ stages:
       - capture.top_elevation
       - capture.light_direction
       - capture.heldout_views
+      - capture.heldout_share
       - capture.seed
       - capture.effects.exposure_jitter
       - capture.effects.white_balance_jitter
@@ -82,11 +83,12 @@ stages:
 
   testsets:
     cmd: >-
-      python stages/testsets.py --rig data/rig/transforms.json --out data/test
+      python stages/testsets.py --rig data/rig/transforms.json --heldout data/heldout --out data/test
     deps:
       - stages/testsets.py
       - drwlc/bop.py
       - drwlc/boxes.py
+      - drwlc/capture_sets.py
       - drwlc/camera.py
       - drwlc/cli_support.py
       - drwlc/coco.py
@@ -95,16 +97,21 @@ stages:
       - drwlc/errors.py
       - drwlc/io.py
       - drwlc/mesh.py
+      - drwlc/photos.py
       - drwlc/poses.py
       - drwlc/rig.py
       - drwlc/scenes.py
       - drwlc/sim.py
       - drwlc/testsets.py
       - data/rig/transforms.json
+      - data/heldout
     params:
       - testsets.clean_count
       - testsets.scenes_count
       - testsets.shadows_count
+      - testsets.photos_count
+      - testsets.rooms_heldout_count
+      - testsets.simulated
       - testsets.size
       - testsets.gamma_range
       - testsets.min_visible
@@ -114,6 +121,7 @@ stages:
       - testsets.effects.white_balance_jitter
       - testsets.effects.noise_std
       - testsets.effects.blur_sigma
+      - capture.source
       - capture.object
       - capture.fov_deg
     outs:

@@ -18,6 +18,8 @@ capture:
   top_elevation: 90.0  # elevation of the 4-camera top ring, degrees [60, 90]
   light_direction: [0.6, 0.4, 1.0]  # fixed world direction toward the light
   heldout_views: 24    # exact renders at poses off the rig, for NeRF quality
+  heldout_share: 0.15  # source folder: share of the frames kept out of training [0, 0.5], spread over the
+                       # viewing sphere: nerf_fit's held-out report and the capture_heldout test sets (>= 20 frames)
   seed: 0
   effects:             # per-camera imperfections of a real capture
     exposure_jitter: 0.05      # gain drawn in 1 +- this
@@ -44,6 +46,11 @@ testsets:
   clean_count: 500
   scenes_count: 300
   shadows_count: 200         # harsh light: cast shadows, grazing light, patterned floors, the object anywhere
+  # scenes and shadows share their generator with Checking's backgrounds (in-house); these two share
+  # nothing with any training input (drwlc/scenes.py: the assets split):
+  photos_count: 200          # the object on scikit-image's photographs (evaluation only), occluded in some
+  rooms_heldout_count: 200   # rooms of the evaluation assets: other meshes, textures, lights, camera effects
+  simulated: auto            # auto: simulated sets for capture.source simulate only; true: capture.object IS the captured object
   size: 128
   gamma_range: [0.85, 1.15]  # camera distance relative to the rig radius (data/rig/transforms.json)
   min_visible: 0.4           # scenes: least visible share of the object when occluded
@@ -248,7 +255,7 @@ check:
 evaluate:
   paper_count: 300           # NerfTree views of the paper protocol (the paper: 1800 and 5400)
   paper_seed: 5000
-  sets: [paper, clean, scenes, shadows]
+  sets: [paper, clean, scenes, shadows, photos, rooms_heldout, capture_heldout, capture_composite]  # those data/test has
   batch_size: 32
   score_threshold: 0.05
   top_k: 1                   # one object to find: the best query an image (as `drwlc detect`)

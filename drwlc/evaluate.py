@@ -5,7 +5,10 @@ Sets:
 * ``paper``: the paper's protocol. Random viewpoints rendered by the NerfTree and boxed
   by the label_boxes algorithm with the same thresholds (the set is a random watch set
   labelled by Eqs. 3 and 4, built with `drwlc.watch` and `drwlc.labels`);
-* ``clean``, ``scenes`` and ``shadows``: `data/test/` with exact ground truth from the true object.
+* the sets of `data/test/` with exact ground truth (`drwlc.testsets`): ``clean``, the in-house
+  clutter sets ``scenes`` and ``shadows``, the held-out ``photos`` and ``rooms_heldout`` (no training
+  input shares their sources), and from a real capture ``capture_heldout`` and ``capture_composite``.
+  A set the testsets stage did not make (its ``sets.json`` says why) is skipped with one line.
 
 Metrics are named ``<model>.<set>.<metric>`` (e.g. ``check.clean.map``), a stable
 interface: the metric names of `drwlc.metrics.score` plus ``images_per_s``. With a declared
@@ -33,7 +36,7 @@ from drwlc.io import atomic_write_text, read_rgb, write_json
 from drwlc.metrics import accumulated_cocoeval, match_poses, score
 from drwlc.poses import angle_error, symmetric_theta_error, symmetry_period
 
-SETS = ("paper", "clean", "scenes", "shadows")
+SETS = ("paper", "clean", "scenes", "shadows", "photos", "rooms_heldout", "capture_heldout", "capture_composite")
 
 
 @dataclass(frozen=True)
@@ -42,7 +45,7 @@ class EvaluateConfig:
 
     paper_count: int = knob(300, 0, 10**6)   # NerfTree views of the paper protocol (the paper: 1800 and 5400)
     paper_seed: int = knob(5000, 0, 2**31 - 1)
-    sets: list = knob(list(SETS))            # which of paper, clean, scenes, shadows
+    sets: list = knob(list(SETS))            # which of SETS, those the testsets stage made
     batch_size: int = knob(32, 1, 4096)
     score_threshold: float = knob(0.05, 0.0, 1.0)
     top_k: int = knob(DEFAULT_TOP_K, 1, 1000)  # one object to find: the best query an image (as `drwlc detect`)
@@ -301,8 +304,10 @@ def _save(fig, path: Path) -> None:
 # render-and-compare refinement, which the paper does not have, so it faces the paper's Checking.
 PAPER_STAGE = {"learn": "learn", "check": "check", "refined": "check"}
 SET_NOTES = ("Sets: `paper` = NerfTree renders at random viewpoints boxed by label_boxes (the paper's "
-             "protocol, labels from the NeRF); `clean`, `scenes` and `shadows` = exact ground truth from "
-             "the true object (data/test). The paper evaluated on its protocol only (5400 renders for "
+             "protocol, labels from the NeRF); the others = exact ground truth (data/test): `clean`, "
+             "`scenes` and `shadows` from the true object (the last two share their generator with "
+             "Checking's backgrounds), `photos` and `rooms_heldout` from sources no training input "
+             "shares, `capture_*` from a real capture's held-out frames. The paper evaluated on its protocol only (5400 renders for "
              "Table 2), so the like-for-like cells are the `paper` rows; `refined` (check + refinement, "
              "which the paper has no counterpart of) is shown beside the paper's after-Checking numbers.")
 
@@ -506,9 +511,15 @@ def refined_results(refiner, model, eval_set: EvalSet, cfg: EvaluateConfig, fov_
 
 def load_eval_sets(cfg: EvaluateConfig, label_cfg, renderer, watch_meta: dict, test: Path, tmp: Path) -> list[EvalSet]:
     """The sets `cfg.sets` names, in order: the paper protocol rendered under `tmp`, the others from `test`."""
+    import json
+
+    made = test / "sets.json"
+    skipped = json.loads(made.read_text()).get("skipped", {}) if made.is_file() else {}
     sets = []
     for name in cfg.sets:
-        if name == "paper":
+        if name in skipped:
+            print(f"evaluate: {name}: skipped, the testsets stage made none ({skipped[name]})")
+        elif name == "paper":
             if cfg.paper_count:
                 sets.append(paper_set(renderer, tmp / "paper", cfg.paper_count, cfg.paper_seed, watch_meta["size"],
                                       watch_meta["fov_deg"], watch_meta["gamma"], label_cfg))

@@ -21,6 +21,7 @@ any size and camera, masks in the alpha channel or ``masks/``) and writes it int
 from __future__ import annotations
 
 import math
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -43,7 +44,7 @@ from drwlc.poses import (Frame, Intrinsics, Transforms, check_symmetry, common_c
 DEFAULT_OBJECT = "racecar/racecar.urdf"
 
 (STREAM_CAPTURE, STREAM_HELDOUT, STREAM_BACKGROUNDS, STREAM_TEST_CLEAN, STREAM_TEST_SCENES,
- STREAM_TEST_SHADOWS) = range(6)
+ STREAM_TEST_SHADOWS, STREAM_TEST_PHOTOS, STREAM_TEST_ROOMS_HELDOUT, STREAM_TEST_CAPTURE) = range(9)
 
 
 def rng_for(seed: int, stream: int) -> np.random.Generator:
@@ -71,6 +72,9 @@ class CaptureConfig:
     top_elevation: float = knob(90.0, 60.0, 90.0)  # elevation of the 4-camera top ring
     light_direction: list = knob([0.6, 0.4, 1.0], length=3, items=(-1e6, 1e6))  # world direction toward the light
     heldout_views: int = knob(24, 1, 10000)  # exact renders at poses off the rig, for NeRF quality
+    # source folder: share of the capture's frames kept out of nerf_fit, watch and learn (spread over
+    # the viewing sphere): real frames with known poses and masks, the `capture_heldout` test sets
+    heldout_share: float = knob(0.15, 0.0, 0.5)
     seed: int = knob(0, 0, 2**31 - 1)
     effects: CameraEffects = knob(CameraEffects())  # per-camera imperfections of a real capture
 
@@ -185,19 +189,48 @@ def frame_alpha(folder: Path, frame_doc: dict, file_path: str, rgba_alpha) -> tu
 
 def on_white(rgb: np.ndarray, alpha: np.ndarray | None, source, target, where: str) -> np.ndarray:
     """A frame (uint8 RGB, object mask `alpha` or None) seen by the rig's `target` camera, the
-    object on the white backdrop. Premultiplied, so no backdrop colour bleeds into the edge.
-    Where the target sees past the image, the backdrop is white: true only when the object lies
-    wholly inside the image, so a mask touching the border there is refused."""
+    object on the white backdrop (`resampled_frame`)."""
+    return resampled_frame(rgb, alpha, source, target, where)[0]
+
+
+def resampled_frame(rgb: np.ndarray, alpha: np.ndarray | None, source, target, where: str):
+    """A frame as the rig's `target` camera sees it: (on white uint8, alpha float32 (H, W) or
+    None, as photographed uint8). On white: premultiplied, so no backdrop colour bleeds into the
+    edge; where the target sees past the image the backdrop is white, true only when the object
+    lies wholly inside the image, so a mask touching the border there is refused."""
     from drwlc.camera import reaches_outside, remap_to_camera
 
+    photographed = to_uint8(remap_to_camera(rgb.astype(np.float32), source, target, border=255.0))
     if alpha is None:  # no mask: the capture's backdrop is white already
-        return to_uint8(remap_to_camera(rgb.astype(np.float32), source, target, border=255.0))
+        return photographed, None, photographed
     if reaches_outside(source, target) and _touches_border(alpha):
         raise InputError(f"{where}: the object touches the image border and the rig's view reaches past it; "
                          f"lower capture.fov_deg to at most {source.widest_square_fov():.1f}")
     a = remap_to_camera(alpha, source, target, border=0.0)
     premultiplied = remap_to_camera(rgb.astype(np.float32) * alpha[..., None], source, target, border=0.0)
-    return to_uint8(premultiplied + 255.0 * (1.0 - a[..., None]))
+    return to_uint8(premultiplied + 255.0 * (1.0 - a[..., None])), a, photographed
+
+
+MIN_FRAMES_TO_HOLD_OUT = 20  # fewer frames than this and none can be spared for evaluation
+WHITE_DISTANCE = 0.08        # a mask-less capture: colour distance from white that counts as the object
+
+
+def heldout_frames(c2ws: np.ndarray, share: float) -> list[int]:
+    """Indices of `share` of the frames, spread over the viewing sphere: farthest-point sampling
+    of the cameras' directions from the centre, from the frame nearest the mean direction (so the
+    choice depends on the poses alone, not on the frames' order beyond ties)."""
+    n = int(round(share * len(c2ws)))
+    if n == 0:
+        return []
+    dirs = c2ws[:, :3, 3] / np.linalg.norm(c2ws[:, :3, 3], axis=1, keepdims=True).clip(min=1e-12)
+    mean = dirs.mean(0)
+    chosen = [int(np.argmax(dirs @ (mean / max(np.linalg.norm(mean), 1e-12))))]
+    nearest = 1.0 - dirs @ dirs[chosen[0]]
+    while len(chosen) < n:
+        nxt = int(np.argmax(nearest))
+        chosen.append(nxt)
+        nearest = np.minimum(nearest, 1.0 - dirs @ dirs[nxt])
+    return sorted(chosen)
 
 
 def _touches_border(alpha: np.ndarray, level: float = 0.5) -> bool:
@@ -209,13 +242,17 @@ def to_uint8(image: np.ndarray) -> np.ndarray:
     return np.clip(np.round(image), 0, 255).astype(np.uint8)
 
 
-def import_capture(folder: Path, rig_dir: Path, size: int = 128, fov_deg: float = 40.0) -> Transforms:
+def import_capture(folder: Path, rig_dir: Path, size: int = 128, fov_deg: float = 40.0,
+                   heldout_dir: Path | None = None, heldout_share: float = 0.0) -> Transforms:
     """A user's capture (nerfstudio / instant-ngp transforms.json and images of any size and
     camera, see `drwlc.camera.frame_camera`; the object's mask in each image's alpha channel or
     in ``masks/``, any backdrop) in the rig layout: every frame resampled into the rig's square
     `size` camera of `fov_deg`, the masked object on the white backdrop, and the poses moved so
     that the point every camera looks at is the origin (the rig centre). Without masks the
-    images' backdrop must be white already. Nothing is written unless every frame imports."""
+    images' backdrop must be white already. `heldout_share` of the frames (`heldout_frames`) go
+    to `heldout_dir` instead of the rig, with their masks and the frames as photographed
+    (``photos/``): the ground truth of nerf_fit's held-out report and of the `capture_heldout`
+    test sets. Nothing is written unless every frame imports."""
     from drwlc.camera import frame_camera
 
     folder = Path(folder)
@@ -223,10 +260,17 @@ def import_capture(folder: Path, rig_dir: Path, size: int = 128, fov_deg: float 
         raise InputError(f"{folder}: capture folder not found (capture.folder)")
     tf_path = folder / "transforms.json"
     doc, frames_in = read_capture_transforms(tf_path)
+    if heldout_share > 0 and len(frames_in) < MIN_FRAMES_TO_HOLD_OUT:
+        raise InputError(f"{tf_path}: {len(frames_in)} frames, too few to hold any out for evaluation (at least "
+                         f"{MIN_FRAMES_TO_HOLD_OUT}); add frames or set capture.heldout_share: 0")
     target = Intrinsics.from_fov(size, fov_deg)
     centre, _ = common_centre(np.stack([f.c2w for f in frames_in]))
-    frames, sources = [], set()
-    with atomic_dir(rig_dir) as tmp:
+    held = set(heldout_frames(np.stack([f.c2w for f in frames_in]) - _translation(centre), heldout_share)
+               if heldout_dir is not None else [])
+    frames, held_frames, sources = [], [], set()
+    held_out = atomic_dir(heldout_dir) if heldout_dir is not None else tempfile.TemporaryDirectory()
+    with atomic_dir(rig_dir) as tmp, held_out as held_tmp:
+        held_tmp = Path(held_tmp)
         for i, (frame, frame_doc) in enumerate(zip(tqdm(frames_in, desc="import capture", unit="image"), doc["frames"])):
             where = f"{tf_path}: frames[{i}] ({frame.file_path})"
             rgb, rgba_alpha = read_rgba(folder / frame.file_path)
@@ -240,17 +284,42 @@ def import_capture(folder: Path, rig_dir: Path, size: int = 128, fov_deg: float 
                 raise InputError(f"{where}: mask from {source}, the frames before from {sorted(sources - {source})[0]}; "
                                  f"give every frame a mask the same way (alpha channel or masks/) or none")
             camera = frame_camera(doc, frame_doc, rgb.shape[1], rgb.shape[0], where)
-            name = f"images/{i:03d}.png"
-            write_png(tmp / name, on_white(rgb, alpha, camera, target, where))
+            white, a, photographed = resampled_frame(rgb, alpha, camera, target, where)
             c2w = np.array(frame.c2w, dtype=np.float64)
             c2w[:3, 3] -= centre
+            if i in held:
+                name = f"images/{len(held_frames):03d}.png"
+                if a is None:  # the backdrop is white: the object is what is not
+                    a = (np.abs(white.astype(np.float32) / 255.0 - 1.0).max(-1) > WHITE_DISTANCE).astype(np.float32)
+                write_png(held_tmp / name, white)
+                write_png(held_tmp / name.replace("images/", "masks/"), to_uint8(255.0 * (a >= 0.5)))
+                write_png(held_tmp / name.replace("images/", "photos/"), photographed)
+                write_png(held_tmp / name.replace("images/", "alpha/"), to_uint8(255.0 * a))
+                held_frames.append(Frame(file_path=name, c2w=c2w))
+                continue
+            name = f"images/{len(frames):03d}.png"
+            write_png(tmp / name, white)
             frames.append(Frame(file_path=name, c2w=c2w))
         radius = float(np.median([f.viewpoint[2] for f in frames]))
         out = Transforms(math.radians(fov_deg), frames)
         write_transforms(tmp / "transforms.json", out,
-                         extra={"rig_radius": radius, "source": str(folder), "masks": sources.pop(),
-                                "centre_offset": [float(v) for v in centre]})
+                         extra={"rig_radius": radius, "source": str(folder), "masks": sorted(sources)[0],
+                                "centre_offset": [float(v) for v in centre], "heldout_frames": sorted(held)})
+        if heldout_dir is not None and held_frames:
+            write_transforms(held_tmp / "transforms.json", Transforms(math.radians(fov_deg), held_frames),
+                             extra={"ground_truth": True, "masks": "masks", "source": "capture",
+                                    "capture_frames": sorted(held)})
+        elif heldout_dir is not None:
+            (held_tmp / "NO_GROUND_TRUTH").write_text(f"real capture from {folder}: no frames held out "
+                                                      "(capture.heldout_share: 0)\n")
     return out
+
+
+def _translation(offset: np.ndarray) -> np.ndarray:
+    """A (4, 4) that subtracted from a c2w moves its camera by -offset and nothing else."""
+    t = np.zeros((4, 4))
+    t[:3, 3] = offset
+    return t
 
 
 def write_no_ground_truth(out_dir: Path, reason: str) -> None:
@@ -292,9 +361,7 @@ def run_capture(cfg: CaptureConfig, rig, rig_gt, heldout, sheet) -> None:
         simulate_capture(cfg, rig_dir, gt_dir)
         render_heldout(cfg, heldout_dir, rig_geometry(rig_dir / "transforms.json")[0])
     else:
-        import_capture(Path(cfg.folder), rig_dir, cfg.size, cfg.fov_deg)
-        reason = f"real capture from {cfg.folder}: no exact ground truth"
-        write_no_ground_truth(gt_dir, reason)
-        write_no_ground_truth(heldout_dir, reason)
+        import_capture(Path(cfg.folder), rig_dir, cfg.size, cfg.fov_deg, heldout_dir, cfg.heldout_share)
+        write_no_ground_truth(gt_dir, f"real capture from {cfg.folder}: no exact ground truth of the rig frames")
     contact_sheet(rig_dir, sheet)
 

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pybullet
@@ -46,9 +47,18 @@ from drwlc.effects import CameraEffects
 from drwlc.io import atomic_dir, list_images, write_png
 from drwlc.poses import (REFERENCE_RADIUS, Intrinsics, c2w_to_Rt, c2w_to_viewpoint, camera_position, look_at_c2w,
                          rig_geometry, viewpoint_to_c2w)
-from drwlc.rig import STREAM_BACKGROUNDS, STREAM_TEST_CLEAN, STREAM_TEST_SCENES, STREAM_TEST_SHADOWS, rng_for
+from drwlc.rig import (STREAM_BACKGROUNDS, STREAM_TEST_CLEAN, STREAM_TEST_ROOMS_HELDOUT, STREAM_TEST_SCENES,
+                       STREAM_TEST_SHADOWS, rng_for)
 from drwlc.sim import Lighting, Simulator
 
+# ---------------------------------------------------------------------------------------------
+# Every source of appearance, split into a training part and an evaluation part (DESIGN.md,
+# "Training and evaluation data never share a source"). tests/test_assets_split.py keeps the two
+# disjoint: no file, mesh, light model or camera effect of one part is in the other.
+#
+# TRAINING part: what Checking's backgrounds (the `backgrounds` stage) are built from. The
+# in-house `scenes` and `shadows` test sets predate the split and are drawn from it too: they are
+# kept for continuity, but they measure memory of this generator, not robustness.
 TEXTURES = ["checker_blue.png", "checker_grid.jpg", "tex256.png", "uvmap.png", "table/table.png",
             "cube.png", "duckCM.png"]
 FURNITURE = [("table/table.urdf", 1.0), ("table_square/table_square.urdf", 1.0), ("tray/traybox.urdf", 1.0)]
@@ -57,6 +67,60 @@ DISTRACTORS = [("duck_vhacd.urdf", 1.0), ("teddy_vhacd.urdf", 1.5), ("sphere2red
                ("objects/mug.urdf", 1.5), ("soccerball.urdf", 0.25), ("r2d2.urdf", 0.35),
                ("domino/domino.urdf", 3.0), ("torus/torus.urdf", 0.2)] + \
               [(f"random_urdfs/{i:03d}/{i:03d}.urdf", 2.5) for i in range(0, 40, 3)]
+FLOOR_PATTERNS = ["checker_blue.png", "checker_grid.jpg", "tex256.png"]  # the shadows set's floors
+TRAIN_LIGHTS = ("room",)  # `SceneBuilder.random_lighting` (the shadows set's `harsh` is in-house, not training)
+TRAIN_CAMERA_EFFECTS = ("exposure", "white_balance", "blur", "noise")  # `drwlc.effects.CameraEffects`
+
+# EVALUATION part: only the held-out test sets (`rooms_heldout`, `photos`) are built from it;
+# no training input may use it. Photographs shipped inside Python packages (scikit-image's
+# `skimage.data`) are evaluation-only by rule: the texture photos dress the held-out rooms, the
+# scene photos are the `photos` set's backgrounds (`drwlc.photos`).
+EVAL_TEXTURES = ["colors16.png", "laikago/laikago_tex.jpg", "quadruped/t-motor.jpg", "heightmaps/Maze.png"]
+EVAL_PACKAGE_TEXTURES = ["brick.png", "grass.png", "gravel.png"]  # skimage.data, evaluation only
+EVAL_FURNITURE = [("bicycle/bike.urdf", 0.35), ("husky/husky.urdf", 0.7), ("cartpole.urdf", 0.6)]
+# (mini_cheetah and laikago take a second or more to load: too slow for a room a few views)
+EVAL_DISTRACTORS = [("block.urdf", 2.0), ("pr2_gripper.urdf", 0.9), ("franka_panda/panda.urdf", 0.25),
+                    ("husky/husky.urdf", 0.25), ("cartpole.urdf", 0.2)] + \
+                   [(f"random_urdfs/{i:03d}/{i:03d}.urdf", 2.5) for i in range(500, 560, 4)]
+EVAL_LIGHTS = ("coloured", "two_lights", "dim")    # `eval_lighting`: none of them the room light
+EVAL_CAMERA_EFFECTS = ("jpeg", "vignette", "tone_curve", "chromatic_aberration")  # `drwlc.effects.EvalCameraEffects`
+
+
+@dataclass(frozen=True)
+class Assets:
+    """One part of the split: the files a room is dressed with and what lights it."""
+
+    name: str
+    textures: tuple          # pybullet_data image files (floors, walls)
+    floor_patterns: tuple    # strongly patterned floors
+    furniture: tuple         # (URDF, scale)
+    distractors: tuple       # (URDF, scale)
+    lights: tuple
+    camera_effects: tuple
+    package_textures: tuple = ()  # skimage.data photos (evaluation only)
+
+
+TRAIN_ASSETS = Assets("train", tuple(TEXTURES), tuple(FLOOR_PATTERNS), tuple(FURNITURE), tuple(DISTRACTORS),
+                      TRAIN_LIGHTS, TRAIN_CAMERA_EFFECTS)
+EVAL_ASSETS = Assets("eval", tuple(EVAL_TEXTURES), tuple(EVAL_TEXTURES), tuple(EVAL_FURNITURE),
+                     tuple(EVAL_DISTRACTORS), EVAL_LIGHTS, EVAL_CAMERA_EFFECTS, tuple(EVAL_PACKAGE_TEXTURES))
+
+
+def package_photo(name: str) -> np.ndarray:
+    """A photograph shipped in scikit-image's `skimage.data` as (H, W, 3) uint8 RGB, read from
+    the installed package's folder (nothing downloaded). Evaluation only (module docstring)."""
+    import importlib.util
+
+    import cv2
+
+    spec = importlib.util.find_spec("skimage")
+    if spec is None or not spec.submodule_search_locations:
+        raise RuntimeError("scikit-image is required for the evaluation-only photographs (requirements.txt)")
+    path = Path(list(spec.submodule_search_locations)[0]) / "data" / name
+    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if image is None:
+        raise RuntimeError(f"{path}: not a readable image in scikit-image's data folder")
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
 
 def _random_rgba(rng: np.random.Generator) -> list[float]:
@@ -72,9 +136,6 @@ def _box_body(client: int, half_extents, position, rgba, texture=None) -> int:
         pybullet.changeVisualShape(body, -1, textureUniqueId=texture, rgbaColor=[1, 1, 1, 1],
                                    physicsClientId=client)
     return body
-
-
-FLOOR_PATTERNS = ["checker_blue.png", "checker_grid.jpg", "tex256.png"]  # the shadows set's floors
 
 
 
@@ -109,20 +170,31 @@ def same_object(urdf: str, other: str) -> bool:
 class SceneBuilder:
     """Builds and tears down random rooms inside a Simulator's world; `exclude` (the object's
     URDF) never appears among the distractors (`same_object`); `scale` sizes the rooms (see
-    the module docstring)."""
+    the module docstring); `assets` is the part of the split the rooms are dressed from."""
 
-    def __init__(self, sim: Simulator, exclude: str | None = None, scale: float = 1.0):
+    def __init__(self, sim: Simulator, exclude: str | None = None, scale: float = 1.0,
+                 assets: Assets = TRAIN_ASSETS):
+        import tempfile
+
         self.sim = sim
         self.scale = float(scale)
+        self.assets = assets
         self.bodies: list[int] = []
         root = Path(pybullet_data.getDataPath())
         self.textures = [pybullet.loadTexture(str(root / t), physicsClientId=sim.client)
-                         for t in TEXTURES if (root / t).is_file()]
+                         for t in assets.textures if (root / t).is_file()]
+        if assets.package_textures:
+            # pybullet loads textures from files: the package's photos go through a scratch folder.
+            with tempfile.TemporaryDirectory(prefix="drwlc-textures-") as tmp:
+                for name in assets.package_textures:
+                    path = Path(tmp) / Path(name).with_suffix(".png").name
+                    write_png(path, package_photo(name))
+                    self.textures.append(pybullet.loadTexture(str(path), physicsClientId=sim.client))
         self.patterns = [pybullet.loadTexture(str(root / t), physicsClientId=sim.client)
-                         for t in FLOOR_PATTERNS if (root / t).is_file()]
-        self.distractors = [(u, s) for u, s in DISTRACTORS
+                         for t in assets.floor_patterns if (root / t).is_file()]
+        self.distractors = [(u, s) for u, s in assets.distractors
                             if (root / u).is_file() and not (exclude and same_object(exclude, u))]
-        self.furniture = [(u, s) for u, s in FURNITURE if (root / u).is_file()]
+        self.furniture = [(u, s) for u, s in assets.furniture if (root / u).is_file()]
 
     def clear(self) -> None:
         for b in self.bodies:
@@ -156,7 +228,7 @@ class SceneBuilder:
         for _ in range(rng.integers(4, 10)):
             urdf, scale = self.distractors[rng.integers(len(self.distractors))]
             self._place(urdf, scale * rng.uniform(0.7, 1.3) * k, rng, 0.3 * k, 1.8 * k, keep_clear, keep_radius)
-        return self.random_lighting(rng)
+        return self.random_lighting(rng) if self.assets is TRAIN_ASSETS else eval_lighting(rng)
 
     def _place(self, urdf, scale, rng, r_min, r_max, keep_clear, keep_radius) -> None:
         centre = np.zeros(2) if keep_clear is None else keep_clear[:2]
@@ -202,6 +274,37 @@ class SceneBuilder:
                         shadow=bool(rng.random() < 0.7))
 
 
+def eval_lighting(rng: np.random.Generator) -> list[Lighting]:
+    """One of the evaluation part's light models (`EVAL_LIGHTS`), as the lights to sum (pybullet's
+    TinyRenderer draws one directional light a render; `render_lit` adds renders up), shadows on:
+    ``coloured`` a strongly tinted light, ``two_lights`` two lights from different sides in two
+    colours, ``dim`` little ambient light and a strong low light."""
+    def light(elevation_range, tint, ambient, diffuse):
+        a, e = rng.uniform(0, 2 * np.pi), rng.uniform(*elevation_range)
+        return Lighting(direction=(np.cos(a) * np.cos(e), np.sin(a) * np.cos(e), np.sin(e)),
+                        color=tuple(float(v) for v in tint), ambient=float(ambient), diffuse=float(diffuse),
+                        specular=float(rng.uniform(0.0, 0.3)), shadow=True)
+
+    model = EVAL_LIGHTS[rng.integers(len(EVAL_LIGHTS))]
+    if model == "coloured":
+        tint = rng.uniform(0.35, 1.0, 3)
+        return [light((0.3, 1.3), tint / tint.max(), rng.uniform(0.3, 0.6), rng.uniform(0.3, 0.7))]
+    if model == "two_lights":
+        return [light((0.2, 1.2), 1.0 - rng.uniform(0, 0.5, 3), rng.uniform(0.15, 0.3), rng.uniform(0.25, 0.45))
+                for _ in range(2)]
+    return [light((0.1, 0.6), 1.0 - rng.uniform(0, 0.2, 3), rng.uniform(0.1, 0.25), rng.uniform(0.6, 0.9))]
+
+
+def render_lit(sim: Simulator, c2w_world: np.ndarray, size: int, fov_deg: float, lights) -> dict:
+    """`Simulator.render_world` under one Lighting or a list of them (their renders added up:
+    light is additive, and each light's ambient share was drawn for a sum)."""
+    if isinstance(lights, Lighting):
+        return sim.render_world(c2w_world, size, fov_deg, lights)
+    outs = [sim.render_world(c2w_world, size, fov_deg, light) for light in lights]
+    total = np.sum([o["rgb"].astype(np.float32) for o in outs], axis=0)
+    return {**outs[0], "rgb": np.clip(np.round(total), 0, 255).astype(np.uint8)}
+
+
 @dataclass(frozen=True)
 class BackgroundsConfig:
     """The `backgrounds` section of params.yaml (defaults: params.yaml's)."""
@@ -224,6 +327,10 @@ class TestsetsConfig:
     clean_count: int = knob(500, 1, 100000)
     scenes_count: int = knob(300, 1, 100000)
     shadows_count: int = knob(200, 0, 100000)  # the harsh-light set (0: none)
+    photos_count: int = knob(200, 0, 100000)   # held-out: the object on scikit-image's photographs (0: none)
+    rooms_heldout_count: int = knob(200, 0, 100000)  # held-out: rooms of the evaluation assets (0: none)
+    # auto: the simulated sets for a simulated capture only; true: a folder capture of capture.object
+    simulated: Any = knob("auto")
     size: int = knob(128, 16, 2048)
     gamma_range: list = knob([0.85, 1.15], length=2, items=(1e-3, 100.0))  # camera distance / capture.radius
     min_visible: float = knob(0.4, 0.0, 1.0)  # scenes: least visible share of the object when occluded
@@ -235,6 +342,8 @@ class TestsetsConfig:
     def validate(self, where) -> None:
         if self.gamma_range[0] > self.gamma_range[1]:
             raise where.error(f".gamma_range={self.gamma_range!r} has min > max")
+        if self.simulated not in ("auto", True, False):
+            raise where.error(f".simulated={self.simulated!r} must be auto, true or false")
 
 
 @dataclass(frozen=True)
@@ -355,7 +464,8 @@ def _scene_camera(rng, cfg: SceneSetConfig, obj_centre: np.ndarray, yaw: float, 
 
 def _make_room_test(cfg: SceneSetConfig, count: int, out_dir: Path, object_urdf: str, effects: CameraEffects,
                     stream: int, name: str, description: str, room, annotate, min_visible: float,
-                    min_pixels: int, spread: float, whole_view: tuple[int, float]) -> None:
+                    min_pixels: int, spread: float, whole_view: tuple[int, float],
+                    assets: Assets = TRAIN_ASSETS, occluder_share: float = 0.35) -> None:
     """A test set of the object in rooms, a few camera views a room, partly occluded; exact
     visible boxes. `room(rng, builder, obj_centre)` builds a room and returns its lighting;
     the object's whole silhouette is rendered alone at `whole_view` (size, fov) for the visible
@@ -365,7 +475,7 @@ def _make_room_test(cfg: SceneSetConfig, count: int, out_dir: Path, object_urdf:
     coco = CocoBuilder(info={"description": description})
     k = set_intrinsics(cfg).opencv_matrix().tolist()
     with atomic_dir(out_dir) as tmp, Simulator(object_urdf) as sim, Simulator(object_urdf) as alone:
-        builder = SceneBuilder(sim, exclude=object_urdf, scale=cfg.scale)
+        builder = SceneBuilder(sim, exclude=object_urdf, scale=cfg.scale, assets=assets)
         bar = tqdm(total=count, desc=f"test {name}", unit="image")
         i = attempts = 0
         while i < count:
@@ -381,12 +491,13 @@ def _make_room_test(cfg: SceneSetConfig, count: int, out_dir: Path, object_urdf:
                 if i >= count:
                     break
                 eye, target = _scene_camera(rng, cfg, obj_centre, yaw, spread)
-                occluder = rng.random() < 0.35
+                occluder = rng.random() < occluder_share
                 if occluder:
                     builder.place_occluder(rng, eye, obj_centre)
                 c2w = look_at_c2w(eye, target)
-                out = sim.render_world(c2w, cfg.size, cfg.fov_deg, lighting)
-                whole = alone.render_world(c2w, *whole_view, lighting)["seg"] == alone.object_id
+                out = render_lit(sim, c2w, cfg.size, cfg.fov_deg, lighting)
+                silhouette_light = lighting if isinstance(lighting, Lighting) else lighting[0]
+                whole = alone.render_world(c2w, *whole_view, silhouette_light)["seg"] == alone.object_id
                 visible = out["seg"] == sim.object_id
                 if occluder:
                     sim.remove(builder.bodies.pop())
@@ -439,6 +550,23 @@ def make_shadows_test(cfg: SceneSetConfig, count: int, out_dir: Path, object_urd
                         "light_elevation_deg": float(np.degrees(np.arcsin(lighting.direction[2])))},
                     min_visible=min_visible, min_pixels=min_pixels, spread=spread,
                     whole_view=wide_view(cfg.size, cfg.fov_deg))
+
+
+def make_rooms_heldout_test(cfg: SceneSetConfig, count: int, out_dir: Path, object_urdf: str,
+                            min_visible: float = 0.4, min_pixels: int = 30) -> None:
+    """The object in rooms built only from the evaluation part of the split (`EVAL_ASSETS`): other
+    furniture, distractors and textures (scikit-image's texture photos among them), the evaluation
+    light models with cast shadows, and the evaluation camera effects; partly occluded in some,
+    anywhere in the frame. Exact visible boxes, as `scenes`."""
+    from drwlc.effects import EvalCameraEffects
+
+    _make_room_test(cfg, count, out_dir, object_urdf, EvalCameraEffects(), STREAM_TEST_ROOMS_HELDOUT,
+                    "rooms_heldout", "drwlc rooms_heldout test set: exact ground truth, evaluation-only assets",
+                    room=lambda rng, builder, centre: builder.build_room(rng, keep_clear=centre),
+                    annotate=lambda lighting, whole, share, occluded: {
+                        "visible_fraction": share, "occluded_by_distractor": occluded},
+                    min_visible=min_visible, min_pixels=min_pixels, spread=0.6,
+                    whole_view=wide_view(cfg.size, cfg.fov_deg), assets=EVAL_ASSETS, occluder_share=0.4)
 
 
 def run_backgrounds(cfg: BackgroundsConfig, capture, rig, out) -> None:

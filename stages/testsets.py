@@ -1,5 +1,6 @@
-"""DVC stage `testsets`: held-out `clean`, `scenes` and `shadows` sets with exact ground truth,
-at the rig radius the capture recorded (`--rig`, its transforms.json)."""
+"""DVC stage `testsets`: the test sets with exact ground truth (`drwlc.testsets`): from the
+simulator's object at the rig radius the capture recorded (`--rig`, its transforms.json), and
+from a real capture's held-out frames (`--heldout`)."""
 
 from drwlc.cli_support import load_config, run_stage, stage_arguments
 from drwlc.rig import CaptureConfig
@@ -8,9 +9,10 @@ from drwlc.testsets import run_testsets
 
 
 def main(argv=None) -> None:
-    args = stage_arguments(__doc__, "rig", "out", argv=argv)
-    run_testsets(load_config(args.params, "testsets", TestsetsConfig),
-                 load_config(args.params, "capture", CaptureConfig), args.rig, args.out)
+    args = stage_arguments(__doc__, "rig", "heldout", "out", argv=argv)
+    written = run_testsets(load_config(args.params, "testsets", TestsetsConfig),
+                           load_config(args.params, "capture", CaptureConfig), args.rig, args.out, args.heldout)
+    print(f"testsets: {', '.join(written) or 'no sets'} -> {args.out}")
 
 
 if __name__ == "__main__":
