@@ -65,7 +65,7 @@ FURNITURE = [("table/table.urdf", 1.0), ("table_square/table_square.urdf", 1.0),
 DISTRACTORS = [("duck_vhacd.urdf", 1.0), ("teddy_vhacd.urdf", 1.5), ("sphere2red.urdf", 0.15),
                ("cube_small.urdf", 2.0), ("lego/lego.urdf", 2.0), ("jenga/jenga.urdf", 2.0),
                ("objects/mug.urdf", 1.5), ("soccerball.urdf", 0.25), ("r2d2.urdf", 0.35),
-               ("domino/domino.urdf", 3.0), ("torus/torus.urdf", 0.2)] + \
+               ("domino/domino.urdf", 3.0)] + \
               [(f"random_urdfs/{i:03d}/{i:03d}.urdf", 2.5) for i in range(0, 40, 3)]
 FLOOR_PATTERNS = ["checker_blue.png", "checker_grid.jpg", "tex256.png"]  # the shadows set's floors
 TRAIN_LIGHTS = ("room",)  # `SceneBuilder.random_lighting` (the shadows set's `harsh` is in-house, not training)
@@ -78,8 +78,9 @@ TRAIN_CAMERA_EFFECTS = ("exposure", "white_balance", "blur", "noise")  # `drwlc.
 EVAL_TEXTURES = ["colors16.png", "laikago/laikago_tex.jpg", "quadruped/t-motor.jpg", "heightmaps/Maze.png"]
 EVAL_PACKAGE_TEXTURES = ["brick.png", "grass.png", "gravel.png"]  # skimage.data, evaluation only
 EVAL_FURNITURE = [("bicycle/bike.urdf", 0.35), ("husky/husky.urdf", 0.7), ("cartpole.urdf", 0.6)]
-# (mini_cheetah and laikago take a second or more to load: too slow for a room a few views)
-EVAL_DISTRACTORS = [("block.urdf", 2.0), ("pr2_gripper.urdf", 0.9), ("franka_panda/panda.urdf", 0.25),
+# (mini_cheetah and laikago take a second or more to load: too slow for a room a few views;
+# pr2_gripper draws r2d2's finger meshes, a training distractor)
+EVAL_DISTRACTORS = [("block.urdf", 2.0), ("franka_panda/panda.urdf", 0.25),
                     ("husky/husky.urdf", 0.25), ("cartpole.urdf", 0.2)] + \
                    [(f"random_urdfs/{i:03d}/{i:03d}.urdf", 2.5) for i in range(500, 560, 4)]
 EVAL_LIGHTS = ("coloured", "two_lights", "dim")    # `eval_lighting`: none of them the room light

@@ -72,14 +72,16 @@ def test_tree_render_matches_network_render(toy):
     assert float(((a.alpha > 0.5) ^ (b.alpha > 0.5)).float().mean()) < 0.01
 
 
-def test_real_capture_without_ground_truth_skips_heldout_metrics(toy, tmp_path):
+def test_a_capture_without_heldout_frames_skips_the_metrics_but_writes_every_declared_output(toy, tmp_path):
     d, _, _ = toy
     (tmp_path / "heldout").mkdir()
     (tmp_path / "heldout" / "NO_GROUND_TRUTH").write_text("real capture\n")
     m = run_nerf_fit(fit_config(steps=10), d / "rig", tmp_path / "heldout", tmp_path / "nerf", tmp_path / "reports",
                      tmp_path / "cache", progress=False)
-    assert "tree" not in m and "no ground truth" in m["note"]
-    assert (tmp_path / "nerf" / "tree.pt").is_file() and not (tmp_path / "reports" / "heldout.png").exists()
+    assert "tree" not in m and "no held-out frames" in m["note"]
+    assert (tmp_path / "nerf" / "tree.pt").is_file() and (tmp_path / "reports" / "heldout.png").stat().st_size > 0
+    per_view = json.loads((tmp_path / "reports" / "heldout_per_view.json").read_text())
+    assert per_view["tree"] == [] and "no held-out frames" in per_view["note"]
 
 
 def test_checkpoint_resume_continues_exactly(toy, tmp_path, monkeypatch):

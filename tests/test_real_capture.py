@@ -84,7 +84,8 @@ def make_capture(folder: Path, views: np.ndarray, masks: str = "alpha", per_fram
 def capture(tmp_path_factory):
     root = tmp_path_factory.mktemp("real")
     make_capture(root / "in", rig_viewpoints(RADIUS))
-    cfg = from_params(CaptureConfig, {"source": "folder", "folder": str(root / "in"), "size": RIG_SIZE}, "capture")
+    cfg = from_params(CaptureConfig, {"source": "folder", "folder": str(root / "in"), "size": RIG_SIZE,
+                                      "heldout_share": 0.0}, "capture")
     run_capture(cfg, root / "rig", root / "rig_gt", root / "heldout", root / "sheet.png")
     return root
 
@@ -129,7 +130,7 @@ def test_a_short_nerf_fit_takes_the_imported_capture(capture, tmp_path):
                                       "report_batch": 2, "figure_count": 1, "log_every": 10}, "nerf_fit")
     metrics = run_nerf_fit(cfg, capture / "rig", capture / "heldout", tmp_path / "nerf", tmp_path / "reports",
                            tmp_path / "resume", progress=False)
-    assert "no ground truth" in metrics["note"]
+    assert "no held-out frames" in metrics["note"]
     # It learnt the images: well above a constant mid-grey guess at them (a fit that saw no rays would not).
     images = np.stack([read_rgb(p) for p in sorted((capture / "rig" / "images").glob("*.png"))]) / 255.0
     grey_psnr = -10 * np.log10(((images - 0.5) ** 2).mean())

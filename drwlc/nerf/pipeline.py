@@ -19,7 +19,7 @@ from drwlc.io import atomic_dir, write_json
 from drwlc.nerf.artifact import write_artifact
 from drwlc.nerf.config import NerfFitConfig
 from drwlc.nerf.data import load_capture
-from drwlc.nerf.report import evaluate, heldout_available, heldout_figure, load_heldout
+from drwlc.nerf.report import evaluate, heldout_available, heldout_figure, load_heldout, no_heldout_figure
 from drwlc.nerf.train import bake_tree, clear_checkpoint, fit, select_device
 from drwlc.training.log import write_curve
 
@@ -85,9 +85,10 @@ def run_nerf_fit(cfg: NerfFitConfig, rig, heldout, out, reports, resume_dir, pro
         heldout_figure(held, tree_eval["rgb"], tree_eval["per_view"], reports / "heldout.png", cfg.figure_count)
         write_json(reports / "heldout_per_view.json", {"tree": tree_eval["per_view"], "network": net_eval["per_view"]})
     else:
-        metrics["note"] = f"{heldout}: no ground truth (real capture); held-out metrics skipped"
-        for stale in ("heldout.png", "heldout_per_view.json"):
-            (reports / stale).unlink(missing_ok=True)
+        # The declared outputs exist whatever the capture, so `dvc repro` goes through.
+        metrics["note"] = f"{heldout}: no held-out frames with ground truth; held-out metrics skipped"
+        write_json(reports / "heldout_per_view.json", {"tree": [], "network": [], "note": metrics["note"]})
+        no_heldout_figure(reports / "heldout.png", metrics["note"])
     metrics["stage_seconds"] = round(time.perf_counter() - t0, 1)
     write_json(reports / "metrics.json", metrics)
     clear_checkpoint(resume)

@@ -116,3 +116,22 @@ def heldout_figure(heldout: Capture, rgb: torch.Tensor, metrics: list[dict], pat
     fig.savefig(tmp, dpi=110)
     plt.close(fig)
     tmp.replace(path)
+
+
+def no_heldout_figure(path: Path, note: str) -> None:
+    """The held-out figure's place when there is nothing to show (a capture with no frame held
+    out): one panel saying so, so the declared output always exists."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 1.2))
+    ax.axis("off")
+    ax.text(0.5, 0.5, f"nerf_fit: no held-out views\n{note}", ha="center", va="center", fontsize=8, wrap=True)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(path)
