@@ -3,6 +3,9 @@
 # tests/test_dvc_params.py keeps this list complete; tests/test_dvc_deps.py checks that
 # every stage's deps cover every module its script can import. Paths live here only:
 # each stage script takes them as options.
+# Metrics: only evaluate's headline (reports/evaluate/headline/<set>.json) is declared as
+# `metrics`, so `dvc metrics show` / `diff` stay a table a terminal can hold (tests/test_docs.py);
+# every stage's full metrics.json is a plain `cache: false` out: `dvc metrics show <file>`.
 stages:
   capture:
     cmd: >-
@@ -176,7 +179,6 @@ stages:
     - data/nerf
     - reports/nerf_fit/heldout_per_view.json:
         cache: false
-    metrics:
     - reports/nerf_fit/metrics.json:
         cache: false
     plots:
@@ -253,7 +255,6 @@ stages:
       - capture.source
     outs:
     - data/labels
-    metrics:
     - reports/label_boxes/metrics.json:
         cache: false
     plots:
@@ -334,7 +335,6 @@ stages:
       - learn.num_workers
     outs:
     - data/learn
-    metrics:
     - reports/learn/metrics.json:
         cache: false
     plots:
@@ -420,7 +420,6 @@ stages:
       - check.composite.distractors
     outs:
     - data/check
-    metrics:
     - reports/check/metrics.json:
         cache: false
     plots:
@@ -514,8 +513,10 @@ stages:
         cache: false
     - reports/evaluate/pose_errors.csv:
         cache: false
-    metrics:
     - reports/evaluate/metrics.json:
+        cache: false
+    metrics:
+    - reports/evaluate/headline:
         cache: false
     plots:
     - reports/evaluate/pr.png:

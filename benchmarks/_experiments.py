@@ -108,8 +108,23 @@ def lookup(doc, path, numbers_only: bool = True):
     return doc
 
 
-def experiments(doc) -> list[Experiment]:
-    """Every experiment (not the workspace or a baseline commit) of ``dvc exp show --json``."""
+def committed_json(rev: str, path: str) -> dict | None:
+    """The JSON file `path` as the git commit `rev` holds it (None when it does not): an
+    experiment's commit carries its `cache: false` outputs, so the metrics files that dvc.yaml
+    no longer declares as `metrics` (only evaluate's headline is) are read from there."""
+    proc = subprocess.run(["git", "show", f"{rev}:{path}"], capture_output=True, text=True)
+    if proc.returncode != 0:
+        return None
+    try:
+        doc = json.loads(proc.stdout)
+    except json.JSONDecodeError:
+        return None
+    return doc if isinstance(doc, dict) else None
+
+
+def experiments(doc, read_file=None) -> list[Experiment]:
+    """Every experiment (not the workspace or a baseline commit) of ``dvc exp show --json``;
+    a metrics file it does not show is read with ``read_file(rev, path)`` when given."""
     found = []
     for baseline in doc if isinstance(doc, list) else []:
         for group in baseline.get("experiments") or []:
@@ -120,6 +135,11 @@ def experiments(doc) -> list[Experiment]:
                 files = data.get("metrics") or {}
                 metrics = {stage: (files.get(path) or {}).get("data") or {} for stage, path in METRICS_FILES.items()
                            if (files.get(path) or {}).get("data")}
+                for stage, path in METRICS_FILES.items():
+                    if stage not in metrics and read_file is not None and rev.get("rev"):
+                        data_file = read_file(str(rev["rev"]), path)
+                        if data_file:
+                            metrics[stage] = data_file
                 error = rev.get("error")
                 found.append(Experiment(name=str(rev.get("name") or group.get("name") or ""), rev=str(rev.get("rev")),
                                         params=params, metrics=metrics, timestamp=str(data.get("timestamp") or ""),
@@ -131,7 +151,7 @@ def experiments(doc) -> list[Experiment]:
 def show(all_commits: bool = True) -> list[Experiment]:
     """The repository's experiments (of every commit, or of HEAD only)."""
     args = ["exp", "show", "--json"] + (["--all-commits"] if all_commits else [])
-    return experiments(json.loads(dvc(*args, capture=True) or "[]"))
+    return experiments(json.loads(dvc(*args, capture=True) or "[]"), read_file=committed_json)
 
 
 def same(a, b) -> bool:

@@ -11,6 +11,8 @@ Metrics are named ``<model>.<set>.<metric>`` (e.g. ``check.clean.map``), a stabl
 interface: the metric names of `drwlc.metrics.score` plus ``images_per_s``. With a declared
 symmetry of the object (``capture.symmetry``) every set also gets the theta and rotation errors
 modulo it (``theta_sym_*``, ``rot_sym_err_*``) beside the plain ones, and ADD-S for ADD.
+The headline (``headline/<set>.json``: each model's mAP and mean theta, phi and gamma errors) is
+what dvc.yaml declares as metrics; metrics.json holds every number.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from drwlc.coco import read_labels
 from drwlc.config import knob
 from drwlc.detr.inference import DEFAULT_TOP_K
 from drwlc.errors import InputError
-from drwlc.io import atomic_write_text, read_rgb, write_json
+from drwlc.io import atomic_dir, atomic_write_text, read_rgb, write_json
 from drwlc.metrics import accumulated_cocoeval, match_poses, score
 from drwlc.poses import angle_error, symmetric_theta_error, symmetry_period
 
@@ -408,6 +410,28 @@ def summary_table(metrics: dict) -> str:
     return "\n".join([line(head), line(["-" * w for w in widths])] + [line(r) for r in rows])
 
 
+# The headline: the paper's four columns (mAP; mean theta, phi and gamma errors) of each model,
+# one small file a set, so `dvc metrics show` prints a row a set and a column a model's metric
+# (its width does not grow with the sets) and `dvc metrics diff` compares strategies at a glance.
+HEADLINE_KEYS = (("mAP", "map"), ("theta", "theta_mean_deg"), ("phi", "phi_mean_deg"), ("gamma", "gamma_abs_err"))
+
+
+def headline(metrics: dict) -> dict:
+    """{set: {model: {mAP, theta, phi, gamma}}} from metrics.json's {model: {set: {metric}}}."""
+    out: dict = {}
+    for model, sets in metrics.items():
+        for set_name, values in sets.items():
+            out.setdefault(set_name, {})[model] = {short: values.get(key) for short, key in HEADLINE_KEYS}
+    return out
+
+
+def write_headline(folder: Path, metrics: dict) -> None:
+    """reports/evaluate/headline/<set>.json, replaced as a whole (a set no longer evaluated goes)."""
+    with atomic_dir(folder) as tmp:
+        for set_name, models in headline(metrics).items():
+            write_json(tmp / f"{set_name}.json", models)
+
+
 def write_metrics(path: Path, metrics: dict) -> None:
     """Nested {model: {set: {metric: value}}}: `dvc metrics show` prints model.set.metric."""
     for model, sets in metrics.items():
@@ -598,4 +622,5 @@ def run_evaluate(cfg: EvaluateConfig, label_cfg, refine_cfg, models: dict, nerf,
     atomic_write_text(Path(reports) / "tables.md", tables_markdown(metrics, meta.get("strategy"),
                                                                    paper_setting(meta, loaded), notes=SET_NOTES))
     write_metrics(out / "metrics.json", metrics)
+    write_headline(out / "headline", metrics)
     return metrics

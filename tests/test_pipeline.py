@@ -79,10 +79,13 @@ def test_repro_runs_every_stage_and_writes_the_metrics(repo):
     for out in ("data/nerf/tree.pt", "data/labels/labels.json", "data/learn/model.pt", "data/check/model.pt",
                 "reports/tables.md", "reports/evaluate/scenes.png"):
         assert (repo / out).is_file(), out
-    metrics = json.loads(_dvc(repo, "metrics", "show", "--json"))
-    flat = json.dumps(metrics)
+    headline = json.dumps(json.loads(_dvc(repo, "metrics", "show", "--json")))  # the declared metrics
+    for name in ("headline/clean.json", "headline/paper.json", "check", "learn", "refined", "mAP", "theta", "gamma"):
+        assert f'{name}"' in headline, name
+    detail = json.dumps(json.loads(_dvc(repo, "metrics", "show", "--json", "reports/evaluate/metrics.json",
+                                        "reports/nerf_fit/metrics.json", "reports/label_boxes/metrics.json")))
     for name in ("check", "learn", "clean", "scenes", "paper", "ap50", "theta_mean_deg", "psnr", "box_iou_mean"):
-        assert f'"{name}"' in flat, name
+        assert f'"{name}"' in detail, name
 
 
 def test_repro_produces_the_capture_backgrounds_and_test_sets(repo):
