@@ -4,7 +4,7 @@
                  [--out predictions.json] [--overlay DIR] [--camera camera.json | --fov-deg F]
                  [--bop results.csv --obj-id N] [--refine --nerf data/nerf] [--score-threshold S] [--top-k K]
     drwlc export --onnx model.onnx [--model data/check/model.pt]
-    drwlc summary [--metrics reports/evaluate/metrics.json]
+    drwlc summary [--metrics reports/evaluate/metrics.json] [--markdown] [--params params.yaml]
 
 detect writes COCO results (one entry a detection: image_id, file_name, category_id, bbox in
 the original image's pixels, score, theta, phi, gamma, and the object-to-camera pose R (9
@@ -238,46 +238,70 @@ def export(args) -> int:
 
 
 def summary(args) -> int:
-    """Print the headline numbers of an evaluate run and where the rest lives."""
+    """Print the headline numbers of an evaluate run and where the rest lives; with
+    --markdown, the README's results table (`drwlc.docs_tables`)."""
     from drwlc.evaluate import summary_table
     from drwlc.io import read_json
 
     path = Path(args.metrics)
-    print(summary_table(read_json(path, "metrics file", "run `dvc repro` first")))
-    print(f"\nErrors in degrees. Every metric: `dvc metrics show --md`, {path}; tables with the paper's "
-          "numbers: reports/tables.md; figures: reports/evaluate/.")
+    metrics = read_json(path, "metrics file", "run `dvc repro` first")
+    if args.markdown:
+        from drwlc.docs_tables import tables, watch_strategy
+
+        print(tables(metrics, watch_strategy(args.params))["at-a-glance"])
+        return 0
+    print(summary_table(metrics))
+    print(f"\nErrors in degrees. Headline: `dvc metrics show`; every metric: `dvc metrics show {path}`; "
+          "tables with the paper's numbers: reports/tables.md, docs/results.md; figures: reports/evaluate/.")
     return 0
 
 
+DETECT_EPILOG = """\
+Writes COCO results, one entry a detection: image_id, file_name, category_id,
+bbox (pixels of the original image), score, theta, phi, gamma, and the
+object-to-camera pose R (9 numbers, row by row) and t (scene units) in the
+OpenCV camera of --camera, --fov-deg or else the model's training camera.
+An unreadable image is reported and skipped (exit 1); bad options get one
+line, exit 2, and nothing is written. Camera files: docs/conventions.md."""
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="drwlc", description=__doc__.split("\n\n")[0])
-    sub = parser.add_subparsers(dest="command", required=True)
-    d = sub.add_parser("detect", help="detect the object and its viewpoint in images")
-    d.add_argument("inputs", nargs="+", help="image files and/or folders of images")
-    d.add_argument("--model", default=None, help=f"a DETR-DR checkpoint (default {DEFAULT_MODEL})")
-    d.add_argument("--onnx", default=None, help="an exported model (drwlc export) run with onnxruntime, instead of --model")
-    d.add_argument("--out", default="predictions.json", help="COCO results JSON to write")
-    d.add_argument("--overlay", default=None, help="folder for images with boxes and poses drawn")
-    d.add_argument("--nerf", default=None,
-                   help="a nerf_fit output (data/nerf): overlays get the render at the predicted pose as an inset")
-    d.add_argument("--refine", action="store_true",
-                   help="refine each image's best detection by render-and-compare through the NerfTree (--nerf)")
-    d.add_argument("--fov-deg", type=float, default=None,
-                   help="horizontal field of view of the images' camera; gamma is reported for it")
-    d.add_argument("--camera", default=None,
-                   help="the images' intrinsics, JSON: fx, fy, cx, cy, width, height (OpenCV) or fl_x, fl_y, cx, cy, "
-                        "w, h (NeRF); gamma, R and t are reported for it")
-    d.add_argument("--bop", default=None, help="also write the poses as a BOP results CSV (t in mm)")
-    d.add_argument("--obj-id", type=int, default=None, help="the object's BOP id (needed with --bop)")
-    d.add_argument("--score-threshold", type=float, default=0.5)
-    d.add_argument("--top-k", type=int, default=DEFAULT_TOP_K, help="detections kept per image at most")
+    parser = argparse.ArgumentParser(prog="drwlc", description="drwlc: detect one object and its viewpoint "
+                                     "(theta, phi, gamma) with a model the DVC pipeline trained.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    d = sub.add_parser("detect", help="detect the object and its pose in images", epilog=DETECT_EPILOG,
+                       description="Detect the object and its viewpoint in images of any size.",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    d.add_argument("inputs", nargs="+", metavar="IMAGES", help="image files and/or folders of images")
+    d.add_argument("--model", default=None, metavar="PT", help=f"DETR-DR checkpoint (default {DEFAULT_MODEL})")
+    d.add_argument("--onnx", default=None, metavar="FILE", help="run a `drwlc export` model with onnxruntime")
+    d.add_argument("--out", default="predictions.json", metavar="JSON",
+                   help="COCO results to write (default predictions.json)")
+    d.add_argument("--overlay", default=None, metavar="DIR", help="write the images with boxes and poses drawn")
+    d.add_argument("--nerf", default=None, metavar="DIR", help="nerf_fit output (data/nerf): render inset")
+    d.add_argument("--refine", action="store_true", help="refine the best detection through --nerf")
+    d.add_argument("--fov-deg", type=float, default=None, metavar="DEG",
+                   help="horizontal field of view of the images' camera")
+    d.add_argument("--camera", default=None, metavar="JSON", help="the images' intrinsics (OpenCV or NeRF keys)")
+    d.add_argument("--bop", default=None, metavar="CSV", help="also write BOP results (t in mm)")
+    d.add_argument("--obj-id", type=int, default=None, metavar="N", help="the object's BOP id (needed with --bop)")
+    d.add_argument("--score-threshold", type=float, default=0.5, metavar="S",
+                   help="drop detections scored below S (default 0.5)")
+    d.add_argument("--top-k", type=int, default=DEFAULT_TOP_K, metavar="K",
+                   help=f"keep at most K detections an image (default {DEFAULT_TOP_K})")
     d.set_defaults(func=detect)
-    e = sub.add_parser("export", help="export a model as ONNX (run it with detect --onnx)")
-    e.add_argument("--onnx", required=True, help="the .onnx file to write")
-    e.add_argument("--model", default=DEFAULT_MODEL, help="a DETR-DR checkpoint")
+    e = sub.add_parser("export", help="export a model as ONNX (for detect --onnx)",
+                       description="Write a DETR-DR checkpoint as ONNX (same outputs to 1e-4).")
+    e.add_argument("--onnx", required=True, metavar="FILE", help="the .onnx file to write")
+    e.add_argument("--model", default=DEFAULT_MODEL, metavar="PT", help=f"checkpoint (default {DEFAULT_MODEL})")
     e.set_defaults(func=export)
-    s = sub.add_parser("summary", help="print the headline numbers of the last evaluate run")
-    s.add_argument("--metrics", default="reports/evaluate/metrics.json")
+    s = sub.add_parser("summary", help="print the headline numbers of evaluate",
+                       description="The headline numbers of the last evaluate run.")
+    s.add_argument("--metrics", default="reports/evaluate/metrics.json", metavar="JSON",
+                   help="evaluate's metrics.json (default in reports/evaluate)")
+    s.add_argument("--markdown", action="store_true", help="print the README's results table")
+    s.add_argument("--params", default="params.yaml", metavar="YAML",
+                   help="for the paper's strategy (default params.yaml)")
     s.set_defaults(func=summary)
     return parser
 
