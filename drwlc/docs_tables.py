@@ -129,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    verb = "differ from" if args.check else "rewritten from"
+    verb = "differ(s) from" if args.check else "rewritten from"
     print(f"{', '.join(stale) or 'no document'} {verb} {args.metrics}", file=sys.stderr)
     return 1 if args.check and stale else 0
 
