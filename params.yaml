@@ -100,7 +100,7 @@ watch:
   # loop: theta_step x phi_step grid (the paper's loops); helix: one spiral; random: uniform draws
   strategy: loop
   theta_step: 2              # degrees between views in azimuth; 2 / 5: the paper's Table 2 setting, 3420 views
-  phi_step: 5                # degrees between loops in elevation; against 10 / 30 (144 views), learn clean mAP 0.849 -> 0.896, theta median 1.48 -> 1.17 at 1500 steps (README)
+  phi_step: 5                # degrees between loops in elevation; against 10 / 30 (144 views), learn clean mAP 0.849 -> 0.896, theta median 1.48 -> 1.17 at 1500 steps (docs/experiments.md)
   gamma: null                # camera distance; null: the rig radius (data/rig/transforms.json)
   fov_deg: null              # null: the rig's field of view
   size: 128
@@ -162,11 +162,11 @@ learn:
     gamma: 2.0
     eos_coef: 0.1
     aux: true
-    pose_delay: 0.0            # share of the steps before the pose terms enter the loss, then ramped in over as many; 0.1 / 0.25: the kuka's detector took off (learn mAP 0 to 0.72 / 0.80), racecar mAP 0.85 to 0.85 / 0.71 (README)
-    pose_delay_mode: loss      # loss: the pose terms held out of the loss; features: the pose head trains, its gradient kept out of the shared features (README)
-    pose_feature_grad: 0.1     # scale of the pose gradient into the shared layers (the pose head's own at full rate) until the gate opens; 1.0 all run: the kuka's detector never took off (README)
+    pose_delay: 0.0            # share of the steps before the pose terms enter the loss, then ramped in over as many; 0.1 / 0.25: the kuka's detector took off (learn mAP 0 to 0.72 / 0.80), racecar mAP 0.85 to 0.85 / 0.71 (docs/experiments.md)
+    pose_delay_mode: loss      # loss: the pose terms held out of the loss; features: the pose head trains, its gradient kept out of the shared features (docs/experiments.md)
+    pose_feature_grad: 0.1     # scale of the pose gradient into the shared layers (the pose head's own at full rate) until the gate opens; 1.0 all run: the kuka's detector never took off (docs/experiments.md)
     pose_feature_grad_ramp: 0.2  # share of the steps over which that scale then rises linearly to 1 (0 and no gate: held all run)
-    pose_feature_grad_gate: 0.3  # class loss (logged window mean) under which the ramp starts (0: no gate, it starts at step 0); against 1.0 / 0 / 0: kuka learn mAP 0 to 0.79, racecar at 144 views 0.849 to 0.868, theta median 1.48 to 1.36, at 3420 views mAP 0.896 both, theta median 1.17 to 1.43 (README)
+    pose_feature_grad_gate: 0.3  # class loss (logged window mean) under which the ramp starts (0: no gate, it starts at step 0); against 1.0 / 0 / 0: kuka learn mAP 0 to 0.79, racecar at 144 views 0.849 to 0.868, theta median 1.48 to 1.36, at 3420 views mAP 0.896 both, theta median 1.17 to 1.43 (docs/experiments.md)
   matcher:                   # costs of the Hungarian matching of queries to objects
     cost_class: 1.0
     cost_bbox: 5.0

@@ -9,7 +9,7 @@ data/backgrounds: run `dvc repro learn backgrounds` first) into that folder, the
 stage's command for that check model alone (without the refinement unless `--refined`), and
 writes summary.json there. The same seeds as the pipeline: a run without overrides reproduces
 the pipeline's check metrics exactly. `table` gathers every summary into one markdown table (the
-README's rows of what moved the Checking numbers). A variant takes a check run and an evaluate
+the rows of docs/experiments.md on what moved the Checking numbers). A variant takes a check run and an evaluate
 run, about 7-10 minutes on the two cores, two at a time if they share them.
 """
 

@@ -36,7 +36,7 @@ Profiles:
 
 * ``full`` (the default): params.yaml as it is, the default pipeline, with only the object's
   overrides. Time: the demo run's timed stages (nerf_fit, learn, check) took 18 min on the quiet
-  2 cores and 35 min on the busy ones (reports/*/metrics.json, README); capture, backgrounds,
+  2 cores and 35 min on the busy ones (reports/*/metrics.json, docs/experiments.md); capture, backgrounds,
   the test sets, watch, label_boxes and evaluate (with refinement) record no time. Six objects,
   two at a time (x 1.47 for sharing the cores, as measured for Table 1): 1.3-2.6 h for the timed
   stages, plus the untimed ones; an estimate, not a measurement.
