@@ -108,6 +108,8 @@ def regenerate(root: Path, metrics_path: Path, check: bool = False) -> list[str]
     stale = []
     for name in DOCUMENTS:
         path = root / name
+        if not path.is_file():
+            raise InputError(f"{path}: document with generated tables not found")
         text = path.read_text()
         new = fill(text, generated, str(path))
         if new != text:

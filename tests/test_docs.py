@@ -59,6 +59,17 @@ def test_fill_replaces_only_between_markers_and_refuses_unknown_ones():
         docs_tables.fill(text, {"b": ""})
 
 
+def test_a_missing_document_or_metrics_file_is_one_line_exit_2(tmp_path, capsys):
+    assert docs_tables.main(["--root", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and "metrics.json: metrics file not found" in err and "\n" not in err
+    (tmp_path / "reports/evaluate").mkdir(parents=True)
+    (tmp_path / docs_tables.METRICS).write_text("{}")
+    (tmp_path / "params.yaml").write_text("watch: {strategy: loop}\n")
+    assert docs_tables.main(["--root", str(tmp_path)]) == 2
+    assert "README.md: document with generated tables not found" in capsys.readouterr().err
+
+
 def test_summary_markdown_prints_the_readme_table(capsys):
     assert cli.main(["summary", "--markdown", "--metrics", str(ROOT / docs_tables.METRICS),
                      "--params", str(ROOT / "params.yaml")]) == 0
