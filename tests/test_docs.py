@@ -184,3 +184,14 @@ def test_dvc_metrics_show_fits_a_wide_terminal():
     # the longest set name a test set may get still fits: the path column grows by its length
     longest = max(len(p.stem) for p in (ROOT / "reports/evaluate/headline").glob("*.json"))
     assert max(len(line) for line in lines) + max(0, len("rooms_heldout") - longest) < MAX_COLUMNS
+
+
+def test_write_headline_replaces_the_folder_whole(tmp_path):
+    from drwlc.evaluate import write_headline
+
+    folder = tmp_path / "headline"
+    write_headline(folder, _metrics(["paper", "clean", "photos"]))
+    assert sorted(p.name for p in folder.iterdir()) == ["clean.json", "paper.json", "photos.json"]
+    write_headline(folder, _metrics(["clean"]))  # a set no longer evaluated leaves no stale file
+    assert [p.name for p in folder.iterdir()] == ["clean.json"]
+    assert read_json(folder / "clean.json")["refined"] == {"mAP": 0.5, "theta": 3.0, "phi": 4.0, "gamma": 0.02}
