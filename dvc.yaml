@@ -3,6 +3,9 @@
 # tests/test_dvc_params.py keeps this list complete; tests/test_dvc_deps.py checks that
 # every stage's deps cover every module its script can import. Paths live here only:
 # each stage script takes them as options.
+# Metrics: only evaluate's headline (reports/evaluate/headline/<set>.json) is declared as
+# `metrics`, so `dvc metrics show` / `diff` stay a table a terminal can hold (tests/test_docs.py);
+# every stage's full metrics.json is a plain `cache: false` out: `dvc metrics show <file>`.
 stages:
   capture:
     cmd: >-
@@ -184,7 +187,6 @@ stages:
     - data/nerf
     - reports/nerf_fit/heldout_per_view.json:
         cache: false
-    metrics:
     - reports/nerf_fit/metrics.json:
         cache: false
     plots:
@@ -261,7 +263,6 @@ stages:
       - capture.source
     outs:
     - data/labels
-    metrics:
     - reports/label_boxes/metrics.json:
         cache: false
     plots:
@@ -342,7 +343,6 @@ stages:
       - learn.num_workers
     outs:
     - data/learn
-    metrics:
     - reports/learn/metrics.json:
         cache: false
     plots:
@@ -428,7 +428,6 @@ stages:
       - check.composite.distractors
     outs:
     - data/check
-    metrics:
     - reports/check/metrics.json:
         cache: false
     plots:
@@ -522,8 +521,10 @@ stages:
         cache: false
     - reports/evaluate/pose_errors.csv:
         cache: false
-    metrics:
     - reports/evaluate/metrics.json:
+        cache: false
+    metrics:
+    - reports/evaluate/headline:
         cache: false
     plots:
     - reports/evaluate/pr.png:
