@@ -542,19 +542,19 @@ plots:
       template: linear
       x: recall
       y:
-        reports/evaluate/pr_curve.csv: [learn_paper, learn_clean, learn_scenes, learn_shadows, check_paper, check_clean, check_scenes, check_shadows]
+        reports/evaluate/pr_curve.csv: [learn_paper, learn_clean, learn_scenes, learn_shadows, learn_photos, learn_rooms_heldout, check_paper, check_clean, check_scenes, check_shadows, check_photos, check_rooms_heldout]
       title: precision-recall at IoU 0.5
   - theta_error_histogram:
       template: linear
       x: error_deg
       y:
-        reports/evaluate/theta_error_hist.csv: [learn_paper, learn_clean, learn_scenes, learn_shadows, check_paper, check_clean, check_scenes, check_shadows, refined_paper, refined_clean, refined_scenes, refined_shadows]
+        reports/evaluate/theta_error_hist.csv: [learn_paper, learn_clean, learn_scenes, learn_shadows, learn_photos, learn_rooms_heldout, check_paper, check_clean, check_scenes, check_shadows, check_photos, check_rooms_heldout, refined_paper, refined_clean, refined_scenes, refined_shadows, refined_photos, refined_rooms_heldout]
       title: theta error histogram (deg, clipped at 20)
   - phi_error_histogram:
       template: linear
       x: error_deg
       y:
-        reports/evaluate/phi_error_hist.csv: [learn_paper, learn_clean, learn_scenes, learn_shadows, check_paper, check_clean, check_scenes, check_shadows, refined_paper, refined_clean, refined_scenes, refined_shadows]
+        reports/evaluate/phi_error_hist.csv: [learn_paper, learn_clean, learn_scenes, learn_shadows, learn_photos, learn_rooms_heldout, check_paper, check_clean, check_scenes, check_shadows, check_photos, check_rooms_heldout, refined_paper, refined_clean, refined_scenes, refined_shadows, refined_photos, refined_rooms_heldout]
       title: phi error histogram (deg, clipped at 10)
   - theta_error_vs_theta:
       template: scatter

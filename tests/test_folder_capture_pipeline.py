@@ -1,0 +1,114 @@
+"""End to end on a capture folder made the way a person's looks: `dvc repro` through evaluate.
+
+Cameras on a rough hemisphere at varying distances with jitter and a little roll, a 96 x 72
+OPENCV camera, RGBA frames on a textured backdrop: not the rig's layout. The pipeline must hold
+frames out, score `capture_heldout` and `capture_composite`, and render no racecar test set.
+"""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+
+from drwlc.poses import look_at_c2w
+from drwlc.rig import heldout_frames
+from drwlc.sim import Simulator
+from test_pipeline import TINY, _dvc, _tracked_files, _update  # the tiny configuration and its helpers
+
+OBJ = "racecar/racecar.urdf"
+W, H, FOV = 96, 72, 55.0
+
+
+def _roll(c2w: np.ndarray, deg: float) -> np.ndarray:
+    c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
+    out = c2w.copy()
+    out[:3, :2] = c2w[:3, :2] @ np.array([[c, s], [-s, c]])
+    return out
+
+
+def make_person_capture(folder, count: int = 30, seed: int = 0) -> None:
+    rng = np.random.default_rng(seed)
+    (folder / "images").mkdir(parents=True)
+    f = 0.5 * W / np.tan(np.radians(FOV) / 2)
+    frames = []
+    with Simulator(OBJ) as sim:
+        for i in range(count):
+            theta, phi = rng.uniform(0, 360), rng.uniform(8, 75)
+            dist = rng.uniform(1.2, 1.6)
+            eye = dist * np.array([np.cos(np.radians(phi)) * np.cos(np.radians(theta)),
+                                   np.cos(np.radians(phi)) * np.sin(np.radians(theta)), np.sin(np.radians(phi))])
+            c2w = _roll(look_at_c2w(eye, rng.normal(0, 0.01, 3)), rng.normal(0, 2.0))
+            square = sim.render(c2w, W, FOV)
+            rows = slice((W - H) // 2, (W - H) // 2 + H)
+            rgb, mask = square["rgb"][rows], square["mask"][rows]
+            yy, xx = np.mgrid[:H, :W]
+            backdrop = (((yy // 6 + xx // 6) % 2)[..., None] * rng.uniform(40, 120, 3) + 60).astype(np.uint8)
+            photo = np.where(mask[..., None], rgb, backdrop)
+            name = f"images/frame_{i:04d}.png"
+            cv2.imwrite(str(folder / name), np.dstack([photo[..., ::-1], mask.astype(np.uint8) * 255]))
+            frames.append({"file_path": name, "transform_matrix": c2w.tolist()})
+    doc = {"camera_model": "OPENCV", "fl_x": f, "fl_y": f, "cx": W / 2, "cy": H / 2, "w": W, "h": H,
+           "k1": 0.0, "k2": 0.0, "p1": 0.0, "p2": 0.0, "frames": frames}
+    (folder / "transforms.json").write_text(json.dumps(doc))
+
+
+def test_heldout_frames_spread_over_the_sphere_and_depend_on_the_poses_only():
+    rng = np.random.default_rng(1)
+    dirs = rng.normal(size=(40, 3))
+    dirs[:, 2] = np.abs(dirs[:, 2])
+    c2ws = np.stack([look_at_c2w(1.3 * d / np.linalg.norm(d), np.zeros(3)) for d in dirs])
+    chosen = heldout_frames(c2ws, 0.15)
+    assert len(chosen) == 6 and chosen == heldout_frames(c2ws, 0.15)
+    picked = c2ws[chosen, :3, 3] / 1.3
+    closest = min(np.degrees(np.arccos(np.clip(a @ b, -1, 1))) for i, a in enumerate(picked) for b in picked[i + 1:])
+    assert closest > 30.0  # spread out, not neighbours
+    assert heldout_frames(c2ws, 0.0) == []
+
+
+@pytest.fixture(scope="module")
+def repo(tmp_path_factory):
+    import shutil
+
+    from test_pipeline import ROOT
+
+    dst = tmp_path_factory.mktemp("folder_repo")
+    for f in _tracked_files():
+        if f == "dvc.lock":
+            continue
+        (dst / f).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(ROOT / f, dst / f)
+    make_person_capture(dst / "data" / "capture_in")
+    params = yaml.safe_load((dst / "params.yaml").read_text())
+    _update(params, TINY)
+    params["capture"].update({"source": "folder", "folder": "data/capture_in"})
+    (dst / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    import subprocess
+
+    for args in (["init", "-q"], ["add", "-A"], ["-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "tiny"]):
+        subprocess.run(["git", *args], cwd=dst, check=True, capture_output=True)
+    _dvc(dst, "repro")
+    return dst
+
+
+def test_a_person_s_capture_runs_through_and_is_scored_on_its_own_heldout_frames(repo):
+    rig = json.loads((repo / "data/rig/transforms.json").read_text())
+    held = json.loads((repo / "data/heldout/transforms.json").read_text())
+    n_held = int(round(0.15 * 30))  # capture.heldout_share of the 30 frames
+    assert len(rig["frames"]) == 30 - n_held and len(held["frames"]) == n_held and held["source"] == "capture"
+    assert set(rig["heldout_frames"]) == set(held["capture_frames"])
+    nerf = json.loads((repo / "reports/nerf_fit/metrics.json").read_text())
+    assert nerf["heldout_views"] == n_held and nerf["tree"]["psnr"] > 10.0
+    sets = json.loads((repo / "data/test/sets.json").read_text())
+    assert sets["sets"] == ["capture_heldout", "capture_composite"]
+    assert not (repo / "data/test/clean").exists() and not (repo / "data/test/models").exists()
+    metrics = json.loads((repo / "reports/evaluate/metrics.json").read_text())
+    for model in ("learn", "check", "refined"):
+        assert {"capture_heldout", "capture_composite"} <= set(metrics[model]), model
+        assert not {"clean", "scenes", "shadows", "photos", "rooms_heldout"} & set(metrics[model]), model
+    assert metrics["check"]["capture_heldout"]["theta_mean_deg"] is not None or \
+        metrics["check"]["capture_heldout"]["found_share"] == 0
+    assert "up to date" in _dvc(repo, "status")
