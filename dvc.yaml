@@ -437,7 +437,7 @@ stages:
 
   evaluate:
     cmd: >-
-      python stages/evaluate.py --models learn=data/learn/model.pt,check=data/check/model.pt --nerf data/nerf --watch data/watch --test data/test --reports reports
+      python stages/evaluate.py --models learn=data/learn/model.pt,check=data/check/model.pt --nerf data/nerf --watch data/watch --test data/test --extra data/extra_sets --reports reports
     deps:
       - stages/evaluate.py
       - drwlc/bop.py
@@ -450,6 +450,7 @@ stages:
       - drwlc/effects.py
       - drwlc/errors.py
       - drwlc/evaluate.py
+      - drwlc/extra_sets.py
       - drwlc/io.py
       - drwlc/labels.py
       - drwlc/metrics.py
@@ -468,10 +469,12 @@ stages:
       - data/nerf
       - data/watch/watch.json
       - data/test
+      - data/extra_sets
     params:
       - evaluate.paper_count
       - evaluate.paper_seed
       - evaluate.sets
+      - evaluate.extra_sets
       - evaluate.batch_size
       - evaluate.score_threshold
       - evaluate.top_k

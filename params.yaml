@@ -261,6 +261,7 @@ evaluate:
   top_k: 1                   # one object to find: the best query an image (as `drwlc detect`)
   figure_count: 12
   threads: 1                 # torch threads: a second one spins when the cores are shared
+  extra_sets: all            # your own test images: all, or a list of folder names under data/extra_sets (COCO or BOP; docs/your-object.md)
   refine_model: check        # the model refined by render-and-compare into `refined` (null: none)
 
 refine:

@@ -50,8 +50,9 @@ class CocoBuilder:
         write_json(path, self.to_dict())
 
 
-def read_labels(path: str | os.PathLike) -> dict:
-    """Read a COCO labels file and check the fields drwlc relies on."""
+def read_labels(path: str | os.PathLike, require_pose: bool = True) -> dict:
+    """Read a COCO labels file and check the fields drwlc relies on (the viewpoint too unless
+    not `require_pose`: a user's own test images may carry boxes alone)."""
     path = Path(path)
     doc = read_json(path, "COCO labels file")
     if not isinstance(doc, dict):
@@ -60,7 +61,7 @@ def read_labels(path: str | os.PathLike) -> dict:
         if not isinstance(doc.get(key), list):
             raise InputError(f"{path}: missing list field {key!r}")
     for ann in doc["annotations"]:
-        missing = [k for k in ("image_id", "bbox", *POSE_KEYS) if k not in ann]
+        missing = [k for k in ("image_id", "bbox", *(POSE_KEYS if require_pose else ())) if k not in ann]
         if missing:
             raise InputError(f"{path}: annotation {ann.get('id')} lacks {', '.join(missing)}")
     return doc

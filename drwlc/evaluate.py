@@ -26,6 +26,7 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -54,10 +55,17 @@ class EvaluateConfig:
     figure_count: int = knob(12, 1, 200)
     threads: int = knob(1, 1, 256)           # torch threads: a second one spins when the cores are shared
     refine_model: str | None = knob("check")  # the model refined by render-and-compare (`refined`); null: none
+    # your own test images: all, or a list of the folders under data/extra_sets (COCO or BOP, drwlc.extra_sets)
+    extra_sets: Any = knob("all")
 
     def validate(self, where) -> None:
         if not self.sets or any(s not in SETS for s in self.sets):
             raise where.error(f".sets={self.sets!r} must be a non-empty list of {', '.join(SETS)}")
+        names = self.extra_sets
+        if names != "all" and (not isinstance(names, list) or not all(isinstance(n, str) and n for n in names)
+                               or set(names) & set(SETS)):
+            raise where.error(f".extra_sets={names!r} must be all or a list of folder names under data/extra_sets "
+                              f"other than the built-in sets' names")
 
 
 @dataclass
@@ -554,8 +562,22 @@ def load_eval_sets(cfg: EvaluateConfig, label_cfg, renderer, watch_meta: dict, t
     return sets
 
 
+def load_user_sets(cfg: EvaluateConfig, folder: Path | None) -> list[EvalSet]:
+    """Your own test images: the folders `cfg.extra_sets` names under `folder` (`drwlc.extra_sets`)."""
+    from drwlc.extra_sets import extra_set_names, load_extra_set
+
+    if folder is None:
+        return []
+    sets = []
+    for name in extra_set_names(Path(folder), cfg.extra_sets):
+        labels = load_extra_set(Path(folder) / name)
+        images = [read_rgb(Path(folder) / name / im["file_name"]) for im in labels["images"]]
+        sets.append(EvalSet(name, images, labels))
+    return sets
+
+
 def run_evaluate(cfg: EvaluateConfig, label_cfg, refine_cfg, models: dict, nerf, watch, test, reports,
-                 symmetry=None) -> dict:
+                 symmetry=None, extra=None) -> dict:
     """The evaluate stage: each model of `models` ({name: checkpoint}) on each set, and
     `refined`, the model `cfg.refine_model` with render-and-compare refinement (`refine_cfg`,
     a `drwlc.refine.RefineConfig`); writes `reports`/evaluate/ (metrics.json, plot tables,
@@ -577,7 +599,8 @@ def run_evaluate(cfg: EvaluateConfig, label_cfg, refine_cfg, models: dict, nerf,
     meta = read_watch_meta(watch, require=("size", "fov_deg", "gamma"), stage="evaluate")
     renderer = load_renderer(nerf)
     with tempfile.TemporaryDirectory(prefix="drwlc-paper-") as tmp:
-        eval_sets = load_eval_sets(cfg, label_cfg, renderer, meta, Path(test), Path(tmp))
+        eval_sets = load_eval_sets(cfg, label_cfg, renderer, meta, Path(test), Path(tmp)) + \
+            load_user_sets(cfg, extra)
     obj = load_object_model(Path(test), symmetric=symmetry_period(symmetry) is not None)
 
     out = Path(reports) / "evaluate"

@@ -129,6 +129,8 @@ def pose_errors(labels: dict, results: list[dict], symmetry=None) -> dict:
     found = [(a, p) for a, p in pairs if p is not None]
     out: dict = {"n_gt": len(pairs), "n_found": len(found),
                  "found_share": (len(found) / len(pairs)) if pairs else None}
+    # A user's own images may carry boxes alone: pose errors over the annotations with a viewpoint.
+    found = [(a, p) for a, p in found if all(k in a for k in ("theta", "phi", "gamma"))]
     symmetric = symmetry_period(symmetry) is not None
     if not found:
         for k in ("theta_mean_deg", "theta_median_deg", "phi_mean_deg", "phi_median_deg", "gamma_abs_err",

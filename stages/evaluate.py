@@ -1,5 +1,6 @@
-"""DVC stage `evaluate`: the learn and check models on the paper, clean, scenes and shadows sets
-(with the object's declared symmetry, capture.symmetry, also the errors modulo it).
+"""DVC stage `evaluate`: the learn and check models on the paper protocol, the test sets of
+`--test` and your own test images under `--extra` (with the object's declared symmetry,
+capture.symmetry, also the errors modulo it).
 
 `--models` names each model and its checkpoint: learn=data/learn/model.pt,check=data/check/model.pt.
 """
@@ -13,7 +14,7 @@ from drwlc.rig import CaptureConfig
 
 
 def main(argv=None) -> None:
-    args = stage_arguments(__doc__, "models", "nerf", "watch", "test", "reports", argv=argv)
+    args = stage_arguments(__doc__, "models", "nerf", "watch", "test", "extra", "reports", argv=argv)
     try:
         models = dict(item.split("=", 1) for item in args.models.split(","))
     except ValueError:
@@ -21,7 +22,7 @@ def main(argv=None) -> None:
     run_evaluate(load_config(args.params, "evaluate", EvaluateConfig),
                  load_config(args.params, "label_boxes", LabelBoxesConfig),
                  load_config(args.params, "refine", RefineConfig), models, args.nerf, args.watch, args.test, args.reports,
-                 symmetry=load_config(args.params, "capture", CaptureConfig).symmetry)
+                 symmetry=load_config(args.params, "capture", CaptureConfig).symmetry, extra=args.extra)
 
 
 if __name__ == "__main__":
