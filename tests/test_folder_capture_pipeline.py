@@ -9,52 +9,14 @@ from __future__ import annotations
 
 import json
 
-import cv2
 import numpy as np
 import pytest
 import yaml
 
+from drwlc.demo_capture import make_demo_capture
 from drwlc.poses import look_at_c2w
 from drwlc.rig import heldout_frames
-from drwlc.sim import Simulator
 from test_pipeline import TINY, _dvc, _tracked_files, _update  # the tiny configuration and its helpers
-
-OBJ = "racecar/racecar.urdf"
-W, H, FOV = 96, 72, 55.0
-
-
-def _roll(c2w: np.ndarray, deg: float) -> np.ndarray:
-    c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
-    out = c2w.copy()
-    out[:3, :2] = c2w[:3, :2] @ np.array([[c, s], [-s, c]])
-    return out
-
-
-def make_person_capture(folder, count: int = 30, seed: int = 0) -> None:
-    rng = np.random.default_rng(seed)
-    (folder / "images").mkdir(parents=True)
-    f = 0.5 * W / np.tan(np.radians(FOV) / 2)
-    frames = []
-    with Simulator(OBJ) as sim:
-        for i in range(count):
-            theta, phi = rng.uniform(0, 360), rng.uniform(8, 75)
-            dist = rng.uniform(1.2, 1.6)
-            eye = dist * np.array([np.cos(np.radians(phi)) * np.cos(np.radians(theta)),
-                                   np.cos(np.radians(phi)) * np.sin(np.radians(theta)), np.sin(np.radians(phi))])
-            c2w = _roll(look_at_c2w(eye, rng.normal(0, 0.01, 3)), rng.normal(0, 2.0))
-            square = sim.render(c2w, W, FOV)
-            rows = slice((W - H) // 2, (W - H) // 2 + H)
-            rgb, mask = square["rgb"][rows], square["mask"][rows]
-            yy, xx = np.mgrid[:H, :W]
-            backdrop = (((yy // 6 + xx // 6) % 2)[..., None] * rng.uniform(40, 120, 3) + 60).astype(np.uint8)
-            photo = np.where(mask[..., None], rgb, backdrop)
-            name = f"images/frame_{i:04d}.png"
-            cv2.imwrite(str(folder / name), np.dstack([photo[..., ::-1], mask.astype(np.uint8) * 255]))
-            frames.append({"file_path": name, "transform_matrix": c2w.tolist()})
-    doc = {"camera_model": "OPENCV", "fl_x": f, "fl_y": f, "cx": W / 2, "cy": H / 2, "w": W, "h": H,
-           "k1": 0.0, "k2": 0.0, "p1": 0.0, "p2": 0.0, "frames": frames}
-    (folder / "transforms.json").write_text(json.dumps(doc))
-
 
 def test_heldout_frames_spread_over_the_sphere_and_depend_on_the_poses_only():
     rng = np.random.default_rng(1)
@@ -81,7 +43,7 @@ def repo(tmp_path_factory):
             continue
         (dst / f).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(ROOT / f, dst / f)
-    make_person_capture(dst / "data" / "capture_in")
+    make_demo_capture(dst / "data" / "capture_in", count=30, width=96, height=72)
     params = yaml.safe_load((dst / "params.yaml").read_text())
     _update(params, TINY)
     params["capture"].update({"source": "folder", "folder": "data/capture_in"})
