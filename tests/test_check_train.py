@@ -196,3 +196,72 @@ def test_weight_average_is_the_model_kept_and_resumes_exactly(tree_renderer, lea
                and not torch.equal(a["model"][k], a["train_model"][k])]
     assert changed, "the kept model is the average, not the last weights"
     assert weights_fingerprint(load_model(tmp_path / "a.pt")) != straight["weights_sha256"]
+
+
+def test_killed_between_checkpoints_resumes_bit_for_bit(tree_renderer, learn_model, tmp_path, monkeypatch):
+    """A run stopped at step 5 (last checkpoint at 4) and resumed ends where an uninterrupted
+    run ends: the pool (which chunk in which slot, the Rects earlier weights predicted), the
+    counters and every random stream come back from the checkpoint."""
+    import drwlc.check.train as check_train
+
+    # Two chunks in the pool and a refresh every step: a pool rebuilt in another order, or its
+    # Rects predicted again by the resumed weights, would change the batches.
+    cfg = small_config(steps=6, R=32, pool_size=8, render_batch=4, checkpoint_every=2, log_every=1)
+    run = lambda path, **kw: train_check(cfg, learn_model, tree_renderer, backgrounds(), path, SIZE, FOV,  # noqa: E731
+                                         RADIUS, progress=False, **kw)
+    straight = run(tmp_path / "a.pt")
+    assert run(tmp_path / "again.pt")["weights_sha256"] == straight["weights_sha256"]
+    assert (tmp_path / "again.pt").read_bytes() == (tmp_path / "a.pt").read_bytes()  # no timings inside
+
+    class Killed(Exception):
+        pass
+
+    real_save = check_train.save_checkpoint
+
+    def save_or_die(path, state):
+        if state["step"] == 5:
+            raise Killed  # as kill -9 after step 5: its work is lost, the checkpoint is step 4's
+        real_save(path, state)
+
+    monkeypatch.setattr(check_train, "save_checkpoint", save_or_die)
+    with pytest.raises(Killed):
+        run(tmp_path / "b.pt", stop_at=5)
+    monkeypatch.setattr(check_train, "save_checkpoint", real_save)
+    resumed = run(tmp_path / "b.pt")
+    assert resumed["resumed_from"] == 4 and resumed["step"] == 6
+    assert resumed["weights_sha256"] == straight["weights_sha256"]
+    assert resumed["rendered_views"] == straight["rendered_views"] == 32
+    assert resumed["loss"] == straight["loss"]
+    assert (tmp_path / "b.pt").read_bytes() == (tmp_path / "a.pt").read_bytes()
+
+
+def test_finished_checkpoint_trains_again_for_the_stage(tree_renderer, learn_model, tmp_path, capsys):
+    """`dvc repro -f`: the stage does not resume a finished run (it would train nothing and write
+    no curves); it trains again, to the same weights."""
+    out = tmp_path / "check.pt"
+    first = train_check(small_config(), learn_model, tree_renderer, backgrounds(), out, SIZE, FOV, RADIUS,
+                        progress=False)
+    capsys.readouterr()
+    again = train_check(small_config(), learn_model, tree_renderer, backgrounds(), out, SIZE, FOV, RADIUS,
+                        progress=False, live_dir=tmp_path / "live", resume_finished=False)
+    assert again["resumed_from"] == 0 and again["step"] == 4 and "loss" in again
+    assert again["weights_sha256"] == first["weights_sha256"]
+    assert "a finished run" in capsys.readouterr().err
+    assert (tmp_path / "live" / "plots" / "metrics" / "train" / "loss.tsv").is_file()
+
+
+def test_checkpoint_of_other_backgrounds_or_steps_is_not_resumed(tree_renderer, learn_model, tmp_path, capsys):
+    out = tmp_path / "check.pt"
+    train_check(small_config(), learn_model, tree_renderer, backgrounds(), out, SIZE, FOV, RADIUS,
+                progress=False, stop_at=2)
+    capsys.readouterr()
+    other = [np.flip(b, 1).copy() for b in backgrounds()]
+    again = train_check(small_config(), learn_model, tree_renderer, other, out, SIZE, FOV, RADIUS,
+                        progress=False, stop_at=2)
+    assert again["resumed_from"] == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "backgrounds" in err[0] and "training from scratch" in err[0]
+    # The schedule and the refreshes follow `steps`: a run of other steps is another run.
+    longer = train_check(small_config(steps=6), learn_model, tree_renderer, other, out, SIZE, FOV, RADIUS,
+                         progress=False, stop_at=2)
+    assert longer["resumed_from"] == 0 and "check.steps=4 (now 6)" in capsys.readouterr().err

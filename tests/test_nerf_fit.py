@@ -108,11 +108,26 @@ def test_checkpoint_resume_continues_exactly(toy, tmp_path, monkeypatch):
     assert saves == [10, 20] and resumed.resumed_from == 20
     assert [h["step"] for h in resumed.history] == [h["step"] for h in reference.history]
     for (k, a), b in zip(reference.field.state_dict().items(), resumed.field.state_dict().values()):
-        assert torch.allclose(a, b, atol=1e-5), k
+        assert torch.equal(a, b), k  # bit for bit
+    assert torch.equal(reference.occupancy.density, resumed.occupancy.density)
     # A checkpoint of other knobs is not resumed.
     other = train_mod.fit(cap, fit_config(steps=30, checkpoint_every=10, seed=1), resume_dir=tmp_path,
                           progress=False)
     assert other.resumed_from == 0
+
+
+def test_two_runs_write_the_same_artifact_and_the_same_curve(toy, tmp_path):
+    """No timing or other run-to-run noise in data/nerf: DVC sees the same outputs."""
+    d, first, _ = toy
+    again = run_nerf_fit(fit_config(), d / "rig", d / "heldout", tmp_path / "nerf", tmp_path / "reports",
+                         tmp_path / "cache", progress=False)
+    for name in ("tree.pt", "network.pt", "meta.json"):
+        assert (tmp_path / "nerf" / name).read_bytes() == (d / "nerf" / name).read_bytes(), name
+    assert "seconds" not in (d / "nerf" / "meta.json").read_text()
+    curve = Path("live") / "plots" / "metrics" / "train" / "loss.tsv"
+    assert (tmp_path / "reports" / curve).read_bytes() == (d / "reports" / curve).read_bytes()
+    timings = ("fit_seconds", "bake_seconds", "stage_seconds", "network_ms_per_view", "tree_ms_per_view_128")
+    assert {k: v for k, v in again.items() if k not in timings} == {k: v for k, v in first.items() if k not in timings}
 
 
 def _scaled_copy(src: Path, dst: Path, scale: float) -> Path:

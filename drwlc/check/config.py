@@ -61,7 +61,8 @@ class CheckConfig:
     composite: CompositeConfig = knob(CompositeConfig())
 
     # What changes how a run executes, not what it computes (`drwlc.training.checkpoint`).
-    EXECUTION: ClassVar[tuple] = ("device", "threads", "checkpoint_every", "log_every", "steps")
+    # Not `steps`: the schedule and the pool's refresh steps follow it.
+    EXECUTION: ClassVar[tuple] = ("device", "threads", "checkpoint_every", "log_every")
 
     def validate(self, where) -> None:
         lo, hi = self.gamma_range

@@ -12,8 +12,9 @@ Each step trains on one batch made of two parts, in one forward pass:
 
 The renderer is never given to the optimizer and runs under no_grad: the NerfTree stays
 as it was (the tests check its tensors). Seeded (viewpoints, composites and dropout are
-functions of the seed and the step), resumable from the checkpoint (the pool is
-re-rendered on resume), stopped by a non-finite loss before anything is written, and
+functions of the seed and the step), resumable exactly from the checkpoint (it records the
+pool, which is re-rendered slot for slot with its Rects, and the counters: a resumed run
+ends with the weights of an uninterrupted one), stopped by a non-finite loss before anything is written, and
 torchrun-capable (each process renders its own views; DDP averages the gradients).
 """
 
@@ -22,6 +23,7 @@ from __future__ import annotations
 import hashlib
 import math
 import os
+import random
 import shutil
 import time
 from dataclasses import replace
@@ -48,7 +50,7 @@ from drwlc.detr.model import DETRDR
 from drwlc.effects import CameraEffects
 from drwlc.errors import InputError
 from drwlc.io import list_images, read_rgb, write_json
-from drwlc.training.checkpoint import resume_state, save_checkpoint, weights_fingerprint
+from drwlc.training.checkpoint import clear_resume, json_fingerprint, resume_state, save_checkpoint, weights_fingerprint
 from drwlc.training.dist import Context, to_device
 from drwlc.training.log import Logger
 from drwlc.training.schedule import Schedule
@@ -213,11 +215,18 @@ class WeightAverage:
                 self.state[k].copy_(v)
 
 
-def init_fingerprint(model: DETRDR, tree_path: Path | None) -> str:
-    """What a resumed run must share with the checkpoint: the starting weights and the tree."""
+def init_fingerprint(model: DETRDR, tree_path: Path | None, backgrounds: list[np.ndarray] = (),
+                     camera: tuple = ()) -> str:
+    """What a resumed run must share with the checkpoint: the starting weights, the tree, the
+    background photos (as loaded) and the render camera (size, fov, gamma reference)."""
     h = hashlib.sha256(weights_fingerprint(model).encode())
     if tree_path is not None and Path(tree_path).is_file():
         h.update(Path(tree_path).read_bytes())
+    for photo in backgrounds:
+        h.update(str(photo.shape).encode())
+        h.update(np.ascontiguousarray(photo).tobytes())
+    if camera:
+        h.update(json_fingerprint([float(v) for v in camera]).encode())
     return h.hexdigest()
 
 
@@ -228,25 +237,30 @@ def learn_config_of(init_state: dict) -> dict:
 
 def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[np.ndarray], checkpoint,
                 render_size: int, fov_deg: float, gamma_ref: float, tree_path=None, live_dir=None,
-                resume: bool = True, progress: bool = True, stop_at: int | None = None) -> dict:
-    """Fine-tune the learn model; returns a summary (steps, loss terms, render share, seconds)."""
+                resume: bool = True, progress: bool = True, stop_at: int | None = None,
+                resume_finished: bool = True) -> dict:
+    """Fine-tune the learn model; returns a summary (steps, loss terms, render share, seconds).
+
+    resume_finished: continue (return) a checkpoint that has all `cfg.steps`; the stage passes
+    False, so a forced re-run trains again (every process decides alike: nothing is deleted)."""
     checkpoint = Path(checkpoint)
     started = time.perf_counter()
     init_state = read_model_checkpoint(init_checkpoint)
     learn_cfg = learn_config_of(init_state)
     with Context(cfg.device, cfg.threads, "check.device") as ctx:
         torch.manual_seed(cfg.seed)
+        random.seed(cfg.seed)  # the checkpoint keeps Python's state: the same in every run
         model = DETRDR.from_config(init_state["model_config"])
         model.load_state_dict(init_state["model"])
         model.category_ids = list(init_state["category_ids"])
-        fingerprint = init_fingerprint(model, tree_path)
+        fingerprint = init_fingerprint(model, tree_path, backgrounds, (render_size, fov_deg, gamma_ref))
         model.to(ctx.device)
         groups = parameter_groups(model, cfg)
         optimizer = torch.optim.AdamW(groups, lr=cfg.lr, weight_decay=cfg.weight_decay)
         step = 0
         state = resume_state(checkpoint, CHECKPOINT_FORMAT, to_dict(cfg), fingerprint, cfg.steps, "check",
-                             cfg.EXECUTION, data="another learn model or NerfTree", announce=ctx.main,
-                             map_location=ctx.device) if resume else None
+                             cfg.EXECUTION, data="another learn model, NerfTree, backgrounds or camera",
+                             announce=ctx.main, map_location=ctx.device, finished=resume_finished) if resume else None
         if state is not None:
             # With an average, "model" is the average (what inference reads) and "train_model" the weights trained.
             model.load_state_dict(state.get("train_model", state["model"]))
@@ -274,10 +288,15 @@ def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[n
                           cfg.render_batch, cfg.seed, ctx.rank)
         refreshes = max(0, math.ceil((cfg.R // ctx.world - cfg.pool_size) / cfg.render_batch))
         when = refresh_steps(cfg.steps, refreshes)
-        # Resume: the chunks rendered before `step` are skipped, the pool re-rendered from the last ones.
-        pool.next_chunk = sum(1 for s in when if s < step)  # the pool then held chunks done .. done + fill - 1
-        pool.fill()
-        predict_rects(model, pool, slice(0, len(pool)))
+        pools = (state or {}).get("pools") or []
+        if len(pools) == ctx.world:
+            pool.load_state_dict(pools[ctx.rank])  # exactly the pool the checkpointed run had
+        else:
+            # Resume from a checkpoint without the pool (an older one): the chunks rendered
+            # before `step` are skipped and the pool re-rendered from the last ones (not exact).
+            pool.next_chunk = sum(1 for s in when if s < step)
+            pool.fill()
+            predict_rects(model, pool, slice(0, len(pool)))
         batches = CheckBatches(pool, model, backgrounds, cfg, aug, aug.effects if cfg.composite.camera_effects else None,
                                input_size, when, step, ctx.rank, ctx.device)
         logger = Logger(LOG_KEYS, live_dir, start=step, total=stop, progress=progress, desc="check", main=ctx.main,
@@ -290,11 +309,16 @@ def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[n
         def on_step(done: int) -> None:
             if average is not None:
                 average.update(model)
-            if ctx.main and (done % cfg.checkpoint_every == 0 or done == stop):
+            if done % cfg.checkpoint_every == 0 or done == stop:
+                pools = ctx.all_gather_object(pool.state_dict())  # every process, for its own pool
+                if not ctx.main:
+                    return
+                # Counts only: timings go to the metrics, so two runs write the same checkpoint.
                 state = checkpoint_state(
                     model, optimizer, done, init_state.get("categories", []), model.category_ids, to_dict(cfg),
                     fingerprint, init_state.get("meta"), learn_config=learn_cfg,
-                    learn_step=int(init_state.get("learn_step", init_state.get("step", 0))), check=render_facts())
+                    learn_step=int(init_state.get("learn_step", init_state.get("step", 0))),
+                    check={"rendered_views": pool.rendered * ctx.world}, pools=pools)
                 if average is not None:
                     state["train_model"], state["model"] = state["model"], average.state
                 save_checkpoint(checkpoint, state)
@@ -339,7 +363,8 @@ def run_check(cfg: CheckConfig, model, nerf, watch, backgrounds, out, resume_dir
     photos = load_backgrounds(list_images(backgrounds, "background folder"), size)
     resume = Path(resume_dir) / "model.pt"
     summary = train_check(cfg, model, renderer, photos, resume, size, fov, float(meta["gamma"]),
-                          tree_path=Path(nerf) / TREE_FILE, live_dir=Path(reports) / "live", progress=progress)
+                          tree_path=Path(nerf) / TREE_FILE, live_dir=Path(reports) / "live", progress=progress,
+                          resume_finished=False)
     if int(os.environ.get("RANK", "0")) != 0:
         return None
     out = Path(out)
@@ -350,4 +375,5 @@ def run_check(cfg: CheckConfig, model, nerf, watch, backgrounds, out, resume_dir
     keys = ("step",) + LOG_KEYS + ("rendered_views", "render_seconds", "render_share", "seconds")
     metrics = {k: summary[k] for k in keys if k in summary}
     write_json(Path(reports) / "metrics.json", metrics)
+    clear_resume(resume_dir)  # the cache serves an interrupted run only (`drwlc.training.checkpoint`)
     return metrics

@@ -3,7 +3,9 @@
 The pool holds `pool_size` renders; every few steps the oldest `render_batch` are replaced
 by new ones, so over a run `R` viewpoints are rendered in batches (one renderer call per
 batch) while each step still draws a full training batch. The viewpoints of chunk k are a
-function of (seed, rank, k) alone, so a resumed run renders the same views.
+function of (seed, rank, k) alone, so a resumed run renders the same views; `state_dict`
+records which chunk each slot holds, the Rects and the counters, and `load_state_dict`
+re-renders exactly that pool (the Rects were predicted by earlier weights: they are kept).
 
 Each render keeps the two boxes the Checking stage needs: the object's box from the
 render's own opacity (alpha > 0.5), which matches renders to queries for the pose
@@ -55,6 +57,9 @@ class RenderPool:
         self.viewpoints = np.zeros((0, 3))
         self.boxes = np.zeros((0, 4))
         self.rects = np.zeros((0, 4))
+        self.slot_chunk = np.zeros(0, np.int64)   # the chunk each slot's render came from
+        self.slot_index = np.zeros(0, np.int64)   # its place in that chunk
+        self.chunk_sizes: dict[int, int] = {}     # views drawn for each chunk in the pool
         self.next_chunk = 0
         self.cursor = 0     # the oldest slot once the pool is full
         self.rendered = 0
@@ -63,37 +68,80 @@ class RenderPool:
     def __len__(self) -> int:
         return int(self.viewpoints.shape[0])
 
-    def render_chunk(self, n: int | None = None) -> slice:
-        """Render the next chunk and put it in the pool (replacing the oldest); its slice."""
-        n = self.render_batch if n is None else n
-        vp = draw_viewpoints(chunk_rng(self.seed, self.rank, self.next_chunk), n, *self.gamma_range)
-        self.next_chunk += 1
+    def _render(self, chunk: int, n: int) -> tuple[np.ndarray, ...]:
+        """Chunk `chunk`'s n views: viewpoints (n, 3), rgb, alpha and alpha boxes."""
+        vp = draw_viewpoints(chunk_rng(self.seed, self.rank, chunk), n, *self.gamma_range)
         start = time.perf_counter()
         with torch.no_grad():
             out = self.renderer.render_viewpoints(vp, self.size, self.fov_deg, batch_size=n)
         rgb = out["rgb"].cpu().numpy().astype(np.float32)
         alpha = out["alpha"].cpu().numpy().astype(np.float32)
         self.render_seconds += time.perf_counter() - start
+        boxes = np.array([mask_to_box(a > 0.5) or [np.nan] * 4 for a in alpha], dtype=np.float64).reshape(n, 4)
+        return vp, rgb, alpha, boxes
+
+    def render_chunk(self, n: int | None = None) -> slice:
+        """Render the next chunk and put it in the pool (replacing the oldest); its slice."""
+        n = self.render_batch if n is None else n
+        chunk = self.next_chunk
+        vp, rgb, alpha, boxes = self._render(chunk, n)
+        self.next_chunk += 1
         self.rendered += n
-        boxes = np.array([mask_to_box(a > 0.5) or [np.nan] * 4 for a in alpha], dtype=np.float64)
-        rects = np.full((n, 4), np.nan)
         if len(self) + n <= self.pool_size:
             at = len(self)
-            self.rgb = np.concatenate([self.rgb, rgb])
-            self.alpha = np.concatenate([self.alpha, alpha])
-            self.viewpoints = np.concatenate([self.viewpoints, vp])
-            self.boxes = np.concatenate([self.boxes, boxes])
-            self.rects = np.concatenate([self.rects, rects])
-            return slice(at, at + n)
-        # Full: overwrite the oldest slots, cycling through the pool.
-        n = min(n, self.pool_size)
-        rgb, alpha, vp, boxes, rects = rgb[:n], alpha[:n], vp[:n], boxes[:n], rects[:n]
-        at = self.cursor if self.cursor + n <= self.pool_size else 0
-        self.cursor = at + n
+            self._grow(at + n)
+        else:
+            # Full: overwrite the oldest slots, cycling through the pool.
+            n = min(n, self.pool_size)
+            at = self.cursor if self.cursor + n <= self.pool_size else 0
+            self.cursor = at + n
         sl = slice(at, at + n)
-        self.rgb[sl], self.alpha[sl], self.viewpoints[sl] = rgb, alpha, vp
-        self.boxes[sl], self.rects[sl] = boxes, rects
+        self.rgb[sl], self.alpha[sl], self.viewpoints[sl] = rgb[:n], alpha[:n], vp[:n]
+        self.boxes[sl], self.rects[sl] = boxes[:n], np.nan
+        self.slot_chunk[sl], self.slot_index[sl] = chunk, np.arange(n)
+        self.chunk_sizes[chunk] = len(vp)
+        self.chunk_sizes = {c: k for c, k in self.chunk_sizes.items() if c in set(self.slot_chunk.tolist())}
         return sl
+
+    def _grow(self, n: int) -> None:
+        """Room for `n` renders (new slots empty)."""
+        extra = n - len(self)
+        if extra <= 0:
+            return
+        s = self.size
+        self.rgb = np.concatenate([self.rgb, np.zeros((extra, s, s, 3), np.float32)])
+        self.alpha = np.concatenate([self.alpha, np.zeros((extra, s, s), np.float32)])
+        self.viewpoints = np.concatenate([self.viewpoints, np.zeros((extra, 3))])
+        self.boxes = np.concatenate([self.boxes, np.full((extra, 4), np.nan)])
+        self.rects = np.concatenate([self.rects, np.full((extra, 4), np.nan)])
+        self.slot_chunk = np.concatenate([self.slot_chunk, np.full(extra, -1, np.int64)])
+        self.slot_index = np.concatenate([self.slot_index, np.zeros(extra, np.int64)])
+
+    def state_dict(self) -> dict:
+        """What `load_state_dict` needs to rebuild this pool exactly (no pixels: they re-render)."""
+        return {"slot_chunk": self.slot_chunk.tolist(), "slot_index": self.slot_index.tolist(),
+                "chunk_sizes": {int(c): int(k) for c, k in self.chunk_sizes.items()},
+                "rects": self.rects.tolist(), "next_chunk": self.next_chunk, "cursor": self.cursor,
+                "rendered": self.rendered}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Re-render the pool `state` describes, slot for slot, with its Rects and counters.
+
+        Each chunk is rendered as it was the first time (all its views in one call), so the
+        pixels are the same bits; re-rendering does not count in `rendered`."""
+        self._grow(len(state["slot_chunk"]))
+        self.slot_chunk = np.asarray(state["slot_chunk"], np.int64)
+        self.slot_index = np.asarray(state["slot_index"], np.int64)
+        self.chunk_sizes = {int(c): int(k) for c, k in state["chunk_sizes"].items()}
+        for chunk, n in sorted(self.chunk_sizes.items()):
+            vp, rgb, alpha, boxes = self._render(chunk, n)
+            slots = np.nonzero(self.slot_chunk == chunk)[0]
+            at = self.slot_index[slots]
+            self.rgb[slots], self.alpha[slots], self.viewpoints[slots] = rgb[at], alpha[at], vp[at]
+            self.boxes[slots] = boxes[at]
+        self.rects = np.asarray(state["rects"], np.float64).reshape(-1, 4)
+        self.next_chunk, self.cursor = int(state["next_chunk"]), int(state["cursor"])
+        self.rendered = int(state["rendered"])
 
     def fill(self) -> None:
         while len(self) < self.pool_size:

@@ -135,8 +135,8 @@ class LearnConfig:
     num_workers: int = knob(0, 0, 64)
 
     # What changes how a run executes, not what it computes (`drwlc.training.checkpoint`).
-    EXECUTION: ClassVar[tuple] = ("device", "nproc", "threads", "num_workers", "checkpoint_every", "log_every",
-                                  "steps", "epochs")
+    # Not `steps` or `epochs`: the schedule follows them, so a run of other steps is another run.
+    EXECUTION: ClassVar[tuple] = ("device", "nproc", "threads", "num_workers", "checkpoint_every", "log_every")
 
     def steps_for(self, n_images: int) -> int:
         """The run's optimizer steps on `n_images` training images: `steps`, or with `epochs`

@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import random
 import shutil
 import subprocess
 import sys
@@ -53,7 +54,8 @@ from drwlc.detr.matcher import HungarianMatcher
 from drwlc.detr.model import DETRDR
 from drwlc.errors import InputError
 from drwlc.io import write_json
-from drwlc.training.checkpoint import json_fingerprint, resume_state, save_checkpoint, weights_fingerprint
+from drwlc.training.checkpoint import (clear_resume, discard_finished, json_fingerprint, resume_state, save_checkpoint,
+                                       weights_fingerprint)
 from drwlc.training.dist import Context, to_device
 from drwlc.training.log import Logger
 from drwlc.training.schedule import Schedule, delayed_ramp, ramp_to_one, released_ramp
@@ -108,6 +110,7 @@ def train(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir=
             raise InputError(f"params.yaml: learn.model.num_classes={cfg.model.num_classes} but the labels "
                              f"have {num_classes} categories")
         torch.manual_seed(cfg.seed)
+        random.seed(cfg.seed)  # the checkpoint keeps Python's state: the same in every run
         model = DETRDR(cfg.model).to(ctx.device)
         optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
         # The renders' camera is part of what the labels mean: another fov is other data.
@@ -218,6 +221,7 @@ def run_learn(cfg: LearnConfig, labels, watch, out, resume_dir, reports, progres
     labels_doc = read_labels(labels)
     meta = render_meta(labels_doc, watch)
     resume = Path(resume_dir) / "model.pt"
+    discard_finished(resume, CHECKPOINT_FORMAT, learn_config(cfg).for_images(len(labels_doc["images"])).steps, "learn")
     started = time.time()
     summary = launch(cfg, labels, watch, resume, live_dir=Path(reports) / "live", progress=progress, meta=meta)
     seconds = time.time() - started
@@ -240,6 +244,7 @@ def run_learn(cfg: LearnConfig, labels, watch, out, resume_dir, reports, progres
     if summary.get("pose_gate_opened_at") is not None:
         metrics["pose_gate_opened_at"] = summary["pose_gate_opened_at"]
     write_json(Path(reports) / "metrics.json", metrics)
+    clear_resume(resume_dir)  # the cache serves an interrupted run only (`drwlc.training.checkpoint`)
     return metrics
 
 

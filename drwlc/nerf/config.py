@@ -62,7 +62,8 @@ class NerfFitConfig:
 
     # What changes how a fit executes, not the fitted network (`drwlc.training.checkpoint`):
     # the bake and the report do not enter the fit either.
-    EXECUTION: ClassVar[tuple] = ("device", "threads", "log_every", "checkpoint_every", "steps", "tree_subdiv",
+    # Not `steps`: the learning-rate schedule follows it.
+    EXECUTION: ClassVar[tuple] = ("device", "threads", "log_every", "checkpoint_every", "tree_subdiv",
                                   "tree_visibility", "report_batch", "figure_count")
 
     def validate(self, where) -> None:

@@ -55,6 +55,7 @@ def run_nerf_fit(cfg: NerfFitConfig, rig, heldout, out, reports, resume_dir, pro
                "train_psnr": round(result.history[-1]["psnr"], 3) if result.history else None,
                "tree_bricks": tree.bricks, "heldout_views": 0}
     tree_eval = None
+    warm_up(tree_r, capture)  # the marcher compiles on its first call: time renders, not the JIT
     if held is not None:
         net_eval = evaluate(net_r, held, cfg.report_batch)
         tree_eval = evaluate(tree_r, held, cfg.report_batch)
@@ -74,7 +75,8 @@ def run_nerf_fit(cfg: NerfFitConfig, rig, heldout, out, reports, resume_dir, pro
             "image_size": [capture.intrinsics.width, capture.intrinsics.height],
             "centre": [float(v) for v in capture.centre], "aabb": result.field.aabb.tolist(),
             "frames": capture.count, "config": to_dict(cfg),
-            "fit": {k: metrics[k] for k in ("fit_seconds", "steps", "train_psnr")}}
+            # No timings: two runs of one commit write the same bytes (they go to the metrics).
+            "fit": {k: metrics[k] for k in ("steps", "train_psnr")}}
     with atomic_dir(out) as tmp:
         write_artifact(tmp, tree, result.field, result.occupancy, sampling, meta, result.log_gain)
 
@@ -92,6 +94,13 @@ def run_nerf_fit(cfg: NerfFitConfig, rig, heldout, out, reports, resume_dir, pro
     write_json(reports / "metrics.json", metrics)
     clear_checkpoint(resume)
     return metrics
+
+
+@torch.no_grad()
+def warm_up(renderer, capture) -> None:
+    """One small render, so the marcher's compilation and lazy pools are not timed."""
+    renderer.render_c2w(capture.c2w[:1], (capture.intrinsics.width, capture.intrinsics.height),
+                        intrinsics=capture.intrinsics, batch_size=1)
 
 
 @torch.no_grad()

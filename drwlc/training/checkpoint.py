@@ -9,9 +9,13 @@ Every training stage (learn, check, nerf_fit) writes a dict with at least
 
 The resume policy (`resume_reason`) is the same for every stage: a checkpoint is continued
 when it was written with the same parameters, up to the ones that only change how a run
-executes (device, threads, intervals, and `steps`: raising it continues a finished run),
-from the same data, and it has not gone past this run's `steps` (a longer run is not this
-run's result). Otherwise the run starts from scratch and says why.
+executes (device, threads, intervals; not `steps`, which the schedules depend on), from the
+same data (the fingerprint), and it has not gone past this run's `steps`. Otherwise the run
+starts from scratch and says why, in one line.
+
+The resume cache serves an interrupted stage run only: a stage removes it once its outputs are
+written (`clear_resume`), and discards a cache that holds a finished run (`discard_finished`),
+so `dvc repro -f` trains again and writes every output.
 """
 
 from __future__ import annotations
@@ -20,6 +24,8 @@ import hashlib
 import io
 import json
 import os
+import pickle
+import shutil
 import sys
 from pathlib import Path
 
@@ -29,10 +35,26 @@ from drwlc.errors import InputError
 from drwlc.io import atomic_write_bytes
 
 
+class _UnsharedPickler(pickle.Pickler):
+    """A pickler without memo: equal states give equal bytes whatever objects they share
+    (a resumed run's optimizer holds other float objects than an uninterrupted one's)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.fast = True  # no memo; checkpoints hold no cycles
+
+
+class _canonical_pickle:  # what torch.save uses of a pickle module
+    __name__ = "drwlc_canonical_pickle"
+    Pickler = _UnsharedPickler
+    dump = staticmethod(pickle.dump)
+
+
 def save_checkpoint(path: str | os.PathLike, state: dict) -> None:
-    """torch.save `state` to `path` atomically (a temporary file, then a rename)."""
+    """torch.save `state` to `path` atomically (a temporary file, then a rename); the same
+    state gives the same bytes in every run."""
     buf = io.BytesIO()
-    torch.save(state, buf)
+    torch.save(state, buf, pickle_module=_canonical_pickle)
     atomic_write_bytes(path, buf.getvalue())
 
 
@@ -81,12 +103,13 @@ def resume_reason(state: dict, config: dict, fingerprint: str, steps: int, secti
 
 
 def resume_state(path, formats, config: dict, fingerprint: str, steps: int, section: str, execution_keys,
-                 data: str = "other training data", announce: bool = True, map_location="cpu") -> dict | None:
+                 data: str = "other training data", announce: bool = True, map_location="cpu",
+                 finished: bool = True) -> dict | None:
     """The checkpoint at `path` when this run continues it under the resume policy, else None.
 
     When there is a checkpoint that is not continued (other parameters or data, a longer run,
-    or a file that does not read), the reason is printed (if `announce`) and the run starts
-    from scratch; the file is left for the new run to overwrite.
+    a finished run when not `finished`, or a file that does not read), the reason is printed
+    (if `announce`) and the run starts from scratch; the file is left for the new run to overwrite.
     """
     path = Path(path)
     if not path.is_file():
@@ -94,6 +117,8 @@ def resume_state(path, formats, config: dict, fingerprint: str, steps: int, sect
     try:
         state = read_checkpoint(path, formats, map_location=map_location)
         reason = resume_reason(state, config, fingerprint, steps, section, execution_keys, data)
+        if reason is None and not finished and int(state.get("step", 0)) >= steps:
+            reason = f"all {steps} steps (a finished run: this one trains again)"
     except InputError as e:
         state, reason = None, f"a file that does not read back ({e})"
     if reason is None:
@@ -101,6 +126,28 @@ def resume_state(path, formats, config: dict, fingerprint: str, steps: int, sect
     if announce:
         print(f"{section}: {path} was trained with {reason}; training from scratch", file=sys.stderr)
     return None
+
+
+def discard_finished(path, formats, steps: int, section: str, announce: bool = True) -> None:
+    """Remove the checkpoint at `path` when it holds a finished run (`steps` or more steps):
+    a stage run always trains, so a forced re-run writes its curves and metrics again."""
+    path = Path(path)
+    if not path.is_file():
+        return
+    try:
+        done = int(read_checkpoint(path, formats).get("step", 0))
+    except InputError:
+        return  # `resume_state` says why it does not read, and trains from scratch
+    if done >= steps:
+        if announce:
+            print(f"{section}: {path} holds a finished run ({done} steps); training again", file=sys.stderr)
+        path.unlink(missing_ok=True)
+
+
+def clear_resume(resume_dir) -> None:
+    """Remove a stage's resume folder once its outputs are written: no finished run is resumed."""
+    if resume_dir is not None:
+        shutil.rmtree(resume_dir, ignore_errors=True)
 
 
 def weights_fingerprint(model: torch.nn.Module) -> str:

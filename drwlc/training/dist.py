@@ -68,6 +68,14 @@ class Context:
             x /= self.world
         return x
 
+    def all_gather_object(self, obj) -> list:
+        """[obj of process 0, obj of process 1, ...] (picklable objects; [obj] when alone)."""
+        if not self.distributed:
+            return [obj]
+        out = [None] * self.world
+        dist.all_gather_object(out, obj)
+        return out
+
     def barrier(self) -> None:
         if self.distributed:
             dist.barrier()
