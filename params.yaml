@@ -184,7 +184,7 @@ learn:
       white_balance_jitter: 0.04
       noise_std: 0.008
       blur_sigma: 0.3
-  checkpoint_every: 250
+  checkpoint_every: 250      # steps between resumable checkpoints (in .cache/learn, removed on success)
   log_every: 10
   num_workers: 0
 
@@ -222,7 +222,7 @@ check:
     phi_offset: 0.0          # degrees added to both elevations in Eq. 5 (0: the paper's)
   render_detection: true     # clean renders train detection too (false: the paper, composites only)
   composite_pose: true       # composites train the pose branches too (false: the paper, renders only)
-  checkpoint_every: 100
+  checkpoint_every: 100      # steps between resumable checkpoints (in .cache/check, removed on success)
   log_every: 10
   composite:
     mask: morphology         # morphology AND Rect (the paper) or alpha

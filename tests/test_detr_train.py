@@ -59,6 +59,36 @@ def test_resume_equals_straight_run(renders, tmp_path):
     assert shorter["weights_sha256"] != straight["weights_sha256"]
 
 
+def test_killed_between_checkpoints_resumes_bit_for_bit(renders, tmp_path, monkeypatch):
+    """Stopped at step 5 (the last checkpoint at 4, as kill -9 would leave it) and resumed: the
+    weights and the checkpoint's bytes are an uninterrupted run's (data order, augmentation and
+    dropout come back with the step; no timing is stored)."""
+    import drwlc.detr.train as train_module
+
+    labels, root = renders
+    straight = train(TINY, labels, root, tmp_path / "a.pt", progress=False)
+
+    class Killed(Exception):
+        pass
+
+    real_save = train_module.save_checkpoint
+
+    def save_or_die(path, state):
+        if state["step"] == 5:
+            raise Killed
+        real_save(path, state)
+
+    monkeypatch.setattr(train_module, "save_checkpoint", save_or_die)
+    with pytest.raises(Killed):
+        train(TINY, labels, root, tmp_path / "b.pt", stop_at=5, progress=False)
+    monkeypatch.setattr(train_module, "save_checkpoint", real_save)
+    assert read_checkpoint(tmp_path / "b.pt")["step"] == 4
+    resumed = train(TINY, labels, root, tmp_path / "b.pt", progress=False)
+    assert resumed["resumed_from"] == 4 and resumed["weights_sha256"] == straight["weights_sha256"]
+    assert resumed["loss"] == straight["loss"]
+    assert (tmp_path / "b.pt").read_bytes() == (tmp_path / "a.pt").read_bytes()
+
+
 def test_class_loss_gate_opens_once_and_resumes(renders, tmp_path):
     """learn.loss.pose_feature_grad_gate: the pose gradient into the shared layers stays at
     pose_feature_grad until a logged class-loss mean falls under the gate."""
@@ -124,10 +154,14 @@ def test_config_is_checked(renders, tmp_path):
 def test_checkpoint_of_other_parameters_or_labels_is_not_resumed(renders, tmp_path, capsys):
     labels, root = renders
     ckpt = tmp_path / "y.pt"
-    train({**TINY, "steps": 2}, labels, root, ckpt, progress=False)
-    # Raising steps continues; checkpoint_every does not matter.
-    more = train({**TINY, "steps": 3, "checkpoint_every": 5}, labels, root, ckpt, progress=False)
-    assert more["resumed_from"] == 2 and more["step"] == 3
+    train({**TINY, "steps": 2}, labels, root, ckpt, stop_at=1, progress=False)
+    # checkpoint_every does not matter ...
+    more = train({**TINY, "steps": 2, "checkpoint_every": 5}, labels, root, ckpt, progress=False)
+    assert more["resumed_from"] == 1 and more["step"] == 2
+    # ... steps do: the schedule follows them, so a run of other steps is another run.
+    longer = train({**TINY, "steps": 3}, labels, root, ckpt, progress=False)
+    assert longer["resumed_from"] == 0 and longer["step"] == 3
+    assert "learn.steps=2 (now 3); training from scratch" in capsys.readouterr().err
     other = train({**TINY, "steps": 3, "model": {**TINY["model"], "d_model": 32}}, labels, root, ckpt, progress=False)
     assert other["resumed_from"] == 0 and other["step"] == 3
     assert "learn.model.d_model=16 (now 32); training from scratch" in capsys.readouterr().err

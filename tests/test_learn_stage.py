@@ -87,19 +87,25 @@ def test_stage_trains_and_resumes(workspace, capsys):
     assert np.isfinite(metrics["final_loss"]) and metrics["final_loss"] > 0
     curve = (root / "reports" / "live" / "plots" / "metrics" / "train" / "loss.tsv").read_text().split()
     assert [int(s) for s in curve[2::2]] == [1, 2, 3, 4]
-    # Same params, same labels: the finished checkpoint is resumed, not retrained, even after
-    # the output is gone (DVC removes a stage's outputs before it runs it).
+    # A finished run leaves no resume cache: `dvc repro -f` (DVC removes the outputs first)
+    # trains again, in another process, to the same bytes, and writes the curves again.
+    assert not (root / "cache").exists()
     before = (root / "out" / "model.pt").read_bytes()
     shutil.rmtree(root / "out")
+    shutil.rmtree(root / "reports")
     code, err = _stage_in_process(args, capsys)
     assert code == 0, err[-2000:]
     assert (root / "out" / "model.pt").read_bytes() == before
-    # More steps continue from step 4.
-    params.write_text(yaml.safe_dump({"learn": {**TINY, "steps": 6}}))
+    assert (root / "reports" / "live" / "plots" / "metrics" / "train" / "loss.tsv").read_text().split() == curve
+    again = json.loads((root / "reports" / "metrics.json").read_text())
+    assert {k: v for k, v in again.items() if k != "train_seconds"} == \
+        {k: v for k, v in metrics.items() if k != "train_seconds"}
+    # A cache holding a finished run (a run killed after its last checkpoint) trains again too.
+    (root / "cache").mkdir()
+    shutil.copyfile(root / "out" / "model.pt", root / "cache" / "model.pt")
     code, err = _stage_in_process(args, capsys)
-    assert code == 0, err[-2000:]
-    assert read_checkpoint(root / "out" / "model.pt")["step"] == 6
-    params.write_text(yaml.safe_dump({"learn": TINY}))
+    assert code == 0 and "holds a finished run (4 steps); training again" in err
+    assert (root / "out" / "model.pt").read_bytes() == before and not (root / "cache").exists()
 
 
 def test_epochs_choose_the_steps_from_the_view_count(workspace, tmp_path, capsys):

@@ -106,7 +106,7 @@ def test_checkpoint_resume_continues_exactly(toy, tmp_path, monkeypatch):
     monkeypatch.setattr(train_mod, "save_checkpoint", real_save)
     resumed = train_mod.fit(cap, cfg, resume_dir=tmp_path, progress=False)
     assert saves == [10, 20] and resumed.resumed_from == 20
-    assert [h["step"] for h in resumed.history] == [h["step"] for h in reference.history]
+    assert resumed.history == reference.history  # the curve (and meta.json's train_psnr) too
     for (k, a), b in zip(reference.field.state_dict().items(), resumed.field.state_dict().values()):
         assert torch.equal(a, b), k  # bit for bit
     assert torch.equal(reference.occupancy.density, resumed.occupancy.density)

@@ -112,6 +112,28 @@ def test_second_repro_runs_nothing_and_a_test_set_change_reruns_only_what_reads_
     assert ran == ["evaluate", "testsets"]
 
 
+def _artifact_hashes(repo) -> dict:
+    """{stage: {out path: md5}} of the cached outputs (data/) in dvc.lock; metrics and plots,
+    which hold timings, are left out."""
+    lock = yaml.safe_load((repo / "dvc.lock").read_text())["stages"]
+    return {name: {o["path"]: o.get("md5") for o in stage.get("outs", []) if o["path"].startswith("data/")}
+            for name, stage in lock.items()}
+
+
+def test_forced_rerun_of_each_trained_stage_trains_again_to_the_same_bytes(repo):
+    # `dvc repro -f -s <stage>` after a finished run: no resume cache is left to skip the
+    # training, every declared output (curves included) is written, and the artifacts are
+    # byte-identical, so nothing downstream is out of date.
+    before = _artifact_hashes(repo)
+    for stage in ("nerf_fit", "learn", "check"):
+        assert not (repo / ".cache" / stage).exists(), stage
+        out = _dvc(repo, "repro", "-f", "-s", stage)
+        assert f"Running stage '{stage}'" in out
+        assert (repo / "reports" / stage / "live" / "plots" / "metrics" / "train" / "loss.tsv").is_file()
+    assert _artifact_hashes(repo) == before
+    assert "up to date" in _dvc(repo, "status")
+
+
 def test_evaluate_without_refinement_writes_every_declared_output(repo):
     # Table 1 and 2 run evaluate with refinement off; a declared figure it did not write failed
     # every such experiment at its last step.

@@ -140,7 +140,7 @@ def fit(capture: Capture, cfg: NerfFitConfig, resume_dir: Path | None = None, pr
     base_lrs = [g["lr"] for g in opt.param_groups]
 
     fp = fingerprint(capture)
-    start, history, elapsed, bounds = 0, [], 0.0, None
+    start, history, elapsed, bounds, ema_mse = 0, [], 0.0, None, None
     ckpt_path = Path(resume_dir) / CHECKPOINT if resume_dir else None
     ck = resume_state(ckpt_path, CHECKPOINT_FORMAT, to_dict(cfg), fp, cfg.steps, "nerf_fit", cfg.EXECUTION,
                       data="another capture") if ckpt_path is not None else None
@@ -154,12 +154,12 @@ def fit(capture: Capture, cfg: NerfFitConfig, resume_dir: Path | None = None, pr
         gen.set_state(ck["generator"])
         start, history, elapsed = ck["step"], ck["history"], ck["elapsed"]
         bounds = ck.get("bounds")
+        ema_mse = ck.get("ema_mse")  # the logged PSNR's running mean, so the curve and meta match too
     resumed_from = start
 
     t_start = time.perf_counter() - elapsed
     bar = tqdm(range(start, cfg.steps), initial=start, total=cfg.steps, desc="nerf_fit", unit="step",
                disable=not progress, mininterval=1.0)
-    ema_mse = None
     schedule = Schedule(cfg.steps, min_ratio=cfg.lr_min_ratio, shape="exponential")
     params = [p for g in opt.param_groups for p in g["params"]]
     for step in bar:
@@ -196,7 +196,7 @@ def fit(capture: Capture, cfg: NerfFitConfig, resume_dir: Path | None = None, pr
                 "format": CHECKPOINT_FORMAT, "config": to_dict(cfg), "fingerprint": fp, "step": step + 1,
                 "field": field.state_dict(), "optimizer": opt.state_dict(), "log_gain": log_gain.detach(),
                 "occupancy": occ.state_dict(), "generator": gen.get_state(), "history": history,
-                "elapsed": time.perf_counter() - t_start, "bounds": bounds})
+                "elapsed": time.perf_counter() - t_start, "bounds": bounds, "ema_mse": ema_mse})
     bar.close()
     return FitResult(field=field, occupancy=occ, sampling=sampling, log_gain=log_gain.detach(),
                      steps=cfg.steps, train_seconds=time.perf_counter() - t_start, history=history,
