@@ -14,8 +14,8 @@ The renderer is never given to the optimizer and runs under no_grad: the NerfTre
 as it was (the tests check its tensors). Seeded (viewpoints, composites and dropout are
 functions of the seed and the step), resumable exactly from the checkpoint (it records the
 pool, which is re-rendered slot for slot with its Rects, and the counters: a resumed run
-ends with the weights of an uninterrupted one), stopped by a non-finite loss before anything is written, and
-torchrun-capable (each process renders its own views; DDP averages the gradients).
+ends with the weights of an uninterrupted one), stopped by a non-finite loss before
+anything is written, and torchrun-capable (each process renders its own views; DDP averages the gradients).
 """
 
 from __future__ import annotations
