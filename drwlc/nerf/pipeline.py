@@ -83,9 +83,12 @@ def run_nerf_fit(cfg: NerfFitConfig, rig, heldout, out, reports, resume_dir, pro
     reports.mkdir(parents=True, exist_ok=True)
     with atomic_dir(reports / "live") as tmp:
         write_curve(result.history, tmp)
-    if held is not None and cfg.figure_count > 0:
-        heldout_figure(held, tree_eval["rgb"], tree_eval["per_view"], reports / "heldout.png", cfg.figure_count)
+    if held is not None:
         write_json(reports / "heldout_per_view.json", {"tree": tree_eval["per_view"], "network": net_eval["per_view"]})
+        if cfg.figure_count > 0:
+            heldout_figure(held, tree_eval["rgb"], tree_eval["per_view"], reports / "heldout.png", cfg.figure_count)
+        else:
+            no_heldout_figure(reports / "heldout.png", "nerf_fit.figure_count: 0")
     else:
         # The declared outputs exist whatever the capture, so `dvc repro` goes through.
         metrics["note"] = f"{heldout}: no held-out frames with ground truth; held-out metrics skipped"
