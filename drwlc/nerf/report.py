@@ -128,7 +128,7 @@ def no_heldout_figure(path: Path, note: str) -> None:
 
     fig, ax = plt.subplots(figsize=(6, 1.2))
     ax.axis("off")
-    ax.text(0.5, 0.5, f"nerf_fit: no held-out views\n{note}", ha="center", va="center", fontsize=8, wrap=True)
+    ax.text(0.5, 0.5, f"nerf_fit: no held-out figure\n{note}", ha="center", va="center", fontsize=8, wrap=True)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp.png")
