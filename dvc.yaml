@@ -360,6 +360,7 @@ stages:
       - drwlc/nerf
       - drwlc/poses.py
       - drwlc/sim.py
+      - drwlc/textures.py
       - drwlc/training
       - drwlc/watch.py
       - data/learn
@@ -418,6 +419,18 @@ stages:
       - check.composite.shadow
       - check.composite.occluder
       - check.composite.distractors
+      - check.composite.procedural
+      - check.composite.textures
+      - check.composite.background_turn
+      - check.composite.background_jitter
+      - check.composite.feather
+      - check.composite.defocus
+      - check.composite.motion_blur
+      - check.composite.blur_px
+      - check.composite.noise
+      - check.composite.occluder_texture
+      - check.composite.shapes
+      - check.composite.min_background_px
     outs:
     - data/check
     metrics:

@@ -244,6 +244,24 @@ check:
     shadow: 0.0
     occluder: 0.0
     distractors: 0.0
+    # Domain randomisation (drwlc/textures.py, 0: off): the chance a background is procedural
+    # [0, 1] and the kinds drawn; chances of a background turned (upside down, 90 deg) and the
+    # strength of its colour jitter [0, 1]; chances of the object's edge feathered, defocused or
+    # motion-blurred, blur_px their strength (px) [0.1, 50]; camera noise std over the composite
+    # [0, 0.5]; chance an occluder is a procedural patch; chance of 1-4 procedural shapes as
+    # negatives; the least short side of a background image (px) [1, 4096].
+    procedural: 0.0
+    textures: [noise, stripes, checkers, gradient, polygons, colour]
+    background_turn: 0.0
+    background_jitter: 0.0
+    feather: 0.0
+    defocus: 0.0
+    motion_blur: 0.0
+    blur_px: 2.0
+    noise: 0.0
+    occluder_texture: 0.0
+    shapes: 0.0
+    min_background_px: 16
 
 evaluate:
   paper_count: 300           # NerfTree views of the paper protocol (the paper: 1800 and 5400)

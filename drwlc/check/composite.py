@@ -15,6 +15,15 @@ occluders cut from the background photos pasted over part of it (they hide pixel
 label shrinks to what stays visible), and look-alike negatives under it (patches of other
 photos, blobs in the object's own colours: never labelled). The NeRF bakes the rig's light;
 the detector must not learn that the object always looks like that.
+
+Domain randomisation, each with its knob (0: off), so Checking sees far more of the world
+than one room generator: procedural backgrounds (`drwlc.textures`: noise at several scales,
+stripes, checkers, gradients, polygons, flat colours) mixed with the stage's backgrounds,
+turns and colour jitter of every background, the object's boundary feathered, defocused or
+motion-blurred, camera noise over the whole composite, occluders cut from procedural
+patches as well as from photos, and procedural shapes as negatives. A soft-edged object's
+label is the box of the pixels it dominates (quantised alpha > 0.5) that stay visible, so
+labels stay exact under every randomisation (tests/test_check_composite.py).
 """
 
 from __future__ import annotations
@@ -26,7 +35,10 @@ import numpy as np
 
 from drwlc.boxes import clip_box, mask_to_box
 from drwlc.config import knob
+from drwlc.errors import InputError
+from drwlc.io import read_rgb
 from drwlc.labels import close_kernel, threshold_level, to_gray
+from drwlc.textures import KINDS, colour_jitter, polygon_mask, texture
 
 MASK_METHODS = ("morphology", "alpha")
 
@@ -52,6 +64,19 @@ class CompositeConfig:
     shadow: float = knob(0.0, 0.0, 1.0)       # chance of a cast shadow under and beside each object
     occluder: float = knob(0.0, 0.0, 1.0)     # chance of an occluder (a background patch) over each object
     distractors: float = knob(0.0, 0.0, 1.0)  # chance a composite gets look-alike negatives under the objects
+    # Domain randomisation (0: off).
+    procedural: float = knob(0.0, 0.0, 1.0)   # chance a composite's background is a procedural texture
+    textures: list = knob(list(KINDS))        # the procedural kinds drawn from (drwlc.textures.KINDS)
+    background_turn: float = knob(0.0, 0.0, 1.0)    # chance a background is flipped upside down or turned 90 deg
+    background_jitter: float = knob(0.0, 0.0, 1.0)  # colour jitter of every background: brightness, contrast, saturation, hue
+    feather: float = knob(0.0, 0.0, 1.0)      # chance the object's edge is feathered (a soft alpha)
+    defocus: float = knob(0.0, 0.0, 1.0)      # chance the object is out of focus (object and edge blurred)
+    motion_blur: float = knob(0.0, 0.0, 1.0)  # chance the object is motion-blurred along a random direction
+    blur_px: float = knob(2.0, 0.1, 50.0)     # strength of feather / defocus (sigma) and motion blur (half length), px at most
+    noise: float = knob(0.0, 0.0, 0.5)        # camera noise std over the whole composite in [0, noise] (fraction of full scale)
+    occluder_texture: float = knob(0.0, 0.0, 1.0)  # chance an occluder is a procedural patch, not a photo patch
+    shapes: float = knob(0.0, 0.0, 1.0)       # chance a composite gets 1-4 procedural shapes as negatives
+    min_background_px: int = knob(16, 1, 4096)  # a background image's short side must be at least this (px)
 
     def validate(self, where) -> None:
         if self.close_kernel % 2 == 0:
@@ -60,6 +85,26 @@ class CompositeConfig:
             raise where.error(f".objects={self.objects!r} must be integers [min, max] with min <= max")
         if self.scale[0] > self.scale[1]:
             raise where.error(f".scale={self.scale!r} has min > max")
+        if not self.textures or any(k not in KINDS for k in self.textures):
+            raise where.error(f".textures={self.textures!r} must be a non-empty list of {', '.join(KINDS)}")
+
+
+def load_backgrounds(files: list, size: int, min_side: int = 1) -> list[np.ndarray]:
+    """Background photos as uint8 RGB, downscaled so their short side is at most 2 x size;
+    InputError naming the file if one is unreadable or its short side is under `min_side`."""
+    out = []
+    for f in files:
+        img = read_rgb(f)
+        short = min(img.shape[:2])
+        if short < min_side:
+            raise InputError(f"{f}: background image is {img.shape[1]}x{img.shape[0]} px, under "
+                             f"check.composite.min_background_px={min_side}")
+        if short > 2 * size:
+            r = 2 * size / short
+            img = cv2.resize(img, (max(1, round(img.shape[1] * r)), max(1, round(img.shape[0] * r))),
+                             interpolation=cv2.INTER_AREA)
+        out.append(img)
+    return out
 
 
 @dataclass
@@ -118,14 +163,99 @@ def background_crop(photo: np.ndarray, size: int, rng: np.random.Generator, scal
     return cv2.resize(np.ascontiguousarray(crop), (size, size), interpolation=interp)
 
 
-def paste(canvas: np.ndarray, cutout: Cutout, scale: float, x: int, y: int) -> np.ndarray:
+def turn(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Upside down, or a quarter turn either way (square images keep their shape)."""
+    k = int(rng.integers(3))
+    return np.ascontiguousarray(image[::-1] if k == 0 else np.rot90(image, 1 if k == 1 else 3))
+
+
+def draw_background(photos: list[np.ndarray], size: int, rng: np.random.Generator, cfg: CompositeConfig) -> np.ndarray:
+    """A composite's (size, size, 3) background: a procedural texture (chance `procedural`) or a
+    random crop of a random photo, then maybe turned and colour-jittered."""
+    if cfg.procedural and rng.random() < cfg.procedural:
+        bg = texture(size, size, rng, cfg.textures)
+    else:
+        bg = background_crop(photos[int(rng.integers(len(photos)))], size, rng, cfg.background_scale_min)
+    if cfg.background_turn and rng.random() < cfg.background_turn:
+        bg = turn(bg, rng)
+    if cfg.background_jitter:
+        bg = colour_jitter(bg, rng, rng.uniform(0, cfg.background_jitter))
+    return bg
+
+
+@dataclass(frozen=True)
+class Blend:
+    """How a pasted object's edge meets the background: feather (a soft alpha), defocus
+    (object and alpha blurred), motion (both smeared along `angle` deg over 2 x `size` px)."""
+
+    kind: str
+    size: float
+    angle: float = 0.0
+
+    def kernel(self) -> np.ndarray | None:
+        """The motion kernel (a normalised line), None for the Gaussian kinds."""
+        if self.kind != "motion":
+            return None
+        half = max(1, int(round(self.size)))
+        k = np.zeros((2 * half + 1, 2 * half + 1), np.float32)
+        a = np.deg2rad(self.angle)
+        dx, dy = half * np.cos(a), half * np.sin(a)
+        cv2.line(k, (int(round(half - dx)), int(round(half - dy))), (int(round(half + dx)), int(round(half + dy))), 1.0, 1)
+        return k / k.sum()
+
+    def pad(self) -> int:
+        return int(np.ceil(3 * self.size)) + 1 if self.kind != "motion" else int(round(self.size)) + 1
+
+    def blur(self, x: np.ndarray) -> np.ndarray:
+        k = self.kernel()
+        if k is None:
+            return cv2.GaussianBlur(x, (0, 0), self.size)
+        return cv2.filter2D(x, -1, k, borderType=cv2.BORDER_CONSTANT)
+
+    def apply(self, rgb: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+        """Object pixels (h, w, 3) uint8 and mask (h, w) bool -> colour (h', w', 3) float32 and
+        alpha (h', w') float32, padded by the returned margin a side so the blur can spread."""
+        p = self.pad()
+        a = np.pad(mask.astype(np.float32), p)
+        c = np.pad(rgb.astype(np.float32), ((p, p), (p, p), (0, 0)))
+        alpha = self.blur(a)
+        # Premultiplied: where the blur spreads the object past its edge, its own colour goes with it.
+        spread = self.blur(c * a[..., None]) / np.maximum(alpha, 1e-6)[..., None]
+        if self.kind == "feather":  # only the edge is soft: the object's own pixels stay sharp
+            spread = np.where(a[..., None] > 0, c, spread)
+        return spread, np.clip(alpha, 0.0, 1.0), p
+
+
+def draw_blend(rng: np.random.Generator, cfg: CompositeConfig) -> Blend | None:
+    """The edge of one pasted object: feathered, defocused or motion-blurred by chance, else hard."""
+    for kind, chance in (("feather", cfg.feather), ("defocus", cfg.defocus), ("motion", cfg.motion_blur)):
+        if chance and rng.random() < chance:
+            lo = 0.5 if kind != "motion" else 1.0
+            return Blend(kind, rng.uniform(lo, max(lo, cfg.blur_px)), rng.uniform(0, 180))
+    return None
+
+
+def camera_noise(canvas: np.ndarray, rng: np.random.Generator, strength: float) -> np.ndarray:
+    """Sensor noise over the whole image: Gaussian with std in [0, strength] of full scale, part
+    of it shared by the channels (luminance grain), the rest per channel (chroma)."""
+    std = rng.uniform(0, strength) * 255.0
+    luma = rng.uniform(0, 1)
+    shape = canvas.shape
+    n = luma * rng.standard_normal(shape[:2] + (1,)) + (1 - luma) * rng.standard_normal(shape)
+    return np.clip(np.round(canvas.astype(np.float32) + std * n.astype(np.float32)), 0, 255).astype(np.uint8)
+
+
+def paste(canvas: np.ndarray, cutout: Cutout, scale: float, x: int, y: int, blend: Blend | None = None) -> np.ndarray:
     """Paste a scaled cut-out with its top-left corner at (x, y), in place; may leave the
-    canvas at any border. Returns the pasted pixels' mask (H, W) bool on the canvas."""
+    canvas at any border. Returns the pasted pixels' mask (H, W) bool on the canvas: with a
+    soft `blend`, the pixels the object dominates (alpha quantised to 8 bits above 0.5)."""
     H, W = canvas.shape[:2]
     h, w = cutout.mask.shape
     nh, nw = max(1, int(round(h * scale))), max(1, int(round(w * scale)))
     rgb = cv2.resize(cutout.rgb, (nw, nh), interpolation=cv2.INTER_LINEAR)
     mask = cv2.resize(cutout.mask.astype(np.uint8), (nw, nh), interpolation=cv2.INTER_NEAREST) > 0
+    if blend is not None:
+        return paste_soft(canvas, *blend.apply(rgb, mask), x, y)
     full = np.zeros((H, W), bool)
     cx0, cy0, cx1, cy1 = max(x, 0), max(y, 0), min(x + nw, W), min(y + nh, H)
     if cx1 <= cx0 or cy1 <= cy0:
@@ -134,6 +264,24 @@ def paste(canvas: np.ndarray, cutout: Cutout, scale: float, x: int, y: int) -> n
     region = canvas[cy0:cy1, cx0:cx1]
     region[sub] = rgb[cy0 - y:cy1 - y, cx0 - x:cx1 - x][sub]
     full[cy0:cy1, cx0:cx1] = sub
+    return full
+
+
+def paste_soft(canvas: np.ndarray, colour: np.ndarray, alpha: np.ndarray, pad: int, x: int, y: int) -> np.ndarray:
+    """Alpha-blend float colour (h, w, 3) with alpha (h, w) whose unpadded corner goes at (x, y)."""
+    H, W = canvas.shape[:2]
+    x, y = x - pad, y - pad
+    h, w = alpha.shape
+    full = np.zeros((H, W), bool)
+    cx0, cy0, cx1, cy1 = max(x, 0), max(y, 0), min(x + w, W), min(y + h, H)
+    if cx1 <= cx0 or cy1 <= cy0:
+        return full
+    # 8-bit alpha, so "the object dominates the pixel" (alpha > 0.5) is what the pixels show.
+    a = np.round(alpha[cy0 - y:cy1 - y, cx0 - x:cx1 - x] * 255.0)[..., None] / 255.0
+    region = canvas[cy0:cy1, cx0:cx1].astype(np.float32)
+    mixed = a * np.clip(colour[cy0 - y:cy1 - y, cx0 - x:cx1 - x], 0, 255) + (1.0 - a) * region
+    canvas[cy0:cy1, cx0:cx1] = np.clip(np.round(mixed), 0, 255).astype(np.uint8)
+    full[cy0:cy1, cx0:cx1] = a[..., 0] > 0.5
     return full
 
 
@@ -221,27 +369,55 @@ def add_distractors(canvas: np.ndarray, cutouts: list[Cutout], photos, rng: np.r
         paste_patch(canvas, rgb, mask, int(rng.integers(-w // 2, size - w // 2)), int(rng.integers(-h // 2, size - h // 2)))
 
 
-def add_occluder(canvas: np.ndarray, box, photos, rng: np.random.Generator) -> np.ndarray:
-    """A background patch over part of an object's box [x0, y0, x1, y1] (in place); its mask."""
+def shape_patch(h: int, w: int, rng: np.random.Generator, kinds=KINDS) -> tuple[np.ndarray, np.ndarray]:
+    """A procedural patch: a random polygon or ellipse filling (h, w), textured or one colour."""
+    mask = polygon_mask(h, w, rng, centre=(w / 2, h / 2), radius=max(h, w) / 2)
+    if not mask.any():
+        mask = blob_mask(h, w, rng)
+    return texture(h, w, rng, kinds if rng.random() < 0.7 else ("colour",)), mask
+
+
+def add_shapes(canvas: np.ndarray, rng: np.random.Generator, kinds=KINDS) -> None:
+    """One to four procedural shapes (random polygons, textured or in random colours) anywhere
+    in the canvas (in place): negatives that are never labelled."""
+    size = canvas.shape[0]
+    for _ in range(int(rng.integers(1, 5))):
+        h, w = (int(rng.integers(max(4, size // 10), max(5, size // 2))) for _ in range(2))
+        rgb, mask = shape_patch(h, w, rng, kinds)
+        paste_patch(canvas, rgb, mask, int(rng.integers(-w // 2, size - w // 2)), int(rng.integers(-h // 2, size - h // 2)))
+
+
+def add_occluder(canvas: np.ndarray, box, photos, rng: np.random.Generator, cfg: CompositeConfig | None = None
+                 ) -> np.ndarray:
+    """A patch over part of an object's box [x0, y0, x1, y1] (in place): of a background photo,
+    or (chance `cfg.occluder_texture`) a procedural shape; its mask."""
     x0, y0, x1, y1 = box
     bw, bh = max(2, x1 - x0), max(2, y1 - y0)
     w, h = max(2, int(bw * rng.uniform(0.25, 0.6))), max(2, int(bh * rng.uniform(0.25, 0.6)))
     cx, cy = rng.uniform(x0, x1), rng.uniform(y0, y1)
-    rgb = patch_from(photos, canvas.shape[0], h, w, rng, canvas)
-    return paste_patch(canvas, rgb, blob_mask(h, w, rng), int(round(cx - w / 2)), int(round(cy - h / 2)))
+    if cfg is not None and cfg.occluder_texture and rng.random() < cfg.occluder_texture:
+        rgb, mask = shape_patch(h, w, rng, cfg.textures)
+    else:
+        rgb = patch_from(photos, canvas.shape[0], h, w, rng, canvas)
+        mask = blob_mask(h, w, rng)
+    return paste_patch(canvas, rgb, mask, int(round(cx - w / 2)), int(round(cy - h / 2)))
 
 
 def compose(background: np.ndarray, cutouts: list[Cutout], rng: np.random.Generator,
-            cfg: CompositeConfig, placed: list | None = None, photos=None) -> tuple[np.ndarray, list[list[float]]]:
+            cfg: CompositeConfig, placed: list | None = None, photos=None,
+            visible: list | None = None) -> tuple[np.ndarray, list[list[float]]]:
     """Paste cut-outs into a background (S, S, 3) uint8 -> (composite, boxes [x, y, w, h]).
 
     Later objects may cover earlier ones, and occluders cover them all; each label is the box
     of the object's pixels still visible at the end, and objects left with too little of
     themselves are dropped. ``placed``, when given, receives (cutout index, paste scale) of
-    each box, in order. `photos` (background images) supply occluders and negatives.
+    each box, in order; ``visible`` the (S, S) bool mask each box is the box of. `photos`
+    (background images) supply occluders and negatives.
     """
     canvas = background.copy()
     size = canvas.shape[0]
+    if cfg.shapes and rng.random() < cfg.shapes:
+        add_shapes(canvas, rng, cfg.textures)
     if cfg.distractors and rng.random() < cfg.distractors:
         add_distractors(canvas, cutouts, photos, rng)
     masks = []
@@ -255,20 +431,27 @@ def compose(background: np.ndarray, cutouts: list[Cutout], rng: np.random.Genera
         cut = relight(cut, rng, cfg)
         if cfg.shadow and rng.random() < cfg.shadow:
             cast_shadow(canvas, scaled_mask(cut.mask, scale), x, y, rng)
-        masks.append((paste(canvas, cut, scale, x, y), cut.mask.sum() * scale * scale, scale, (x, y, x + w, y + h)))
+        blend = draw_blend(rng, cfg)
+        masks.append((paste(canvas, cut, scale, x, y, blend), cut.mask.sum() * scale * scale, scale,
+                      (x, y, x + w, y + h)))
     covered = np.zeros(canvas.shape[:2], bool)
     if cfg.occluder:
         for *_, box in masks:
             if rng.random() < cfg.occluder:
-                covered |= add_occluder(canvas, box, photos, rng)
-    boxes, kept = [], []
+                covered |= add_occluder(canvas, box, photos, rng, cfg)
+    boxes, kept, shown = [], [], []
     for index in reversed(range(len(masks))):
         mask, full_area, scale, _ = masks[index]
-        visible = mask & ~covered
+        seen = mask & ~covered
         covered |= mask
-        if visible.sum() >= max(cfg.min_pixels, cfg.min_visible * full_area):
-            boxes.append(mask_to_box(visible))
+        if seen.sum() >= max(cfg.min_pixels, cfg.min_visible * full_area):
+            boxes.append(mask_to_box(seen))
             kept.append((index, scale))
+            shown.append(seen)
+    if cfg.noise:
+        canvas = camera_noise(canvas, rng, cfg.noise)
     if placed is not None:
         placed.extend(kept[::-1])
+    if visible is not None:
+        visible.extend(shown[::-1])
     return canvas, boxes[::-1]

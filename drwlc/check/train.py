@@ -32,7 +32,7 @@ import numpy as np
 import torch
 from torch.nn.parallel import DistributedDataParallel
 
-from drwlc.check.composite import Cutout, background_crop, compose, cut_out
+from drwlc.check.composite import Cutout, compose, cut_out, draw_background, load_backgrounds
 from drwlc.check.config import CheckConfig
 from drwlc.check.criterion import TERMS, CheckCriterion, CheckTargets
 from drwlc.check.views import RenderPool, refresh_steps
@@ -47,27 +47,13 @@ from drwlc.detr.matcher import HungarianMatcher
 from drwlc.detr.model import DETRDR
 from drwlc.effects import CameraEffects
 from drwlc.errors import InputError
-from drwlc.io import list_images, read_rgb, write_json
+from drwlc.io import list_images, write_json
 from drwlc.training.checkpoint import resume_state, save_checkpoint, weights_fingerprint
 from drwlc.training.dist import Context, to_device
 from drwlc.training.log import Logger
 from drwlc.training.schedule import Schedule
 
 LOG_KEYS = ("loss",) + TERMS
-
-
-def load_backgrounds(files: list[Path], size: int) -> list[np.ndarray]:
-    """Background photos as uint8 RGB, downscaled so their short side is at most 2 x size."""
-    out = []
-    for f in files:
-        img = read_rgb(f)
-        short = min(img.shape[:2])
-        if short > 2 * size:
-            r = 2 * size / short
-            img = cv2.resize(img, (max(1, round(img.shape[1] * r)), max(1, round(img.shape[0] * r))),
-                             interpolation=cv2.INTER_AREA)
-        out.append(img)
-    return out
 
 
 def to_uint8(rgb: np.ndarray) -> np.ndarray:
@@ -131,7 +117,7 @@ def composite_items(pool: RenderPool, backgrounds: list[np.ndarray], n: int, rng
             if cut is not None:
                 cutouts.append(cut)
                 views.append(pool.viewpoints[i])
-        bg = background_crop(backgrounds[int(rng.integers(len(backgrounds)))], pool.size, rng, cc.background_scale_min)
+        bg = draw_background(backgrounds, pool.size, rng, cc)
         placed: list = []
         canvas, boxes = compose(bg, cutouts, rng, cc, placed, photos=backgrounds)
         pose = np.array([[views[j][0], views[j][1], views[j][2] / s] for j, s in placed]).reshape(-1, 3)
@@ -336,7 +322,7 @@ def run_check(cfg: CheckConfig, model, nerf, watch, backgrounds, out, resume_dir
     size = int(cfg.render_size or meta["size"])
     fov = float(cfg.fov_deg or meta["fov_deg"])
     renderer = load_renderer(nerf)
-    photos = load_backgrounds(list_images(backgrounds, "background folder"), size)
+    photos = load_backgrounds(list_images(backgrounds, "background folder"), size, cfg.composite.min_background_px)
     resume = Path(resume_dir) / "model.pt"
     summary = train_check(cfg, model, renderer, photos, resume, size, fov, float(meta["gamma"]),
                           tree_path=Path(nerf) / TREE_FILE, live_dir=Path(reports) / "live", progress=progress)
