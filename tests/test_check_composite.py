@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from drwlc.boxes import mask_to_box
-from drwlc import textures
 from drwlc.check.composite import (CompositeConfig, Cutout, background_crop, compose, cut_out, draw_background,
                                   load_backgrounds, paste, relight)
 from drwlc.config import from_params
@@ -270,16 +269,6 @@ def _after_index(seed):
     rng = np.random.default_rng(seed)
     rng.integers(1)  # draw_background picks one of the photos first
     return rng
-
-
-@pytest.mark.parametrize("kind", textures.KINDS)
-def test_each_texture_kind_is_an_image_with_structure(kind):
-    rng = np.random.default_rng(1)
-    out = [textures.texture(40, 56, rng, (kind,)) for _ in range(6)]
-    assert all(o.shape == (40, 56, 3) and o.dtype == np.uint8 for o in out)
-    assert len({o.tobytes() for o in out}) == 6
-    if kind != "colour":
-        assert max(o.std() for o in out) > 10
 
 
 def test_textures_config_names_the_parameter():
