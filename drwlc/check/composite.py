@@ -67,13 +67,13 @@ class CompositeConfig:
     # Domain randomisation (0: off).
     procedural: float = knob(0.0, 0.0, 1.0)   # chance a composite's background is a procedural texture
     textures: list = knob(list(KINDS))        # the procedural kinds drawn from (drwlc.textures.KINDS)
-    background_turn: float = knob(0.0, 0.0, 1.0)    # chance a background is flipped upside down or turned 90 deg
-    background_jitter: float = knob(0.0, 0.0, 1.0)  # colour jitter of every background: brightness, contrast, saturation, hue
+    background_turn: float = knob(0.0, 0.0, 1.0)    # chance a background is upside down or turned 90 deg
+    background_jitter: float = knob(0.0, 0.0, 1.0)  # colour jitter of every background (brightness ... hue)
     feather: float = knob(0.0, 0.0, 1.0)      # chance the object's edge is feathered (a soft alpha)
     defocus: float = knob(0.0, 0.0, 1.0)      # chance the object is out of focus (object and edge blurred)
     motion_blur: float = knob(0.0, 0.0, 1.0)  # chance the object is motion-blurred along a random direction
-    blur_px: float = knob(2.0, 0.1, 50.0)     # strength of feather / defocus (sigma) and motion blur (half length), px at most
-    noise: float = knob(0.0, 0.0, 0.5)        # camera noise std over the whole composite in [0, noise] (fraction of full scale)
+    blur_px: float = knob(2.0, 0.1, 50.0)     # largest feather / defocus sigma and motion half-length (px)
+    noise: float = knob(0.0, 0.0, 0.5)        # camera noise std over the composite in [0, noise] of full scale
     occluder_texture: float = knob(0.0, 0.0, 1.0)  # chance an occluder is a procedural patch, not a photo patch
     shapes: float = knob(0.0, 0.0, 1.0)       # chance a composite gets 1-4 procedural shapes as negatives
     min_background_px: int = knob(16, 1, 4096)  # a background image's short side must be at least this (px)
@@ -200,7 +200,8 @@ class Blend:
         k = np.zeros((2 * half + 1, 2 * half + 1), np.float32)
         a = np.deg2rad(self.angle)
         dx, dy = half * np.cos(a), half * np.sin(a)
-        cv2.line(k, (int(round(half - dx)), int(round(half - dy))), (int(round(half + dx)), int(round(half + dy))), 1.0, 1)
+        ends = [(int(round(half + sign * dx)), int(round(half + sign * dy))) for sign in (-1, 1)]
+        cv2.line(k, ends[0], ends[1], 1.0, 1)
         return k / k.sum()
 
     def pad(self) -> int:
@@ -384,7 +385,8 @@ def add_shapes(canvas: np.ndarray, rng: np.random.Generator, kinds=KINDS) -> Non
     for _ in range(int(rng.integers(1, 5))):
         h, w = (int(rng.integers(max(4, size // 10), max(5, size // 2))) for _ in range(2))
         rgb, mask = shape_patch(h, w, rng, kinds)
-        paste_patch(canvas, rgb, mask, int(rng.integers(-w // 2, size - w // 2)), int(rng.integers(-h // 2, size - h // 2)))
+        x, y = int(rng.integers(-w // 2, size - w // 2)), int(rng.integers(-h // 2, size - h // 2))
+        paste_patch(canvas, rgb, mask, x, y)
 
 
 def add_occluder(canvas: np.ndarray, box, photos, rng: np.random.Generator, cfg: CompositeConfig | None = None
