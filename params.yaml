@@ -250,6 +250,9 @@ check:
     # motion-blurred, blur_px their strength (px) [0.1, 50]; camera noise std over the composite
     # [0, 0.5]; chance an occluder is a procedural patch; chance of 1-4 procedural shapes as
     # negatives; the least short side of a background image (px) [1, 4096].
+    # Off: measured all on (procedural 0.5, turn 0.2, jitter 0.3, feather 0.25, defocus 0.15, motion
+    # 0.1, blur_px 1.5, noise 0.03, occluder 0.3 half procedural, shapes 0.5, distractors 0.3) the
+    # same learn model gave clean mAP 0.882 -> 0.839, photos-like AP50 0.876 -> 0.853 (issue 27).
     procedural: 0.0
     textures: [noise, stripes, checkers, gradient, polygons, colour]
     background_turn: 0.0
