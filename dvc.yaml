@@ -294,6 +294,11 @@ stages:
       - learn.model.num_queries
       - learn.model.num_classes
       - learn.model.gamma_ref
+      - learn.model.pose_head
+      - learn.model.theta_bins
+      - learn.model.phi_bins
+      - learn.model.bin_sigma
+      - learn.model.hypotheses
       - learn.steps
       - learn.epochs
       - learn.batch_size
@@ -477,12 +482,14 @@ stages:
       - refine.per_pivot
       - refine.alternative_iterations
       - refine.finalist_margin
+      - refine.finalists
       - refine.margin
       - refine.damping
       - refine.align_box
       - refine.flip_start
       - refine.pole_start_above
       - refine.query_starts
+      - refine.hypothesis_starts
       - refine.w_colour
       - refine.w_gradient
       - refine.w_silhouette

@@ -145,6 +145,11 @@ learn:
     num_queries: 4
     num_classes: 1
     gamma_ref: null          # reference distance of the pose code; null: the labels' median gamma (the rig radius)
+    pose_head: bins          # bins: theta / phi classified over bins plus a within-bin offset, top-K hypotheses (drwlc/detr/pose_bins.py); regress: the paper's regression
+    theta_bins: 36           # circular theta bins of the bins head (a divisor of 360: 10 degree bins)
+    phi_bins: 9              # phi bins over [0, 90] of the bins head (a divisor of 90: 10 degree bins)
+    bin_sigma: 1.0           # soft labels: Gaussian width in bins, 0.05-10 (theta wraps: 355 and 5 are neighbours)
+    hypotheses: 5            # top-K viewpoints each detection carries (1 to theta_bins x phi_bins; regress: always 1)
   steps: 1500                # optimizer steps, when epochs is null
   epochs: null               # passes over the watch renders instead: steps = ceil(epochs x views / batch_size)
   batch_size: 32
@@ -265,12 +270,14 @@ refine:
   per_pivot: null            # fine samples a pivot interval in its renders (null: the NeRF's; 2 measured worse)
   alternative_iterations: 4  # first-level steps of the starts other than the detection's
   finalist_margin: 0.02      # the best other start goes on to the finer levels if within this of the detection's score
+  finalists: 1               # other starts (best first-level scores) that go on to the finer levels, 0-16
   margin: 0.25               # the crop: the detection box grown by this share of its size a side
   damping: 0.01              # Levenberg-Marquardt's initial damping (its step size)
   align_box: true            # first move and scale each start so its silhouette fills the box
   flip_start: true           # also start from theta + 180 (front / back look-alikes)
   pole_start_above: 60.0     # also start from the top view when phi is above this
   query_starts: 1            # the detector's next queries tried as starts
+  hypothesis_starts: 2       # the detection's next top-K hypotheses (bins head) tried as starts, 0-99
   w_colour: 1.0              # colour, per-channel gain and offset fitted each step
   w_gradient: 1.0            # image gradients (edges, texture)
   w_silhouette: 0.0          # silhouette against the crop's colour segmentation

@@ -30,7 +30,7 @@ from drwlc.config import knob
 from drwlc.detr.inference import DEFAULT_TOP_K
 from drwlc.errors import InputError
 from drwlc.io import atomic_write_text, read_rgb, write_json
-from drwlc.metrics import accumulated_cocoeval, match_poses, score
+from drwlc.metrics import accumulated_cocoeval, match_poses, score, topk_recall
 from drwlc.poses import angle_error, symmetric_theta_error, symmetry_period
 
 SETS = ("paper", "clean", "scenes", "shadows")
@@ -98,7 +98,8 @@ def evaluate_model(model, eval_set: EvalSet, batch_size: int, score_threshold: f
     results = predict(model, eval_set.images, score_threshold=score_threshold, top_k=top_k,
                       batch_size=batch_size, image_ids=ids)
     elapsed = time.perf_counter() - start
-    metrics = scored(eval_set, results, model, obj, fov_deg, symmetry)
+    metrics = {**scored(eval_set, results, model, obj, fov_deg, symmetry),
+               **topk_recall(eval_set.labels, results, symmetry)}
     metrics["images_per_s"] = len(eval_set.images) / elapsed if elapsed > 0 else None
     return metrics, results
 

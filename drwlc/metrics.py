@@ -36,6 +36,11 @@ matched pairs:
   ``acc_5deg_5cm`` of those within 5 degrees and 5 cm (0.05 scene units, metres): a missed
   object counts as a failure, as in the pose literature.
 
+Top-K recall (`topk_recall`, evaluate): ``top{K}_recall_15deg`` for K in ``TOPK``, the share of
+found objects with one of the detection's first K ``hypotheses`` (its own theta, phi when it has
+none) within 15 degrees of rotation of the truth: the rotation between the two viewpoints, roll 0,
+modulo a declared symmetry (`drwlc.poses.symmetric_rotation_error_deg`).
+
 A value that is undefined (no ground truth, or no object found) is None, JSON null.
 """
 
@@ -49,7 +54,7 @@ import numpy as np
 
 from drwlc.boxes import box_iou
 from drwlc.errors import InputError
-from drwlc.poses import (angle_error, rotation_error_deg, symmetric_rotation_error_deg, symmetric_theta_error,
+from drwlc.poses import (angle_error, c2w_to_Rt, rotation_error_deg, viewpoint_to_c2w, symmetric_rotation_error_deg, symmetric_theta_error,
                          symmetry_period)
 
 MATCH_IOU = 0.5
@@ -270,3 +275,33 @@ def score(labels: dict, results: list[dict], points=None, diameter: float | None
             names = POSE_METRIC_NAMES + (SYMMETRY_POSE_METRIC_NAMES if symmetry_period(symmetry) is not None else ())
             out.update({k: None for k in names})
     return out
+
+
+TOPK = (1, 3, 5)
+TOPK_DEG = 15.0
+
+
+def viewpoint_rotation(theta, phi) -> np.ndarray:
+    """Object-to-camera rotations (..., 3, 3) of viewpoints (degrees) seen centred, roll 0."""
+    return c2w_to_Rt(viewpoint_to_c2w(np.asarray(theta, np.float64), np.asarray(phi, np.float64), 1.0))[0]
+
+
+def topk_recall(labels: dict, results: list[dict], symmetry=None, ks=TOPK, limit: float = TOPK_DEG) -> dict:
+    """``top{K}_recall_15deg`` for each K of `ks` over the found objects (None when none is found)."""
+    found = [(a, p) for a, p in match_poses(labels, results) if p is not None]
+    names = [f"top{k}_recall_{limit:g}deg" for k in ks]
+    if not found:
+        return dict.fromkeys(names)
+    depth = max(ks)
+    # Each found object's first `depth` hypotheses, padded with its last so every row has `depth`.
+    hyps = []
+    for _, p in found:
+        h = [(float(x["theta"]), float(x["phi"])) for x in p.get("hypotheses") or []][:depth]
+        h = h or [(float(p["theta"]), float(p["phi"]))]
+        hyps.append(h + [h[-1]] * (depth - len(h)))
+    h = np.asarray(hyps)                                                       # (n, depth, 2)
+    truth = np.asarray([[float(a["theta"]), float(a["phi"])] for a, _ in found])  # (n, 2)
+    err = symmetric_rotation_error_deg(viewpoint_rotation(h[..., 0], h[..., 1]),
+                                       viewpoint_rotation(truth[:, None, 0], truth[:, None, 1]), symmetry)
+    hit = np.minimum.accumulate(err, axis=1) <= limit                         # (n, depth)
+    return {name: float(hit[:, k - 1].mean()) for name, k in zip(names, ks)}

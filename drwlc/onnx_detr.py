@@ -1,7 +1,7 @@
 """DETR-DR as ONNX: export a checkpoint, and run the exported file with onnxruntime.
 
 `export_onnx` writes the network's last decoder layer (``pred_logits`` (B, Q, K + 1),
-``pred_boxes`` (B, Q, 4), ``pred_pose`` (B, Q, 4): `DETRDR.forward`'s outputs without
+``pred_boxes`` (B, Q, 4), ``pred_pose`` (B, Q, D): `DETRDR.forward`'s outputs without
 ``aux_outputs``) for ``images`` (B, 3, S, S) floats in [0, 1], with a dynamic batch axis, through
 torch's TorchScript exporter (``dynamo=False``: it needs no extra package and handles this
 network exactly; opset `OPSET`). What inference needs besides the weights (model config,
@@ -125,7 +125,8 @@ class OnnxDETR:
     """An exported DETR-DR run by onnxruntime, with the interface `predict` uses of a DETRDR:
     ``config``, ``num_classes``, ``category_ids``, ``categories``, ``fov_deg``, ``render_size``,
     ``trained_steps``, ``meta``; calling it on images (B, 3, S, S) in [0, 1] returns
-    {pred_logits, pred_boxes, pred_pose} as torch tensors; ``decode_pose`` as DETRDR's."""
+    {pred_logits, pred_boxes, pred_pose} as torch tensors; ``decode_pose`` and ``pose_hypotheses``
+    as DETRDR's."""
 
     training = False
 
@@ -142,6 +143,8 @@ class OnnxDETR:
         self.config = dict(info["model_config"])
         self.num_classes = int(self.config["num_classes"])
         self.gamma_ref = float(self.config["gamma_ref"])
+        # A config without pose_head was exported before the bins: a regression (`pose_head`).
+        self.pose_code = pose_code.pose_head(self.config)
         self.category_ids = list(info["category_ids"])
         self.categories = list(info.get("categories", []))
         self.trained_steps = int(info.get("trained_steps", 0))
@@ -173,7 +176,10 @@ class OnnxDETR:
         return {k: torch.from_numpy(v) for k, v in out.items()}
 
     def decode_pose(self, raw: torch.Tensor) -> torch.Tensor:
-        return pose_code.raw_to_pose(raw, self.gamma_ref)
+        return self.pose_code.decode(raw)
+
+    def pose_hypotheses(self, raw: torch.Tensor) -> torch.Tensor:
+        return self.pose_code.hypotheses(raw, int(self.config.get("hypotheses", 1)))
 
 
 def load_onnx(path: str | os.PathLike, threads: int = 1) -> OnnxDETR:

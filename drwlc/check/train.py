@@ -38,13 +38,14 @@ from drwlc.check.criterion import TERMS, CheckCriterion, CheckTargets
 from drwlc.check.views import RenderPool, refresh_steps
 from drwlc.config import from_params, to_dict
 from drwlc.detr.augment import AugmentConfig, augment
-from drwlc.detr.checkpoint import CHECKPOINT_FORMAT, checkpoint_state, read_model_checkpoint
+from drwlc.detr.checkpoint import CHECKPOINT_FORMAT, checkpoint_state, load_weights, read_model_checkpoint
 from drwlc.detr.config import MatcherConfig
 from drwlc.detr.data import xywh_to_normalised_cxcywh
 from drwlc.detr.engine import train_steps
 from drwlc.detr.inference import predict
 from drwlc.detr.matcher import HungarianMatcher
 from drwlc.detr.model import DETRDR
+from drwlc.detr.pose import pose_head
 from drwlc.effects import CameraEffects
 from drwlc.errors import InputError
 from drwlc.io import list_images, read_rgb, write_json
@@ -237,7 +238,7 @@ def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[n
     with Context(cfg.device, cfg.threads, "check.device") as ctx:
         torch.manual_seed(cfg.seed)
         model = DETRDR.from_config(init_state["model_config"])
-        model.load_state_dict(init_state["model"])
+        load_weights(model, init_state, init_checkpoint)
         model.category_ids = list(init_state["category_ids"])
         fingerprint = init_fingerprint(model, tree_path)
         model.to(ctx.device)
@@ -263,7 +264,9 @@ def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[n
         if not cfg.pose_augment:
             aug = replace(aug, enabled=False)
         matcher = HungarianMatcher.from_config(from_params(MatcherConfig, learn_cfg.get("matcher"), "learn.matcher"))
-        criterion = CheckCriterion(cfg, model.num_classes, matcher, gamma_ref).to(ctx.device)
+        # The model's pose head, its code read against the renders' distance as before the bins.
+        pose_code = pose_head({**model.config, "gamma_ref": gamma_ref})
+        criterion = CheckCriterion(cfg, model.num_classes, matcher, gamma_ref, pose_code).to(ctx.device)
         net = model
         if ctx.distributed:
             net = DistributedDataParallel(model, find_unused_parameters=True,

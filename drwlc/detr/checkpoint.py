@@ -13,6 +13,7 @@ import random
 
 import torch
 
+from drwlc.errors import InputError
 from drwlc.training.checkpoint import read_checkpoint
 
 CHECKPOINT_FORMAT = "drwlc-detr-dr/1"
@@ -43,3 +44,17 @@ def _as_python_state(state):
     if isinstance(state, list):
         return tuple(_as_python_state(s) for s in state)
     return state
+
+
+def load_weights(model, state: dict, path) -> None:
+    """The checkpoint's weights into `model` (built from its ``model_config``); InputError naming the
+    file and the pose head when they do not fit, as when a checkpoint of one head type carries the
+    params of the other (``learn.model.pose_head``, ``theta_bins``, ``phi_bins``)."""
+    try:
+        model.load_state_dict(state["model"])
+    except RuntimeError:
+        cfg = model.config
+        head = cfg.get("pose_head", "regress")
+        bins = f", theta_bins={cfg.get('theta_bins')}, phi_bins={cfg.get('phi_bins')}" if head == "bins" else ""
+        raise InputError(f"{path}: its weights do not fit its model config learn.model.pose_head={head}{bins} "
+                         "(a checkpoint of the other head type, or of other bin counts)") from None

@@ -5,9 +5,10 @@ After Hungarian matching, the loss has these terms, each with its own weight:
 * ``ce``: cross-entropy of every query's class, the "no object" class down-weighted
   by ``eos_coef`` (most queries are unmatched);
 * ``bbox``, ``giou``: L1 and generalized-IoU losses of the matched boxes;
-* ``theta``, ``phi``, ``gamma``: L1 losses of the matched queries' raw pose outputs against
-  the targets' pose codes (`drwlc.detr.pose`): (sin, cos) of theta, phi / 90 and
-  log(gamma / gamma_ref).
+* ``theta``, ``phi``, ``gamma``: the pose code's losses of the matched queries' raw pose
+  outputs (``pose_code.losses``): for the regression (`drwlc.detr.pose`) L1 against
+  (sin, cos) of theta, phi / 90 and log(gamma / gamma_ref); for the bins
+  (`drwlc.detr.pose_bins`) soft-label cross-entropy plus the true bin's offset, and L1 of gamma.
 
 A term whose weight is 0 is not computed at all, so detection-only training (pose
 weights 0, e.g. on composites whose pose is unknown) and pose-only training
@@ -27,7 +28,7 @@ import torch.nn.functional as F
 from torch import distributed as dist
 from torch import nn
 
-from drwlc.detr import pose as pose_code
+from drwlc.detr import pose as pose_codes
 from drwlc.detr.box_ops import box_cxcywh_to_xyxy, generalized_box_iou
 from drwlc.detr.matcher import HungarianMatcher
 
@@ -39,12 +40,14 @@ class SetCriterion(nn.Module):
     """weights: one per term of LOSS_TERMS (learn's come from `drwlc.detr.config.LossConfig`)."""
 
     def __init__(self, num_classes: int, matcher: HungarianMatcher, weights: dict, eos_coef: float,
-                 aux: bool, gamma_ref: float):
+                 aux: bool, gamma_ref: float, pose_code=None):
         super().__init__()
         if set(weights) != set(LOSS_TERMS):
             raise ValueError(f"loss weights {sorted(weights)} must name exactly the terms {LOSS_TERMS}")
         self.num_classes, self.matcher, self.weights = num_classes, matcher, weights
         self.aux, self.gamma_ref = aux, gamma_ref
+        # The model's pose code (`DETRDR.pose_code`); None: the regression.
+        self.pose_code = pose_code if pose_code is not None else pose_codes.RegressPose(gamma_ref)
         self.pose_scale = 1.0
         class_weight = torch.ones(num_classes + 1)
         class_weight[-1] = eos_coef
@@ -93,8 +96,7 @@ class SetCriterion(nn.Module):
         return F.cross_entropy(logits.transpose(1, 2), target_classes, self.class_weight.to(logits))
 
     def loss_pose(self, raw: torch.Tensor, targets, matches, num_boxes: float) -> dict:
-        """L1 of the raw pose outputs against the target codes: theta as (sin, cos) (summed over
-        both, the pair not normalised), phi / 90, log-gamma ratio."""
+        """The pose code's per-object terms (theta, phi, gamma), weighted and averaged over the objects."""
         pose = torch.cat([t["pose"][j] for t, (_, j) in zip(targets, matches)]).to(raw)
         weight = torch.cat([t["pose_weight"][j] if "pose_weight" in t else torch.ones(len(j))
                             for t, (_, j) in zip(targets, matches)]).to(raw)
@@ -102,10 +104,7 @@ class SetCriterion(nn.Module):
         # so neither the loss nor its gradient sees a NaN.
         placeholder = torch.tensor([0.0, 45.0, self.gamma_ref]).to(pose)
         pose = torch.where((weight > 0)[:, None], pose, placeholder)
-        # The raw head output, not its `activate`d code (whose (sin, cos) is normalised): see
-        # `drwlc.detr.pose` on why the loss must not normalise. phi and gamma are the same in both.
-        err = (raw - pose_code.encode(pose, self.gamma_ref)).abs()
-        parts = {"theta": err[:, 0] + err[:, 1], "phi": err[:, 2], "gamma": err[:, 3]}
+        parts = self.pose_code.losses(raw, pose)
         return {k: self.weights[k] * (weight * v).sum() / num_boxes for k, v in parts.items() if self.weights[k]}
 
     @staticmethod

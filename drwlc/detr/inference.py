@@ -3,8 +3,11 @@
 Each image is letterboxed to the model's square input size (longer side resized,
 shorter padded with white, the test sets' background), the network runs in
 batches, and each kept query becomes a COCO result
-``{image_id, category_id, bbox [x, y, w, h], score, theta, phi, gamma}`` with the box
-mapped back to the original image's pixels.
+``{image_id, category_id, bbox [x, y, w, h], score, theta, phi, gamma, hypotheses}`` with the
+box mapped back to the original image's pixels; ``hypotheses`` is the detection's top-K
+viewpoints ``[{theta, phi, gamma, p}, ...]``, best first, the first the result's own pose
+(`DETRDR.pose_hypotheses`: K modes of the binned head, the one decoded pose with p = 1 of the
+regression).
 
 On gamma: resizing an image does not move the camera, so the predicted gamma is not
 rescaled. It is the distance at which the training camera (its field of view,
@@ -24,7 +27,7 @@ import torch
 from drwlc.detr.box_ops import box_cxcywh_to_xyxy
 from drwlc.detr.data import letterbox
 from drwlc.detr.model import DETRDR
-from drwlc.detr.checkpoint import read_model_checkpoint
+from drwlc.detr.checkpoint import load_weights, read_model_checkpoint
 from drwlc.errors import InputError
 
 # One object to find: the best query of each image (evaluate, detect and check all keep this).
@@ -37,7 +40,7 @@ def load_model(checkpoint_path: str | Path, device: str | torch.device = "cpu") 
     render description) and from it ``fov_deg`` and ``render_size`` (None when unknown)."""
     state = read_model_checkpoint(checkpoint_path)
     model = DETRDR.from_config(state["model_config"])
-    model.load_state_dict(state["model"])
+    load_weights(model, state, checkpoint_path)
     model.category_ids = list(state["category_ids"])
     model.categories = state.get("categories", [])
     model.trained_steps = int(state["step"])
@@ -87,16 +90,19 @@ def predict(model: DETRDR, images: Sequence[np.ndarray], score_threshold: float 
             scores, labels = probs.max(-1)
             boxes = box_cxcywh_to_xyxy(out["pred_boxes"]) * size
             poses = model.decode_pose(out["pred_pose"])
+            raw = out["pred_pose"]
+            hyps = model.pose_hypotheses(raw.reshape(-1, raw.shape[-1])).reshape(*raw.shape[:2], -1, 4)
             for j, img in enumerate(chunk):
                 results += _image_results(image_ids[start + j], img.shape[:2], boxed[j][1], scores[j].cpu(),
-                                          labels[j].cpu(), boxes[j].cpu(), poses[j].cpu(), category_ids,
-                                          score_threshold, top_k)
+                                          labels[j].cpu(), boxes[j].cpu(), poses[j].cpu(), hyps[j].cpu(),
+                                          category_ids, score_threshold, top_k)
     finally:
         model.train(was_training)
     return results
 
 
-def _image_results(image_id, hw, transform, scores, labels, boxes, poses, category_ids, threshold, top_k) -> list[dict]:
+def _image_results(image_id, hw, transform, scores, labels, boxes, poses, hyps, category_ids, threshold,
+                   top_k) -> list[dict]:
     """The kept queries of one image as COCO results in original pixels."""
     h, w = hw
     r, px, py = transform
@@ -114,7 +120,8 @@ def _image_results(image_id, hw, transform, scores, labels, boxes, poses, catego
         theta, phi, gamma = poses[q].tolist()
         out.append({"image_id": int(image_id), "category_id": int(category_ids[int(labels[q])]),
                     "bbox": [float(x0), float(y0), float(x1 - x0), float(y1 - y0)],
-                    "score": float(scores[q]), "theta": theta, "phi": phi, "gamma": gamma})
+                    "score": float(scores[q]), "theta": theta, "phi": phi, "gamma": gamma,
+                    "hypotheses": [dict(zip(("theta", "phi", "gamma", "p"), h)) for h in hyps[q].tolist()]})
     return out
 
 

@@ -1,8 +1,10 @@
 """DETR-DR: DETR with a viewpoint head.
 
 Per object query the network predicts class logits over K classes plus "no object",
-a box as normalised (cx, cy, w, h) through a sigmoid, and a raw pose vector that
-`drwlc.detr.pose` turns into (theta, phi, gamma). Images enter as floats in [0, 1];
+a box as normalised (cx, cy, w, h) through a sigmoid, and a raw pose vector that the
+model's pose code (``model.pose_code``: `drwlc.detr.pose.RegressPose` or
+`drwlc.detr.pose_bins.BinnedPose`, by ``pose_head``) turns into (theta, phi, gamma) and
+top-K hypotheses. Images enter as floats in [0, 1];
 the network standardises them itself, so callers never need to know its statistics.
 """
 
@@ -48,6 +50,7 @@ class DETRDR(nn.Module):
             raise InputError("learn.model.gamma_ref is null: learn resolves it from its training labels "
                              "(drwlc.detr.train.with_gamma_ref); a model built without them needs a number")
         self.gamma_ref = float(cfg.gamma_ref)
+        self.pose_code = pose_code.pose_head(self.config)
         self.backbone = Backbone(cfg.channels)
         self.input_proj = nn.Conv2d(self.backbone.num_channels, cfg.d_model, 1)
         self.position = PositionEmbeddingSine(cfg.d_model)
@@ -56,7 +59,7 @@ class DETRDR(nn.Module):
         self.query_embed = nn.Embedding(cfg.num_queries, cfg.d_model)
         self.class_head = nn.Linear(cfg.d_model, cfg.num_classes + 1)
         self.box_head = MLP(cfg.d_model, cfg.d_model, 4, 3)
-        self.pose_head = MLP(cfg.d_model, cfg.d_model, 4, 3)
+        self.pose_head = MLP(cfg.d_model, cfg.d_model, self.pose_code.dim, 3)
         # Training scales the pose gradient into the shared features (learn.loss.pose_feature_grad),
         # or keeps it out for a while (0, learn.loss.pose_delay_mode: features).
         self.pose_feature_grad = 1.0
@@ -66,8 +69,10 @@ class DETRDR(nn.Module):
     @classmethod
     def from_config(cls, config: dict | ModelConfig, where: str = "model") -> "DETRDR":
         """A model from a `ModelConfig` or its plain values (a checkpoint's ``model_config``;
-        keys left out take the defaults)."""
+        keys left out take the defaults, but a config without ``pose_head`` predates the bins and
+        is a regression)."""
         if not isinstance(config, ModelConfig):
+            config = {"pose_head": "regress", **config}
             config = from_params(ModelConfig, config, where)
         return cls(config)
 
@@ -76,7 +81,7 @@ class DETRDR(nn.Module):
 
         * pred_logits (B, Q, K + 1): class logits, the last one "no object";
         * pred_boxes (B, Q, 4): normalised (cx, cy, w, h) in (0, 1);
-        * pred_pose (B, Q, 4): raw pose outputs (see `drwlc.detr.pose.raw_to_pose`);
+        * pred_pose (B, Q, D): raw pose outputs (D = ``pose_code.dim``: 4 regressed, 2T + 2P + 1 binned);
         * aux_outputs: the same three for each earlier decoder layer (a list of dicts).
         """
         x = (images - self.pixel_mean) / self.pixel_std
@@ -100,8 +105,13 @@ class DETRDR(nn.Module):
         return frozen + self.pose_feature_grad * (hs - frozen)
 
     def decode_pose(self, raw: torch.Tensor) -> torch.Tensor:
-        """Raw pose outputs (..., 4) -> (theta deg, phi deg, gamma) (..., 3)."""
-        return pose_code.raw_to_pose(raw, self.gamma_ref)
+        """Raw pose outputs (..., D) -> (theta deg, phi deg, gamma) (..., 3)."""
+        return self.pose_code.decode(raw)
+
+    def pose_hypotheses(self, raw: torch.Tensor) -> torch.Tensor:
+        """Raw pose outputs (N, D) -> the top-K viewpoints (N, K', 4) of (theta, phi, gamma, p), best
+        first (K = ``hypotheses``; a regression has K' = 1, p = 1)."""
+        return self.pose_code.hypotheses(raw, int(self.config.get("hypotheses", 1)))
 
 
 def count_parameters(model: nn.Module) -> int:

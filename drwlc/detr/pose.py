@@ -67,3 +67,43 @@ def decode(code: torch.Tensor, gamma_ref: float) -> torch.Tensor:
 def raw_to_pose(raw: torch.Tensor, gamma_ref: float) -> torch.Tensor:
     """Raw head outputs (..., 4) straight to viewpoints (..., 3)."""
     return decode(activate(raw), gamma_ref)
+
+
+class RegressPose:
+    """The regressed code as a pose head of `DETRDR` (the interface `drwlc.detr.pose_bins.BinnedPose`
+    shares): `dim` raw numbers, `losses`, `decode`, `hypotheses`."""
+
+    name = "regress"
+    dim = 4
+
+    def __init__(self, gamma_ref: float):
+        self.gamma_ref = float(gamma_ref)
+
+    def losses(self, raw: torch.Tensor, pose: torch.Tensor) -> dict:
+        """raw (n, 4) and true viewpoints (n, 3) -> per-object L1 terms theta, phi, gamma (n,).
+
+        The raw output, not its `activate`d code (whose (sin, cos) is normalised): see the module
+        docstring on why the loss must not normalise. phi and gamma are the same in both."""
+        err = (raw - encode(pose, self.gamma_ref)).abs()
+        return {"theta": err[:, 0] + err[:, 1], "phi": err[:, 2], "gamma": err[:, 3]}
+
+    def decode(self, raw: torch.Tensor) -> torch.Tensor:
+        """raw (..., 4) -> viewpoints (..., 3)."""
+        return raw_to_pose(raw, self.gamma_ref)
+
+    def hypotheses(self, raw: torch.Tensor, k: int) -> torch.Tensor:
+        """raw (N, 4) -> (N, 1, 4): a regression has one answer, the decoded pose with p = 1."""
+        pose = self.decode(raw)
+        return torch.cat([pose, torch.ones_like(pose[..., :1])], -1)[:, None]
+
+
+def pose_head(config: dict):
+    """The pose code a model config names (``pose_head``: regress or bins): `RegressPose` or
+    `drwlc.detr.pose_bins.BinnedPose`. A config without ``pose_head`` (a checkpoint written before
+    the bins existed) is a regression."""
+    gamma_ref = float(config["gamma_ref"])
+    if config.get("pose_head", "regress") == "regress":
+        return RegressPose(gamma_ref)
+    from drwlc.detr.pose_bins import BinnedPose
+
+    return BinnedPose(config["theta_bins"], config["phi_bins"], config["bin_sigma"], gamma_ref)

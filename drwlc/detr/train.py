@@ -51,6 +51,7 @@ from drwlc.detr.data import Batches, RenderDataset, render_meta
 from drwlc.detr.engine import train_steps
 from drwlc.detr.matcher import HungarianMatcher
 from drwlc.detr.model import DETRDR
+from drwlc.detr.pose import pose_head
 from drwlc.errors import InputError
 from drwlc.io import write_json
 from drwlc.training.checkpoint import json_fingerprint, resume_state, save_checkpoint, weights_fingerprint
@@ -81,7 +82,8 @@ def with_gamma_ref(cfg: LearnConfig, labels: dict) -> LearnConfig:
 
 def build_criterion(cfg: LearnConfig, num_classes: int) -> SetCriterion:
     return SetCriterion(num_classes, HungarianMatcher.from_config(cfg.matcher), weights=cfg.loss.weights(),
-                        eos_coef=cfg.loss.eos_coef, aux=cfg.loss.aux, gamma_ref=cfg.model.gamma_ref)
+                        eos_coef=cfg.loss.eos_coef, aux=cfg.loss.aux, gamma_ref=cfg.model.gamma_ref,
+                        pose_code=pose_head(to_dict(cfg.model)))
 
 
 def train(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir=None, resume: bool = True,

@@ -20,7 +20,8 @@ class RefineConfig:
     iterations: list = knob([6, 5, 2], items=(0, 200))
     per_pivot: int | None = knob(None, 1, 64)  # fine samples a pivot interval in refinement's renders (null: the NeRF's)
     alternative_iterations: int = knob(4, 0, 200)  # first-level steps of the starts other than the detection's
-    finalist_margin: float = knob(0.02, 0.0, 1.0)  # the best other start goes on if its score is within this of the detection's or above
+    finalist_margin: float = knob(0.02, 0.0, 1.0)  # the best other starts go on if their score is within this of the detection's or above
+    finalists: int = knob(1, 0, 16)                # other starts (best first-level score) that go on to the finer levels
     margin: float = knob(0.25, 0.0, 2.0)      # the crop: the box grown by this share of its size on each side
     damping: float = knob(1e-2, 0.0, 1e6)    # Levenberg-Marquardt's initial damping (its step size)
     # Starts where the regression may be wrong: the detector's pose, theta + 180 (front / back
@@ -30,6 +31,7 @@ class RefineConfig:
     flip_start: bool = knob(True)
     pole_start_above: float = knob(60.0, 0.0, 90.0)  # a top-view start when phi exceeds this (90: never)
     query_starts: int = knob(1, 0, 8)               # other queries of the detector tried as starts
+    hypothesis_starts: int = knob(2, 0, 99)         # the detection's next top-K hypotheses (bins head) tried as starts
     # Loss weights: colour (per-channel affine gain and offset fitted each step), image
     # gradients (unchanged by the offset: edges and texture), and the silhouette against the
     # crop's colour segmentation (object colours from inside the render, background from the band).

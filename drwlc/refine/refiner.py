@@ -3,14 +3,15 @@
 From an image, a detection (box and the regression's theta, phi, gamma) and the camera's
 intrinsics:
 
-1. starts: the detection's pose (`drwlc.poses.pose_to_Rt`, at the box centre, roll 0) and
-   the alternatives the regression may have confused with it (theta + 180, the top view, the
-   detector's next queries);
+1. starts: the detection's pose (`drwlc.poses.pose_to_Rt`, at the box centre, roll 0), its
+   next hypotheses (the binned head's other modes, ``hypotheses`` of the result) and the
+   alternatives the head may have confused with it (theta + 180, the top view, the detector's
+   next queries);
 2. each start runs the first (coarse) level: Levenberg-Marquardt steps on the pose
    (`drwlc.refine.crop.step`) against the loss of `drwlc.refine.loss`, with the Jacobians of
    the NerfTree's render of the crop's rays (`Renderer.render_jacobian`, compiled);
-3. the detection's start and the best-scoring other one go on through the finer levels, and
-   the better of the two at the end wins;
+3. the detection's start and the best-scoring `finalists` others go on through the finer
+   levels, and the best at the end wins;
 4. the refined pose is kept only if its score beats the start's (by `min_gain`) at the finest
    level; otherwise the unrefined pose stays, flagged.
 """
@@ -64,6 +65,9 @@ def detection_pose(det: dict, intr: Intrinsics, box=None) -> tuple[np.ndarray, n
 def starts(det: dict, others: list[dict], intr: Intrinsics, cfg: RefineConfig) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """(name, R, t) of the starting poses, the detection's first."""
     out = [("detection", *detection_pose(det, intr))]
+    # The first hypothesis is the detection's own pose; a regression has no others.
+    for k, h in enumerate(det.get("hypotheses", [])[1:1 + cfg.hypothesis_starts]):
+        out.append((f"hypothesis {k + 2}", *detection_pose({**det, **h}, intr)))
     if cfg.flip_start:
         out.append(("theta+180", *detection_pose({**det, "theta": wrap_theta(det["theta"] + 180.0)}, intr)))
     if det["phi"] > cfg.pole_start_above:
@@ -172,9 +176,9 @@ class Refiner:
         coarse = [(name, *self.level(r, t, crops[0], intr, cfg.blur[0],
                                      cfg.iterations[0] if k == 0 else cfg.alternative_iterations))
                   for k, (name, r, t) in enumerate(first)]
-        # The detection's own start goes on, and the best other one if it comes close: a
+        # The detection's own start goes on, and the best others if they come close: a
         # look-alike can win on the coarse level and lose once the details show.
-        finalists = coarse[:1] + [c for c in sorted(coarse[1:], key=lambda c: -c[3].score)[:1]
+        finalists = coarse[:1] + [c for c in sorted(coarse[1:], key=lambda c: -c[3].score)[:cfg.finalists]
                                   if c[3].score >= coarse[0][3].score - cfg.finalist_margin]
         best = None
         for name, r, t, ev in finalists:
