@@ -196,3 +196,16 @@ def test_weight_average_is_the_model_kept_and_resumes_exactly(tree_renderer, lea
                and not torch.equal(a["model"][k], a["train_model"][k])]
     assert changed, "the kept model is the average, not the last weights"
     assert weights_fingerprint(load_model(tmp_path / "a.pt")) != straight["weights_sha256"]
+
+
+def test_check_trains_a_bins_head_model(tree_renderer, tmp_path):
+    learn = tmp_path / "learn.pt"
+    write_learn_checkpoint(learn, {**TINY_MODEL, "pose_head": "bins", "theta_bins": 12, "phi_bins": 3,
+                                   "bin_sigma": 1.0, "hypotheses": 3})
+    out = tmp_path / "check.pt"
+    summary = train_check(small_config(pose_loss="iou+code"), learn, tree_renderer, backgrounds(), out, SIZE, FOV,
+                          RADIUS, progress=False)
+    assert summary["step"] == 4
+    trained, initial = load_model(out), load_model(learn)
+    assert trained.config["pose_head"] == "bins"
+    assert not torch.equal(trained.pose_head.layers[-1].weight, initial.pose_head.layers[-1].weight)
