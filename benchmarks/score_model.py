@@ -6,7 +6,8 @@ For a variant of learn run outside DVC, e.g. with a params file of its own:
 ``python stages/learn.py --params my_params.yaml --labels data/labels/labels.json --watch data/watch
 --out /tmp/variant --resume-dir /tmp/variant_resume --reports /tmp/variant_reports``, then
 ``python benchmarks/score_model.py /tmp/variant/model.pt``. Prints one line a set: mAP, AP50 and
-the theta / phi errors (mean and median, degrees) of the best query of each image.
+the theta / phi errors (mean and median, degrees) of the best query of each image and its top-1, 3, 5
+recall at 15 degrees (`drwlc.metrics.topk_recall`).
 """
 
 from __future__ import annotations
@@ -20,7 +21,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from drwlc.detr.inference import DEFAULT_TOP_K, load_model  # noqa: E402
 from drwlc.evaluate import evaluate_model, load_coco_set  # noqa: E402
 
-KEYS = ("map", "ap50", "theta_mean_deg", "theta_median_deg", "phi_mean_deg", "phi_median_deg")
+KEYS = ("map", "ap50", "theta_mean_deg", "theta_median_deg", "phi_mean_deg", "phi_median_deg", "top1_recall_15deg",
+        "top3_recall_15deg", "top5_recall_15deg")
 
 
 def main(argv=None) -> None:
