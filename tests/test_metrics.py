@@ -90,3 +90,21 @@ def test_pose_median_and_mean_differ():
     m = score(labels, results)
     assert m["theta_median_deg"] == pytest.approx(2.0)
     assert m["theta_mean_deg"] == pytest.approx((1 + 2 + 60) / 3)
+
+
+def test_topk_recall_counts_a_hypothesis_within_15_degrees():
+    from drwlc.metrics import topk_recall
+
+    labels = {"images": [{"id": i, "width": 64, "height": 64} for i in (1, 2)], "categories": [{"id": 1}],
+              "annotations": [{"id": i, "image_id": i, "category_id": 1, "bbox": [0, 0, 10, 10], "theta": 10.0,
+                               "phi": 30.0, "gamma": 1.0} for i in (1, 2)]}
+    hyp = lambda t, p: {"theta": t, "phi": p, "gamma": 1.0, "p": 0.1}  # noqa: E731
+    flipped = {"image_id": 1, "category_id": 1, "bbox": [0, 0, 10, 10], "score": 0.9, "theta": 190.0, "phi": 30.0,
+               "gamma": 1.0, "hypotheses": [hyp(190.0, 30.0), hyp(100.0, 30.0), hyp(12.0, 35.0)]}
+    plain = {"image_id": 2, "category_id": 1, "bbox": [0, 0, 10, 10], "score": 0.9, "theta": 20.0, "phi": 30.0,
+             "gamma": 1.0}  # no hypotheses (a regression's result): its own pose for every K
+    got = topk_recall(labels, [flipped, plain])
+    assert got == {"top1_recall_15deg": 0.5, "top3_recall_15deg": 1.0, "top5_recall_15deg": 1.0}
+    # Modulo a two-fold symmetry the flipped first hypothesis is right.
+    assert topk_recall(labels, [flipped, plain], symmetry=2)["top1_recall_15deg"] == 1.0
+    assert topk_recall(labels, [])["top1_recall_15deg"] is None
