@@ -298,6 +298,7 @@ stages:
       - learn.model.theta_bins
       - learn.model.phi_bins
       - learn.model.bin_sigma
+      - learn.model.bin_logit_scale
       - learn.model.hypotheses
       - learn.steps
       - learn.epochs

@@ -149,6 +149,7 @@ learn:
     theta_bins: 36           # circular theta bins of the bins head (a divisor of 360: 10 degree bins)
     phi_bins: 9              # phi bins over [0, 90] of the bins head (a divisor of 90: 10 degree bins)
     bin_sigma: 1.0           # soft labels: Gaussian width in bins, 0.05-10 (theta wraps: 355 and 5 are neighbours)
+    bin_logit_scale: 1.0     # factor on the bins head's logits, 0.01-1000: unit-scale outputs reach sharp distributions slowly
     hypotheses: 5            # top-K viewpoints each detection carries (1 to theta_bins x phi_bins; regress: always 1)
   steps: 1500                # optimizer steps, when epochs is null
   epochs: null               # passes over the watch renders instead: steps = ceil(epochs x views / batch_size)

@@ -106,4 +106,5 @@ def pose_head(config: dict):
         return RegressPose(gamma_ref)
     from drwlc.detr.pose_bins import BinnedPose
 
-    return BinnedPose(config["theta_bins"], config["phi_bins"], config["bin_sigma"], gamma_ref)
+    return BinnedPose(config["theta_bins"], config["phi_bins"], config["bin_sigma"], gamma_ref,
+                      config.get("bin_logit_scale", 1.0))

@@ -75,17 +75,22 @@ class BinnedPose:
 
     name = "bins"
 
-    def __init__(self, theta_bins: int, phi_bins: int, sigma: float, gamma_ref: float):
+    def __init__(self, theta_bins: int, phi_bins: int, sigma: float, gamma_ref: float, logit_scale: float = 1.0):
         self.t, self.p, self.sigma, self.gamma_ref = int(theta_bins), int(phi_bins), float(sigma), float(gamma_ref)
+        # The head's logit outputs are multiplied by this: soft labels one bin wide have log-odds that
+        # span tens of nats over the circle, which unit-scale outputs reach only slowly (the racecar's
+        # theta logits spanned 5.8 after 600 learn steps, a distribution about 35 degrees wide).
+        self.logit_scale = float(logit_scale)
         self.dim = 2 * self.t + 2 * self.p + 1
         # Hypotheses closer than this many bins in both theta and phi are one mode (`hypotheses`).
         self.nms_radius = 1
 
     def split(self, raw: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        """raw (..., dim) -> theta logits (..., T), theta offsets (..., T), phi logits (..., P),
+        """raw (..., dim) -> theta logits (..., T, times `logit_scale`), theta offsets (..., T), phi logits (..., P),
         phi offsets (..., P), log gamma ratio (...)."""
-        t, p = self.t, self.p
-        return raw[..., :t], raw[..., t:2 * t], raw[..., 2 * t:2 * t + p], raw[..., 2 * t + p:2 * t + 2 * p], raw[..., -1]
+        t, p, s = self.t, self.p, self.logit_scale
+        return (s * raw[..., :t], raw[..., t:2 * t], s * raw[..., 2 * t:2 * t + p], raw[..., 2 * t + p:2 * t + 2 * p],
+                raw[..., -1])
 
     def losses(self, raw: torch.Tensor, pose: torch.Tensor) -> dict:
         """raw (n, dim) and true viewpoints (n, 3) -> per-object terms theta, phi, gamma (n,): the
