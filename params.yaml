@@ -145,11 +145,11 @@ learn:
     num_queries: 4
     num_classes: 1
     gamma_ref: null          # reference distance of the pose code; null: the labels' median gamma (the rig radius)
-    pose_head: bins          # bins: theta / phi classified over bins plus a within-bin offset, top-K hypotheses (drwlc/detr/pose_bins.py); regress: the paper's regression
+    pose_head: regress       # regress: the paper's regression; bins: theta / phi classified over bins plus a within-bin offset, top-K hypotheses (drwlc/detr/pose_bins.py). Racecar, learn alone, 600 steps, clean: regress mAP 0.720, theta median 5.2, top-5 recall 0.71; bins (logit scale 10) 0.575, 7.9, 0.94 (with check: pose_loss iou+code trains the bins)
     theta_bins: 36           # circular theta bins of the bins head (a divisor of 360: 10 degree bins)
     phi_bins: 9              # phi bins over [0, 90] of the bins head (a divisor of 90: 10 degree bins)
     bin_sigma: 1.0           # soft labels: Gaussian width in bins, 0.05-10 (theta wraps: 355 and 5 are neighbours)
-    bin_logit_scale: 1.0     # factor on the bins head's logits, 0.01-1000: unit-scale outputs reach sharp distributions slowly
+    bin_logit_scale: 10.0    # factor on the bins head's logits, 0.01-1000: at 1 the racecar's theta median was 47.6 deg after 600 steps, at 10 7.9
     hypotheses: 5            # top-K viewpoints each detection carries (1 to theta_bins x phi_bins; regress: always 1)
   steps: 1500                # optimizer steps, when epochs is null
   epochs: null               # passes over the watch renders instead: steps = ceil(epochs x views / batch_size)
@@ -216,7 +216,7 @@ check:
   warmup_steps: 20
   weight_decay: 0.0001
   grad_clip: 0.1
-  pose_loss: iou             # iou (the paper's Eq. 5), code (learn's L1) or iou+code
+  pose_loss: iou             # iou (the paper's Eq. 5), code (learn's pose loss of the model's head: L1 of the code; with learn.model.pose_head bins the cross-entropy on the rendered view's bins) or iou+code (use with bins: Eq. 5 on the decoded pose reaches only the offsets)
   loss:                      # weights of the terms (drwlc/check/criterion.py)
     iou: 2.0
     code: 2.0

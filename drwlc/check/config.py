@@ -20,7 +20,7 @@ class CheckLossConfig:
     """Weights of the Checking losses (`drwlc.check.criterion`)."""
 
     iou: float = knob(2.0, 0.0, 1e6)        # the paper's IoU pose loss (Eq. 5)
-    code: float = knob(2.0, 0.0, 1e6)       # learn's L1 of the pose code (pose_loss code or iou+code)
+    code: float = knob(2.0, 0.0, 1e6)       # learn's pose loss of the head (pose_loss code or iou+code)
     gamma: float = knob(2.0, 0.0, 1e6)      # L1 of gamma / gamma_ref
     ce: float = knob(1.0, 0.0, 1e6)
     giou: float = knob(2.0, 0.0, 1e6)
@@ -52,7 +52,10 @@ class CheckConfig:
     warmup_steps: int = knob(20, 0, 10**8)
     weight_decay: float = knob(1e-4, 0.0, 1e6)
     grad_clip: float = knob(0.1, 0.0, 1e6)
-    pose_loss: str = knob("iou", choices=POSE_LOSSES)  # iou (Eq. 5), code (learn's L1) or iou+code
+    # iou (Eq. 5 on the decoded pose), code (learn's pose loss of the model's head: L1 of the regressed
+    # code, or the bins' cross-entropy on the rendered viewpoint's bins) or iou+code (with the bins
+    # head: Eq. 5 alone reaches only the offsets of the best bins, not the classifier)
+    pose_loss: str = knob("iou", choices=POSE_LOSSES)
     loss: CheckLossConfig = knob(CheckLossConfig())
     render_detection: bool = knob(True)     # clean renders train detection too (false: the paper, composites only)
     composite_pose: bool = knob(True)       # composites train the pose branches too (false: the paper, renders only)

@@ -43,11 +43,11 @@ class ModelConfig:
     gamma_ref: float | None = knob(None, 1e-6, None)
     # The pose head (`drwlc.detr.pose.pose_head`): bins (theta and phi classified over bins plus a
     # within-bin offset, `drwlc.detr.pose_bins`) or regress (the paper's regression, `drwlc.detr.pose`).
-    pose_head: str = knob("bins", choices=POSE_HEADS)
+    pose_head: str = knob("regress", choices=POSE_HEADS)
     theta_bins: int = knob(36, 2, 3600)     # circular theta bins (bins head), dividing 360 degrees
     phi_bins: int = knob(9, 1, 900)         # phi bins over [0, 90] (bins head), dividing 90 degrees
     bin_sigma: float = knob(1.0, 0.05, 10.0)  # width of the soft labels' Gaussian, in bins (bins head)
-    bin_logit_scale: float = knob(1.0, 0.01, 1000.0)  # factor on the bins head's logit outputs (`BinnedPose`)
+    bin_logit_scale: float = knob(10.0, 0.01, 1000.0)  # factor on the bins head's logit outputs (`BinnedPose`)
     hypotheses: int = knob(5, 1, 100)       # top-K viewpoints a detection carries (bins head; regress: 1)
 
     @property
