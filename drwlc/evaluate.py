@@ -36,7 +36,7 @@ from drwlc.config import knob
 from drwlc.detr.inference import DEFAULT_TOP_K
 from drwlc.errors import InputError
 from drwlc.io import atomic_dir, atomic_write_text, read_rgb, write_json
-from drwlc.metrics import accumulated_cocoeval, match_poses, score
+from drwlc.metrics import accumulated_cocoeval, match_poses, score, topk_recall
 from drwlc.poses import angle_error, symmetric_theta_error, symmetry_period
 
 SETS = ("paper", "clean", "scenes", "shadows", "photos", "rooms_heldout", "capture_heldout", "capture_composite")
@@ -111,7 +111,8 @@ def evaluate_model(model, eval_set: EvalSet, batch_size: int, score_threshold: f
     results = predict(model, eval_set.images, score_threshold=score_threshold, top_k=top_k,
                       batch_size=batch_size, image_ids=ids)
     elapsed = time.perf_counter() - start
-    metrics = scored(eval_set, results, model, obj, fov_deg, symmetry)
+    metrics = {**scored(eval_set, results, model, obj, fov_deg, symmetry),
+               **topk_recall(eval_set.labels, results, symmetry)}
     metrics["images_per_s"] = len(eval_set.images) / elapsed if elapsed > 0 else None
     return metrics, results
 
@@ -402,6 +403,16 @@ def tables_markdown(metrics: dict, strategy: str | None = None, setting: str = "
             lines.append(f"| {model} | {set_name} | {_fmt(m['theta_mean_deg'])} | {_fmt(m['theta_median_deg'])} | "
                          f"{_fmt(m['theta_sym_mean_deg'])} | {_fmt(m['theta_sym_median_deg'])} | "
                          f"{_fmt(m.get('rot_sym_err_median_deg'))} |")
+    topk_rows = [(model, set_name, m) for model, sets in metrics.items() for set_name, m in sets.items()
+                 if m.get("top1_recall_15deg") is not None]
+    if topk_rows:
+        lines += ["", "## Top-K viewpoint recall", "",
+                  "The share of found objects with one of the detection's first K hypotheses within 15 degrees of",
+                  "rotation of the truth (modulo a declared symmetry; a regression's one pose counts for every K).", "",
+                  "| model | set | top-1 | top-3 | top-5 |", "|---|---|---|---|---|"]
+        for model, set_name, m in topk_rows:
+            lines.append(f"| {model} | {set_name} | {_fmt(m['top1_recall_15deg'])} | {_fmt(m['top3_recall_15deg'])} | "
+                         f"{_fmt(m['top5_recall_15deg'])} |")
     if notes:
         lines += ["", notes]
     return "\n".join(lines) + "\n"
