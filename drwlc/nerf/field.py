@@ -4,7 +4,9 @@ The one interface between fields and the renderer (`Field`):
 
 * ``field.aabb``: (2, 3) box outside which the field is empty;
 * ``field.density(x)``: sigma (N,) for points (N, 3);
-* ``field.query(x)``: (sigma (N,), sh (N, 27)).
+* ``field.query(x)``: (sigma (N,), sh (N, 27));
+* optionally ``field.log_density(x)``: log sigma (N,) without the activation's clamp (the
+  NerfTree has it), which `density_normals` differentiates where present.
 
 `GridField` is the network (multi-resolution dense feature grids over the box, trilinear
 interpolation, a small MLP); `drwlc.nerf.tree.NerfTree` is the baked replacement that
@@ -28,6 +30,26 @@ RAW_SIGMA_MAX = 12.0  # exp(12) ~ 1.6e5: far more than opaque at any step used h
 def density_activation(raw: torch.Tensor) -> torch.Tensor:
     """sigma = exp(raw), clamped above; the tree interpolates raw values and applies this too."""
     return torch.exp(raw.clamp(max=RAW_SIGMA_MAX))
+
+
+def density_normals(field, x: torch.Tensor, eps: float = 1e-8) -> torch.Tensor:
+    """Unit surface normals (N, 3) at points `x` (N, 3), world frame: the negative normalised
+    gradient of log density (density rises into the object, so this points out of it); zero
+    where the gradient vanishes (empty space). Differentiated by autograd in `x` (the tree's
+    trilinear interpolation and the network's grids are differentiable there); the result is
+    detached: normals carry no gradient to a pose."""
+    with torch.enable_grad():
+        xg = x.detach().requires_grad_(True)
+        if hasattr(field, "log_density"):
+            log_sigma = field.log_density(xg)
+        else:
+            # The log keeps the direction but not the vanishing scale of a saturated density.
+            log_sigma = torch.log(field.density(xg).clamp(min=1e-30))
+        (g,) = torch.autograd.grad(log_sigma.sum(), xg, allow_unused=True)
+    if g is None:
+        return torch.zeros_like(x)
+    norm = g.norm(dim=-1, keepdim=True)
+    return torch.where(norm > eps, -g / norm.clamp(min=eps), torch.zeros_like(g))
 
 
 class Field(Protocol):

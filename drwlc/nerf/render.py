@@ -9,6 +9,11 @@
 * outputs are a `RenderResult` with ``rgb`` (N, H, W, 3) in [0, 1], ``alpha`` (N, H, W) the
   accumulated opacity, and ``depth`` (N, H, W) the expected z-depth (distance along the
   camera's viewing axis, as the simulator's depth) of what the ray meets, 0 where alpha is 0;
+* with ``normals=True`` also ``normals`` (N, H, W, 3): world-frame surface normals (the negative
+  normalised density gradient, `drwlc.nerf.field.density_normals`) composited with the render
+  weights, so their length is at most alpha (normalise before shading; `drwlc.nerf.relight`
+  does). Normal maps always take the torch path (the compiled marcher has no normals) and
+  carry no gradient; renders without them are unchanged;
 * autograd is on exactly when the pose input is a tensor that requires grad (or when
   ``grad=True``): then the images are differentiable with respect to the pose. Otherwise the
   fast path runs: for a NerfTree the compiled ray marcher (`drwlc.nerf.march`, falling back
@@ -26,6 +31,7 @@ import numpy as np
 import torch
 
 from drwlc.nerf import march
+from drwlc.nerf.field import density_normals
 from drwlc.nerf.rays import Intrinsics, camera_rays
 from drwlc.nerf.sampling import packed_weights, pivotal_samples, ray_bounds, ray_sum, valid_samples
 from drwlc.nerf.sh import sh_basis, sh_to_rgb
@@ -55,12 +61,13 @@ class RenderResult:
     alpha: torch.Tensor  # (N, H, W)
     depth: torch.Tensor  # (N, H, W)
     stats: dict
+    normals: torch.Tensor | None = None  # (N, H, W, 3) world frame, length <= alpha; only when asked
 
     def __getitem__(self, key):
         return getattr(self, key)
 
     def keys(self):
-        return ("rgb", "alpha", "depth")
+        return ("rgb", "alpha", "depth") if self.normals is None else ("rgb", "alpha", "depth", "normals")
 
 
 def _background(bg, dtype=torch.float32) -> torch.Tensor:
@@ -93,15 +100,16 @@ class Renderer:
 
     # ---- rays ---------------------------------------------------------------------------
     def render_rays(self, o: torch.Tensor, d: torch.Tensor, background=None, zscale=None,
-                    t_lo=None, t_hi=None, train: bool = False, generator=None) -> dict:
+                    t_lo=None, t_hi=None, train: bool = False, generator=None, normals: bool = False) -> dict:
         """Render rays (R, 3) with unit directions: rgb (R, 3), alpha (R,), depth (R,) (z-depth
         if `zscale` (R,) is given, else distance along the ray). `t_lo`, `t_hi` (R,) optionally
-        bound where each ray is marched (`sampling.ray_bounds`)."""
+        bound where each ray is marched (`sampling.ray_bounds`). With `normals`, also
+        ``normals`` (R, 3): the weight-composited world-frame surface normals (torch path)."""
         s = self.sampling
         n = o.shape[0]
         bg = self.background if background is None else _background(background)
         wants_grad = torch.is_grad_enabled() and (o.requires_grad or d.requires_grad)
-        if not train and not wants_grad and self.compiled():
+        if not train and not wants_grad and not normals and self.compiled():
             return march.render_rays(self._arrays(), s, o, d, bg, zscale, t_lo, t_hi)
         coarse = valid_samples(self.occupancy, o, d, s.step, s.near, t_lo, t_hi, jitter=train, generator=generator)
         with torch.no_grad():
@@ -118,23 +126,30 @@ class Renderer:
             alpha = ray_sum(w, fine.ray, n)
             rgb = ray_sum(w[:, None] * rgb_s, fine.ray, n)
             tsum = ray_sum(w * fine.t, fine.ray, n)
+            if normals:
+                normal = ray_sum(w.detach()[:, None] * density_normals(self.field, pos), fine.ray, n)
         else:
             alpha = o.new_zeros(n) + 0.0 * o.sum()
             rgb = o.new_zeros(n, 3) + 0.0 * o.sum()
             tsum = o.new_zeros(n)
+            normal = o.new_zeros(n, 3)
         rgb = rgb + (1.0 - alpha)[:, None] * bg.to(rgb.dtype)
         depth = torch.where(alpha > 1e-4, tsum / alpha.clamp(min=1e-4), torch.zeros_like(tsum))
         if zscale is not None:
             depth = depth * zscale
-        return {"rgb": rgb, "alpha": alpha, "depth": depth,
-                "n_coarse": coarse.count, "n_fine": fine.count}
+        out = {"rgb": rgb, "alpha": alpha, "depth": depth, "n_coarse": coarse.count, "n_fine": fine.count}
+        if normals:
+            out["normals"] = normal
+        return out
 
     # ---- views --------------------------------------------------------------------------
     def render_c2w(self, c2w, size, fov_deg: float | None = None, batch_size: int = 8, background=None,
-                   intrinsics: Intrinsics | None = None, grad: bool | None = None) -> RenderResult:
+                   intrinsics: Intrinsics | None = None, grad: bool | None = None,
+                   normals: bool = False) -> RenderResult:
         """Render cameras (N, 4, 4) at `size` (int, or (width, height)) with horizontal
         field of view `fov_deg`, or explicit `intrinsics`. `batch_size` cameras go through the
-        torch path at a time; the compiled path renders all N in one call."""
+        torch path at a time; the compiled path renders all N in one call. `normals` adds the
+        normal map (N, H, W, 3) (torch path)."""
         if intrinsics is None:
             if fov_deg is None:
                 raise ValueError("render_c2w needs fov_deg or intrinsics")
@@ -145,12 +160,12 @@ class Renderer:
         if grad is None:
             grad = c2w_t.requires_grad
         c2w_t = c2w_t.to(torch.float32)
-        if not grad and self.compiled():
+        if not grad and not normals and self.compiled():
             # All cameras in one call; rays start at the box entry (no ray_bounds needed).
             bg = self.background if background is None else _background(background)
             rgb, alpha, depth, (nc, nf) = march.render_views(self._arrays(), self.sampling, c2w_t, intrinsics, bg)
             return RenderResult(rgb, alpha, depth, {"coarse_samples": nc, "fine_samples": nf})
-        outs = {"rgb": [], "alpha": [], "depth": []}
+        outs = {"rgb": [], "alpha": [], "depth": [], "normals": []}
         stats = {"coarse_samples": 0, "fine_samples": 0}
         h, w = intrinsics.height, intrinsics.width
         with torch.set_grad_enabled(grad):
@@ -161,13 +176,16 @@ class Renderer:
                 lo, hi = ray_bounds(self.occupancy, cams, intrinsics, self.sampling.near, self.sampling.bounds_pool)
                 r = self.render_rays(o.reshape(-1, 3), d.reshape(-1, 3), background,
                                      zscale=zs.reshape(1, -1).expand(b, -1).reshape(-1),
-                                     t_lo=lo.reshape(-1), t_hi=hi.reshape(-1))
+                                     t_lo=lo.reshape(-1), t_hi=hi.reshape(-1), normals=normals)
                 outs["rgb"].append(r["rgb"].reshape(b, h, w, 3))
                 outs["alpha"].append(r["alpha"].reshape(b, h, w))
                 outs["depth"].append(r["depth"].reshape(b, h, w))
+                if normals:
+                    outs["normals"].append(r["normals"].reshape(b, h, w, 3))
                 stats["coarse_samples"] += r["n_coarse"]
                 stats["fine_samples"] += r["n_fine"]
-        return RenderResult(torch.cat(outs["rgb"]), torch.cat(outs["alpha"]), torch.cat(outs["depth"]), stats)
+        return RenderResult(torch.cat(outs["rgb"]), torch.cat(outs["alpha"]), torch.cat(outs["depth"]), stats,
+                            torch.cat(outs["normals"]) if normals else None)
 
     def render_jacobian(self, o, d, dO, dD, background=None):
         """Rays o, d (R, 3) (unit d) and their derivatives dO, dD (R, 3, P) with respect to P
@@ -192,12 +210,14 @@ class Renderer:
         return r["rgb"].detach(), r["alpha"].detach(), torch.stack(grads[:3], 1), grads[3]
 
     def render_viewpoints(self, viewpoints, size, fov_deg: float, batch_size: int = 8, background=None,
-                          intrinsics: Intrinsics | None = None, grad: bool | None = None) -> RenderResult:
-        """Render viewpoints (N, 3) of (theta, phi, gamma) in degrees / scene units."""
+                          intrinsics: Intrinsics | None = None, grad: bool | None = None,
+                          normals: bool = False) -> RenderResult:
+        """Render viewpoints (N, 3) of (theta, phi, gamma) in degrees / scene units (`normals`:
+        as `render_c2w`)."""
         vp = viewpoints if isinstance(viewpoints, torch.Tensor) else torch.as_tensor(np.asarray(viewpoints, dtype=np.float64))
         vp = vp.reshape(-1, 3)
         if grad is None:
             grad = vp.requires_grad
         with torch.set_grad_enabled(grad):
             c2w = viewpoint_to_c2w(vp[:, 0], vp[:, 1], vp[:, 2])
-        return self.render_c2w(c2w, size, fov_deg, batch_size, background, intrinsics, grad)
+        return self.render_c2w(c2w, size, fov_deg, batch_size, background, intrinsics, grad, normals)

@@ -129,6 +129,14 @@ class NerfTree:
         raw = (self.sigma_pool[idx] * w).sum(-1)
         return torch.where(valid, density_activation(raw), torch.zeros_like(raw))
 
+    def log_density(self, x: torch.Tensor) -> torch.Tensor:
+        """log sigma (N,): the interpolated raw density without the activation's clamp (so its
+        gradient, hence `drwlc.nerf.field.density_normals`, survives in opaque voxels);
+        RAW_EMPTY outside the occupied bricks."""
+        idx, w, valid = self._locate(x)
+        raw = (self.sigma_pool[idx] * w).sum(-1)
+        return torch.where(valid, raw, torch.full_like(raw, RAW_EMPTY))
+
     def query(self, x: torch.Tensor):
         idx, w, valid = self._locate(x)
         raw = (self.sigma_pool[idx] * w).sum(-1)
