@@ -185,6 +185,8 @@ stages:
         cache: false
     - reports/nerf_fit/heldout.png:
         cache: false
+    - reports/nerf_fit/relit.png:
+        cache: false
 
   watch:
     cmd: >-

@@ -94,7 +94,7 @@ nerf_fit:
   tree_subdiv: 3             # NerfTree fine voxels per coarse voxel along each axis
   tree_visibility: 0.001     # coarse voxels no rig view weighs above this are not baked
   report_batch: 8            # views a render call in the held-out report
-  figure_count: 6            # held-out views in reports/nerf_fit/heldout.png
+  figure_count: 6            # held-out views in reports/nerf_fit/heldout.png (0: neither it nor relit.png)
 
 watch:
   # loop: theta_step x phi_step grid (the paper's loops); helix: one spiral; random: uniform draws

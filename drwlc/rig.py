@@ -12,6 +12,8 @@ The rig radius is resolved once, here (``capture.radius``: a number, or ``auto``
 rig to the object's bounding sphere, `CaptureConfig.rig_radius`), and recorded in
 ``<rig>/transforms.json`` as ``rig_radius``: watch, check, learn's pose code, the test sets and
 the backgrounds read it there (`drwlc.poses.rig_geometry`) instead of re-deriving it.
+The light the simulated rig was captured under is recorded there too (``lighting``), so a
+render of the fitted NeRF can be relit (`drwlc.nerf.relight`); an imported capture has none.
 
 `import_capture` validates a user's folder (nerfstudio / instant-ngp transforms.json, images of
 any size and camera, masks in the alpha channel or ``masks/``) and writes it into the same
@@ -21,7 +23,7 @@ any size and camera, masks in the alpha channel or ``masks/``) and writes it int
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -122,7 +124,9 @@ def simulate_capture(cfg: CaptureConfig, rig_dir: Path, gt_dir: Path) -> Transfo
                 gt.add_annotation(image_id, box, theta, phi, gamma)
         transforms = Transforms(camera_angle_x=math.radians(cfg.fov_deg), frames=frames)
         write_transforms(rig_tmp / "transforms.json", transforms,
-                         extra={"rig_radius": radius, "object_radius": sim.bounding_radius, "source": "simulate"})
+                         extra={"rig_radius": radius, "object_radius": sim.bounding_radius, "source": "simulate",
+                                # the light baked into the images, for relighting (`drwlc.nerf.relight.rig_light`)
+                                "lighting": asdict(cfg.lighting())})
         gt.write(gt_tmp / "boxes.json")
     return transforms
 

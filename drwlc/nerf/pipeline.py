@@ -3,7 +3,8 @@
 Nothing is written under `out` or the metrics / figure paths unless every step succeeds:
 the fitted folder is assembled in a temporary directory and renamed into place, the metrics
 and figure are written by atomic renames after it. The only thing a failed run leaves is
-the resumable checkpoint in `resume_dir`, which is not an output.
+the resumable checkpoint in `resume_dir`, which is not an output. The figures: held-out views
+(heldout.png) and one rig view relit under four lights (relit.png, `drwlc.nerf.relight`).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from drwlc.io import atomic_dir, write_json
 from drwlc.nerf.artifact import write_artifact
 from drwlc.nerf.config import NerfFitConfig
 from drwlc.nerf.data import load_capture
+from drwlc.nerf.relight import relit_figure, rig_light
 from drwlc.nerf.report import evaluate, heldout_available, heldout_figure, load_heldout
 from drwlc.nerf.train import bake_tree, clear_checkpoint, fit, select_device
 from drwlc.training.log import write_curve
@@ -37,6 +39,7 @@ def run_nerf_fit(cfg: NerfFitConfig, rig, heldout, out, reports, resume_dir, pro
     capture = load_capture(rig, cfg.min_frames, cfg.centre_tolerance)
     # Check the held-out set before spending minutes on the fit.
     held = load_heldout(heldout) if heldout_available(heldout) else None
+    capture_light = rig_light(rig)  # the light baked into the capture, for relit.png
 
     resume = Path(resume_dir)
     result = fit(capture, cfg, resume_dir=resume, progress=progress)
@@ -88,6 +91,10 @@ def run_nerf_fit(cfg: NerfFitConfig, rig, heldout, out, reports, resume_dir, pro
         metrics["note"] = f"{heldout}: no ground truth (real capture); held-out metrics skipped"
         for stale in ("heldout.png", "heldout_per_view.json"):
             (reports / stale).unlink(missing_ok=True)
+    if cfg.figure_count > 0:
+        metrics.update(relit_figure(tree_r, capture.c2w, capture.intrinsics, capture_light, reports / "relit.png"))
+    else:
+        (reports / "relit.png").unlink(missing_ok=True)
     metrics["stage_seconds"] = round(time.perf_counter() - t0, 1)
     write_json(reports / "metrics.json", metrics)
     clear_checkpoint(resume)

@@ -169,7 +169,7 @@ FIGURE_LIGHTS = (
 
 def figure_camera(c2w: torch.Tensor, azimuth: float = 40.0, elevation: float = 30.0) -> int:
     """Index of the camera (N, 4, 4) nearest the (azimuth, elevation) in degrees about the
-    cameras' mean position's origin (a three-quarter view for the figure)."""
+    origin, the rig centre (a three-quarter view for the figure)."""
     pos = c2w[:, :3, 3].double()
     r = pos.norm(dim=-1).clamp(min=1e-9)
     elev = torch.rad2deg(torch.asin((pos[:, 2] / r).clamp(-1, 1)))
@@ -179,19 +179,36 @@ def figure_camera(c2w: torch.Tensor, azimuth: float = 40.0, elevation: float = 3
     return int(torch.argmin((elev - elevation).abs() + daz * math.cos(math.radians(elevation))))
 
 
+def _object_window(alpha: torch.Tensor, margin: float = 0.15) -> tuple[slice, slice]:
+    """A square window (rows, cols) around the pixels of alpha (H, W) > 0.05, plus `margin` of
+    its side (the whole image when nothing is there): the object is small in a rig view."""
+    h, w = alpha.shape
+    ys, xs = torch.nonzero(alpha > 0.05, as_tuple=True)
+    if ys.numel() == 0:
+        return slice(0, h), slice(0, w)
+    cy, cx = (float(ys.min()) + float(ys.max())) / 2.0, (float(xs.min()) + float(xs.max())) / 2.0
+    half = min(max(float(ys.max() - ys.min()), float(xs.max() - xs.min())) * (0.5 + margin) + 1.0, h / 2.0, w / 2.0)
+    y0 = int(round(min(max(cy - half, 0.0), h - 2 * half)))
+    x0 = int(round(min(max(cx - half, 0.0), w - 2 * half)))
+    side = int(round(2 * half))
+    return slice(y0, y0 + side), slice(x0, x0 + side)
+
+
 @torch.no_grad()
 def relit_figure(renderer, c2w: torch.Tensor, intrinsics, rig: Light, path, lights=FIGURE_LIGHTS) -> dict:
-    """One view (c2w (4, 4)) of `renderer`: its normal map, then relit under the rig's light and
-    each of `lights`, written to `path` (PNG, atomically). Returns the PSNR (dB) of the relit
-    render under the rig's light against the baked render ({"rig_relit_psnr": ...})."""
+    """One view of `renderer` from the camera of `c2w` (N, 4, 4) nearest a three-quarter view
+    (`figure_camera`): its normal map, then relit under the rig's light and each of `lights`,
+    written to `path` (PNG, atomically). Returns the PSNR (dB) of the relit render under the
+    rig's light against the baked render ({"relit_rig_vs_baked_psnr": ...})."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     bg = renderer.background
-    out = renderer.render_c2w(torch.as_tensor(c2w, dtype=torch.float32).reshape(1, 4, 4), None,
-                              intrinsics=intrinsics, normals=True)
+    cams = torch.as_tensor(c2w, dtype=torch.float32).reshape(-1, 4, 4)
+    cam = cams[figure_camera(cams)]
+    out = renderer.render_c2w(cam[None], None, intrinsics=intrinsics, normals=True)
     rgb, alpha, normals = out.rgb[0].clamp(0, 1), out.alpha[0], out.normals[0]
     panels = [("normals", (0.5 + 0.5 * _unit(normals)) * alpha[..., None] + (1.0 - alpha[..., None]) * bg)]
     same = relight_with(rgb, alpha, normals, rig, rig, bg)
@@ -199,9 +216,10 @@ def relit_figure(renderer, c2w: torch.Tensor, intrinsics, rig: Light, path, ligh
     psnr = -10.0 * math.log10(mse)
     panels.append((f"rig's light ({psnr:.0f} dB vs baked)", same))
     panels += [(name, relight_with(rgb, alpha, normals, light, rig, bg)) for name, light in lights]
+    rows, cols = _object_window(alpha)
     fig, axes = plt.subplots(1, len(panels), figsize=(2.0 * len(panels), 2.35), squeeze=False)
     for ax, (title, img) in zip(axes[0], panels):
-        ax.imshow(img.clamp(0, 1).numpy())
+        ax.imshow(img[rows, cols].clamp(0, 1).numpy())
         ax.set_title(title, fontsize=7)
         ax.axis("off")
     fig.suptitle("nerf_fit: the NerfTree relit (albedo = baked colour / rig shading)", fontsize=8)
@@ -212,4 +230,4 @@ def relit_figure(renderer, c2w: torch.Tensor, intrinsics, rig: Light, path, ligh
     fig.savefig(tmp, dpi=110)
     plt.close(fig)
     tmp.replace(path)
-    return {"rig_relit_psnr": round(psnr, 2)}
+    return {"relit_rig_vs_baked_psnr": round(psnr, 2)}

@@ -12,7 +12,8 @@
 * with ``normals=True`` also ``normals`` (N, H, W, 3): world-frame surface normals (the negative
   normalised density gradient, `drwlc.nerf.field.density_normals`) composited with the render
   weights, so their length is at most alpha (normalise before shading; `drwlc.nerf.relight`
-  does). Normal maps always take the torch path (the compiled marcher has no normals) and
+  does). The gradient is taken by central differences one coarse occupancy voxel apart
+  (`Renderer.normal_step`; the best of the steps measured on the demo tree). Normal maps always take the torch path (the compiled marcher has no normals) and
   carry no gradient; renders without them are unchanged;
 * autograd is on exactly when the pose input is a tensor that requires grad (or when
   ``grad=True``): then the images are differentiable with respect to the pose. Otherwise the
@@ -78,13 +79,18 @@ def _background(bg, dtype=torch.float32) -> torch.Tensor:
 
 
 class Renderer:
-    """Valid + pivotal sampling and compositing of a `Field` (see `drwlc.nerf.field`)."""
+    """Valid + pivotal sampling and compositing of a `Field` (see `drwlc.nerf.field`).
 
-    def __init__(self, field, occupancy, sampling: SamplingConfig, background=None):
+    `normal_step`: the central-difference step of normal maps in scene units (None: one
+    coarse voxel of `occupancy`; 0: the exact autograd gradient; `density_normals`)."""
+
+    def __init__(self, field, occupancy, sampling: SamplingConfig, background=None,
+                 normal_step: float | None = None):
         self.field = field
         self.occupancy = occupancy
         self.sampling = sampling
         self.background = _background(background)
+        self.normal_step = float(occupancy.voxel.min()) if normal_step is None else float(normal_step)
 
     def parameters(self):
         """The field's parameters (none for a NerfTree; frozen for a loaded network)."""
@@ -127,7 +133,7 @@ class Renderer:
             rgb = ray_sum(w[:, None] * rgb_s, fine.ray, n)
             tsum = ray_sum(w * fine.t, fine.ray, n)
             if normals:
-                normal = ray_sum(w.detach()[:, None] * density_normals(self.field, pos), fine.ray, n)
+                normal = ray_sum(w.detach()[:, None] * density_normals(self.field, pos, self.normal_step), fine.ray, n)
         else:
             alpha = o.new_zeros(n) + 0.0 * o.sum()
             rgb = o.new_zeros(n, 3) + 0.0 * o.sum()
