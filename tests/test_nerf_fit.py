@@ -72,6 +72,20 @@ def test_tree_render_matches_network_render(toy):
     assert float(((a.alpha > 0.5) ^ (b.alpha > 0.5)).float().mean()) < 0.01
 
 
+def test_fitted_sphere_normals_point_outward_and_relit_figure(toy):
+    from test_nerf_relight import normal_errors
+
+    d, m, vp = toy
+    err = normal_errors(load_renderer(d / "nerf"), vp, 32, min_length=0.8)  # a soft fitted surface
+    # The toy fit (120 steps) leaves its surface bumpy, so a looser bound than the baked analytic
+    # sphere's (test_nerf_relight): measured mean 10.2, median 7.9, 95th percentile 22.6 degrees.
+    print(f"fitted sphere normals: mean {float(err.mean()):.2f}, median {float(err.median()):.2f}, "
+          f"95% {float(err.quantile(0.95)):.2f} deg")
+    assert float(err.median()) < 10.0 and float(err.mean()) < 14.0
+    # The toy capture records no light: the uniform assumption, so the rig-light relit view is the render.
+    assert (d / "reports" / "relit.png").stat().st_size > 0 and m["relit_rig_vs_baked_psnr"] > 60.0
+
+
 def test_real_capture_without_ground_truth_skips_heldout_metrics(toy, tmp_path):
     d, _, _ = toy
     (tmp_path / "heldout").mkdir()

@@ -40,7 +40,7 @@ def surface_normals(out, viewpoints, size=SIZE, fov=FOV):
     return torch.nn.functional.normalize(p, dim=-1)
 
 
-def normal_errors(renderer, viewpoints=VIEWS, size=SIZE):
+def normal_errors(renderer, viewpoints=VIEWS, size=SIZE, min_length=0.9):
     """Angles (degrees) between the normal map and the sphere's normal on the solid pixels."""
     out = renderer.render_viewpoints(viewpoints, size, FOV, normals=True)
     assert out.normals.shape == (len(viewpoints), size, size, 3) and not out.normals.requires_grad
@@ -48,7 +48,7 @@ def normal_errors(renderer, viewpoints=VIEWS, size=SIZE):
     assert int(solid.sum()) > 100
     n = out.normals.reshape(-1, 3)
     # Composited unit normals: about unit length on the surface, nothing on the background.
-    assert float(n[solid].norm(dim=-1).mean()) > 0.9
+    assert float(n[solid].norm(dim=-1).mean()) > min_length
     empty = out.alpha.reshape(-1) < 1e-3
     assert empty.any() and float(n[empty].norm(dim=-1).max()) < 1e-2
     return angle_deg(n[solid], surface_normals(out, viewpoints, size)[solid])
