@@ -8,7 +8,9 @@ params.yaml: light_direction, ambient 0.6, diffuse 0.35, specular 0.05, shadows 
 under each light of `drwlc.nerf.relight.FIGURE_LIGHTS` that TinyRenderer can draw (white
 ambient), and the tree (torch path, with normals). Reports, per light, the PSNR (dB, whole
 image) against the simulator of the baked render (the rig's light left in) and of the relit
-one, and the PSNR of the rig-light relit render against the baked render. Prints JSON.
+one, and the PSNR of the rig-light relit render against the baked render (whole image, and
+on the object's pixels only: tree alpha > 0.5). The rig's light is params.yaml's default
+(`drwlc.nerf.relight.RIG_DEFAULT`). Prints JSON.
 """
 
 from __future__ import annotations
@@ -52,7 +54,10 @@ def main(argv=None) -> dict:
     rgb, alpha, normals = out.rgb.clamp(0, 1), out.alpha, out.normals
     rig = RIG_DEFAULT
     lights = [("rig", rig)] + [(name, l) for name, l in FIGURE_LIGHTS if l.ambient_colour == (1.0, 1.0, 1.0)]
-    rows = {"rig_relit_vs_baked_psnr": psnr(relight_with(rgb, alpha, normals, rig, rig), rgb)}
+    same = relight_with(rgb, alpha, normals, rig, rig)
+    solid = alpha > 0.5
+    rows = {"rig_relit_vs_baked_psnr": round(psnr(same, rgb), 2),
+            "rig_relit_vs_baked_object_psnr": round(psnr(same[solid], rgb[solid]), 2)}
     with Simulator(DEFAULT_OBJECT) as sim:
         for name, light in lights:
             sim_light = Lighting(direction=light.direction, color=light.colour, ambient=light.ambient,
@@ -61,7 +66,6 @@ def main(argv=None) -> dict:
             relit = relight_with(rgb, alpha, normals, light, rig)
             rows[name] = {"baked_vs_sim_psnr": round(psnr(rgb, truth), 2),
                           "relit_vs_sim_psnr": round(psnr(relit, truth), 2)}
-    rows["rig_relit_vs_baked_psnr"] = round(rows["rig_relit_vs_baked_psnr"], 2)
     print(json.dumps(rows, indent=1))
     return rows
 

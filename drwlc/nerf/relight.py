@@ -11,7 +11,7 @@ factor, neither modelled here: both stay in the albedo estimate, so self-shadowe
 keep some of the rig's darkening). Given a render's colour, alpha and normal map
 (``render_c2w(..., normals=True)``), `albedo` takes the background out of the composite
 (rgb = alpha * c + (1 - alpha) * background), divides the rig's shading out and clamps to
-[0, 1]; `relight` shades that albedo under a new `Light` and composites it back. Under the rig's
+[0, 1] (`MAX_ALBEDO`); `relight` shades that albedo under a new `Light` and composites it back. Under the rig's
 own light `relight` returns the render itself except where the clamp bit (albedo > 1: the
 colour is brighter than the rig's shading of that normal explains).
 
@@ -40,6 +40,11 @@ from drwlc.io import read_json
 
 WHITE = (1.0, 1.0, 1.0)
 MIN_ALPHA = 1e-3  # below this a pixel holds no surface to take an albedo from
+# The albedo ceiling: 1 is physical, and measured on the demo tree (benchmarks/relight.py) no
+# worse than none: a low light from the other side 26.62 dB against the simulator (1.67, i.e.
+# no ceiling under the rig's ambient 0.6: 26.49), overhead 27.38 (27.50); the rig's own light
+# then reproduces the baked object pixels at 33.8 dB instead of exactly.
+MAX_ALBEDO = 1.0
 
 
 @dataclass(frozen=True)
@@ -121,39 +126,42 @@ def shading(normals: torch.Tensor, light: Light) -> torch.Tensor:
             + light.diffuse * lambert * torch.tensor(light.colour, dtype=n.dtype))
 
 
-def albedo(rgb, alpha, normals, rig: Light, background=WHITE) -> torch.Tensor:
-    """Albedo estimate (..., 3) in [0, 1] of a render: rgb (..., 3) composited on `background`,
-    alpha (...), normals (...,  3), with the rig's shading divided out; 0 where alpha < 1e-3."""
+def albedo(rgb, alpha, normals, rig: Light, background=WHITE, max_albedo: float = MAX_ALBEDO) -> torch.Tensor:
+    """Albedo estimate (..., 3) in [0, max_albedo] of a render: rgb (..., 3) composited on
+    `background`, alpha (...), normals (..., 3), with the rig's shading divided out; 0 where
+    alpha < 1e-3."""
     rgb, alpha, normals = (torch.as_tensor(np.asarray(v) if not isinstance(v, torch.Tensor) else v).float()
                            for v in (rgb, alpha, normals))
     bg = torch.as_tensor(background, dtype=rgb.dtype).reshape(-1).expand(3)
     a = alpha[..., None]
     surface = (rgb - (1.0 - a) * bg) / a.clamp(min=MIN_ALPHA)
     s = shading(normals, rig).clamp(min=1e-3)
-    return torch.where(a >= MIN_ALPHA, (surface / s).clamp(0.0, 1.0), torch.zeros_like(rgb))
+    return torch.where(a >= MIN_ALPHA, (surface / s).clamp(0.0, max_albedo), torch.zeros_like(rgb))
 
 
-def relight_with(rgb, alpha, normals, light: Light, rig: Light, background=WHITE) -> torch.Tensor:
+def relight_with(rgb, alpha, normals, light: Light, rig: Light, background=WHITE,
+                 max_albedo: float = MAX_ALBEDO) -> torch.Tensor:
     """`relight` with the new light as a `Light` (e.g. one with a coloured ambient term)."""
     light = light.checked()
     a = torch.as_tensor(np.asarray(alpha) if not isinstance(alpha, torch.Tensor) else alpha).float()[..., None]
-    alb = albedo(rgb, alpha, normals, rig, background)
+    alb = albedo(rgb, alpha, normals, rig, background, max_albedo)
     n = torch.as_tensor(np.asarray(normals) if not isinstance(normals, torch.Tensor) else normals).float()
     bg = torch.as_tensor(background, dtype=alb.dtype).reshape(-1).expand(3)
     return (a * alb * shading(n, light) + (1.0 - a) * bg).clamp(0.0, 1.0)
 
 
 def relight(rgb, alpha, normals, light_dir, ambient: float = 0.6, diffuse: float = 0.35, colour=WHITE, *,
-            rig: Light, background=WHITE) -> torch.Tensor:
+            rig: Light, background=WHITE, max_albedo: float = MAX_ALBEDO) -> torch.Tensor:
     """A render re-shaded under a new directional light plus ambient.
 
     rgb (..., 3) in [0, 1] composited on `background`, alpha (...), normals (..., 3) (world
     frame, any length: a render's ``normals``), `light_dir` a world direction toward the new
     light, `ambient` / `diffuse` its coefficients, `colour` its RGB; `rig` the light the tree
-    was captured under (`rig_light`). Returns rgb (..., 3) in [0, 1] on the same background.
+    was captured under (`rig_light`); `max_albedo` the albedo estimate's ceiling (`MAX_ALBEDO`).
+    Returns rgb (..., 3) in [0, 1] on the same background.
     A zero or non-finite direction, a negative coefficient or a bad colour: InputError.
     """
-    return relight_with(rgb, alpha, normals, Light(light_dir, colour, ambient, diffuse), rig, background)
+    return relight_with(rgb, alpha, normals, Light(light_dir, colour, ambient, diffuse), rig, background, max_albedo)
 
 
 # ---- the figure -------------------------------------------------------------------------
