@@ -27,7 +27,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from drwlc.nerf import load_renderer, read_meta  # noqa: E402
-from drwlc.nerf.relight import FIGURE_LIGHTS, RIG_DEFAULT, Light, relight_with  # noqa: E402
+from drwlc.nerf.relight import FIGURE_LIGHTS, RIG_DEFAULT, relight_with  # noqa: E402
 
 
 def psnr(a: torch.Tensor, b: torch.Tensor) -> float:
