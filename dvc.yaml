@@ -195,6 +195,8 @@ stages:
         cache: false
     - reports/nerf_fit/heldout.png:
         cache: false
+    - reports/nerf_fit/relit.png:
+        cache: false
 
   watch:
     cmd: >-

@@ -4,7 +4,9 @@ The one interface between fields and the renderer (`Field`):
 
 * ``field.aabb``: (2, 3) box outside which the field is empty;
 * ``field.density(x)``: sigma (N,) for points (N, 3);
-* ``field.query(x)``: (sigma (N,), sh (N, 27)).
+* ``field.query(x)``: (sigma (N,), sh (N, 27));
+* optionally ``field.log_density(x)``: log sigma (N,) without the activation's clamp (the
+  NerfTree has it), which `density_normals` differentiates where present.
 
 `GridField` is the network (multi-resolution dense feature grids over the box, trilinear
 interpolation, a small MLP); `drwlc.nerf.tree.NerfTree` is the baked replacement that
@@ -28,6 +30,41 @@ RAW_SIGMA_MAX = 12.0  # exp(12) ~ 1.6e5: far more than opaque at any step used h
 def density_activation(raw: torch.Tensor) -> torch.Tensor:
     """sigma = exp(raw), clamped above; the tree interpolates raw values and applies this too."""
     return torch.exp(raw.clamp(max=RAW_SIGMA_MAX))
+
+
+def _log_density(field, x: torch.Tensor) -> torch.Tensor:
+    if hasattr(field, "log_density"):
+        return field.log_density(x)
+    # The log keeps the direction but not the vanishing scale of a saturated density.
+    return torch.log(field.density(x).clamp(min=1e-30))
+
+
+def density_normals(field, x: torch.Tensor, step: float = 0.0, eps: float = 1e-8) -> torch.Tensor:
+    """Unit surface normals (N, 3) at points `x` (N, 3), world frame: the negative normalised
+    gradient of log density (density rises into the object, so this points out of it); zero
+    where the gradient vanishes (empty space). Detached: normals carry no gradient to a pose.
+
+    `step` > 0: central differences `step` apart (6 density queries a point), which smooths
+    the gradient over that scale; 0: the exact gradient by autograd in `x` (the tree's
+    trilinear interpolation and the network's grids are differentiable there), which inside
+    a NerfTree is piecewise constant per fine voxel and noisy. Measured on the demo tree
+    (benchmarks/relight.py, relit vs simulator under a low light from the other side): exact
+    25.8 dB, step = 1 fine voxel 26.3, 3 fine voxels (one coarse voxel) 26.6, 6 fine 26.5.
+    """
+    x = x.detach()
+    if step > 0:
+        e = torch.eye(3, dtype=x.dtype) * step
+        with torch.no_grad():
+            g = torch.stack([(_log_density(field, x + e[i]) - _log_density(field, x - e[i])) / (2 * step)
+                             for i in range(3)], -1)
+    else:
+        with torch.enable_grad():
+            xg = x.requires_grad_(True)
+            (g,) = torch.autograd.grad(_log_density(field, xg).sum(), xg, allow_unused=True)
+        if g is None:
+            return torch.zeros_like(x)
+    norm = g.norm(dim=-1, keepdim=True)
+    return torch.where(norm > eps, -g / norm.clamp(min=eps), torch.zeros_like(g))
 
 
 class Field(Protocol):
