@@ -11,12 +11,11 @@ import json
 
 import numpy as np
 import pytest
-import yaml
 
 from drwlc.demo_capture import make_demo_capture
 from drwlc.poses import look_at_c2w
 from drwlc.rig import heldout_frames
-from test_pipeline import TINY, _dvc, _tracked_files, _update  # the tiny configuration and its helpers
+from test_pipeline import _dvc, tiny_repo  # the tiny configuration and its helpers
 
 def test_heldout_frames_spread_over_the_sphere_and_depend_on_the_poses_only():
     rng = np.random.default_rng(1)
@@ -33,27 +32,9 @@ def test_heldout_frames_spread_over_the_sphere_and_depend_on_the_poses_only():
 
 @pytest.fixture(scope="module")
 def repo(tmp_path_factory):
-    import shutil
-
-    from test_pipeline import ROOT
-
-    dst = tmp_path_factory.mktemp("folder_repo")
-    for f in _tracked_files():
-        if f == "dvc.lock":
-            continue
-        (dst / f).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(ROOT / f, dst / f)
-    make_demo_capture(dst / "data" / "capture_in", count=30, width=96, height=72)
-    params = yaml.safe_load((dst / "params.yaml").read_text())
-    _update(params, TINY)
-    params["capture"].update({"source": "folder", "folder": "data/capture_in"})
-    (dst / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-    import subprocess
-
-    for args in (["init", "-q"], ["add", "-A"], ["-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "tiny"]):
-        subprocess.run(["git", *args], cwd=dst, check=True, capture_output=True)
-    _dvc(dst, "repro")
-    return dst
+    capture = lambda dst: make_demo_capture(dst / "data" / "capture_in", count=30, width=96, height=72)  # noqa: E731
+    return tiny_repo(tmp_path_factory.mktemp("folder_repo"),
+                     {"capture": {"source": "folder", "folder": "data/capture_in"}}, prepare=capture)
 
 
 def test_a_person_s_capture_runs_through_and_is_scored_on_its_own_heldout_frames(repo):

@@ -58,21 +58,29 @@ def _dvc(cwd, *args):
     return proc.stdout
 
 
-@pytest.fixture(scope="module")
-def repo(tmp_path_factory):
-    dst = tmp_path_factory.mktemp("repo")
+def tiny_repo(dst: Path, overrides: dict | None = None, prepare=None) -> Path:
+    """A git copy of the repository's tracked files (no dvc.lock) at the TINY params (and
+    `overrides`), `prepare(dst)` run on it before the commit, after a `dvc repro`."""
     for f in _tracked_files():
         if f == "dvc.lock":
             continue
         (dst / f).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(ROOT / f, dst / f)
+    if prepare is not None:
+        prepare(dst)
     params = yaml.safe_load((dst / "params.yaml").read_text())
     _update(params, TINY)
+    _update(params, overrides or {})
     (dst / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     for args in (["init", "-q"], ["add", "-A"], ["-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "tiny"]):
         subprocess.run(["git", *args], cwd=dst, check=True, capture_output=True)
     _dvc(dst, "repro")
     return dst
+
+
+@pytest.fixture(scope="module")
+def repo(tmp_path_factory):
+    return tiny_repo(tmp_path_factory.mktemp("repo"))
 
 
 def test_repro_runs_every_stage_and_writes_the_metrics(repo):
