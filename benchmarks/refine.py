@@ -46,9 +46,9 @@ from drwlc.coco import read_labels  # noqa: E402
 from drwlc.config import from_params, to_dict  # noqa: E402
 from drwlc.detr.inference import load_model, predict  # noqa: E402
 from drwlc.errors import InputError  # noqa: E402
-from drwlc.evaluate import EvalSet, set_intrinsics  # noqa: E402
+from drwlc.evaluate import EvalSet, load_object_model, set_intrinsics  # noqa: E402
 from drwlc.io import read_rgb, write_json  # noqa: E402
-from drwlc.metrics import SYMMETRY_METRIC_NAMES, pose_errors  # noqa: E402
+from drwlc.metrics import SYMMETRY_METRIC_NAMES, has_Rt, pose_errors, pose_metrics  # noqa: E402
 from drwlc.nerf import load_renderer, read_meta  # noqa: E402
 from drwlc.poses import symmetry_period  # noqa: E402
 from drwlc.refine import RefineConfig, Refiner  # noqa: E402
@@ -97,6 +97,20 @@ def error_summary(labels: dict, results: list[dict], symmetry=None) -> dict:
     return {**{k: errors[k] for k in keys}, "n_found": errors["n_found"], "n_gt": errors["n_gt"]}
 
 
+def add_summary(labels: dict, results: list[dict], obj, cams: dict, model) -> dict:
+    """ADD-0.1d recall and the rotation error's median (degrees) of `results` (results without
+    R, t get the detection's, as evaluate gives them: `drwlc.camera.with_Rt`), as evaluate scores
+    them; {} when the set has no object model or no exact R, t."""
+    from drwlc.camera import with_Rt
+
+    if obj is None or not labels["annotations"] or not has_Rt(labels["annotations"]):
+        return {}
+    if not has_Rt(results):
+        results = with_Rt(results, cams, model)
+    m = pose_metrics(labels, results, obj.points, obj.diameter, obj.symmetric)
+    return {"add_recall": m["add_recall"], "rot_err_median_deg": m["rot_err_median_deg"]}
+
+
 def _ms(seconds: list[float], how) -> float | None:
     return round(1000.0 * float(how(seconds)), 1) if seconds else None
 
@@ -119,6 +133,8 @@ def set_line(name: str, row: dict) -> str:
                f"(median {_f(before[f'{key}_median_deg'], 2)} -> {_f(after[f'{key}_median_deg'], 2)})"
 
     sym = f", theta sym {change('theta_sym')}" if "theta_sym_mean_deg" in before else ""
+    if before.get("add_recall") is not None:
+        sym += f", ADD-0.1d {_f(before['add_recall'], 3)} -> {_f(after['add_recall'], 3)}"
     return (f"{name}: inference {_f(row['inference_ms_median'], 1)} ms an image, refinement "
             f"{_f(row['refine_ms_median'], 0)} ms a detection (median; mean {_f(row['refine_ms_mean'], 0)}, "
             f"90th percentile {_f(row['refine_ms_p90'], 0)}); theta {change('theta')}, phi {change('phi')}{sym}; "
@@ -146,12 +162,14 @@ def main(argv=None) -> int:
     model = load_model(args.model)
     refiner = Refiner(load_renderer(args.nerf), cfg)
     fov = float(read_meta(args.nerf)["fov_deg"])
+    obj = load_object_model(Path(args.test))
     out = {"threads": 1, "count": args.count, "target_ms": 250.0, "overrides": overrides, "refine": to_dict(cfg)}
     for name in args.sets.split(","):
         folder = Path(args.test) / name
         labels = first_images(read_labels(folder / "annotations.json"), args.count)
         images = [read_rgb(folder / im["file_name"]) for im in labels["images"]]
         cams = set_intrinsics(EvalSet(name, images, labels), fov)
+        ids = {int(im["id"]): intr for im, intr in zip(labels["images"], cams)}
         infer, refine, unrefined, refined = [], [], [], []
         for k, (image, im, intr) in enumerate(zip(images, labels["images"], cams)):
             start = time.perf_counter()
@@ -167,8 +185,10 @@ def main(argv=None) -> int:
         row = {"inference_ms_median": _ms(infer, statistics.median), "refine_ms_median": _ms(refine, statistics.median),
                "refine_ms_mean": _ms(refine, np.mean), "refine_ms_p90": _ms(refine, lambda s: np.percentile(s, 90)),
                "refined_share": float(np.mean([r.get("refined", False) for r in refined])) if refined else 0.0,
-               "unrefined": _deg(error_summary(labels, unrefined, symmetry)),
-               "refined": _deg(error_summary(labels, refined, symmetry))}
+               "unrefined": _deg({**error_summary(labels, unrefined, symmetry),
+                                  **add_summary(labels, unrefined, obj, ids, model)}),
+               "refined": _deg({**error_summary(labels, refined, symmetry),
+                                **add_summary(labels, refined, obj, ids, model)})}
         out[name] = row
         print(set_line(name, row), flush=True)
     write_json(args.out, out)
