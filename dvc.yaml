@@ -486,8 +486,15 @@ stages:
       - refine.w_colour
       - refine.w_gradient
       - refine.w_silhouette
+      - refine.w_region
+      - refine.region_band
       - refine.roll_prior
       - refine.huber
+      - refine.m_estimator
+      - refine.robust_scale
+      - refine.occlusion
+      - refine.score
+      - refine.score_edge_share
       - refine.min_gain
       - refine.subset
       - refine.workers

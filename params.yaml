@@ -274,8 +274,15 @@ refine:
   w_colour: 1.0              # colour, per-channel gain and offset fitted each step
   w_gradient: 1.0            # image gradients (edges, texture)
   w_silhouette: 0.0          # silhouette against the crop's colour segmentation
+  w_region: 0.0              # region term: the contour against the test image's colour statistics along it (0: off)
+  region_band: 2.0           # region term: the band around the contour, a Gaussian's sigma in grid cells, in [0.5, 50]
   roll_prior: 0.1            # weight of the prior that the view is not rolled (per rad^2): near the top view roll and theta look alike
   huber: 1.0                 # residuals beyond this count linearly
+  m_estimator: huber         # every term's M-estimator: huber, cauchy or tukey
+  robust_scale: 0.0          # M-estimator scale: 0 = huber (fixed); else this x the term's 1.4826 x median |r|
+  occlusion: 0.0             # pixels on the render this many robust scales from object and background colour leave the cost (0: off)
+  score: ncc                 # the score that picks starts and keeps a refinement: ncc (raw colour) or robust (region + edges)
+  score_edge_share: 0.5      # robust score: the edge-orientation agreement's share (the rest: region agreement), in [0, 1]
   min_gain: 0.0              # keep the refined pose only if its score beats the start's by this
   subset: 0                  # refine only the first this many images a set (0: all)
   workers: 2                 # processes refining a set's images side by side (the same results at any count)

@@ -36,8 +36,24 @@ class RefineConfig:
     w_colour: float = knob(1.0, 0.0, 1e6)
     w_gradient: float = knob(1.0, 0.0, 1e6)
     w_silhouette: float = knob(0.0, 0.0, 1e6)
+    # Region term: along the render's contour, its blurred silhouette against the test image's
+    # colour posterior, object and background statistics from the band at the current pose.
+    w_region: float = knob(0.0, 0.0, 1e6)
+    region_band: float = knob(2.0, 0.5, 50.0)  # the band's half-width scale in grid cells (a Gaussian's sigma)
     roll_prior: float = knob(0.1, 0.0, 1e6)  # weight of the prior that the view is not rolled (per rad^2)
     huber: float = knob(1.0, 1e-6, 10.0)      # residuals beyond this (colour units) count linearly
+    # Robustness (drwlc.refine.robust): the M-estimator of every term, its scale (0: `huber`, fixed;
+    # else this x the term's robust scale, 1.4826 x median |r| at the pose the colour model is
+    # fitted at), the occlusion mask (pixels on the render farther than this many robust scales
+    # from the object's model and from the background's leave the colour and gradient terms; 0: off),
+    # and the score that picks starts and keeps or drops a refinement: ncc (raw colour) or robust
+    # (region agreement with the crop's own colour statistics and edge-orientation agreement, in
+    # shares 1 - score_edge_share and score_edge_share).
+    m_estimator: str = knob("huber", choices=("huber", "cauchy", "tukey"))
+    robust_scale: float = knob(0.0, 0.0, 100.0)
+    occlusion: float = knob(0.0, 0.0, 100.0)
+    score: str = knob("ncc", choices=("ncc", "robust"))
+    score_edge_share: float = knob(0.5, 0.0, 1.0)
     min_gain: float = knob(0.0, -1.0, 1.0)    # keep the refined pose only if its score beats the start by this
     subset: int = knob(0, 0, 10**7)           # evaluate: refine only the first this many images a set (0: all)
     # evaluate: processes refining a set's images side by side (the stage is otherwise one core;

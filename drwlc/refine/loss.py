@@ -32,7 +32,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-HIST_BINS = 8  # per channel, for the colour segmentation
+from drwlc.refine.robust import colour_posterior, m_cost, m_weights, occlusion_mask, robust_scale, robust_score
+
 
 
 @dataclass
@@ -45,6 +46,9 @@ class ColourModel:
     trust: np.ndarray       # (N,) how near the background estimate is to background actually seen
     p_object: np.ndarray    # (N,) segmentation: the chance each pixel's colour is the object's
     confidence: np.ndarray  # (N,) |2 p - 1|
+    occluded: np.ndarray | None = None  # (N,) bool: kept out of colour and gradient (`robust.occlusion_mask`)
+    scales: list | None = None          # each term's M-estimator scale, fixed with the model
+    region: tuple | None = None         # (band (N,) weight, P(object | colour) (N,)) of the region term
 
 
 @dataclass
@@ -60,8 +64,11 @@ class Evaluation:
     score: float
 
 
-def fit_colour_model(image: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, ring: np.ndarray, shape) -> ColourModel:
-    """Fit gain, offset, background and segmentation to the crop (N pixels; `ring` (N,) bool)."""
+def fit_colour_model(image: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, ring: np.ndarray, shape,
+                     occlusion: float = 0.0, region_band: float = 0.0) -> ColourModel:
+    """Fit gain, offset, background and segmentation to the crop (N pixels; `ring` (N,) bool),
+    with `occlusion` > 0 the mask of pixels neither object nor background explains, and with
+    `region_band` > 0 the region term's band and colour statistics (`region_statistics`)."""
     free = ring & (alpha < 0.05)
     if free.sum() < 4:  # the render covers the ring: any free pixel stands in
         free = alpha < 0.05
@@ -71,7 +78,38 @@ def fit_colour_model(image: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, ring
     gh, gw = shape
     near = cv2.GaussianBlur(free.astype(np.float64).reshape(gh, gw), (0, 0), max(1.0, 0.05 * max(gh, gw)))
     trust = np.clip(near.reshape(-1) / max(float(near.max()), 1e-6), 0.0, 1.0)
-    return ColourModel(gain, offset, background, trust, p, np.abs(2.0 * p - 1.0))
+    occluded = np.zeros(alpha.shape, bool)
+    if occlusion > 0 and (alpha > 0.5).sum() >= 8:
+        # An occluder skews the light's fit, and then its own residual hides among the skewed
+        # rest: fit again on the best-explained 70% of the render (trimmed least squares), then
+        # mask what neither the object's model nor the background explains.
+        e = np.linalg.norm(image - (gain * rgb + offset * alpha[:, None]) - (1.0 - alpha)[:, None] * background, axis=1)
+        seen = np.where(e <= np.quantile(e[alpha > 0.5], 0.7), alpha, 0.0)
+        gain, offset = fit_affine(image - (1.0 - alpha)[:, None] * background, rgb, seen, alpha)
+        modelled = gain * rgb + offset * alpha[:, None] + (1.0 - alpha)[:, None] * background
+        occluded = occlusion_mask(image, modelled, background, alpha, occlusion)
+        seen = np.where(occluded, 0.0, alpha)
+        gain, offset = fit_affine(image - (1.0 - alpha)[:, None] * background, rgb, seen, alpha)
+    region = region_statistics(image, alpha, shape, region_band) if region_band > 0 else None
+    return ColourModel(gain, offset, background, trust, p, np.abs(2.0 * p - 1.0), occluded, region=region)
+
+
+def region_statistics(image: np.ndarray, alpha: np.ndarray, shape, band: float):
+    """The region term's band around the render's contour and the test image's colour posterior
+    there, at the current pose (re-estimated at every step, as M3T's refiner does).
+
+    The band: pixels whose silhouette, blurred by `band` grid cells, is neither 0 nor 1, i.e.
+    the pixels along lines normal to the contour out to about twice `band` on each side; its
+    weight (N,) peaks at the contour. Object colours are the band's pixels the render covers
+    (weighted by A), background the band's pixels it leaves free (by 1 - A): local statistics,
+    like the region trackers' lines, so a floor far from the object does not enter. Returns
+    (weight (N,), P(object | colour) (N,))."""
+    gh, gw = shape
+    spread = cv2.GaussianBlur((alpha > 0.5).astype(np.float64).reshape(gh, gw), (0, 0), band,
+                              borderType=cv2.BORDER_REPLICATE).reshape(-1)
+    weight = np.clip(4.0 * spread * (1.0 - spread), 0.0, 1.0)  # 1 on the contour, 0 off the band
+    p = colour_posterior(image, weight * alpha, weight * (1.0 - alpha))
+    return weight, p
 
 
 def fill_background(image: np.ndarray, free: np.ndarray, shape) -> np.ndarray:
@@ -90,10 +128,12 @@ def fill_background(image: np.ndarray, free: np.ndarray, shape) -> np.ndarray:
     return np.where(free[:, None], image, fill)
 
 
-def fit_affine(target: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, ridge: float = 1e-3):
-    """Per channel, gain and offset minimising sum A (target - g C - b A)^2 (a little ridge
-    toward g = 1, b = 0 keeps a flat or tiny object from a degenerate fit)."""
-    w = alpha
+def fit_affine(target: np.ndarray, rgb: np.ndarray, w: np.ndarray, alpha: np.ndarray | None = None,
+               ridge: float = 1e-3):
+    """Per channel, gain and offset minimising sum w (target - g C - b A)^2 over pixels weighted
+    by `w` (A, unless occluded pixels are left out; `alpha` A, default `w`); a little ridge
+    toward g = 1, b = 0 keeps a flat or tiny object from a degenerate fit."""
+    alpha = w if alpha is None else alpha
     n = max(float(w.sum()), 1e-6)
     # The three channels' 2 x 2 normal equations at once (closed form, Cramer's rule).
     a11 = w @ (rgb * rgb) + ridge * n
@@ -110,23 +150,7 @@ def fit_affine(target: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, ridge: fl
 def object_posterior(image: np.ndarray, alpha: np.ndarray, background: np.ndarray) -> np.ndarray:
     """P(object | colour) a pixel, from colour histograms of the render (weighted by A) and of
     the `background` pixels (N,) bool."""
-    q = np.clip((image * HIST_BINS).astype(np.int64), 0, HIST_BINS - 1)
-    idx = (q[:, 0] * HIST_BINS + q[:, 1]) * HIST_BINS + q[:, 2]
-    bins = HIST_BINS ** 3
-    h_obj = np.bincount(idx, weights=alpha, minlength=bins) + 1e-3
-    h_bg = np.bincount(idx, weights=background.astype(np.float64), minlength=bins) + 1e-3
-    f, b = h_obj[idx] / h_obj.sum(), h_bg[idx] / h_bg.sum()
-    return f / (f + b)
-
-
-def huber_weights(r: np.ndarray, k: float) -> np.ndarray:
-    a = np.abs(r)
-    return np.where(a <= k, 1.0, k / np.maximum(a, 1e-12))
-
-
-def huber_cost(r: np.ndarray, k: float) -> float:
-    a = np.abs(r)
-    return float(np.mean(np.where(a <= k, 0.5 * a * a, k * (a - 0.5 * k))))
+    return colour_posterior(image, alpha, background)
 
 
 def blur(field: np.ndarray, shape, sigma: float) -> np.ndarray:
@@ -149,6 +173,13 @@ def _differences(field: np.ndarray, shape) -> np.ndarray:
                            (f[1:] - f[:-1]).reshape(-1, *field.shape[1:])])
 
 
+def _pair_keep(keep: np.ndarray, shape) -> np.ndarray:
+    """Of `_differences`' pairs (M,), whether both pixels are kept."""
+    gh, gw = shape
+    k = keep.reshape(gh, gw)
+    return np.concatenate([(k[:, 1:] & k[:, :-1]).reshape(-1), (k[1:] & k[:-1]).reshape(-1)]).astype(np.float64)
+
+
 def terms(image, rgb, alpha, j_rgb, j_alpha, model: ColourModel, shape, sigma: float, cfg):
     """[(weight, residuals (M,), their Jacobian (M, 6) or None)] of the three terms, and the
     modelled image (N, 3); `image` comes blurred by `sigma` already."""
@@ -159,22 +190,38 @@ def terms(image, rgb, alpha, j_rgb, j_alpha, model: ColourModel, shape, sigma: f
     j_colour = None
     if j_rgb is not None:
         j_colour = -blur(g[None, :, None] * j_rgb + (b - bg)[:, :, None] * j_alpha[:, None, :], shape, sigma)
+    keep = None if model.occluded is None or not model.occluded.any() else ~model.occluded
     if cfg.w_colour:
         # A pixel counts as far as the model can say what it shows: the object where the render
         # has it, the background near where background is seen (`trust`); elsewhere the fill
         # behind the object is a guess.
         w = np.sqrt(np.clip(blur(alpha, shape, sigma) + model.trust, 0.0, 1.0))[:, None]
+        if keep is not None:
+            w = w * keep[:, None]
         out.append((cfg.w_colour, (w * r_colour).reshape(-1),
                     None if j_colour is None else (w[:, :, None] * j_colour).reshape(-1, 6)))
     if cfg.w_gradient:
         r_grad = _differences(r_colour, shape)
         j_grad = None if j_colour is None else _differences(j_colour, shape).reshape(-1, 6)
+        if keep is not None:  # a difference counts only if neither of its pixels is occluded
+            pair = _pair_keep(keep, shape)
+            r_grad = r_grad * pair[:, None]
+            j_grad = None if j_grad is None else (j_grad.reshape(-1, 3, 6) * pair[:, None, None]).reshape(-1, 6)
         out.append((cfg.w_gradient, r_grad.reshape(-1), j_grad))
     if cfg.w_silhouette:
         c = blur(model.confidence, shape, sigma)
         r_sil = c * (blur(alpha, shape, sigma) - blur(model.p_object, shape, sigma))
         out.append((cfg.w_silhouette, r_sil, None if j_alpha is None else c[:, None] * blur(j_alpha, shape, sigma)))
+    if cfg.w_region and model.region is not None:
+        out.append((cfg.w_region, *region_residuals(alpha, j_alpha, model, shape, sigma)))
     return out, pred
+
+
+def region_residuals(alpha: np.ndarray, j_alpha, model: ColourModel, shape, sigma: float):
+    """The region term alone: residuals (N,) c (blur(A) - P) and their Jacobian (N, 6) or None."""
+    band, p = model.region
+    c = band * np.abs(2.0 * p - 1.0)  # where the band's colours say object or background
+    return c * (blur(alpha, shape, sigma) - p), None if j_alpha is None else c[:, None] * blur(j_alpha, shape, sigma)
 
 
 def evaluate(image, blurred, rgb, alpha, j_rgb, j_alpha, shape, ring, sigma, cfg,
@@ -182,18 +229,27 @@ def evaluate(image, blurred, rgb, alpha, j_rgb, j_alpha, shape, ring, sigma, cfg
     """The cost, Gauss-Newton system and score of a render of the crop `image` (N, 3) (and the
     crop blurred by `sigma` cells, `blurred`); the colour model is fitted here unless one is
     given (to judge a step with the model of the pose it started from)."""
-    model = model or fit_colour_model(image, rgb, alpha, ring, shape)
+    model = model or fit_colour_model(image, rgb, alpha, ring, shape, cfg.occlusion,
+                                      cfg.region_band if cfg.w_region else 0.0)
     parts, pred = terms(blurred, rgb, alpha, j_rgb, j_alpha, model, shape, sigma, cfg)
+    if model.scales is None:  # each term's M-estimator scale, from its residuals at the model's pose
+        model.scales = [cfg.robust_scale * robust_scale(r) if cfg.robust_scale > 0 else cfg.huber
+                        for _, r, _ in parts]
     cost, h, grad = 0.0, np.zeros((6, 6)), np.zeros(6)
-    for weight, r, j in parts:
+    for (weight, r, j), k in zip(parts, model.scales):
         if r.size == 0:
             continue
-        cost += weight * huber_cost(r, cfg.huber)
+        cost += weight * m_cost(r, k, cfg.m_estimator)
         if j is not None:
-            w = weight * huber_weights(r, cfg.huber) / r.size
+            w = weight * m_weights(r, k, cfg.m_estimator) / r.size
             h += (j * w[:, None]).T @ j
             grad += j.T @ (w * r)
-    return Evaluation(rgb, alpha, model, cost, h, grad, score(image, pred))
+    if cfg.score == "robust":
+        judged = robust_score(image, model.gain * rgb + model.offset * alpha[:, None], alpha, ring, shape,
+                              cfg.score_edge_share)
+    else:
+        judged = score(image, pred)
+    return Evaluation(rgb, alpha, model, cost, h, grad, judged)
 
 
 def score(image: np.ndarray, pred: np.ndarray) -> float:
