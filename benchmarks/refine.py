@@ -111,6 +111,24 @@ def add_summary(labels: dict, results: list[dict], obj, cams: dict, model) -> di
     return {"add_recall": m["add_recall"], "rot_err_median_deg": m["rot_err_median_deg"]}
 
 
+def per_image(labels: dict, unrefined: list[dict], refined: list[dict]) -> list[dict]:
+    """A row a ground-truth object: its image, theta's error (degrees, wrap-aware) before and
+    after refinement (None where not found), whether the refined pose was kept, and the scores
+    at the start and the end: what a keep rule can be tried on offline."""
+    from drwlc.metrics import match_poses
+    from drwlc.poses import angle_error
+
+    rows = []
+    for (ann, before), (_, after) in zip(match_poses(labels, unrefined), match_poses(labels, refined)):
+        err = lambda p: None if p is None else round(float(angle_error(p["theta"], ann["theta"])), 3)  # noqa: E731
+        rows.append({"image_id": int(ann["image_id"]), "theta_before": err(before), "theta_after": err(after),
+                     "refined": None if after is None else bool(after.get("refined", False)),
+                     "start_score": None if after is None else after.get("refine_start_score"),
+                     "end_score": None if after is None else after.get("refine_score"),
+                     "start": None if after is None else after.get("refine_start")})
+    return rows
+
+
 def _ms(seconds: list[float], how) -> float | None:
     return round(1000.0 * float(how(seconds)), 1) if seconds else None
 
@@ -190,6 +208,7 @@ def main(argv=None) -> int:
                "refined": _deg({**error_summary(labels, refined, symmetry),
                                 **add_summary(labels, refined, obj, ids, model)})}
         out[name] = row
+        out.setdefault("images", {})[name] = per_image(labels, unrefined, refined)
         print(set_line(name, row), flush=True)
     write_json(args.out, out)
     return 0

@@ -125,6 +125,9 @@ def test_main_times_and_scores_two_images_before_and_after_refinement(tmp_path, 
     for key in bench.ERROR_KEYS:
         assert after[key] < 0.5, (key, after)  # (iterations [1, 1] of the params file leave about 1 degree)
     assert row["refine_ms_median"] > 0 and row["inference_ms_median"] >= 0
+    rows = doc["images"]["clean"]  # a row an object, for keep rules tried offline
+    assert [r["image_id"] for r in rows] == [7, 8] and [r["theta_before"] for r in rows] == [9.0, 6.0]
+    assert all(r["refined"] and r["theta_after"] < 0.5 and r["end_score"] > r["start_score"] for r in rows)
     line = capsys.readouterr().out.strip()
     assert line.startswith("clean: inference ") and "theta 7.50 -> " in line and "phi 6.00 -> " in line
     assert "(median 7.50 -> " in line and "2 of 2 objects found, 100% refined" in line and len(line.splitlines()) == 1

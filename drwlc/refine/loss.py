@@ -6,23 +6,34 @@ colour change (gain g, offset b: the room's light and the camera's look, fitted 
 at each pose) over a background colour B, the median of the ring of crop pixels outside the
 detection box that the render leaves free. B comes from that ring only: a background filled
 in from every free pixel would copy the object itself wherever the render misses it, and
-explain it away. Three terms:
+explain it away. The terms:
 
 * colour: I - M at every crop pixel;
 * gradient: the horizontal and vertical differences of I - M, where the offset and smooth
   light cancel and edges and texture remain;
 * silhouette: A against the crop's colour segmentation, the posterior that a pixel's colour
   is the object's (histograms of the colours inside the render and in the ring), weighted by
-  how sure the segmentation is there.
+  how sure the segmentation is there;
+* region (``w_region``): along the render's contour (a band of `region_band` cells), its
+  blurred silhouette against the posterior that a pixel is the object, from colour
+  histograms of the test image in that band at the current pose (`region_statistics`).
+
+With ``occlusion`` > 0 the pixels that neither the object's model nor the background explains
+leave the colour and gradient terms (`drwlc.refine.robust.occlusion_mask`, after a trimmed
+refit of the light so that the occluder does not skew it). Each term's residuals go through an
+M-estimator (``m_estimator``, at the scale ``huber`` or, with ``robust_scale`` > 0, at that
+multiple of the term's own robust scale at the fitted pose).
 
 Image and model are compared blurred (a Gaussian of `blur` grid cells, coarse to fine over the
 levels): a render's silhouette is sharp, so unblurred its Jacobian is a few huge values at the
 edges and Gauss-Newton takes tiny steps; blurred, the basin widens and the steps are the ones
-the loss needs. Residuals are Huber-weighted (iteratively reweighted least squares) and each
+the loss needs. Residuals are M-estimator-weighted (iteratively reweighted least squares) and each
 term is a mean over its residuals, so the weights of params.yaml mean the same at any crop size. The colour
 model and the segmentation are fitted at the current pose and held fixed while a step is
-judged, so costs compare like with like. `score` is the normalised cross-correlation of the
-crop with M: how well the render at this pose explains the image (1 at a perfect match).
+judged, so costs compare like with like. The score (``score``) is the normalised
+cross-correlation of the crop with M (ncc: how well the render at this pose explains the
+image, 1 at a perfect match) or `drwlc.refine.robust.robust_score` (robust: region and edge
+agreement, which light, shadows and occluders move less).
 """
 
 from __future__ import annotations

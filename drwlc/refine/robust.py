@@ -116,11 +116,12 @@ def m_cost(r: np.ndarray, k: float, kind: str) -> float:
 def occlusion_mask(image: np.ndarray, modelled: np.ndarray, background: np.ndarray, alpha: np.ndarray,
                    threshold: float) -> np.ndarray:
     """Pixels (N,) bool that neither the object's model nor the background explains: on the
-    render (A > 0.5), colour farther than `threshold` robust scales from the modelled image's
-    (`modelled` (N, 3): the object over the background by its opacity)
-    and from the background's (an occluder in front, a shadow or a highlight the model lacks).
-    The scale is the median of the render's own colour residuals' norms, so the mask follows each image's
-    noise and light; at most half the render is masked (the rest is the object or nothing is)."""
+    render (A > 0.5), colour farther than `threshold` scales from the modelled image's
+    (`modelled` (N, 3): the object over the background by its opacity) and from the
+    background's (an occluder in front, a shadow or a highlight the model lacks). The scale is
+    the median norm of the render's own colour residuals, so the mask follows each image's noise
+    and light; at most half the render is masked (beyond that the pose is wrong, not occluded).
+    """
     on = alpha > 0.5
     if threshold <= 0 or on.sum() < 8:
         return np.zeros(alpha.shape, bool)
