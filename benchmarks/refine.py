@@ -125,7 +125,8 @@ def per_image(labels: dict, unrefined: list[dict], refined: list[dict]) -> list[
                      "refined": None if after is None else bool(after.get("refined", False)),
                      "start_score": None if after is None else after.get("refine_start_score"),
                      "end_score": None if after is None else after.get("refine_score"),
-                     "start": None if after is None else after.get("refine_start")})
+                     "start": None if after is None else after.get("refine_start"),
+                     "scores": None if after is None else after.get("refine_scores")})
     return rows
 
 

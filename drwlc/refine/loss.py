@@ -72,7 +72,8 @@ class Evaluation:
     cost: float
     hessian: np.ndarray     # (6, 6)
     gradient: np.ndarray    # (6,)
-    score: float
+    score: float            # the one `cfg.score` names
+    scores: dict | None = None  # every kind's: {"ncc": ..., "robust": ...}
 
 
 def fit_colour_model(image: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, ring: np.ndarray, shape,
@@ -255,12 +256,10 @@ def evaluate(image, blurred, rgb, alpha, j_rgb, j_alpha, shape, ring, sigma, cfg
             w = weight * m_weights(r, k, cfg.m_estimator) / r.size
             h += (j * w[:, None]).T @ j
             grad += j.T @ (w * r)
-    if cfg.score == "robust":
-        judged = robust_score(image, model.gain * rgb + model.offset * alpha[:, None], alpha, ring, shape,
-                              cfg.score_edge_share)
-    else:
-        judged = score(image, pred)
-    return Evaluation(rgb, alpha, model, cost, h, grad, judged)
+    scores = {"ncc": score(image, pred),
+              "robust": robust_score(image, model.gain * rgb + model.offset * alpha[:, None], alpha, ring, shape,
+                                     cfg.score_edge_share)}
+    return Evaluation(rgb, alpha, model, cost, h, grad, scores[cfg.score], scores)
 
 
 def score(image: np.ndarray, pred: np.ndarray) -> float:

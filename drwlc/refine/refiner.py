@@ -45,6 +45,7 @@ class Refined:
     start_score: float
     start: str
     seconds: float
+    scores: dict | None = None  # every score kind's at the start and the end: {"start": {...}, "end": {...}}
 
     def as_result(self) -> dict:
         """The fields a COCO result gains (R row-major, t in scene units)."""
@@ -52,7 +53,7 @@ class Refined:
                 "roll": float(self.pose["roll"]), "R": self.r.reshape(-1).tolist(), "t": self.t.tolist(),
                 "refined": bool(self.refined), "refine_score": float(self.score),
                 "refine_start_score": float(self.start_score), "refine_start": self.start,
-                "refine_seconds": float(self.seconds)}
+                "refine_seconds": float(self.seconds), **({"refine_scores": self.scores} if self.scores else {})}
 
 
 def detection_pose(det: dict, intr: Intrinsics, box=None) -> tuple[np.ndarray, np.ndarray]:
@@ -184,13 +185,14 @@ class Refiner:
                 best = (name, r, t, ev)
         name, r, t, ev = best
         r0, t0 = detection_pose(det, intr)  # the unrefined pose, before any alignment
-        start_score = self.evaluate(r0, t0, crops[-1], intr, cfg.blur[-1], jacobian=False).score
-        end_score = ev.score
+        start_ev = self.evaluate(r0, t0, crops[-1], intr, cfg.blur[-1], jacobian=False)
+        start_score, end_score = start_ev.score, ev.score
         keep = end_score > start_score + cfg.min_gain
         if not keep:
             r, t = r0, t0
         return Refined(r, t, Rt_to_pose(r, t, intr), keep, end_score if keep else start_score, start_score,
-                       name if keep else "detection", time.perf_counter() - started)
+                       name if keep else "detection", time.perf_counter() - started,
+                       {"start": start_ev.scores, "end": ev.scores})
 
 
     def refine_image_results(self, image: np.ndarray, results: list[dict], intr: Intrinsics) -> list[dict]:
