@@ -477,6 +477,7 @@ stages:
       - refine.per_pivot
       - refine.alternative_iterations
       - refine.finalist_margin
+      - refine.switch_margin
       - refine.margin
       - refine.damping
       - refine.align_box

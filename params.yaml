@@ -265,6 +265,7 @@ refine:
   per_pivot: null            # fine samples a pivot interval in its renders (null: the NeRF's; 2 measured worse)
   alternative_iterations: 4  # first-level steps of the starts other than the detection's
   finalist_margin: 0.02      # the best other start goes on to the finer levels if within this of the detection's score
+  switch_margin: 0.0         # at the end another start replaces the detection's only if its score is higher by this, in [0, 1]
   margin: 0.25               # the crop: the detection box grown by this share of its size a side
   damping: 0.01              # Levenberg-Marquardt's initial damping (its step size)
   align_box: true            # first move and scale each start so its silhouette fills the box

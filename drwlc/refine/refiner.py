@@ -177,11 +177,14 @@ class Refiner:
         # look-alike can win on the coarse level and lose once the details show.
         finalists = coarse[:1] + [c for c in sorted(coarse[1:], key=lambda c: -c[3].score)[:1]
                                   if c[3].score >= coarse[0][3].score - cfg.finalist_margin]
-        best = None
+        best, candidates = None, []
         for name, r, t, ev in finalists:
             for crop, sigma, iterations in zip(crops[1:], cfg.blur[1:], cfg.iterations[1:]):
                 r, t, ev = self.level(r, t, crop, intr, sigma, iterations)
-            if best is None or ev.score > best[3].score:
+            candidates.append({"start": name, "theta": float(Rt_to_pose(r, t, intr)["theta"]), **ev.scores})
+            # Another start replaces the detection's only by `switch_margin`: front / back
+            # look-alikes score alike, and the detector is right more often than not.
+            if best is None or ev.score > best[3].score + cfg.switch_margin:
                 best = (name, r, t, ev)
         name, r, t, ev = best
         r0, t0 = detection_pose(det, intr)  # the unrefined pose, before any alignment
@@ -192,7 +195,7 @@ class Refiner:
             r, t = r0, t0
         return Refined(r, t, Rt_to_pose(r, t, intr), keep, end_score if keep else start_score, start_score,
                        name if keep else "detection", time.perf_counter() - started,
-                       {"start": start_ev.scores, "end": ev.scores})
+                       {"start": start_ev.scores, "end": ev.scores, "candidates": candidates})
 
 
     def refine_image_results(self, image: np.ndarray, results: list[dict], intr: Intrinsics) -> list[dict]:
