@@ -144,3 +144,16 @@ def test_a_third_occluded_on_a_textured_floor_returns_within_a_degree(renderer, 
     out = Refiner(renderer, config(**ROBUST)).refine(image / 255.0, detection(box, 10.0, 0.0), INTR)
     rot, dth, dph = errors(out)
     assert out.refined and rot < 1.0 and dth < 1.0 and dph < 1.0, (rot, dth, dph)
+
+
+def test_another_start_replaces_the_detections_only_by_the_switch_margin(renderer):  # noqa: F811
+    image, box = picture(renderer)
+    # The detection's theta is 180 off: its flipped start is the truth's, and wins on score.
+    det = detection(box, 180.0 + 4.0, -3.0)
+    cfg = dict(ROBUST, finalist_margin=1.0)  # both starts go on to the finer levels
+    won = Refiner(renderer, config(**cfg)).refine(image / 255.0, det, INTR)
+    assert won.start == "theta+180" and errors(won)[1] < 1.0
+    names = [c["start"] for c in won.scores["candidates"]]
+    assert names == ["detection", "theta+180"] and all({"ncc", "robust", "theta"} <= set(c) for c in won.scores["candidates"])
+    held = Refiner(renderer, config(**cfg, switch_margin=1.0)).refine(image / 255.0, det, INTR)
+    assert held.start == "detection" and errors(held)[1] > 90.0  # no score beats another by 1
