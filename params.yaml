@@ -265,7 +265,7 @@ refine:
   per_pivot: null            # fine samples a pivot interval in its renders (null: the NeRF's; 2 measured worse)
   alternative_iterations: 4  # first-level steps of the starts other than the detection's
   finalist_margin: 0.02      # the best other start goes on to the finer levels if within this of the detection's score
-  switch_margin: 0.0         # at the end another start replaces the detection's only if its score is higher by this, in [0, 1]
+  switch_margin: 0.05        # at the end another start replaces the detection's only if its score is higher by this, in [0, 1]
   margin: 0.25               # the crop: the detection box grown by this share of its size a side
   damping: 0.01              # Levenberg-Marquardt's initial damping (its step size)
   align_box: true            # first move and scale each start so its silhouette fills the box
@@ -282,7 +282,7 @@ refine:
   m_estimator: huber         # every term's M-estimator: huber, cauchy or tukey
   robust_scale: 0.0          # M-estimator scale: 0 = huber (fixed); else this x the term's 1.4826 x median |r|
   occlusion: 0.0             # pixels on the render this many robust scales from object and background colour leave the cost (0: off)
-  score: ncc                 # the score that picks starts and keeps a refinement: ncc (raw colour) or robust (region + edges)
+  score: robust              # the score that picks starts and keeps a refinement: ncc (raw colour) or robust (region + edges)
   score_edge_share: 0.5      # robust score: the edge-orientation agreement's share (the rest: region agreement), in [0, 1]
   min_gain: 0.0              # keep the refined pose only if its score beats the start's by this
   subset: 0                  # refine only the first this many images a set (0: all)

@@ -21,7 +21,7 @@ class RefineConfig:
     per_pivot: int | None = knob(None, 1, 64)  # fine samples a pivot interval in refinement's renders (null: the NeRF's)
     alternative_iterations: int = knob(4, 0, 200)  # first-level steps of the starts other than the detection's
     finalist_margin: float = knob(0.02, 0.0, 1.0)  # the best other start goes on if its score is within this of the detection's or above
-    switch_margin: float = knob(0.0, 0.0, 1.0)    # at the end another start wins only if its score beats the detection's by this
+    switch_margin: float = knob(0.05, 0.0, 1.0)    # at the end another start wins only if its score beats the detection's by this
     margin: float = knob(0.25, 0.0, 2.0)      # the crop: the box grown by this share of its size on each side
     damping: float = knob(1e-2, 0.0, 1e6)    # Levenberg-Marquardt's initial damping (its step size)
     # Starts where the regression may be wrong: the detector's pose, theta + 180 (front / back
@@ -53,7 +53,7 @@ class RefineConfig:
     m_estimator: str = knob("huber", choices=("huber", "cauchy", "tukey"))
     robust_scale: float = knob(0.0, 0.0, 100.0)
     occlusion: float = knob(0.0, 0.0, 100.0)
-    score: str = knob("ncc", choices=("ncc", "robust"))
+    score: str = knob("robust", choices=("ncc", "robust"))
     score_edge_share: float = knob(0.5, 0.0, 1.0)
     min_gain: float = knob(0.0, -1.0, 1.0)    # keep the refined pose only if its score beats the start by this
     subset: int = knob(0, 0, 10**7)           # evaluate: refine only the first this many images a set (0: all)
