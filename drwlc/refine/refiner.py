@@ -10,9 +10,13 @@ intrinsics:
    (`drwlc.refine.crop.step`) against the loss of `drwlc.refine.loss`, with the Jacobians of
    the NerfTree's render of the crop's rays (`Renderer.render_jacobian`, compiled);
 3. the detection's start and the best-scoring other one go on through the finer levels, and
-   the better of the two at the end wins;
+   at the end the other one wins only if its score beats the detection's by `switch_margin`;
 4. the refined pose is kept only if its score beats the start's (by `min_gain`) at the finest
    level; otherwise the unrefined pose stays, flagged.
+
+The score is `score`'s kind (`drwlc.refine.loss.evaluate`): by default the robust one of
+`drwlc.refine.robust` (region and edge agreement), which shadows and clutter move less than
+raw colour's normalised cross-correlation.
 """
 
 from __future__ import annotations
