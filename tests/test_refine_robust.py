@@ -15,6 +15,7 @@ from drwlc.nerf.tree import NerfTree
 from drwlc.refine import Refiner
 from drwlc.refine.crop import crop_bounds, crop_level, step
 from drwlc.refine.loss import fit_colour_model, region_residuals
+from drwlc.refine.refiner import render_pose
 from drwlc.refine.robust import m_cost, m_weights, occlusion_mask, robust_score
 
 ROBUST = dict(score="robust", m_estimator="cauchy", robust_scale=3.0, occlusion=3.0)
@@ -157,3 +158,19 @@ def test_another_start_replaces_the_detections_only_by_the_switch_margin(rendere
     assert names == ["detection", "theta+180"] and all({"ncc", "robust", "theta"} <= set(c) for c in won.scores["candidates"])
     held = Refiner(renderer, config(**cfg, switch_margin=1.0)).refine(image / 255.0, det, INTR)
     assert held.start == "detection" and errors(held)[1] > 90.0  # no score beats another by 1
+
+
+@pytest.mark.xfail(strict=True, reason="issue 28 item 2 not built: the colour model's per-channel gain and offset "
+                   "cannot follow a light across the object (measured: 4.9 deg off); needs a fitted directional light")
+def test_under_a_light_from_the_side_on_a_textured_floor_returns_within_a_degree(renderer, room_photo):  # noqa: F811
+    """The toy lit from one side: its colours scaled from 0.55 on the left of its box to 1.25 on
+    the right (a directional light the rig's baked light lacks), tinted, on the room's crop."""
+    rgb, alpha = render_pose(renderer, *truth_pose(), INTR)
+    _, box = picture(renderer)
+    x, _, w, _ = box
+    ramp = np.clip(0.55 + 0.7 * (np.arange(64) + 0.5 - x) / w, 0.55, 1.25)[None, :, None]
+    lit = np.clip(rgb * ramp * np.array([1.0, 0.9, 0.75]), 0.0, 1.0)
+    image = np.clip(lit + (1.0 - alpha[..., None]) * textured_background(room_photo), 0, 1)
+    out = Refiner(renderer, config()).refine(image, detection(box, 10.0, 0.0), INTR)
+    rot, dth, dph = errors(out)
+    assert out.refined and rot < 1.0 and dth < 1.0 and dph < 1.0, (rot, dth, dph)
