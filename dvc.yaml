@@ -491,6 +491,7 @@ stages:
       - refine.region_band
       - refine.roll_prior
       - refine.huber
+      - refine.light_ramp
       - refine.m_estimator
       - refine.robust_scale
       - refine.occlusion

@@ -279,6 +279,7 @@ refine:
   region_band: 2.0           # region term: the band around the contour, a Gaussian's sigma in grid cells, in [0.5, 50]
   roll_prior: 0.1            # weight of the prior that the view is not rolled (per rad^2): near the top view roll and theta look alike
   huber: 1.0                 # residuals beyond this count linearly
+  light_ramp: false          # colour gain linear across the crop (a light from one side), not one gain a channel
   m_estimator: huber         # every term's M-estimator: huber, cauchy or tukey
   robust_scale: 0.0          # M-estimator scale: 0 = huber (fixed); else this x the term's 1.4826 x median |r|
   occlusion: 0.0             # pixels on the render this many robust scales from object and background colour leave the cost (0: off)

@@ -160,17 +160,16 @@ def test_another_start_replaces_the_detections_only_by_the_switch_margin(rendere
     assert held.start == "detection" and errors(held)[1] > 90.0  # no score beats another by 1
 
 
-@pytest.mark.xfail(strict=True, reason="issue 28 item 2 not built: the colour model's per-channel gain and offset "
-                   "cannot follow a light across the object (measured: 4.9 deg off); needs a fitted directional light")
 def test_under_a_light_from_the_side_on_a_textured_floor_returns_within_a_degree(renderer, room_photo):  # noqa: F811
     """The toy lit from one side: its colours scaled from 0.55 on the left of its box to 1.25 on
-    the right (a directional light the rig's baked light lacks), tinted, on the room's crop."""
+    the right (a directional light the rig's baked light lacks), tinted, on the room's crop; with
+    the linear gain across the crop (`light_ramp`: with one gain a channel it ends 4.9 deg off)."""
     rgb, alpha = render_pose(renderer, *truth_pose(), INTR)
     _, box = picture(renderer)
     x, _, w, _ = box
     ramp = np.clip(0.55 + 0.7 * (np.arange(64) + 0.5 - x) / w, 0.55, 1.25)[None, :, None]
     lit = np.clip(rgb * ramp * np.array([1.0, 0.9, 0.75]), 0.0, 1.0)
     image = np.clip(lit + (1.0 - alpha[..., None]) * textured_background(room_photo), 0, 1)
-    out = Refiner(renderer, config()).refine(image, detection(box, 10.0, 0.0), INTR)
+    out = Refiner(renderer, config(light_ramp=True)).refine(image, detection(box, 10.0, 0.0), INTR)
     rot, dth, dph = errors(out)
     assert out.refined and rot < 1.0 and dth < 1.0 and dph < 1.0, (rot, dth, dph)

@@ -50,6 +50,7 @@ class RefineConfig:
     # and the score that picks starts and keeps or drops a refinement: ncc (raw colour) or robust
     # (region agreement with the crop's own colour statistics and edge-orientation agreement, in
     # shares 1 - score_edge_share and score_edge_share).
+    light_ramp: bool = knob(False)  # the colour gain varies linearly across the crop (a light from one side)
     m_estimator: str = knob("huber", choices=("huber", "cauchy", "tukey"))
     robust_scale: float = knob(0.0, 0.0, 100.0)
     occlusion: float = knob(0.0, 0.0, 100.0)

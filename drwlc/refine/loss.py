@@ -77,7 +77,7 @@ class Evaluation:
 
 
 def fit_colour_model(image: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, ring: np.ndarray, shape,
-                     occlusion: float = 0.0, region_band: float = 0.0) -> ColourModel:
+                     occlusion: float = 0.0, region_band: float = 0.0, light_ramp: bool = False) -> ColourModel:
     """Fit gain, offset, background and segmentation to the crop (N pixels; `ring` (N,) bool),
     with `occlusion` > 0 the mask of pixels neither object nor background explains, and with
     `region_band` > 0 the region term's band and colour statistics (`region_statistics`)."""
@@ -102,6 +102,9 @@ def fit_colour_model(image: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, ring
         occluded = occlusion_mask(image, modelled, background, alpha, occlusion)
         seen = np.where(occluded, 0.0, alpha)
         gain, offset = fit_affine(image - (1.0 - alpha)[:, None] * background, rgb, seen, alpha)
+    if light_ramp:  # a light from one side: the gain varies linearly across the crop (`fit_ramp`)
+        seen = np.where(occluded, 0.0, alpha)
+        gain, offset = fit_ramp(image - (1.0 - alpha)[:, None] * background, rgb, seen, alpha, shape)
     region = region_statistics(image, alpha, shape, region_band) if region_band > 0 else None
     return ColourModel(gain, offset, background, trust, p, np.abs(2.0 * p - 1.0), occluded, region=region)
 
@@ -159,6 +162,26 @@ def fit_affine(target: np.ndarray, rgb: np.ndarray, w: np.ndarray, alpha: np.nda
     return np.clip(gain, 0.2, 5.0), np.clip(offset, -1.0, 1.0)
 
 
+def fit_ramp(target: np.ndarray, rgb: np.ndarray, w: np.ndarray, alpha: np.ndarray, shape, ridge: float = 1e-3):
+    """Per channel, a gain that varies linearly across the crop, g0 + gx x + gy y (x, y in
+    [-1, 1] over the grid), and an offset, minimising sum w (target - g C - b A)^2: the first
+    order of a directional light the rig's baked light lacks. Returns (gain (N, 3), offset (3,));
+    a little ridge toward g = 1, b = 0 as in `fit_affine`."""
+    gh, gw = shape
+    yy, xx = np.meshgrid(np.linspace(-1.0, 1.0, gh), np.linspace(-1.0, 1.0, gw), indexing="ij")
+    x, y = xx.reshape(-1), yy.reshape(-1)
+    n = max(float(w.sum()), 1e-6)
+    prior = np.array([1.0, 0.0, 0.0, 0.0])
+    gain, offset = np.empty_like(rgb), np.empty(3)
+    for c in range(3):
+        basis = np.stack([rgb[:, c], rgb[:, c] * x, rgb[:, c] * y, alpha], 1)  # (N, 4)
+        a = (basis * w[:, None]).T @ basis + ridge * n * np.eye(4)
+        coef = np.linalg.solve(a, (basis * w[:, None]).T @ target[:, c] + ridge * n * prior)
+        gain[:, c] = np.clip(coef[0] + coef[1] * x + coef[2] * y, 0.2, 5.0)
+        offset[c] = np.clip(coef[3], -1.0, 1.0)
+    return gain, offset
+
+
 def object_posterior(image: np.ndarray, alpha: np.ndarray, background: np.ndarray) -> np.ndarray:
     """P(object | colour) a pixel, from colour histograms of the render (weighted by A) and of
     the `background` pixels (N,) bool."""
@@ -201,7 +224,7 @@ def terms(image, rgb, alpha, j_rgb, j_alpha, model: ColourModel, shape, sigma: f
     out = []
     j_colour = None
     if j_rgb is not None:
-        j_colour = -blur(g[None, :, None] * j_rgb + (b - bg)[:, :, None] * j_alpha[:, None, :], shape, sigma)
+        j_colour = -blur(np.broadcast_to(g, rgb.shape)[:, :, None] * j_rgb + (b - bg)[:, :, None] * j_alpha[:, None, :], shape, sigma)
     keep = None if model.occluded is None or not model.occluded.any() else ~model.occluded
     if cfg.w_colour:
         # A pixel counts as far as the model can say what it shows: the object where the render
@@ -242,7 +265,7 @@ def evaluate(image, blurred, rgb, alpha, j_rgb, j_alpha, shape, ring, sigma, cfg
     crop blurred by `sigma` cells, `blurred`); the colour model is fitted here unless one is
     given (to judge a step with the model of the pose it started from)."""
     model = model or fit_colour_model(image, rgb, alpha, ring, shape, cfg.occlusion,
-                                      cfg.region_band if cfg.w_region else 0.0)
+                                      cfg.region_band if cfg.w_region else 0.0, cfg.light_ramp)
     parts, pred = terms(blurred, rgb, alpha, j_rgb, j_alpha, model, shape, sigma, cfg)
     if model.scales is None:  # each term's M-estimator scale, from its residuals at the model's pose
         model.scales = [cfg.robust_scale * robust_scale(r) if cfg.robust_scale > 0 else cfg.huber
