@@ -275,14 +275,14 @@ refine:
   w_colour: 1.0              # colour, per-channel gain and offset fitted each step
   w_gradient: 1.0            # image gradients (edges, texture)
   w_silhouette: 0.0          # silhouette against the crop's colour segmentation
-  w_region: 0.0              # region term: the contour against the test image's colour statistics along it (0: off)
+  w_region: 0.0              # region term: the contour against the test image's colour statistics along it, >= 0 (0: off; 0.5 measured worse ADD)
   region_band: 2.0           # region term: the band around the contour, a Gaussian's sigma in grid cells, in [0.5, 50]
   roll_prior: 0.1            # weight of the prior that the view is not rolled (per rad^2): near the top view roll and theta look alike
-  huber: 1.0                 # residuals beyond this count linearly
-  light_ramp: false          # colour gain linear across the crop (a light from one side), not one gain a channel
+  huber: 1.0                 # the M-estimator's scale with robust_scale 0 (huber: residuals beyond this count linearly), in [1e-6, 10]
+  light_ramp: false          # colour gain linear across the crop (a light from one side), not one gain a channel (true measured worse on photos)
   m_estimator: huber         # every term's M-estimator: huber, cauchy or tukey
-  robust_scale: 0.0          # M-estimator scale: 0 = huber (fixed); else this x the term's 1.4826 x median |r|
-  occlusion: 0.0             # pixels on the render this many robust scales from object and background colour leave the cost (0: off)
+  robust_scale: 0.0          # M-estimator scale: 0 = huber (fixed); else this x the term's 1.4826 x median |r|, in [0, 100] (3 with cauchy measured worse)
+  occlusion: 0.0             # pixels on the render this many scales from object and background colour leave the cost, in [0, 100] (0: off; 4 measured worse on photos, rooms_heldout, clean)
   score: robust              # the score that picks starts and keeps a refinement: ncc (raw colour) or robust (region + edges)
   score_edge_share: 0.5      # robust score: the edge-orientation agreement's share (the rest: region agreement), in [0, 1]
   min_gain: 0.0              # keep the refined pose only if its score beats the start's by this
