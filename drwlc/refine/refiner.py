@@ -11,9 +11,14 @@ intrinsics:
    (`drwlc.refine.crop.step`) against the loss of `drwlc.refine.loss`, with the Jacobians of
    the NerfTree's render of the crop's rays (`Renderer.render_jacobian`, compiled);
 3. the detection's start and the best-scoring `finalists` others go on through the finer
-   levels, and the best at the end wins;
+   levels, and at the end another one wins only if its score beats the detection's by
+   `switch_margin`;
 4. the refined pose is kept only if its score beats the start's (by `min_gain`) at the finest
    level; otherwise the unrefined pose stays, flagged.
+
+The score is `score`'s kind (`drwlc.refine.loss.evaluate`): by default the robust one of
+`drwlc.refine.robust` (region and edge agreement), which shadows and clutter move less than
+raw colour's normalised cross-correlation.
 """
 
 from __future__ import annotations
@@ -46,6 +51,7 @@ class Refined:
     start_score: float
     start: str
     seconds: float
+    scores: dict | None = None  # every score kind's at the start and the end: {"start": {...}, "end": {...}}
 
     def as_result(self) -> dict:
         """The fields a COCO result gains (R row-major, t in scene units)."""
@@ -53,7 +59,7 @@ class Refined:
                 "roll": float(self.pose["roll"]), "R": self.r.reshape(-1).tolist(), "t": self.t.tolist(),
                 "refined": bool(self.refined), "refine_score": float(self.score),
                 "refine_start_score": float(self.start_score), "refine_start": self.start,
-                "refine_seconds": float(self.seconds)}
+                "refine_seconds": float(self.seconds), **({"refine_scores": self.scores} if self.scores else {})}
 
 
 def detection_pose(det: dict, intr: Intrinsics, box=None) -> tuple[np.ndarray, np.ndarray]:
@@ -180,21 +186,25 @@ class Refiner:
         # look-alike can win on the coarse level and lose once the details show.
         finalists = coarse[:1] + [c for c in sorted(coarse[1:], key=lambda c: -c[3].score)[:cfg.finalists]
                                   if c[3].score >= coarse[0][3].score - cfg.finalist_margin]
-        best = None
+        best, candidates = None, []
         for name, r, t, ev in finalists:
             for crop, sigma, iterations in zip(crops[1:], cfg.blur[1:], cfg.iterations[1:]):
                 r, t, ev = self.level(r, t, crop, intr, sigma, iterations)
-            if best is None or ev.score > best[3].score:
+            candidates.append({"start": name, "theta": float(Rt_to_pose(r, t, intr)["theta"]), **ev.scores})
+            # Another start replaces the detection's only by `switch_margin`: front / back
+            # look-alikes score alike, and the detector is right more often than not.
+            if best is None or ev.score > best[3].score + cfg.switch_margin:
                 best = (name, r, t, ev)
         name, r, t, ev = best
         r0, t0 = detection_pose(det, intr)  # the unrefined pose, before any alignment
-        start_score = self.evaluate(r0, t0, crops[-1], intr, cfg.blur[-1], jacobian=False).score
-        end_score = ev.score
+        start_ev = self.evaluate(r0, t0, crops[-1], intr, cfg.blur[-1], jacobian=False)
+        start_score, end_score = start_ev.score, ev.score
         keep = end_score > start_score + cfg.min_gain
         if not keep:
             r, t = r0, t0
         return Refined(r, t, Rt_to_pose(r, t, intr), keep, end_score if keep else start_score, start_score,
-                       name if keep else "detection", time.perf_counter() - started)
+                       name if keep else "detection", time.perf_counter() - started,
+                       {"start": start_ev.scores, "end": ev.scores, "candidates": candidates})
 
 
     def refine_image_results(self, image: np.ndarray, results: list[dict], intr: Intrinsics) -> list[dict]:
