@@ -509,6 +509,7 @@ stages:
       - refine.alternative_iterations
       - refine.finalist_margin
       - refine.finalists
+      - refine.switch_margin
       - refine.margin
       - refine.damping
       - refine.align_box
@@ -519,8 +520,16 @@ stages:
       - refine.w_colour
       - refine.w_gradient
       - refine.w_silhouette
+      - refine.w_region
+      - refine.region_band
       - refine.roll_prior
       - refine.huber
+      - refine.light_ramp
+      - refine.m_estimator
+      - refine.robust_scale
+      - refine.occlusion
+      - refine.score
+      - refine.score_edge_share
       - refine.min_gain
       - refine.subset
       - refine.workers
