@@ -55,3 +55,15 @@ def test_a_person_s_capture_runs_through_and_is_scored_on_its_own_heldout_frames
     assert metrics["check"]["capture_heldout"]["theta_mean_deg"] is not None or \
         metrics["check"]["capture_heldout"]["found_share"] == 0
     assert "up to date" in _dvc(repo, "status")
+
+
+def test_a_capture_too_small_to_hold_frames_out_is_one_line_and_writes_nothing(tmp_path):
+    from drwlc.errors import InputError
+    from drwlc.rig import import_capture
+
+    make_demo_capture(tmp_path / "in", count=8, width=48, height=36)
+    with pytest.raises(InputError, match=r"in/transforms.json: 8 frames, too few to hold any out .* capture.heldout_share: 0"):
+        import_capture(tmp_path / "in", tmp_path / "rig", 32, 40.0, tmp_path / "heldout", 0.15)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in"]
+    import_capture(tmp_path / "in", tmp_path / "rig", 32, 40.0, tmp_path / "heldout", 0.0)  # none held out: fine
+    assert (tmp_path / "heldout" / "NO_GROUND_TRUTH").is_file()
