@@ -310,6 +310,7 @@ stages:
       - learn.model.phi_bins
       - learn.model.bin_sigma
       - learn.model.bin_logit_scale
+      - learn.model.bin_feature_grad
       - learn.model.hypotheses
       - learn.steps
       - learn.epochs
@@ -517,6 +518,10 @@ stages:
       - refine.pole_start_above
       - refine.query_starts
       - refine.hypothesis_starts
+      - refine.template_starts
+      - refine.template_step
+      - refine.template_size
+      - refine.template_separation
       - refine.w_colour
       - refine.w_gradient
       - refine.w_silhouette

@@ -66,7 +66,7 @@ nerf_fit:
   # E-NeRF fitted to the rig capture, baked into a NerfTree (drwlc/nerf/config.py has the ranges).
   seed: 0
   device: cpu                # auto | cpu | cuda (this build fits on the CPU)
-  threads: 1                 # torch threads: 2 OpenMP threads on 2 shared cores spin and crawl
+  threads: 2                 # torch threads: on 2 quiet cores 2 fit a step 1.23-1.31x faster than 1 (benchmarks/threads.py); on cores a neighbour shares, set 1
   min_frames: 8              # fewer rig frames is an error
   centre_tolerance: 0.1      # optical axes may miss the common centre by this x camera distance
   aabb: auto                 # auto (silhouette visual hull) or [[xmin, ymin, zmin], [xmax, ymax, zmax]]
@@ -139,7 +139,7 @@ learn:
   seed: 0
   device: auto
   nproc: 1                   # processes (torchrun) for distributed training
-  threads: 1                 # torch threads a process: 2 spin and crawl when the cores are shared
+  threads: 2                 # torch threads a process: on 2 quiet cores a step 1.26-1.33x faster than at 1 (benchmarks/threads.py); on cores a neighbour shares, set 1
   model:
     input_size: 64           # network input (px, a multiple of the stride); renders are letterboxed to it
     channels: [32, 64, 128]  # backbone stage widths; 3 stages: stride 8, an 8 x 8 feature map at 64 px
@@ -157,6 +157,7 @@ learn:
     phi_bins: 9              # phi bins over [0, 90] of the bins head (a divisor of 90: 10 degree bins)
     bin_sigma: 1.0           # soft labels: Gaussian width in bins, 0.05-10 (theta wraps: 355 and 5 are neighbours)
     bin_logit_scale: 10.0    # factor on the bins head's logits, 0.01-1000: at 1 the racecar's theta median was 47.6 deg after 600 steps, at 10 7.9
+    bin_feature_grad: 0.3    # scale of the bins head's gradient into the shared layers, 0-1 (null: 1 / bin_logit_scale). Racecar, learn alone, 600 steps, clean mAP / theta median / top-5 recall: 1.0 0.575 / 7.95 / 0.94, 0.6 0.663 / 29.7 / 0.88, 0.3 0.815 / 7.69 / 0.94, 0.1 0.888 / 97.6 / 0.46
     hypotheses: 5            # top-K viewpoints each detection carries (1 to theta_bins x phi_bins; regress: always 1)
   steps: 1500                # optimizer steps, when epochs is null
   epochs: null               # passes over the watch renders instead: steps = ceil(epochs x views / batch_size)
@@ -204,7 +205,7 @@ learn:
 check:
   seed: 0
   device: auto
-  threads: 1                 # torch threads: 2 spin and crawl when the cores are shared
+  threads: 2                 # torch threads: on 2 quiet cores faster than 1 (benchmarks/threads.py); on cores a neighbour shares, set 1
   steps: 800
   R: 2000                    # random NerfTree viewpoints rendered over the run (the paper: 5000)
   pool_size: 64
@@ -309,6 +310,10 @@ refine:
   pole_start_above: 60.0     # also start from the top view when phi is above this
   query_starts: 1            # the detector's next queries tried as starts
   hypothesis_starts: 2       # the detection's next top-K hypotheses (bins head) tried as starts, 0-99
+  template_starts: 0         # viewpoints of the template match (the crop against NerfTree renders of a grid, drwlc/refine/templates.py) tried as starts, 0-32
+  template_step: [10.0, 10.0]  # the template grid: theta and phi steps in degrees
+  template_size: 32          # templates' side in px, 8-128
+  template_separation: 20.0  # degrees of viewing direction between template starts and from the detection's
   w_colour: 1.0              # colour, per-channel gain and offset fitted each step
   w_gradient: 1.0            # image gradients (edges, texture)
   w_silhouette: 0.0          # silhouette against the crop's colour segmentation

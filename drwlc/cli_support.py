@@ -10,12 +10,18 @@ anywhere below into its one-line message on stderr and exit status 2, with no tr
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from typing import Callable, NoReturn, Sequence
 
-from drwlc.config import from_params
-from drwlc.errors import InputError
-from drwlc.io import load_params
+# OpenMP reads this when torch loads, so it is set before anything here imports torch: idle
+# threads sleep rather than spin. With a neighbour busy on one of the two cores, 2 spinning
+# torch threads made a learn step 6.4x slower than 1 thread, sleeping ones 3.5x (`benchmarks/threads.py`).
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+from drwlc.config import from_params  # noqa: E402
+from drwlc.errors import InputError  # noqa: E402
+from drwlc.io import load_params  # noqa: E402
 
 PARAMS = "params.yaml"  # DVC's parameters file
 

@@ -35,7 +35,7 @@ from drwlc.coco import read_labels
 from drwlc.config import knob
 from drwlc.detr.inference import DEFAULT_TOP_K
 from drwlc.errors import InputError
-from drwlc.io import atomic_dir, atomic_write_text, read_rgb, write_json
+from drwlc.io import atomic_dir, atomic_write_text, read_rgb, save_figure, write_json
 from drwlc.metrics import accumulated_cocoeval, match_poses, score, topk_recall
 from drwlc.poses import angle_error, symmetric_theta_error, symmetry_period
 
@@ -202,7 +202,7 @@ def error_histograms(rows: list[dict], path: Path) -> None:
     axes[1, 1].set(xlabel="true phi (deg)", ylabel="phi error (deg)", yscale="symlog", title="error vs phi")
     axes[0, 0].legend(fontsize=7)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def pr_figure(curves: dict, path: Path) -> None:
@@ -217,7 +217,7 @@ def pr_figure(curves: dict, path: Path) -> None:
     ax.set(xlabel="recall", ylabel="precision", title="precision-recall at IoU 0.5", xlim=(0, 1), ylim=(0, 1.02))
     ax.legend(fontsize=7)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def scenes_figure(model, renderer, eval_set: EvalSet, results: list[dict], path: Path, fov_deg: float,
@@ -254,7 +254,7 @@ def scenes_figure(model, renderer, eval_set: EvalSet, results: list[dict], path:
     fig.suptitle(f"{eval_set.name}: predicted box and (theta, phi, gamma); inset: NerfTree at the predicted pose",
                  fontsize=8)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def refine_figure(renderer, eval_set: EvalSet, unrefined: list[dict], refined: list[dict] | None, intrinsics: list,
@@ -298,17 +298,7 @@ def refine_figure(renderer, eval_set: EvalSet, unrefined: list[dict], refined: l
              f"the NerfTree at the {model_name} model's pose (refinement off: evaluate.refine_model null)")
     fig.suptitle(f"{eval_set.name}: {title}, over the image (dimmed)", fontsize=8)
     fig.tight_layout()
-    _save(fig, path)
-
-
-def _save(fig, path: Path) -> None:
-    import matplotlib.pyplot as plt
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(path)
+    save_figure(fig, path)
 
 
 # The paper's stage each of our models stands beside: `refined` is the check model with

@@ -36,7 +36,7 @@ from drwlc.coco import CocoBuilder
 from drwlc.config import knob
 from drwlc.effects import CameraEffects
 from drwlc.errors import InputError
-from drwlc.io import atomic_dir, read_rgb, read_rgba, write_png
+from drwlc.io import atomic_dir, read_rgb, read_rgba, save_figure, write_png
 from drwlc.poses import (Frame, Intrinsics, Transforms, check_symmetry, common_centre, read_capture_transforms,
                          read_transforms, rig_geometry, rig_viewpoints, viewpoint_to_c2w, write_transforms)
 
@@ -351,11 +351,7 @@ def contact_sheet(rig_dir: Path, path: Path, columns: int = 8) -> None:
         ax.set_title(f"θ={theta:.1f} φ={phi:.0f}", fontsize=6)
     fig.suptitle(f"rig capture: {n} views", fontsize=9)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(path)
+    save_figure(fig, path)
 
 
 def run_capture(cfg: CaptureConfig, rig, rig_gt, heldout, sheet) -> None:

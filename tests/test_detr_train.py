@@ -59,14 +59,16 @@ def test_resume_equals_straight_run(renders, tmp_path):
     assert shorter["weights_sha256"] != straight["weights_sha256"]
 
 
-def test_killed_between_checkpoints_resumes_bit_for_bit(renders, tmp_path, monkeypatch):
+@pytest.mark.parametrize("threads", [1, 2])
+def test_killed_between_checkpoints_resumes_bit_for_bit(renders, tmp_path, monkeypatch, threads):
     """Stopped at step 5 (the last checkpoint at 4, as kill -9 would leave it) and resumed: the
     weights and the checkpoint's bytes are an uninterrupted run's (data order, augmentation and
-    dropout come back with the step; no timing is stored)."""
+    dropout come back with the step; no timing is stored), at one torch thread and at params.yaml's 2."""
     import drwlc.detr.train as train_module
 
     labels, root = renders
-    straight = train(TINY, labels, root, tmp_path / "a.pt", progress=False)
+    cfg = {**TINY, "threads": threads}
+    straight = train(cfg, labels, root, tmp_path / "a.pt", progress=False)
 
     class Killed(Exception):
         pass
@@ -80,10 +82,10 @@ def test_killed_between_checkpoints_resumes_bit_for_bit(renders, tmp_path, monke
 
     monkeypatch.setattr(train_module, "save_checkpoint", save_or_die)
     with pytest.raises(Killed):
-        train(TINY, labels, root, tmp_path / "b.pt", stop_at=5, progress=False)
+        train(cfg, labels, root, tmp_path / "b.pt", stop_at=5, progress=False)
     monkeypatch.setattr(train_module, "save_checkpoint", real_save)
     assert read_checkpoint(tmp_path / "b.pt")["step"] == 4
-    resumed = train(TINY, labels, root, tmp_path / "b.pt", progress=False)
+    resumed = train(cfg, labels, root, tmp_path / "b.pt", progress=False)
     assert resumed["resumed_from"] == 4 and resumed["weights_sha256"] == straight["weights_sha256"]
     assert resumed["loss"] == straight["loss"]
     assert (tmp_path / "b.pt").read_bytes() == (tmp_path / "a.pt").read_bytes()

@@ -48,6 +48,9 @@ class ModelConfig:
     phi_bins: int = knob(9, 1, 900)         # phi bins over [0, 90] (bins head), dividing 90 degrees
     bin_sigma: float = knob(1.0, 0.05, 10.0)  # width of the soft labels' Gaussian, in bins (bins head)
     bin_logit_scale: float = knob(10.0, 0.01, 1000.0)  # factor on the bins head's logit outputs (`BinnedPose`)
+    # Scale of the bins head's gradient into the shared layers (the logit scale multiplies it, and
+    # at full scale the classifier's gradient outweighed the boxes'); null: 1 / bin_logit_scale.
+    bin_feature_grad: float | None = knob(0.3, 0.0, 1.0)
     hypotheses: int = knob(5, 1, 100)       # top-K viewpoints a detection carries (bins head; regress: 1)
 
     @property
@@ -131,7 +134,7 @@ class LearnConfig:
     seed: int = knob(0, 0, 2**31 - 1)
     device: str = knob("auto", choices=DEVICES)
     nproc: int = knob(1, 1, 256)            # processes (torchrun) for distributed training
-    threads: int = knob(1, 0, 1024)         # CPU threads a process; 0: cores / processes
+    threads: int = knob(2, 0, 1024)         # CPU threads a process; 0: cores / processes
     model: ModelConfig = knob(ModelConfig())
     steps: int = knob(1500, 1, None)        # optimizer steps when `epochs` is null
     # Passes over the training images instead: steps = ceil(epochs x images / batch_size), so runs

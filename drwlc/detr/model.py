@@ -96,13 +96,14 @@ class DETRDR(nn.Module):
 
     def _pose_features(self, hs: torch.Tensor) -> torch.Tensor:
         """The decoder output the pose head reads: the same values, its gradient into the shared
-        layers scaled by `pose_feature_grad` (0: detached)."""
-        if self.pose_feature_grad == 0:
+        layers scaled by `pose_feature_grad` times the pose code's own `feature_grad` (0: detached)."""
+        scale = self.pose_feature_grad * self.pose_code.feature_grad
+        if scale == 0:
             return hs.detach()
-        if self.pose_feature_grad == 1:
+        if scale == 1:
             return hs
         frozen = hs.detach()
-        return frozen + self.pose_feature_grad * (hs - frozen)
+        return frozen + scale * (hs - frozen)
 
     def decode_pose(self, raw: torch.Tensor) -> torch.Tensor:
         """Raw pose outputs (..., D) -> (theta deg, phi deg, gamma) (..., 3)."""

@@ -75,6 +75,7 @@ class RegressPose:
 
     name = "regress"
     dim = 4
+    feature_grad = 1.0  # scale of its gradient into the shared layers (`DETRDR._pose_features`)
 
     def __init__(self, gamma_ref: float):
         self.gamma_ref = float(gamma_ref)
@@ -107,4 +108,4 @@ def pose_head(config: dict):
     from drwlc.detr.pose_bins import BinnedPose
 
     return BinnedPose(config["theta_bins"], config["phi_bins"], config["bin_sigma"], gamma_ref,
-                      config.get("bin_logit_scale", 1.0))
+                      config.get("bin_logit_scale", 1.0), config.get("bin_feature_grad", 1.0))

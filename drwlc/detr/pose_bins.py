@@ -75,12 +75,17 @@ class BinnedPose:
 
     name = "bins"
 
-    def __init__(self, theta_bins: int, phi_bins: int, sigma: float, gamma_ref: float, logit_scale: float = 1.0):
+    def __init__(self, theta_bins: int, phi_bins: int, sigma: float, gamma_ref: float, logit_scale: float = 1.0,
+                 feature_grad: float | None = 1.0):
         self.t, self.p, self.sigma, self.gamma_ref = int(theta_bins), int(phi_bins), float(sigma), float(gamma_ref)
         # The head's logit outputs are multiplied by this: soft labels one bin wide have log-odds that
         # span tens of nats over the circle, which unit-scale outputs reach only slowly (the racecar's
         # theta logits spanned 5.8 after 600 learn steps, a distribution about 35 degrees wide).
         self.logit_scale = float(logit_scale)
+        # The scale multiplies the classifier's gradient into the shared layers too, where it drowned
+        # the boxes' (racecar, learn clean mAP 0.72 with the regression, 0.58 with the bins):
+        # `DETRDR._pose_features` scales it by this (None: 1 / logit_scale, unit-scale logits').
+        self.feature_grad = 1.0 / self.logit_scale if feature_grad is None else float(feature_grad)
         self.dim = 2 * self.t + 2 * self.p + 1
         # Hypotheses closer than this many bins in both theta and phi are one mode (`hypotheses`).
         self.nms_radius = 1

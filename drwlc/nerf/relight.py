@@ -36,7 +36,7 @@ import numpy as np
 import torch
 
 from drwlc.errors import InputError
-from drwlc.io import read_json
+from drwlc.io import read_json, save_figure
 
 WHITE = (1.0, 1.0, 1.0)
 MIN_ALPHA = 1e-3  # below this a pixel holds no surface to take an albedo from
@@ -232,10 +232,5 @@ def relit_figure(renderer, c2w: torch.Tensor, intrinsics, rig: Light, path, ligh
         ax.axis("off")
     fig.suptitle("nerf_fit: the NerfTree relit (albedo = baked colour / rig shading)", fontsize=8)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(path)
+    save_figure(fig, path)
     return {"relit_rig_vs_baked_psnr": round(psnr, 2)}

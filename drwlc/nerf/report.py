@@ -14,6 +14,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from drwlc.io import save_figure
 from drwlc.nerf.data import Capture, load_capture
 
 
@@ -110,12 +111,7 @@ def heldout_figure(heldout: Capture, rgb: torch.Tensor, metrics: list[dict], pat
                     va="center", ha="right", fontsize=8)
     fig.suptitle("nerf_fit: held-out views", fontsize=9)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(path)
+    save_figure(fig, path)
 
 
 def no_heldout_figure(path: Path, note: str) -> None:
@@ -129,9 +125,4 @@ def no_heldout_figure(path: Path, note: str) -> None:
     fig, ax = plt.subplots(figsize=(6, 1.2))
     ax.axis("off")
     ax.text(0.5, 0.5, f"nerf_fit: no held-out figure\n{note}", ha="center", va="center", fontsize=8, wrap=True)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(path)
+    save_figure(fig, path)

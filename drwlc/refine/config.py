@@ -33,6 +33,14 @@ class RefineConfig:
     pole_start_above: float = knob(60.0, 0.0, 90.0)  # a top-view start when phi exceeds this (90: never)
     query_starts: int = knob(1, 0, 8)               # other queries of the detector tried as starts
     hypothesis_starts: int = knob(2, 0, 99)         # the detection's next top-K hypotheses (bins head) tried as starts
+    # Template hypotheses (drwlc.refine.templates): the crop matched against NerfTree renders of a
+    # viewpoint grid (theta every template_step[0] degrees, phi every template_step[1]) at
+    # template_size px; the best template_starts viewpoints, template_separation degrees of
+    # viewing direction apart and from the detection's, tried as starts (0: none rendered).
+    template_starts: int = knob(0, 0, 32)
+    template_step: list = knob([10.0, 10.0], items=(1.0, 90.0))
+    template_size: int = knob(32, 8, 128)
+    template_separation: float = knob(20.0, 0.0, 180.0)
     # Loss weights: colour (per-channel affine gain and offset fitted each step), image
     # gradients (unchanged by the offset: edges and texture), and the silhouette against the
     # crop's colour segmentation (object colours from inside the render, background from the band).
@@ -68,3 +76,5 @@ class RefineConfig:
         if not self.rays or not len(self.rays) == len(self.blur) == len(self.iterations):
             raise where.error(f": rays={self.rays!r}, blur={self.blur!r} and iterations={self.iterations!r} must be "
                               "lists of one length (a level each)")
+        if len(self.template_step) != 2:
+            raise where.error(f".template_step={self.template_step!r} must be [theta step, phi step] in degrees")

@@ -30,7 +30,7 @@ import numpy as np
 import torch
 
 from drwlc.camera import detection_Rt
-from drwlc.poses import Intrinsics, Rt_to_pose, pose_to_Rt, roll_of, wrap_theta
+from drwlc.poses import Intrinsics, Rt_to_pose, camera_position, pose_to_Rt, roll_of, wrap_theta
 from drwlc.refine.config import RefineConfig
 from drwlc.refine.crop import Crop, anchor_at_box, crop_bounds, crop_level, object_rays, step
 from drwlc.refine.loss import Evaluation, blur, evaluate
@@ -68,8 +68,10 @@ def detection_pose(det: dict, intr: Intrinsics, box=None) -> tuple[np.ndarray, n
     return detection_Rt(det if box is None else {**det, "bbox": box}, intr)
 
 
-def starts(det: dict, others: list[dict], intr: Intrinsics, cfg: RefineConfig) -> list[tuple[str, np.ndarray, np.ndarray]]:
-    """(name, R, t) of the starting poses, the detection's first."""
+def starts(det: dict, others: list[dict], intr: Intrinsics, cfg: RefineConfig,
+           templates: list[dict] = ()) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """(name, R, t) of the starting poses, the detection's first; `templates` are viewpoints
+    ({theta, phi}) the template match found (`drwlc.refine.templates`)."""
     out = [("detection", *detection_pose(det, intr))]
     # The first hypothesis is the detection's own pose; a regression has no others.
     for k, h in enumerate(det.get("hypotheses", [])[1:1 + cfg.hypothesis_starts]):
@@ -80,6 +82,8 @@ def starts(det: dict, others: list[dict], intr: Intrinsics, cfg: RefineConfig) -
         out.append(("top view", *detection_pose({**det, "phi": 89.0}, intr)))
     for k, other in enumerate(others[:cfg.query_starts]):
         out.append((f"query {k + 2}", *detection_pose(other, intr, box=det["bbox"])))
+    for k, view in enumerate(templates):
+        out.append((f"template {k + 1}", *detection_pose({**det, "theta": view["theta"], "phi": view["phi"]}, intr)))
     return out
 
 
@@ -94,6 +98,11 @@ class Refiner:
             renderer = Renderer(renderer.field, renderer.occupancy, replace(renderer.sampling, per_pivot=cfg.per_pivot),
                                 renderer.background)
         self.renderer, self.cfg = renderer, cfg
+        self.templates = None
+        if cfg.template_starts:
+            from drwlc.refine.templates import TemplateBank
+
+            self.templates = TemplateBank.render(renderer, *cfg.template_step, cfg.template_size)
         self.box = renderer.occupancy.aabb.numpy()
         self.lead = 2.0 * renderer.sampling.near  # ray origins this far before the box: past `near`
 
@@ -168,6 +177,17 @@ class Refiner:
         return pose_to_Rt(pose["theta"], pose["phi"], pose["gamma"] * float(np.clip(scale, 0.7, 1.4)), pose["roll"],
                           pose["u"] + du, pose["v"] + dv, intr)
 
+    def template_views(self, image: np.ndarray, det: dict) -> list[dict]:
+        """The template match's best viewpoints for a detection, those near its own left out."""
+        if self.templates is None:
+            return []
+        cfg = self.cfg
+        views = self.templates.hypotheses(image, det["bbox"], cfg.template_starts + 1, cfg.template_separation)
+        own = camera_position(det["theta"], det["phi"], 1.0)
+        cos_sep = np.cos(np.radians(cfg.template_separation))
+        views = [v for v in views if float(camera_position(v["theta"], v["phi"], 1.0) @ own) <= cos_sep]
+        return views[:cfg.template_starts]
+
     def refine(self, image: np.ndarray, det: dict, intr: Intrinsics, others: list[dict] = ()) -> Refined | None:
         """Refine one detection in a float image (H, W, 3) in [0, 1]; None when its box leaves no crop."""
         started = time.perf_counter()
@@ -176,7 +196,7 @@ class Refiner:
         if bounds is None:
             return None
         crops = [crop_level(image, bounds, n, det["bbox"]) for n in cfg.rays]
-        first = starts(det, list(others), intr, cfg)
+        first = starts(det, list(others), intr, cfg, self.template_views(image, det))
         if cfg.align_box:
             first = [(name, *self.align_to_box(r, t, det["bbox"], crops[0], intr)) for name, r, t in first]
         coarse = [(name, *self.level(r, t, crops[0], intr, cfg.blur[0],
