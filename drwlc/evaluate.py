@@ -624,6 +624,8 @@ def run_evaluate(cfg: EvaluateConfig, label_cfg, refine_cfg, models: dict, nerf,
         for es in eval_sets:
             subset, results, stats = refined_results(refiner, loaded[cfg.refine_model], es, cfg, meta["fov_deg"])
             m = {**scored(subset, results, loaded[cfg.refine_model], obj, meta["fov_deg"], symmetry), **stats}
+            if refine_cfg.template_starts:
+                m.update(topk_recall(subset.labels, results, symmetry, key="template_hypotheses", prefix="template_"))
             metrics.setdefault("refined", {})[es.name] = m
             rows += pose_error_rows("refined", subset, results, symmetry)
             refined_sets[es.name] = (subset, results)

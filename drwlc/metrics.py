@@ -288,17 +288,19 @@ def viewpoint_rotation(theta, phi) -> np.ndarray:
     return c2w_to_Rt(viewpoint_to_c2w(np.asarray(theta, np.float64), np.asarray(phi, np.float64), 1.0))[0]
 
 
-def topk_recall(labels: dict, results: list[dict], symmetry=None, ks=TOPK, limit: float = TOPK_DEG) -> dict:
-    """``top{K}_recall_15deg`` for each K of `ks` over the found objects (None when none is found)."""
+def topk_recall(labels: dict, results: list[dict], symmetry=None, ks=TOPK, limit: float = TOPK_DEG,
+                key: str = "hypotheses", prefix: str = "") -> dict:
+    """``{prefix}top{K}_recall_15deg`` for each K of `ks` over the found objects (None when none is
+    found), of the viewpoints each result lists under `key` (its own theta, phi when none)."""
     found = [(a, p) for a, p in match_poses(labels, results) if p is not None]
-    names = [f"top{k}_recall_{limit:g}deg" for k in ks]
+    names = [f"{prefix}top{k}_recall_{limit:g}deg" for k in ks]
     if not found:
         return dict.fromkeys(names)
     depth = max(ks)
     # Each found object's first `depth` hypotheses, padded with its last so every row has `depth`.
     hyps = []
     for _, p in found:
-        h = [(float(x["theta"]), float(x["phi"])) for x in p.get("hypotheses") or []][:depth]
+        h = [(float(x["theta"]), float(x["phi"])) for x in p.get(key) or []][:depth]
         h = h or [(float(p["theta"]), float(p["phi"]))]
         hyps.append(h + [h[-1]] * (depth - len(h)))
     h = np.asarray(hyps)                                                       # (n, depth, 2)

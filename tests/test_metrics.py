@@ -108,3 +108,8 @@ def test_topk_recall_counts_a_hypothesis_within_15_degrees():
     # Modulo a two-fold symmetry the flipped first hypothesis is right.
     assert topk_recall(labels, [flipped, plain], symmetry=2)["top1_recall_15deg"] == 1.0
     assert topk_recall(labels, [])["top1_recall_15deg"] is None
+    # The template match's viewpoints are read from their own key, under their own names.
+    templated = {**plain, "template_hypotheses": [hyp(200.0, 30.0), hyp(11.0, 31.0)]}
+    got = topk_recall(labels, [flipped, templated], key="template_hypotheses", prefix="template_")
+    assert got == {"template_top1_recall_15deg": 0.0, "template_top3_recall_15deg": 0.5,
+                   "template_top5_recall_15deg": 0.5}  # flipped has none: its own pose, 180 deg off

@@ -9,7 +9,7 @@ import pytest
 
 from drwlc.poses import camera_position
 from drwlc.refine import Refiner
-from drwlc.refine.refiner import starts
+from drwlc.refine.refiner import starts, template_starts
 from drwlc.refine.templates import TemplateBank, square_crop
 from tests.test_refine import INTR, TRUTH, config, detection, errors, picture, renderer  # noqa: F401
 
@@ -65,4 +65,10 @@ def test_a_template_start_rescues_a_detection_far_off(renderer):  # noqa: F811
     # Without the templates the detection's pose is the only start, and it stays far off.
     alone = Refiner(renderer, config(flip_start=False, query_starts=0)).refine(image / 255.0, det, INTR)
     assert errors(alone)[0] > 20.0
-    assert [n for n, _, _ in starts(det, [], INTR, cfg, refiner.template_views(image / 255.0, det))][0] == "detection"
+    matched = refiner.template_match(image / 255.0, det)
+    assert len(matched) == 5 and out.as_result()["template_hypotheses"] == matched
+    names = [n for n, _, _ in starts(det, [], INTR, cfg, template_starts(det, matched, cfg))]
+    assert names == ["detection", "template 1", "template 2"]
+    # A match near the detection's own viewpoint is no new start.
+    near = template_starts({**det, "theta": matched[0]["theta"], "phi": matched[0]["phi"]}, matched, cfg)
+    assert matched[0] not in near and len(near) == 2

@@ -52,6 +52,7 @@ class Refined:
     start: str
     seconds: float
     scores: dict | None = None  # every score kind's at the start and the end: {"start": {...}, "end": {...}}
+    templates: list | None = None  # the template match's viewpoints [{theta, phi, match}], best first
 
     def as_result(self) -> dict:
         """The fields a COCO result gains (R row-major, t in scene units)."""
@@ -59,7 +60,8 @@ class Refined:
                 "roll": float(self.pose["roll"]), "R": self.r.reshape(-1).tolist(), "t": self.t.tolist(),
                 "refined": bool(self.refined), "refine_score": float(self.score),
                 "refine_start_score": float(self.start_score), "refine_start": self.start,
-                "refine_seconds": float(self.seconds), **({"refine_scores": self.scores} if self.scores else {})}
+                "refine_seconds": float(self.seconds), **({"refine_scores": self.scores} if self.scores else {}),
+                **({"template_hypotheses": self.templates} if self.templates else {})}
 
 
 def detection_pose(det: dict, intr: Intrinsics, box=None) -> tuple[np.ndarray, np.ndarray]:
@@ -68,10 +70,19 @@ def detection_pose(det: dict, intr: Intrinsics, box=None) -> tuple[np.ndarray, n
     return detection_Rt(det if box is None else {**det, "bbox": box}, intr)
 
 
+def template_starts(det: dict, matched: list[dict], cfg: RefineConfig) -> list[dict]:
+    """The first `template_starts` of the template match's viewpoints that are more than
+    `template_separation` from the detection's own (those nearer it add nothing)."""
+    own = camera_position(det["theta"], det["phi"], 1.0)
+    cos_sep = np.cos(np.radians(cfg.template_separation))
+    far = [v for v in matched if float(camera_position(v["theta"], v["phi"], 1.0) @ own) <= cos_sep]
+    return far[:cfg.template_starts]
+
+
 def starts(det: dict, others: list[dict], intr: Intrinsics, cfg: RefineConfig,
            templates: list[dict] = ()) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """(name, R, t) of the starting poses, the detection's first; `templates` are viewpoints
-    ({theta, phi}) the template match found (`drwlc.refine.templates`)."""
+    ({theta, phi}) of the template match (`template_starts`)."""
     out = [("detection", *detection_pose(det, intr))]
     # The first hypothesis is the detection's own pose; a regression has no others.
     for k, h in enumerate(det.get("hypotheses", [])[1:1 + cfg.hypothesis_starts]):
@@ -177,16 +188,13 @@ class Refiner:
         return pose_to_Rt(pose["theta"], pose["phi"], pose["gamma"] * float(np.clip(scale, 0.7, 1.4)), pose["roll"],
                           pose["u"] + du, pose["v"] + dv, intr)
 
-    def template_views(self, image: np.ndarray, det: dict) -> list[dict]:
-        """The template match's best viewpoints for a detection, those near its own left out."""
+    def template_match(self, image: np.ndarray, det: dict) -> list[dict]:
+        """The template match's best viewpoints [{theta, phi, match}] for a detection, best first,
+        at least five (evaluate's top-K recall), or none without templates."""
         if self.templates is None:
             return []
         cfg = self.cfg
-        views = self.templates.hypotheses(image, det["bbox"], cfg.template_starts + 1, cfg.template_separation)
-        own = camera_position(det["theta"], det["phi"], 1.0)
-        cos_sep = np.cos(np.radians(cfg.template_separation))
-        views = [v for v in views if float(camera_position(v["theta"], v["phi"], 1.0) @ own) <= cos_sep]
-        return views[:cfg.template_starts]
+        return self.templates.hypotheses(image, det["bbox"], max(cfg.template_starts + 1, 5), cfg.template_separation)
 
     def refine(self, image: np.ndarray, det: dict, intr: Intrinsics, others: list[dict] = ()) -> Refined | None:
         """Refine one detection in a float image (H, W, 3) in [0, 1]; None when its box leaves no crop."""
@@ -196,7 +204,8 @@ class Refiner:
         if bounds is None:
             return None
         crops = [crop_level(image, bounds, n, det["bbox"]) for n in cfg.rays]
-        first = starts(det, list(others), intr, cfg, self.template_views(image, det))
+        matched = self.template_match(image, det)
+        first = starts(det, list(others), intr, cfg, template_starts(det, matched, cfg))
         if cfg.align_box:
             first = [(name, *self.align_to_box(r, t, det["bbox"], crops[0], intr)) for name, r, t in first]
         coarse = [(name, *self.level(r, t, crops[0], intr, cfg.blur[0],
@@ -224,7 +233,7 @@ class Refiner:
             r, t = r0, t0
         return Refined(r, t, Rt_to_pose(r, t, intr), keep, end_score if keep else start_score, start_score,
                        name if keep else "detection", time.perf_counter() - started,
-                       {"start": start_ev.scores, "end": ev.scores, "candidates": candidates})
+                       {"start": start_ev.scores, "end": ev.scores, "candidates": candidates}, matched)
 
 
     def refine_image_results(self, image: np.ndarray, results: list[dict], intr: Intrinsics) -> list[dict]:
