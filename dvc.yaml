@@ -522,6 +522,8 @@ stages:
       - refine.template_step
       - refine.template_size
       - refine.template_separation
+      - refine.template_finalists
+      - refine.template_weight
       - refine.w_colour
       - refine.w_gradient
       - refine.w_silhouette

@@ -310,10 +310,12 @@ refine:
   pole_start_above: 60.0     # also start from the top view when phi is above this
   query_starts: 1            # the detector's next queries tried as starts
   hypothesis_starts: 2       # the detection's next top-K hypotheses (bins head) tried as starts, 0-99
-  template_starts: 0         # viewpoints of the template match (the crop against NerfTree renders of a grid, drwlc/refine/templates.py) tried as starts, 0-32
+  template_starts: 3         # viewpoints of the template match (the crop against NerfTree renders of a grid, drwlc/refine/templates.py) tried as starts, 0-32 (a1, a learn model whose theta is at chance: refined clean theta median 47.3 -> 5.6 deg)
   template_step: [10.0, 10.0]  # the template grid: theta and phi steps in degrees
   template_size: 32          # templates' side in px, 8-128
   template_separation: 20.0  # degrees of viewing direction between template starts and from the detection's
+  template_finalists: 0      # the best this many template starts go on to the finer levels whatever their coarse score, 0-32
+  template_weight: 0.0       # the template match's score at a refined viewpoint x this, added to its score where starts compete, 0-10
   w_colour: 1.0              # colour, per-channel gain and offset fitted each step
   w_gradient: 1.0            # image gradients (edges, texture)
   w_silhouette: 0.0          # silhouette against the crop's colour segmentation

@@ -37,10 +37,12 @@ class RefineConfig:
     # viewpoint grid (theta every template_step[0] degrees, phi every template_step[1]) at
     # template_size px; the best template_starts viewpoints, template_separation degrees of
     # viewing direction apart and from the detection's, tried as starts (0: none rendered).
-    template_starts: int = knob(0, 0, 32)
+    template_starts: int = knob(3, 0, 32)
     template_step: list = knob([10.0, 10.0], items=(1.0, 90.0))
     template_size: int = knob(32, 8, 128)
     template_separation: float = knob(20.0, 0.0, 180.0)
+    template_finalists: int = knob(0, 0, 32)  # the best this many template starts go on to the finer levels, whatever their coarse score
+    template_weight: float = knob(0.0, 0.0, 10.0)  # the template match's score at a refined viewpoint, weighted by this, added to its score where starts compete
     # Loss weights: colour (per-channel affine gain and offset fitted each step), image
     # gradients (unchanged by the offset: edges and texture), and the silhouette against the
     # crop's colour segmentation (object colours from inside the render, background from the band).

@@ -196,6 +196,14 @@ class Refiner:
         cfg = self.cfg
         return self.templates.hypotheses(image, det["bbox"], max(cfg.template_starts + 1, 5), cfg.template_separation)
 
+    def template_agreement(self, match_scores, r, t, intr: Intrinsics) -> float:
+        """The template match's score (`TemplateBank.scores`) of the template nearest the pose's
+        viewpoint; 0 without."""
+        if match_scores is None:
+            return 0.0
+        pose = Rt_to_pose(r, t, intr)
+        return float(match_scores[self.templates.nearest(pose["theta"], pose["phi"])])
+
     def refine(self, image: np.ndarray, det: dict, intr: Intrinsics, others: list[dict] = ()) -> Refined | None:
         """Refine one detection in a float image (H, W, 3) in [0, 1]; None when its box leaves no crop."""
         started = time.perf_counter()
@@ -205,7 +213,9 @@ class Refiner:
             return None
         crops = [crop_level(image, bounds, n, det["bbox"]) for n in cfg.rays]
         matched = self.template_match(image, det)
+        match_scores = self.templates.scores(image, det["bbox"]) if cfg.template_weight and self.templates else None
         first = starts(det, list(others), intr, cfg, template_starts(det, matched, cfg))
+        trusted = {f"template {k + 1}" for k in range(cfg.template_finalists)}
         if cfg.align_box:
             first = [(name, *self.align_to_box(r, t, det["bbox"], crops[0], intr)) for name, r, t in first]
         coarse = [(name, *self.level(r, t, crops[0], intr, cfg.blur[0],
@@ -215,16 +225,21 @@ class Refiner:
         # look-alike can win on the coarse level and lose once the details show.
         finalists = coarse[:1] + [c for c in sorted(coarse[1:], key=lambda c: -c[3].score)[:cfg.finalists]
                                   if c[3].score >= coarse[0][3].score - cfg.finalist_margin]
+        # The template match's best go on whatever their coarse score: it ranks a viewpoint by the
+        # whole crop, where a coarse level a few steps from a start is often still off.
+        finalists += [c for c in coarse if c[0] in trusted and all(c[0] != f[0] for f in finalists)]
         best, candidates = None, []
         for name, r, t, ev in finalists:
             for crop, sigma, iterations in zip(crops[1:], cfg.blur[1:], cfg.iterations[1:]):
                 r, t, ev = self.level(r, t, crop, intr, sigma, iterations)
             candidates.append({"start": name, "theta": float(Rt_to_pose(r, t, intr)["theta"]), **ev.scores})
             # Another start replaces the detection's only by `switch_margin`: front / back
-            # look-alikes score alike, and the detector is right more often than not.
-            if best is None or ev.score > best[3].score + cfg.switch_margin:
-                best = (name, r, t, ev)
-        name, r, t, ev = best
+            # look-alikes score alike, and the detector is right more often than not. With
+            # `template_weight` the template match's say on the refined viewpoint counts too.
+            ranked = ev.score + cfg.template_weight * self.template_agreement(match_scores, r, t, intr)
+            if best is None or ranked > best[4] + cfg.switch_margin:
+                best = (name, r, t, ev, ranked)
+        name, r, t, ev, _ = best
         r0, t0 = detection_pose(det, intr)  # the unrefined pose, before any alignment
         start_ev = self.evaluate(r0, t0, crops[-1], intr, cfg.blur[-1], jacobian=False)
         start_score, end_score = start_ev.score, ev.score

@@ -109,6 +109,10 @@ class TemplateBank:
         spread = np.sqrt(np.maximum(self.weights @ (f * f).sum(-1) - (mean * mean).sum(-1), 1e-12))
         return (self.centred @ f.reshape(-1)) / spread
 
+    def nearest(self, theta: float, phi: float) -> int:
+        """The index of the template whose viewing direction is nearest (theta, phi) degrees."""
+        return int(np.argmax(_view_directions(self.viewpoints) @ camera_position(theta, phi, 1.0)))
+
     def hypotheses(self, image: np.ndarray, box, k: int, separation_deg: float) -> list[dict]:
         """The `k` best viewpoints [{theta, phi, match}] for the object in `box`, best first, each
         more than `separation_deg` of viewing direction from those before it."""
