@@ -4,9 +4,11 @@ From an image, a detection (box and the regression's theta, phi, gamma) and the 
 intrinsics:
 
 1. starts: the detection's pose (`drwlc.poses.pose_to_Rt`, at the box centre, roll 0), its
-   next hypotheses (the binned head's other modes, ``hypotheses`` of the result) and the
+   next hypotheses (the binned head's other modes, ``hypotheses`` of the result), the
    alternatives the head may have confused with it (theta + 180, the top view, the detector's
-   next queries);
+   next queries) and the viewpoints whose NerfTree renders best match the crop
+   (`drwlc.refine.templates`: found without the detector, so a head that never learnt the
+   object's viewpoint still gives refinement a start near the truth);
 2. each start runs the first (coarse) level: Levenberg-Marquardt steps on the pose
    (`drwlc.refine.crop.step`) against the loss of `drwlc.refine.loss`, with the Jacobians of
    the NerfTree's render of the crop's rays (`Renderer.render_jacobian`, compiled);
