@@ -522,6 +522,7 @@ stages:
       - refine.template_step
       - refine.template_size
       - refine.template_separation
+      - refine.template_rolls
       - refine.template_finalists
       - refine.template_weight
       - refine.w_colour

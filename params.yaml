@@ -314,6 +314,7 @@ refine:
   template_step: [10.0, 10.0]  # the template grid: theta and phi steps in degrees
   template_size: 32          # templates' side in px, 8-128
   template_separation: 20.0  # degrees of viewing direction between template starts and from the detection's
+  template_rolls: [0.0]      # the crop matched turned by each of these rolls (degrees): a template start keeps its best
   template_finalists: 0      # the best this many template starts go on to the finer levels whatever their coarse score, 0-32
   template_weight: 0.0       # the template match's score at a refined viewpoint x this, added to its score where starts compete, 0-10
   w_colour: 1.0              # colour, per-channel gain and offset fitted each step

@@ -41,6 +41,7 @@ class RefineConfig:
     template_step: list = knob([10.0, 10.0], items=(1.0, 90.0))
     template_size: int = knob(32, 8, 128)
     template_separation: float = knob(20.0, 0.0, 180.0)
+    template_rolls: list = knob([0.0], items=(-180.0, 180.0))  # the crop matched turned by each (degrees): a template start's roll
     template_finalists: int = knob(0, 0, 32)  # the best this many template starts go on to the finer levels, whatever their coarse score
     template_weight: float = knob(0.0, 0.0, 10.0)  # the template match's score at a refined viewpoint, weighted by this, added to its score where starts compete
     # Loss weights: colour (per-channel affine gain and offset fitted each step), image

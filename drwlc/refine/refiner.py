@@ -66,10 +66,13 @@ class Refined:
                 **({"template_hypotheses": self.templates} if self.templates else {})}
 
 
-def detection_pose(det: dict, intr: Intrinsics, box=None) -> tuple[np.ndarray, np.ndarray]:
+def detection_pose(det: dict, intr: Intrinsics, box=None, roll: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """(R, t) of a detection's (theta, phi, gamma) seen at the centre of its box (or `box`),
-    roll 0 (`drwlc.camera.detection_Rt`)."""
-    return detection_Rt(det if box is None else {**det, "bbox": box}, intr)
+    rolled by `roll` degrees (0: `drwlc.camera.detection_Rt`)."""
+    if not roll:
+        return detection_Rt(det if box is None else {**det, "bbox": box}, intr)
+    x, y, w, h = (float(b) for b in (det["bbox"] if box is None else box))
+    return pose_to_Rt(float(det["theta"]), float(det["phi"]), float(det["gamma"]), roll, x + w / 2, y + h / 2, intr)
 
 
 def template_starts(det: dict, matched: list[dict], cfg: RefineConfig) -> list[dict]:
@@ -96,7 +99,8 @@ def starts(det: dict, others: list[dict], intr: Intrinsics, cfg: RefineConfig,
     for k, other in enumerate(others[:cfg.query_starts]):
         out.append((f"query {k + 2}", *detection_pose(other, intr, box=det["bbox"])))
     for k, view in enumerate(templates):
-        out.append((f"template {k + 1}", *detection_pose({**det, "theta": view["theta"], "phi": view["phi"]}, intr)))
+        out.append((f"template {k + 1}", *detection_pose({**det, "theta": view["theta"], "phi": view["phi"]}, intr,
+                                                          roll=view.get("roll", 0.0))))
     return out
 
 
@@ -136,20 +140,21 @@ class Refiner:
         return evaluate(image, blur(image, crop.shape, sigma), rgb, alpha, j_rgb, j_alpha, crop.shape,
                         crop.ring.reshape(-1), sigma, self.cfg, model)
 
-    def roll_prior(self, r, t, intr: Intrinsics):
+    def roll_prior(self, r, t, intr: Intrinsics, upright: bool = True):
         """(cost, gradient (6,), Gauss-Newton matrix (6, 6)) of the prior that the image is not
         rolled about the ray to the object: the detector learnt upright views, and near the top
-        view a roll and a turn of theta look alike, so the images alone leave them loose."""
+        view a roll and a turn of theta look alike, so the images alone leave them loose. None
+        for a start the template match found rolled (`upright` False)."""
         w = self.cfg.roll_prior
-        if not w:
+        if not w or not upright:
             return 0.0, np.zeros(6), np.zeros((6, 6))
         roll, d_roll = roll_of(r, t)
         jac = np.concatenate([d_roll, np.zeros(3)])  # the ray's own turn with t is left out: it is small
         return 0.5 * w * roll * roll, w * roll * jac, w * np.outer(jac, jac)
 
-    def level(self, r, t, crop: Crop, intr: Intrinsics, sigma: float, iterations: int):
-        """Levenberg-Marquardt on one level: (R, t, its evaluation)."""
-        cur = self.with_prior(self.evaluate(r, t, crop, intr, sigma), r, t, intr)
+    def level(self, r, t, crop: Crop, intr: Intrinsics, sigma: float, iterations: int, upright: bool = True):
+        """Levenberg-Marquardt on one level (the roll prior with `upright`): (R, t, its evaluation)."""
+        cur = self.with_prior(self.evaluate(r, t, crop, intr, sigma), r, t, intr, upright)
         lam = self.cfg.damping
         for _ in range(iterations):
             a = cur.hessian + lam * np.diag(np.diag(cur.hessian)) + 1e-9 * np.eye(6)
@@ -158,19 +163,20 @@ class Refiner:
             if t2[2] <= 1e-3:  # the object would pass behind the camera
                 lam *= 4.0
                 continue
-            cand = self.with_prior(self.evaluate(r2, t2, crop, intr, sigma), r2, t2, intr)
+            cand = self.with_prior(self.evaluate(r2, t2, crop, intr, sigma), r2, t2, intr, upright)
             # Judged with the colour model of the pose the step started from: like with like.
             image = crop.image.reshape(-1, 3)
             judged = evaluate(image, blur(image, crop.shape, sigma), cand.rgb, cand.alpha, None, None, crop.shape,
-                              crop.ring.reshape(-1), sigma, self.cfg, cur.model).cost + self.roll_prior(r2, t2, intr)[0]
+                              crop.ring.reshape(-1), sigma, self.cfg, cur.model).cost + \
+                self.roll_prior(r2, t2, intr, upright)[0]
             if judged < cur.cost:
                 r, t, cur, lam = r2, t2, cand, max(lam / 3.0, 1e-7)
             else:
                 lam *= 4.0
         return r, t, cur
 
-    def with_prior(self, ev: Evaluation, r, t, intr: Intrinsics) -> Evaluation:
-        cost, grad, h = self.roll_prior(r, t, intr)
+    def with_prior(self, ev: Evaluation, r, t, intr: Intrinsics, upright: bool = True) -> Evaluation:
+        cost, grad, h = self.roll_prior(r, t, intr, upright)
         ev.cost, ev.gradient, ev.hessian = ev.cost + cost, ev.gradient + grad, ev.hessian + h
         return ev
 
@@ -196,7 +202,8 @@ class Refiner:
         if self.templates is None:
             return []
         cfg = self.cfg
-        return self.templates.hypotheses(image, det["bbox"], max(cfg.template_starts + 1, 5), cfg.template_separation)
+        return self.templates.hypotheses(image, det["bbox"], max(cfg.template_starts + 1, 5), cfg.template_separation,
+                                         cfg.template_rolls)
 
     def template_agreement(self, match_scores, r, t, intr: Intrinsics) -> float:
         """The template match's score (`TemplateBank.scores`) of the template nearest the pose's
@@ -216,12 +223,15 @@ class Refiner:
         crops = [crop_level(image, bounds, n, det["bbox"]) for n in cfg.rays]
         matched = self.template_match(image, det)
         match_scores = self.templates.scores(image, det["bbox"]) if cfg.template_weight and self.templates else None
-        first = starts(det, list(others), intr, cfg, template_starts(det, matched, cfg))
+        views = template_starts(det, matched, cfg)
+        first = starts(det, list(others), intr, cfg, views)
         trusted = {f"template {k + 1}" for k in range(cfg.template_finalists)}
+        # A template start found rolled has the image's word for it: no prior holds it upright.
+        rolled = {f"template {k + 1}" for k, v in enumerate(views) if v.get("roll", 0.0)}
         if cfg.align_box:
             first = [(name, *self.align_to_box(r, t, det["bbox"], crops[0], intr)) for name, r, t in first]
         coarse = [(name, *self.level(r, t, crops[0], intr, cfg.blur[0],
-                                     cfg.iterations[0] if k == 0 else cfg.alternative_iterations))
+                                     cfg.iterations[0] if k == 0 else cfg.alternative_iterations, name not in rolled))
                   for k, (name, r, t) in enumerate(first)]
         # The detection's own start goes on, and the best others if they come close: a
         # look-alike can win on the coarse level and lose once the details show.
@@ -233,7 +243,7 @@ class Refiner:
         best, candidates = None, []
         for name, r, t, ev in finalists:
             for crop, sigma, iterations in zip(crops[1:], cfg.blur[1:], cfg.iterations[1:]):
-                r, t, ev = self.level(r, t, crop, intr, sigma, iterations)
+                r, t, ev = self.level(r, t, crop, intr, sigma, iterations, name not in rolled)
             candidates.append({"start": name, "theta": float(Rt_to_pose(r, t, intr)["theta"]), **ev.scores})
             # Another start replaces the detection's only by `switch_margin`: front / back
             # look-alikes score alike, and the detector is right more often than not. With
