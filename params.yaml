@@ -66,7 +66,7 @@ nerf_fit:
   # E-NeRF fitted to the rig capture, baked into a NerfTree (drwlc/nerf/config.py has the ranges).
   seed: 0
   device: cpu                # auto | cpu | cuda (this build fits on the CPU)
-  threads: 2                 # torch threads: on 2 quiet cores 2 fit a step 1.23-1.31x faster than 1 (benchmarks/threads.py); on cores a neighbour shares, set 1
+  threads: 1                 # torch threads: 2 fit a step 1.23-1.31x faster on 2 quiet cores (benchmarks/threads.py), but the whole make run at 2 took longer (docs/experiments.md), and 3.5-6x slower beside a busy neighbour
   min_frames: 8              # fewer rig frames is an error
   centre_tolerance: 0.1      # optical axes may miss the common centre by this x camera distance
   aabb: auto                 # auto (silhouette visual hull) or [[xmin, ymin, zmin], [xmax, ymax, zmax]]
@@ -139,7 +139,7 @@ learn:
   seed: 0
   device: auto
   nproc: 1                   # processes (torchrun) for distributed training
-  threads: 2                 # torch threads a process: on 2 quiet cores a step 1.26-1.33x faster than at 1 (benchmarks/threads.py); on cores a neighbour shares, set 1
+  threads: 1                 # torch threads a process: 2 were 1.26-1.33x a step in benchmarks/threads.py, 1.01x over a whole learn (382.6 s against 377.7), 3.5-6x slower beside a busy neighbour
   model:
     input_size: 64           # network input (px, a multiple of the stride); renders are letterboxed to it
     channels: [32, 64, 128]  # backbone stage widths; 3 stages: stride 8, an 8 x 8 feature map at 64 px
@@ -205,7 +205,7 @@ learn:
 check:
   seed: 0
   device: auto
-  threads: 2                 # torch threads: on 2 quiet cores faster than 1 (benchmarks/threads.py); on cores a neighbour shares, set 1
+  threads: 1                 # torch threads: 2 spin and crawl when the cores are shared, and did not shorten make run (docs/experiments.md)
   steps: 800
   R: 2000                    # random NerfTree viewpoints rendered over the run (the paper: 5000)
   pool_size: 64

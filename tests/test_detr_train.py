@@ -63,7 +63,7 @@ def test_resume_equals_straight_run(renders, tmp_path):
 def test_killed_between_checkpoints_resumes_bit_for_bit(renders, tmp_path, monkeypatch, threads):
     """Stopped at step 5 (the last checkpoint at 4, as kill -9 would leave it) and resumed: the
     weights and the checkpoint's bytes are an uninterrupted run's (data order, augmentation and
-    dropout come back with the step; no timing is stored), at one torch thread and at params.yaml's 2."""
+    dropout come back with the step; no timing is stored), at one torch thread and at two."""
     import drwlc.detr.train as train_module
 
     labels, root = renders

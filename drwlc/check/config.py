@@ -33,7 +33,7 @@ class CheckLossConfig:
 class CheckConfig:
     seed: int = knob(0, 0, 2**31 - 1)
     device: str = knob("auto", choices=DEVICES)
-    threads: int = knob(2, 0, 1024)         # CPU threads a process; 0: torch's default
+    threads: int = knob(1, 0, 1024)         # CPU threads a process; 0: torch's default
     steps: int = knob(800, 1, 10**8)
     R: int = knob(2000, 1, 10**9)           # random viewpoints rendered from the NerfTree over the run (paper: 5000)
     pool_size: int = knob(64, 1, 100000)    # renders held at once; refreshed render_batch at a time
