@@ -66,7 +66,7 @@ nerf_fit:
   # E-NeRF fitted to the rig capture, baked into a NerfTree (drwlc/nerf/config.py has the ranges).
   seed: 0
   device: cpu                # auto | cpu | cuda (this build fits on the CPU)
-  threads: 1                 # torch threads: 2 fit a step 1.23-1.31x faster on 2 quiet cores (benchmarks/threads.py), but the whole make run at 2 took longer (docs/experiments.md), and 3.5-6x slower beside a busy neighbour
+  threads: 2                 # torch threads: the fit took 229 s at 2, 267 s at 1 (fresh clones' make runs; benchmarks/threads.py: 1.23-1.31x); beside a busy neighbour 2 are 3.5-6x slower: set 1 there
   min_frames: 8              # fewer rig frames is an error
   centre_tolerance: 0.1      # optical axes may miss the common centre by this x camera distance
   aabb: auto                 # auto (silhouette visual hull) or [[xmin, ymin, zmin], [xmax, ymax, zmax]]
@@ -306,11 +306,11 @@ refine:
   margin: 0.25               # the crop: the detection box grown by this share of its size a side
   damping: 0.01              # Levenberg-Marquardt's initial damping (its step size)
   align_box: true            # first move and scale each start so its silhouette fills the box
-  flip_start: true           # also start from theta + 180 (front / back look-alikes)
+  flip_start: false          # also start from theta + 180 (front / back look-alikes; the template starts find those where the crop says so)
   pole_start_above: 60.0     # also start from the top view when phi is above this
-  query_starts: 1            # the detector's next queries tried as starts
+  query_starts: 0            # the detector's next queries tried as starts
   hypothesis_starts: 2       # the detection's next top-K hypotheses (bins head) tried as starts, 0-99
-  template_starts: 3         # viewpoints of the template match (the crop against NerfTree renders of a grid, drwlc/refine/templates.py) tried as starts, 0-32 (a1, a learn model whose theta is at chance: refined clean theta median 47.3 -> 5.6 deg)
+  template_starts: 3         # viewpoints of the template match (the crop against NerfTree renders of a grid, drwlc/refine/templates.py) tried as starts, 0-32 (a1, a learn model whose theta is at chance: refined clean theta median 47.3 -> 7.1 deg; 2: a1 scenes 105 deg, 3: 35.5)
   template_step: [10.0, 10.0]  # the template grid: theta and phi steps in degrees
   template_size: 32          # templates' side in px, 8-128
   template_separation: 20.0  # degrees of viewing direction between template starts and from the detection's

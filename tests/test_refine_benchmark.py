@@ -20,7 +20,7 @@ from drwlc.nerf.occupancy import OccupancyGrid  # noqa: E402
 from drwlc.nerf.render import Renderer, SamplingConfig  # noqa: E402
 from drwlc.nerf.tree import NerfTree  # noqa: E402
 
-REFINE = {"rays": [300, 900], "blur": [1.5, 1.0], "iterations": [1, 1]}
+REFINE = {"rays": [300, 900], "blur": [1.5, 1.0], "iterations": [1, 1], "query_starts": 1}
 
 
 def write_params(path, refine=REFINE):

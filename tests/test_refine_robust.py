@@ -151,7 +151,7 @@ def test_another_start_replaces_the_detections_only_by_the_switch_margin(rendere
     image, box = picture(renderer)
     # The detection's theta is 180 off: its flipped start is the truth's, and wins on score.
     det = detection(box, 180.0 + 4.0, -3.0)
-    cfg = dict(ROBUST, finalist_margin=1.0)  # both starts go on to the finer levels
+    cfg = dict(ROBUST, finalist_margin=1.0, flip_start=True, template_starts=0)  # both starts go on to the finer levels
     won = Refiner(renderer, config(**cfg, switch_margin=0.0)).refine(image / 255.0, det, INTR)
     assert won.start == "theta+180" and errors(won)[1] < 1.0
     names = [c["start"] for c in won.scores["candidates"]]

@@ -4,6 +4,8 @@ viewpoint is 120 degrees off by a template start."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -69,9 +71,16 @@ def test_a_template_start_rescues_a_detection_far_off(renderer):  # noqa: F811
     assert len(matched) == 5 and out.as_result()["template_hypotheses"] == matched
     names = [n for n, _, _ in starts(det, [], INTR, cfg, template_starts(det, matched, cfg))]
     assert names == ["detection", "template 1", "template 2"]
-    # A match near the detection's own viewpoint is no new start.
+    # A match near the detection's own viewpoint, or near another start's, is no new start.
     near = template_starts({**det, "theta": matched[0]["theta"], "phi": matched[0]["phi"]}, matched, cfg)
     assert matched[0] not in near and len(near) == 2
+    flipped = {**det, "theta": matched[0]["theta"] + 180.0, "phi": matched[0]["phi"]}
+    assert matched[0] in template_starts(flipped, matched, cfg)
+    assert matched[0] not in template_starts(flipped, matched, dataclasses.replace(cfg, flip_start=True))
+    query = [{"theta": matched[0]["theta"], "phi": matched[0]["phi"]}]
+    assert matched[0] in template_starts({**det, "theta": 0.0, "phi": 0.0}, matched, cfg, query)
+    assert matched[0] not in template_starts({**det, "theta": 0.0, "phi": 0.0}, matched,
+                                             dataclasses.replace(cfg, query_starts=1), query)
 
 
 def test_a_rolled_view_is_found_with_its_roll(renderer, bank):  # noqa: F811

@@ -29,9 +29,9 @@ class RefineConfig:
     # look-alikes), the top view when phi is high, the next-best query's pose; each runs the
     # first level, the best one goes on.
     align_box: bool = knob(True)   # first move and scale each start so its silhouette fills the box
-    flip_start: bool = knob(True)
+    flip_start: bool = knob(False)
     pole_start_above: float = knob(60.0, 0.0, 90.0)  # a top-view start when phi exceeds this (90: never)
-    query_starts: int = knob(1, 0, 8)               # other queries of the detector tried as starts
+    query_starts: int = knob(0, 0, 8)               # other queries of the detector tried as starts
     hypothesis_starts: int = knob(2, 0, 99)         # the detection's next top-K hypotheses (bins head) tried as starts
     # Template hypotheses (drwlc.refine.templates): the crop matched against NerfTree renders of a
     # viewpoint grid (theta every template_step[0] degrees, phi every template_step[1]) at

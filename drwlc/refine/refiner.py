@@ -75,12 +75,19 @@ def detection_pose(det: dict, intr: Intrinsics, box=None, roll: float = 0.0) -> 
     return pose_to_Rt(float(det["theta"]), float(det["phi"]), float(det["gamma"]), roll, x + w / 2, y + h / 2, intr)
 
 
-def template_starts(det: dict, matched: list[dict], cfg: RefineConfig) -> list[dict]:
+def template_starts(det: dict, matched: list[dict], cfg: RefineConfig, others: list[dict] = ()) -> list[dict]:
     """The first `template_starts` of the template match's viewpoints that are more than
-    `template_separation` from the detection's own (those nearer it add nothing)."""
-    own = camera_position(det["theta"], det["phi"], 1.0)
+    `template_separation` from the viewpoint of every other start (the detection's, and those
+    `starts` makes of it and of `others`): a template near one of them adds nothing but time."""
+    taken = [(det["theta"], det["phi"])] + [(h["theta"], h["phi"]) for h in det.get("hypotheses", [])[1:1 + cfg.hypothesis_starts]]
+    if cfg.flip_start:
+        taken.append((wrap_theta(det["theta"] + 180.0), det["phi"]))
+    if det["phi"] > cfg.pole_start_above:
+        taken.append((det["theta"], 89.0))
+    taken += [(o["theta"], o["phi"]) for o in others[:cfg.query_starts]]
+    dirs = np.stack([camera_position(float(t), float(p), 1.0) for t, p in taken])
     cos_sep = np.cos(np.radians(cfg.template_separation))
-    far = [v for v in matched if float(camera_position(v["theta"], v["phi"], 1.0) @ own) <= cos_sep]
+    far = [v for v in matched if (dirs @ camera_position(v["theta"], v["phi"], 1.0)).max() <= cos_sep]
     return far[:cfg.template_starts]
 
 
@@ -223,7 +230,7 @@ class Refiner:
         crops = [crop_level(image, bounds, n, det["bbox"]) for n in cfg.rays]
         matched = self.template_match(image, det)
         match_scores = self.templates.scores(image, det["bbox"]) if cfg.template_weight and self.templates else None
-        views = template_starts(det, matched, cfg)
+        views = template_starts(det, matched, cfg, list(others))
         first = starts(det, list(others), intr, cfg, views)
         trusted = {f"template {k + 1}" for k in range(cfg.template_finalists)}
         # A template start found rolled has the image's word for it: no prior holds it upright.
