@@ -66,7 +66,7 @@ nerf_fit:
   # E-NeRF fitted to the rig capture, baked into a NerfTree (drwlc/nerf/config.py has the ranges).
   seed: 0
   device: cpu                # auto | cpu | cuda (this build fits on the CPU)
-  threads: 2                 # torch threads: the fit took 229 s at 2, 267 s at 1 (fresh clones' make runs; benchmarks/threads.py: 1.23-1.31x); beside a busy neighbour 2 are 3.5-6x slower: set 1 there
+  threads: 1                 # torch threads: the fit took 229 s at 2, 267 s at 1 in fresh clones' runs, but its other floating-point order moved every model downstream (check photos AP50 0.780 -> 0.717, docs/experiments.md); beside a busy neighbour 2 are 3.5-6x slower
   min_frames: 8              # fewer rig frames is an error
   centre_tolerance: 0.1      # optical axes may miss the common centre by this x camera distance
   aabb: auto                 # auto (silhouette visual hull) or [[xmin, ymin, zmin], [xmax, ymax, zmax]]

@@ -15,7 +15,7 @@ from drwlc.config import knob
 class NerfFitConfig:
     seed: int = knob(0, 0, 2**31 - 1)
     device: str = knob("cpu", choices=("auto", "cpu", "cuda"))  # this build fits on the CPU
-    threads: int = knob(2, 1, 256)    # torch CPU threads (2: 1.16x over a whole fit on quiet cores; 3.5-6x slower on shared ones)
+    threads: int = knob(1, 1, 256)    # torch CPU threads (2: 1.23-1.31x a step on quiet cores, no shorter make run; 3.5-6x slower on shared ones)
     # capture checks
     min_frames: int = knob(8, 1, 100000)
     centre_tolerance: float = knob(0.1, 0.0, 10.0)  # optical axes may miss the common centre by this x distance

@@ -32,12 +32,13 @@ import numpy as np
 import torch
 
 from drwlc.camera import detection_Rt
-from drwlc.poses import Intrinsics, Rt_to_pose, camera_position, pose_to_Rt, roll_of, wrap_theta
+from drwlc.poses import Intrinsics, Rt_to_pose, camera_position, pose_to_Rt, roll_of, rotation_error_deg, wrap_theta
 from drwlc.refine.config import RefineConfig
 from drwlc.refine.crop import Crop, anchor_at_box, crop_bounds, crop_level, object_rays, step
 from drwlc.refine.loss import Evaluation, blur, evaluate
 
 BLACK = (0.0, 0.0, 0.0)  # renders on black are premultiplied: colour x opacity
+SAME_POSE_DEG = 3.0      # coarse-level poses this close in rotation are one finalist
 
 
 @dataclass
@@ -242,6 +243,8 @@ class Refiner:
                   for k, (name, r, t) in enumerate(first)]
         # The detection's own start goes on, and the best others if they come close: a
         # look-alike can win on the coarse level and lose once the details show.
+        # A start whose coarse level ended on the detection's own pose adds only time from here.
+        coarse = coarse[:1] + [c for c in coarse[1:] if rotation_error_deg(c[1], coarse[0][1]) > SAME_POSE_DEG]
         finalists = coarse[:1] + [c for c in sorted(coarse[1:], key=lambda c: -c[3].score)[:cfg.finalists]
                                   if c[3].score >= coarse[0][3].score - cfg.finalist_margin]
         # The template match's best go on whatever their coarse score: it ranks a viewpoint by the
