@@ -76,17 +76,28 @@ def detection_pose(det: dict, intr: Intrinsics, box=None, roll: float = 0.0) -> 
     return pose_to_Rt(float(det["theta"]), float(det["phi"]), float(det["gamma"]), roll, x + w / 2, y + h / 2, intr)
 
 
+def start_viewpoints(det: dict, others: list[dict], cfg: RefineConfig) -> list[tuple[str, dict, list | None]]:
+    """(name, viewpoint as a detection {theta, phi, gamma, ...}, its box or None for the
+    detection's) of every start but the template match's, the detection's first."""
+    out = [("detection", det, None)]
+    # The first hypothesis is the detection's own pose; a regression has no others.
+    for k, h in enumerate(det.get("hypotheses", [])[1:1 + cfg.hypothesis_starts]):
+        out.append((f"hypothesis {k + 2}", {**det, **h}, None))
+    if cfg.flip_start:
+        out.append(("theta+180", {**det, "theta": wrap_theta(det["theta"] + 180.0)}, None))
+    if det["phi"] > cfg.pole_start_above:
+        out.append(("top view", {**det, "phi": 89.0}, None))
+    for k, other in enumerate(others[:cfg.query_starts]):
+        out.append((f"query {k + 2}", other, det["bbox"]))
+    return out
+
+
 def template_starts(det: dict, matched: list[dict], cfg: RefineConfig, others: list[dict] = ()) -> list[dict]:
     """The first `template_starts` of the template match's viewpoints that are more than
-    `template_separation` from the viewpoint of every other start (the detection's, and those
-    `starts` makes of it and of `others`): a template near one of them adds nothing but time."""
-    taken = [(det["theta"], det["phi"])] + [(h["theta"], h["phi"]) for h in det.get("hypotheses", [])[1:1 + cfg.hypothesis_starts]]
-    if cfg.flip_start:
-        taken.append((wrap_theta(det["theta"] + 180.0), det["phi"]))
-    if det["phi"] > cfg.pole_start_above:
-        taken.append((det["theta"], 89.0))
-    taken += [(o["theta"], o["phi"]) for o in others[:cfg.query_starts]]
-    dirs = np.stack([camera_position(float(t), float(p), 1.0) for t, p in taken])
+    `template_separation` from the viewpoint of every other start (`start_viewpoints`): a
+    template near one of them adds nothing but time."""
+    dirs = np.stack([camera_position(float(v["theta"]), float(v["phi"]), 1.0)
+                     for _, v, _ in start_viewpoints(det, list(others), cfg)])
     cos_sep = np.cos(np.radians(cfg.template_separation))
     far = [v for v in matched if (dirs @ camera_position(v["theta"], v["phi"], 1.0)).max() <= cos_sep]
     return far[:cfg.template_starts]
@@ -95,17 +106,8 @@ def template_starts(det: dict, matched: list[dict], cfg: RefineConfig, others: l
 def starts(det: dict, others: list[dict], intr: Intrinsics, cfg: RefineConfig,
            templates: list[dict] = ()) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """(name, R, t) of the starting poses, the detection's first; `templates` are viewpoints
-    ({theta, phi}) of the template match (`template_starts`)."""
-    out = [("detection", *detection_pose(det, intr))]
-    # The first hypothesis is the detection's own pose; a regression has no others.
-    for k, h in enumerate(det.get("hypotheses", [])[1:1 + cfg.hypothesis_starts]):
-        out.append((f"hypothesis {k + 2}", *detection_pose({**det, **h}, intr)))
-    if cfg.flip_start:
-        out.append(("theta+180", *detection_pose({**det, "theta": wrap_theta(det["theta"] + 180.0)}, intr)))
-    if det["phi"] > cfg.pole_start_above:
-        out.append(("top view", *detection_pose({**det, "phi": 89.0}, intr)))
-    for k, other in enumerate(others[:cfg.query_starts]):
-        out.append((f"query {k + 2}", *detection_pose(other, intr, box=det["bbox"])))
+    ({theta, phi, roll}) of the template match (`template_starts`)."""
+    out = [(name, *detection_pose(view, intr, box=box)) for name, view, box in start_viewpoints(det, others, cfg)]
     for k, view in enumerate(templates):
         out.append((f"template {k + 1}", *detection_pose({**det, "theta": view["theta"], "phi": view["phi"]}, intr,
                                                           roll=view.get("roll", 0.0))))
@@ -204,19 +206,20 @@ class Refiner:
         return pose_to_Rt(pose["theta"], pose["phi"], pose["gamma"] * float(np.clip(scale, 0.7, 1.4)), pose["roll"],
                           pose["u"] + du, pose["v"] + dv, intr)
 
-    def template_match(self, image: np.ndarray, det: dict) -> list[dict]:
-        """The template match's best viewpoints [{theta, phi, match}] for a detection, best first,
-        at least five (evaluate's top-K recall), or none without templates."""
+    def template_match(self, image: np.ndarray, det: dict, scored=None) -> list[dict]:
+        """The template match's best viewpoints [{theta, phi, roll, match}] for a detection, best
+        first, at least five (evaluate's top-K recall), or none without templates; `scored`: the
+        crop's `TemplateBank.match`, when already computed."""
         if self.templates is None:
             return []
         cfg = self.cfg
         return self.templates.hypotheses(image, det["bbox"], max(cfg.template_starts + 1, 5), cfg.template_separation,
-                                         cfg.template_rolls)
+                                         cfg.template_rolls, scored)
 
     def template_agreement(self, match_scores, r, t, intr: Intrinsics) -> float:
-        """The template match's score (`TemplateBank.scores`) of the template nearest the pose's
+        """The template match's score (`TemplateBank.match`) of the template nearest the pose's
         viewpoint; 0 without."""
-        if match_scores is None:
+        if match_scores is None or not self.cfg.template_weight:
             return 0.0
         pose = Rt_to_pose(r, t, intr)
         return float(match_scores[self.templates.nearest(pose["theta"], pose["phi"])])
@@ -229,8 +232,9 @@ class Refiner:
         if bounds is None:
             return None
         crops = [crop_level(image, bounds, n, det["bbox"]) for n in cfg.rays]
-        matched = self.template_match(image, det)
-        match_scores = self.templates.scores(image, det["bbox"]) if cfg.template_weight and self.templates else None
+        scored = self.templates.match(image, det["bbox"], cfg.template_rolls) if self.templates else None
+        matched = self.template_match(image, det, scored)
+        match_scores = None if scored is None else scored[0]
         views = template_starts(det, matched, cfg, list(others))
         first = starts(det, list(others), intr, cfg, views)
         trusted = {f"template {k + 1}" for k in range(cfg.template_finalists)}
@@ -241,10 +245,10 @@ class Refiner:
         coarse = [(name, *self.level(r, t, crops[0], intr, cfg.blur[0],
                                      cfg.iterations[0] if k == 0 else cfg.alternative_iterations, name not in rolled))
                   for k, (name, r, t) in enumerate(first)]
-        # The detection's own start goes on, and the best others if they come close: a
-        # look-alike can win on the coarse level and lose once the details show.
         # A start whose coarse level ended on the detection's own pose adds only time from here.
         coarse = coarse[:1] + [c for c in coarse[1:] if rotation_error_deg(c[1], coarse[0][1]) > SAME_POSE_DEG]
+        # The detection's own start goes on, and the best others if they come close: a
+        # look-alike can win on the coarse level and lose once the details show.
         finalists = coarse[:1] + [c for c in sorted(coarse[1:], key=lambda c: -c[3].score)[:cfg.finalists]
                                   if c[3].score >= coarse[0][3].score - cfg.finalist_margin]
         # The template match's best go on whatever their coarse score: it ranks a viewpoint by the

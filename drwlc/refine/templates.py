@@ -131,13 +131,19 @@ class TemplateBank:
         """The index of the template whose viewing direction is nearest (theta, phi) degrees."""
         return int(np.argmax(_view_directions(self.viewpoints) @ camera_position(theta, phi, 1.0)))
 
-    def hypotheses(self, image: np.ndarray, box, k: int, separation_deg: float, rolls=(0.0,)) -> list[dict]:
+    def match(self, image: np.ndarray, box, rolls=(0.0,)) -> tuple[np.ndarray, np.ndarray]:
+        """Every template's best score (N,) over the crop turned by each of `rolls` (degrees), and
+        the roll (N,) it had there."""
+        by_roll = np.stack([self.scores(image, box, r) for r in rolls])  # (R, N)
+        return by_roll.max(0), np.asarray(rolls, np.float64)[by_roll.argmax(0)]
+
+    def hypotheses(self, image: np.ndarray, box, k: int, separation_deg: float, rolls=(0.0,),
+                   scored=None) -> list[dict]:
         """The `k` best viewpoints [{theta, phi, roll, match}] for the object in `box`, best first,
         each more than `separation_deg` of viewing direction from those before it; the crop is
-        matched turned by each of `rolls` (degrees), and a template keeps its best roll."""
-        by_roll = np.stack([self.scores(image, box, r) for r in rolls])  # (R, N)
-        best_roll = by_roll.argmax(0)
-        s = by_roll.max(0)
+        matched turned by each of `rolls` (degrees), and a template keeps its best roll (`match`,
+        or `scored`, its result when already computed)."""
+        s, roll = self.match(image, box, rolls) if scored is None else scored
         dirs = _view_directions(self.viewpoints)
         cos_sep = np.cos(np.radians(separation_deg))
         out, taken = [], []
@@ -148,5 +154,5 @@ class TemplateBank:
                 continue
             taken.append(i)
             out.append({"theta": float(self.viewpoints[i, 0]), "phi": float(self.viewpoints[i, 1]),
-                        "roll": float(rolls[best_roll[i]]), "match": float(s[i])})
+                        "roll": float(roll[i]), "match": float(s[i])})
         return out
