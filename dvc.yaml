@@ -523,6 +523,9 @@ stages:
       - refine.template_size
       - refine.template_separation
       - refine.template_rolls
+      - refine.template_box_scales
+      - refine.template_box_shift
+      - refine.template_box_start
       - refine.template_finalists
       - refine.template_weight
       - refine.w_colour

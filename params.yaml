@@ -315,6 +315,9 @@ refine:
   template_size: 32          # templates' side in px, 8-128
   template_separation: 20.0  # degrees of viewing direction between template starts and from the detection's
   template_rolls: [0.0]      # the crop matched turned by each of these rolls (degrees): a template start keeps its best
+  template_box_scales: [1.0]  # the match also about the detection's box scaled by each (a loose box in clutter), 0.5-2
+  template_box_shift: 0.0    # ... and shifted by this share of its larger side left, right, up and down, 0-0.5
+  template_box_start: false  # a template start placed (and aligned, align_box) on the box it matched best, not the detection's
   template_finalists: 0      # the best this many template starts go on to the finer levels whatever their coarse score, 0-32
   template_weight: 0.0       # the template match's score at a refined viewpoint x this, added to its score where starts compete, 0-10
   w_colour: 1.0              # colour, per-channel gain and offset fitted each step

@@ -84,6 +84,7 @@ class Experiment:
     timestamp: str = ""
     state: str | None = None                      # the queue's executor state (None: run outside it)
     error: str | None = None
+    folder: str | None = None                     # a run outside DVC's experiments (`folder_experiment`)
 
     @property
     def finished(self) -> bool:
@@ -146,6 +147,26 @@ def experiments(doc, read_file=None) -> list[Experiment]:
                                         state=executor.get("state"),
                                         error=(error.get("msg") or "failed") if isinstance(error, dict) else error))
     return found
+
+
+def folder_experiment(name: str, folder) -> Experiment:
+    """A pipeline run outside the queue, read from a folder where `dvc repro` finished (a clone
+    of the repository): its params.yaml and the metrics files of `METRICS_FILES`, named `name`,
+    its commit the folder's HEAD (``rev``)."""
+    folder = Path(folder)
+    if not (folder / "params.yaml").is_file():
+        sys.exit(f"{folder}: no params.yaml (--folder takes a folder where the pipeline ran)")
+    metrics = {}
+    for stage, path in METRICS_FILES.items():
+        if (folder / path).is_file():
+            metrics[stage] = json.loads((folder / path).read_text())
+    if "evaluate" not in metrics:
+        sys.exit(f"{folder / METRICS_FILES['evaluate']}: missing (the pipeline has not finished there)")
+    head = subprocess.run(["git", "-C", str(folder), "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
+    stamp = max((folder / p).stat().st_mtime for p in METRICS_FILES.values() if (folder / p).is_file())
+    return Experiment(name=name, rev=head.stdout.strip() or "?", params=yaml.safe_load((folder / "params.yaml").read_text()),
+                      metrics=metrics, timestamp=time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(stamp)),
+                      folder=str(folder))
 
 
 def show(all_commits: bool = True) -> list[Experiment]:
@@ -318,6 +339,9 @@ def cli(doc: str, profiles: dict, default_profile: str, default_out: str, plan, 
     for p in (r, t):
         p.add_argument("--profile", choices=sorted(profiles), default=default_profile)
         p.add_argument("--out", default=default_out)
+        p.add_argument("--folder", action="append", default=[], metavar="NAME=PATH",
+                       help="also a pipeline run outside the queue, in the folder PATH (a clone where `dvc repro` "
+                            "finished), as the experiment NAME")
     r.add_argument("--jobs", type=int, default=2, help="experiments at once (each stage runs one torch thread)")
     r.add_argument("--seeds", type=int, nargs="+", default=[0], help="run every cell at each of these seeds")
     for name, (allowed, help_text) in (choices or {}).items():
@@ -326,7 +350,13 @@ def cli(doc: str, profiles: dict, default_profile: str, default_out: str, plan, 
     if args.command == "run":
         picked = {name: getattr(args, name) for name in (choices or {})}
         run_plan(plan(args.profile, args.seeds, **picked), args.jobs)
-    text = table_text(show(all_commits=True), args.profile)
+    folders = []
+    for item in args.folder:
+        name, sep, path = item.partition("=")
+        if not sep or not name or not path:
+            sys.exit(f"--folder {item!r}: expected NAME=PATH")
+        folders.append(folder_experiment(name, path))
+    text = table_text(show(all_commits=True) + folders, args.profile)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     if assets is not None:
         assets(Path(args.out).parent)

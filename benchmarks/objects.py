@@ -1,7 +1,7 @@
 """The whole pipeline on six objects of pybullet_data, as DVC experiments: one row an object.
 
     python benchmarks/objects.py run [--profile full|reduced] [--objects racecar a1 ...] [--seeds 0] [--jobs 2]
-    python benchmarks/objects.py table [--profile full] [--out reports/objects.md]
+    python benchmarks/objects.py table [--profile full] [--out reports/objects.md] [--folder NAME=PATH ...]
 
 `run` queues one experiment an object (and seed) with ``dvc exp run --queue -S
 capture.object=<urdf> -S capture.radius=auto -S capture.symmetry=<declared>``, the seed
@@ -13,6 +13,10 @@ the label audit, both models on the exact-ground-truth sets, the refined pose wh
 refined, and the time the timed stages took; next to it reports/objects/<name>.png, each object
 rendered by `drwlc.sim.Simulator` from its URDF (the rig's camera and light, no camera effects)
 at theta 30, phi 30 deg and its auto rig radius, which needs no experiment output.
+``--folder NAME=PATH`` (repeatable) adds a pipeline run outside the queue: a clone of the
+repository where `dvc repro` finished on one of the objects (the demo's own run, with its
+fixed rig radius, or a clone with an object's overrides), read from its params.yaml and metrics
+files; the table's last column says which run each row is.
 
 The objects (`OBJECTS`), chosen to differ; each loads in pybullet, renders in the simulator and
 exports a mesh for the BOP model (checked when they were chosen):
@@ -116,10 +120,16 @@ COLUMNS = (
     ("check clean theta med", metric("evaluate", "check", "clean", "theta_median_deg"), 2),
     ("... modulo symmetry", metric("evaluate", "check", "clean", "theta_sym_median_deg"), 2),
     ("check clean phi med", metric("evaluate", "check", "clean", "phi_median_deg"), 2),
+    # Top-5 recall at 15 deg: the share of found objects with one of the first five viewpoints
+    # within 15 deg, the detector's hypotheses and the refiner's template match.
+    ("check clean top-5 recall", metric("evaluate", "check", "clean", "top5_recall_15deg"), 2),
+    ("template clean top-5 recall", metric("evaluate", "refined", "clean", "template_top5_recall_15deg"), 2),
     ("refined clean theta med", metric("evaluate", "refined", "clean", "theta_median_deg"), 2),
     ("refined clean phi med", metric("evaluate", "refined", "clean", "phi_median_deg"), 2),
+    ("refined clean ADD-0.1d", metric("evaluate", "refined", "clean", "add_recall"), 3),
     ("check scenes AP50", metric("evaluate", "check", "scenes", "ap50"), 3),
     ("check scenes theta med", metric("evaluate", "check", "scenes", "theta_median_deg"), 2),
+    ("refined scenes theta med", metric("evaluate", "refined", "scenes", "theta_median_deg"), 2),
     ("learn clean mAP", metric("evaluate", "learn", "clean", "map"), 3),
     # Whether the pose heads learned at all: the theta term starts near 6.4 (weight 5 x the L1 of
     # a target's (sin, cos) from the raw pair's start at the origin) and the racecar's ends under 1.
@@ -135,10 +145,14 @@ def plan(profile: str, seeds, objects=NAMES) -> list[tuple[str, list[str]]]:
 
 
 def object_of(exp) -> PipelineObject | None:
-    """The benchmark object an experiment ran on, with its overrides (None for another)."""
+    """The benchmark object an experiment ran on, with its overrides (None for another); a
+    folder's run (``--folder``) may have a fixed rig radius instead of ``auto`` (the row says which)."""
     urdf = exp.param("capture.object")
     found = next((o for o in OBJECTS if o.urdf == urdf), None)
-    return found if found is not None and matches(exp, found.overrides) else None
+    if found is None:
+        return None
+    overrides = found.overrides if exp.folder is None else [o for o in found.overrides if "radius" not in o]
+    return found if matches(exp, overrides) else None
 
 
 def run_key(exp):
@@ -151,15 +165,26 @@ def runs_of(exps, profile: str) -> dict:
     """{(object name, seed): the newest finished experiment of `profile` on that object}. The name
     says the profile too: ``full`` overrides nothing, so its params alone would also match others."""
     prefix = f"{NAME_PREFIX}{profile}-"
-    return newest([e for e in exps if e.name.startswith(prefix) and matches(e, PROFILES[profile])], run_key)
+    ours = [e for e in exps if (e.name.startswith(prefix) or e.folder is not None) and matches(e, PROFILES[profile])]
+    return newest(ours, run_key)
+
+
+def run_of(exp) -> str:
+    """Where a row's number came from: the queue's experiment name and commit, or a folder's run
+    (``--folder``) with its rig radius when it is not ``auto``."""
+    radius = exp.param("capture.radius")
+    fixed = f", capture.radius {radius}" if radius not in (None, "auto") else ""
+    return f"{exp.name} @ {exp.rev[:7]}{fixed}" + (" (a folder's run)" if exp.folder else "")
 
 
 def row(obj: PipelineObject, seeds_of: list) -> str:
-    """The table's line of one object: thumbnail, name, URDF, symmetry and each column over its seeds."""
+    """The table's line of one object: thumbnail, name, URDF, symmetry, each column over its
+    seeds and the runs they came from."""
     cells = [spread(read(e) for e in seeds_of).text(digits) for _, read, digits in COLUMNS]
     symmetry = "-" if obj.symmetry is None else str(obj.symmetry)
+    runs = "; ".join(run_of(e) for e in seeds_of) or "-"
     return (f"| ![{obj.name}]({THUMBNAIL_FOLDER}/{obj.name}.png) | {obj.name} | `{obj.urdf}` | {symmetry} | "
-            + " | ".join(cells) + " |")
+            + " | ".join(cells) + f" | {runs} |")
 
 
 def table(exps, profile: str) -> str:
@@ -180,8 +205,8 @@ def table(exps, profile: str) -> str:
              "record none). Learn final theta loss: learn's theta term at its last step (about 6.4, the L1 distance "
              "of the raw (sin, cos) pair's start at the origin, before the pose heads learn anything; 8.1 on runs "
              "from before 2099402, whose loss normalised the pair).", "",
-             "| | object | URDF | symmetry | " + " | ".join(label for label, _, _ in COLUMNS) + " |",
-             "|---|---|---|---|" + "---|" * len(COLUMNS)]
+             "| | object | URDF | symmetry | " + " | ".join(label for label, _, _ in COLUMNS) + " | run |",
+             "|---|---|---|---|" + "---|" * (len(COLUMNS) + 1)]
     for obj in OBJECTS:
         lines.append(row(obj, [e for (name, _), e in runs.items() if name == obj.name]))
     lines += ["", "The objects:", ""] + [f"- {o.name} (`{o.urdf}`): {o.kind}." for o in OBJECTS]

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pybullet_data
+import pytest
 from exp_show_payload import evaluate_metrics, group, params_of, payload, rev  # puts the repository on sys.path
 
 from benchmarks import _experiments as ex
@@ -15,7 +16,7 @@ from benchmarks import objects
 from drwlc.io import read_rgb
 
 FILES = ex.METRICS_FILES
-DASHES = len(objects.COLUMNS) * " - |" + "\n"   # a row's metric cells, all missing, to its end
+DASHES = (len(objects.COLUMNS) + 1) * " - |" + "\n"   # a row's metric cells and its run, all missing, to its end
 
 
 def test_plan_puts_every_object_on_an_auto_rig_with_its_declared_symmetry():
@@ -77,17 +78,18 @@ def test_table_has_a_row_an_object_over_its_seeds():
     assert "Profile `full` of benchmarks/objects.py: params.yaml as is" in text and "Seeds: 0, 1" in text
     assert ("| ![racecar](objects/racecar.png) | racecar | `racecar/racecar.urdf` | - | 27.50 ± 0.50 "
             "| 0.970 ± 0.000 | 0.980 ± 0.000 | 0.820 ± 0.020 | 1.000 ± 0.000 | 40.00 ± 0.00 | - | 3.00 ± 0.00 | - | - "
-            "| 0.800 ± 0.000 | 9.00 ± 0.00 | 0.870 ± 0.020 | 0.90 ± 0.00 | 34.3 ± 0.0 |") in text
+            "| - | - | - | 0.800 ± 0.000 | 9.00 ± 0.00 | - | 0.870 ± 0.020 | 0.90 ± 0.00 | 34.3 ± 0.0 | obj-full-racecar-s") in text
     # Declared symmetry: theta modulo it, and the refined model's medians.
     assert ("| table_square | `table_square/table_square.urdf` | 2 | 25.00 | 0.970 | 0.980 | 0.700 | 1.000 | 40.00 "
-            "| 2.00 | 3.00 | 1.50 | 1.25 | 0.800 | 9.00 | 0.750 | 0.90 | 34.3 |") in text
+            "| 2.00 | 3.00 | - | - | 1.50 | 1.25 | - | 0.800 | 9.00 | - | 0.750 | 0.90 | 34.3 | obj-full-table_square-s0 @ ") in text
     header = next(line for line in text.splitlines() if line.startswith("| | object |"))
-    assert header.count("|") - 1 == 4 + len(objects.COLUMNS)
+    assert header.count("|") - 1 == 4 + len(objects.COLUMNS) + 1
 
 
 def test_missing_metrics_and_objects_not_run_are_dashes():
     text = fabricated_table()
-    assert "| mug | `objects/mug.urdf` | - |" + 3 * " - |" + " 0.600 |" + 11 * " - |" + "\n" in text
+    assert "| mug | `objects/mug.urdf` | - |" + 3 * " - |" + " 0.600 |" + (len(objects.COLUMNS) - 4) * " - |" \
+        + " obj-full-mug-s0 @ " in text
     assert "| a1 | `a1/a1.urdf` | - |" + DASHES in text                   # not run at all
     assert "| teddy | `teddy_vhacd.urdf` | - |" + DASHES in text            # failed
     assert "| kuka | `kuka_iiwa/model.urdf` | - |" + DASHES in text         # only another profile's run
@@ -106,3 +108,30 @@ def test_table_command_writes_the_table_and_a_thumbnail_an_object(tmp_path, monk
         assert rgb.shape == (128, 128, 3) and 0.02 < object_pixels.mean() < 0.6, obj.name
         rows, cols = np.nonzero(object_pixels)
         assert abs(rows.mean() - 64) < 20 and abs(cols.mean() - 64) < 20, obj.name   # framed at the rig centre
+
+
+def test_a_folders_run_is_a_row_with_its_fixed_radius_named(tmp_path, monkeypatch):
+    import json
+
+    import yaml
+
+    folder = tmp_path / "clone"
+    for path, data in metrics_of(29.0, 0.88, refined=True).items():
+        (folder / path).parent.mkdir(parents=True, exist_ok=True)
+        (folder / path).write_text(json.dumps(data))
+    (folder / "params.yaml").write_text(yaml.safe_dump({"capture": {"object": "racecar/racecar.urdf", "radius": 1.3,
+                                                                    "symmetry": None}, "learn": {"seed": 0}}))
+    monkeypatch.setattr(ex, "show", lambda all_commits=True: [])
+    out = tmp_path / "objects.md"
+    objects.main(["table", "--out", str(out), "--folder", f"main={folder}"])
+    line = next(x for x in out.read_text().splitlines() if "| racecar |" in x)
+    assert "| 29.00 |" in line and "| 0.880 |" in line and line.endswith("capture.radius 1.3 (a folder's run) |")
+    # Another object's overrides do not make a folder on a different URDF its row.
+    assert "| a1 | `a1/a1.urdf` | - |" + DASHES in out.read_text()
+
+
+def test_a_folder_without_a_finished_pipeline_is_refused(tmp_path):
+    (tmp_path / "params.yaml").write_text("capture: {}\n")
+    with pytest.raises(SystemExit, match="reports/evaluate/metrics.json: missing"):
+        objects.main(["table", "--out", str(tmp_path / "o.md"), "--folder", f"x={tmp_path}"])
+    assert not (tmp_path / "o.md").exists()

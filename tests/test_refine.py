@@ -193,6 +193,6 @@ def test_a_wrong_first_hypothesis_and_a_right_second_one_refine_to_the_truth(ren
     assert out.refined and out.start == "hypothesis 2"
     assert rot < 0.5 and dth < 0.5 and dph < 0.5, (rot, dth, dph)
     # The second hypothesis is what rescued it: without it the detection's wrong pose is the only start.
-    names = lambda c: [name for name, _, _ in starts(det, [], INTR, c)]  # noqa: E731
+    names = lambda c: [name for name, *_ in starts(det, [], INTR, c)]  # noqa: E731
     assert names(cfg) == ["detection", "hypothesis 2"]
     assert names(dataclasses.replace(cfg, hypothesis_starts=0)) == ["detection"]

@@ -12,7 +12,8 @@ import pytest
 from drwlc.poses import camera_position
 from drwlc.refine import Refiner
 from drwlc.refine.refiner import starts, template_starts
-from drwlc.refine.templates import TemplateBank, square_crop
+from drwlc.boxes import box_iou
+from drwlc.refine.templates import TemplateBank, jittered_boxes, square_crop
 from tests.test_refine import INTR, TRUTH, config, detection, errors, picture, renderer  # noqa: F401
 
 
@@ -69,8 +70,14 @@ def test_a_template_start_rescues_a_detection_far_off(renderer):  # noqa: F811
     assert errors(alone)[0] > 20.0
     matched = refiner.template_match(image / 255.0, det)
     assert len(matched) == 5 and out.as_result()["template_hypotheses"] == matched
-    names = [n for n, _, _ in starts(det, [], INTR, cfg, template_starts(det, matched, cfg))]
-    assert names == ["detection", "template 1", "template 2"]
+    listed = starts(det, [], INTR, cfg, template_starts(det, matched, cfg))
+    assert [n for n, *_ in listed] == ["detection", "template 1", "template 2"]
+    # Each start is aligned to a box: the detection's, or with template_box_start the template's own.
+    views = [{**v, "box": [v["box"][0] + 3.0, *v["box"][1:]]} for v in template_starts(det, matched, cfg)]
+    assert all(b == det["bbox"] for *_, b in starts(det, [], INTR, cfg, views))
+    placed = starts(det, [], INTR, dataclasses.replace(cfg, template_box_start=True), views)
+    assert placed[0][3] == det["bbox"] and [b for *_, b in placed[1:]] == [v["box"] for v in views]
+    assert not np.allclose(placed[1][2], listed[1][2])  # moved to the box's centre
     # A match near the detection's own viewpoint, or near another start's, is no new start.
     near = template_starts({**det, "theta": matched[0]["theta"], "phi": matched[0]["phi"]}, matched, cfg)
     assert matched[0] not in near and len(near) == 2
@@ -117,3 +124,27 @@ def test_a_template_start_with_its_roll_refines_a_rolled_view(renderer):  # noqa
     out = Refiner(renderer, cfg).refine(image, det, INTR)
     assert out.refined and out.start.startswith("template"), out.start
     assert float(rotation_error_deg(out.r, r_true)) < 1.0
+
+
+def test_jittered_boxes_scale_about_the_centre_and_shift_by_the_larger_side():
+    boxes = np.array(jittered_boxes((10.0, 20.0, 40.0, 20.0), (1.2, 1.0, 0.8), 0.1))
+    assert len(boxes) == 15 and np.allclose(boxes[0], (10.0, 20.0, 40.0, 20.0))  # the box itself first
+    centres = boxes[:, :2] + boxes[:, 2:] / 2
+    moves = centres - (30.0, 30.0)
+    assert set(np.round(np.abs(moves).max(1), 6)) == {0.0, 4.0}  # 0.1 of the larger side (40)
+    assert np.allclose(sorted(set(np.round(boxes[:, 2] / 40.0, 6))), [0.8, 1.0, 1.2])
+    assert len(jittered_boxes((0, 0, 5, 5))) == 1
+
+
+def test_a_loose_box_is_matched_about_a_better_one(renderer, bank):  # noqa: F811
+    image, box = picture(renderer)
+    x, y, w, h = box
+    loose = (x - 0.12 * w, y + 0.1 * h, 1.2 * w, 1.15 * h)  # off-centre and too big, as in clutter
+    plain = bank.match(image / 255.0, loose)
+    scores, rolls, boxes = bank.match(image / 255.0, loose, scales=(0.87, 1.0, 1.15), shift=0.1)
+    best = int(np.argmax(scores))
+    assert scores[best] > plain[0].max() and np.all(scores >= plain[0] - 1e-6)  # the box itself is one of them
+    assert box_iou(boxes[best], box) > box_iou(loose, box) + 0.1
+    assert np.allclose(plain[2], loose) and np.all(rolls == 0.0)
+    views = bank.hypotheses(image / 255.0, loose, 3, 30.0, scales=(0.87, 1.0, 1.15), shift=0.1)
+    assert direction_error(views[0]) < 12.0 and np.allclose(views[0]["box"], boxes[best], atol=0.01)

@@ -42,6 +42,11 @@ class RefineConfig:
     template_size: int = knob(32, 8, 128)
     template_separation: float = knob(20.0, 0.0, 180.0)
     template_rolls: list = knob([0.0], items=(-180.0, 180.0))  # the crop matched turned by each (degrees): a template start's roll
+    # The match also about the box scaled by each of these and shifted by this share of its
+    # larger side (a loose detector box in clutter; `drwlc.refine.templates.jittered_boxes`).
+    template_box_scales: list = knob([1.0], items=(0.5, 2.0))
+    template_box_shift: float = knob(0.0, 0.0, 0.5)
+    template_box_start: bool = knob(False)  # a template start placed on the box it matched best (else the detection's)
     template_finalists: int = knob(0, 0, 32)  # the best this many template starts go on to the finer levels, whatever their coarse score
     template_weight: float = knob(0.0, 0.0, 10.0)  # the template match's score at a refined viewpoint, weighted by this, added to its score where starts compete
     # Loss weights: colour (per-channel affine gain and offset fitted each step), image

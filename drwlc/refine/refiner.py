@@ -104,13 +104,17 @@ def template_starts(det: dict, matched: list[dict], cfg: RefineConfig, others: l
 
 
 def starts(det: dict, others: list[dict], intr: Intrinsics, cfg: RefineConfig,
-           templates: list[dict] = ()) -> list[tuple[str, np.ndarray, np.ndarray]]:
-    """(name, R, t) of the starting poses, the detection's first; `templates` are viewpoints
-    ({theta, phi, roll}) of the template match (`template_starts`)."""
-    out = [(name, *detection_pose(view, intr, box=box)) for name, view, box in start_viewpoints(det, others, cfg)]
+           templates: list[dict] = ()) -> list[tuple[str, np.ndarray, np.ndarray, list]]:
+    """(name, R, t, box) of the starting poses, the detection's first, each with the box it is
+    aligned to (`Refiner.align_to_box`); `templates` are viewpoints ({theta, phi, roll, box}) of
+    the template match (`template_starts`), on the box they matched best with
+    `template_box_start`, else on the detection's."""
+    out = [(name, *detection_pose(view, intr, box=box), det["bbox"])
+           for name, view, box in start_viewpoints(det, others, cfg)]
     for k, view in enumerate(templates):
+        box = view.get("box") if cfg.template_box_start and view.get("box") is not None else det["bbox"]
         out.append((f"template {k + 1}", *detection_pose({**det, "theta": view["theta"], "phi": view["phi"]}, intr,
-                                                          roll=view.get("roll", 0.0))))
+                                                          box=box, roll=view.get("roll", 0.0)), box))
     return out
 
 
@@ -214,7 +218,7 @@ class Refiner:
             return []
         cfg = self.cfg
         return self.templates.hypotheses(image, det["bbox"], max(cfg.template_starts + 1, 5), cfg.template_separation,
-                                         cfg.template_rolls, scored)
+                                         cfg.template_rolls, scored, cfg.template_box_scales, cfg.template_box_shift)
 
     def template_agreement(self, match_scores, r, t, intr: Intrinsics) -> float:
         """The template match's score (`TemplateBank.match`) of the template nearest the pose's
@@ -232,7 +236,8 @@ class Refiner:
         if bounds is None:
             return None
         crops = [crop_level(image, bounds, n, det["bbox"]) for n in cfg.rays]
-        scored = self.templates.match(image, det["bbox"], cfg.template_rolls) if self.templates else None
+        scored = self.templates.match(image, det["bbox"], cfg.template_rolls, cfg.template_box_scales,
+                                      cfg.template_box_shift) if self.templates else None
         matched = self.template_match(image, det, scored)
         match_scores = None if scored is None else scored[0]
         views = template_starts(det, matched, cfg, list(others))
@@ -241,7 +246,9 @@ class Refiner:
         # A template start found rolled has the image's word for it: no prior holds it upright.
         rolled = {f"template {k + 1}" for k, v in enumerate(views) if v.get("roll", 0.0)}
         if cfg.align_box:
-            first = [(name, *self.align_to_box(r, t, det["bbox"], crops[0], intr)) for name, r, t in first]
+            first = [(name, *self.align_to_box(r, t, box, crops[0], intr)) for name, r, t, box in first]
+        else:
+            first = [(name, r, t) for name, r, t, _ in first]
         coarse = [(name, *self.level(r, t, crops[0], intr, cfg.blur[0],
                                      cfg.iterations[0] if k == 0 else cfg.alternative_iterations, name not in rolled))
                   for k, (name, r, t) in enumerate(first)]

@@ -13,6 +13,11 @@ cross-correlation with it, colour and image gradients alike, over the template's
 silhouette only (clutter around the object does not count). The best few viewpoints, a
 separation apart, become the refiner's extra starts (`refine.template_starts`); the refiner's
 score, not the match, decides among them.
+
+A detector's box in clutter is often loose or off-centre (box IoU 0.5-0.85 for four objects in
+ten on the clutter sets), and a crop about it no longer lines up with any template: the match
+is also tried about boxes scaled and shifted from the detection's (`jittered_boxes`), each
+template keeping its best (benchmarks/templates.py --model, docs/experiments.md).
 """
 
 from __future__ import annotations
@@ -69,6 +74,16 @@ def features(crop: np.ndarray) -> np.ndarray:
     gx = cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=3) / 4.0
     gy = cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=3) / 4.0
     return np.concatenate([crop, gx[..., None], gy[..., None]], -1).reshape(-1, 5)
+
+
+def jittered_boxes(box, scales=(1.0,), shift: float = 0.0) -> list[tuple[float, float, float, float]]:
+    """`box` (x, y, w, h) scaled about its centre by each of `scales` and, with a `shift` (a share
+    of its larger side), each also moved by it left, right, up and down: the unchanged box first."""
+    x, y, w, h = (float(b) for b in box)
+    cx, cy, step = x + w / 2, y + h / 2, shift * max(w, h)
+    moves = [(0.0, 0.0)] + ([(step, 0.0), (-step, 0.0), (0.0, step), (0.0, -step)] if shift else [])
+    ordered = sorted(scales, key=lambda s: abs(s - 1.0))
+    return [(cx + dx - s * w / 2, cy + dy - s * h / 2, s * w, s * h) for s in ordered for dx, dy in moves]
 
 
 def _view_directions(viewpoints: np.ndarray) -> np.ndarray:
@@ -131,19 +146,24 @@ class TemplateBank:
         """The index of the template whose viewing direction is nearest (theta, phi) degrees."""
         return int(np.argmax(_view_directions(self.viewpoints) @ camera_position(theta, phi, 1.0)))
 
-    def match(self, image: np.ndarray, box, rolls=(0.0,)) -> tuple[np.ndarray, np.ndarray]:
-        """Every template's best score (N,) over the crop turned by each of `rolls` (degrees), and
-        the roll (N,) it had there."""
-        by_roll = np.stack([self.scores(image, box, r) for r in rolls])  # (R, N)
-        return by_roll.max(0), np.asarray(rolls, np.float64)[by_roll.argmax(0)]
+    def match(self, image: np.ndarray, box, rolls=(0.0,), scales=(1.0,), shift: float = 0.0
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every template's best score (N,) over the crop turned by each of `rolls` (degrees) about
+        each of the `jittered_boxes` of `box`, and the roll (N,) and box (N, 4) it had there."""
+        boxes = np.asarray(jittered_boxes(box, scales, shift), np.float64)                  # (B, 4)
+        s = np.stack([[self.scores(image, b, r) for b in boxes] for r in rolls])           # (R, B, N)
+        flat = s.reshape(-1, s.shape[-1])
+        best = flat.argmax(0)                                                               # (N,)
+        return flat.max(0), np.asarray(rolls, np.float64)[best // len(boxes)], boxes[best % len(boxes)]
 
     def hypotheses(self, image: np.ndarray, box, k: int, separation_deg: float, rolls=(0.0,),
-                   scored=None) -> list[dict]:
-        """The `k` best viewpoints [{theta, phi, roll, match}] for the object in `box`, best first,
+                   scored=None, scales=(1.0,), shift: float = 0.0) -> list[dict]:
+        """The `k` best viewpoints [{theta, phi, roll, match, box}] for the object in `box`, best first,
         each more than `separation_deg` of viewing direction from those before it; the crop is
-        matched turned by each of `rolls` (degrees), and a template keeps its best roll (`match`,
-        or `scored`, its result when already computed)."""
-        s, roll = self.match(image, box, rolls) if scored is None else scored
+        matched turned by each of `rolls` (degrees) about each of the boxes `jittered_boxes`
+        makes with `scales` and `shift`, and a template keeps its best roll and box (`match`, or
+        `scored`, its result when already computed)."""
+        s, roll, boxes = self.match(image, box, rolls, scales, shift) if scored is None else scored
         dirs = _view_directions(self.viewpoints)
         cos_sep = np.cos(np.radians(separation_deg))
         out, taken = [], []
@@ -154,5 +174,5 @@ class TemplateBank:
                 continue
             taken.append(i)
             out.append({"theta": float(self.viewpoints[i, 0]), "phi": float(self.viewpoints[i, 1]),
-                        "roll": float(roll[i]), "match": float(s[i])})
+                        "roll": float(roll[i]), "match": float(s[i]), "box": [round(float(b), 2) for b in boxes[i]]})
         return out
