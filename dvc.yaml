@@ -350,6 +350,7 @@ stages:
       - learn.checkpoint_every
       - learn.log_every
       - learn.num_workers
+      - learn.prefetch
     outs:
     - data/learn
     - reports/learn/metrics.json:
@@ -388,6 +389,7 @@ stages:
       - check.seed
       - check.device
       - check.threads
+      - check.prefetch
       - check.steps
       - check.R
       - check.pool_size

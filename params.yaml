@@ -201,11 +201,13 @@ learn:
   checkpoint_every: 250      # steps between resumable checkpoints (in .cache/learn, removed on success)
   log_every: 10
   num_workers: 0
+  prefetch: true             # the next step's batch decoded and augmented on a second thread while this one trains (the same batches)
 
 check:
   seed: 0
   device: auto
   threads: 1                 # torch threads: 2 spin and crawl when the cores are shared, and did not shorten make run (docs/experiments.md)
+  prefetch: true             # the next step's renders and composites drawn on a second thread while this one trains (the same batches)
   steps: 800
   R: 2000                    # random NerfTree viewpoints rendered over the run (the paper: 5000)
   pool_size: 64

@@ -34,6 +34,7 @@ class CheckConfig:
     seed: int = knob(0, 0, 2**31 - 1)
     device: str = knob("auto", choices=DEVICES)
     threads: int = knob(1, 0, 1024)         # CPU threads a process; 0: torch's default
+    prefetch: bool = knob(True)             # the next step's batch drawn on a second thread (`drwlc.training.prefetch`)
     steps: int = knob(800, 1, 10**8)
     R: int = knob(2000, 1, 10**9)           # random viewpoints rendered from the NerfTree over the run (paper: 5000)
     pool_size: int = knob(64, 1, 100000)    # renders held at once; refreshed render_batch at a time
@@ -65,7 +66,7 @@ class CheckConfig:
 
     # What changes how a run executes, not what it computes (`drwlc.training.checkpoint`).
     # Not `steps`: the schedule and the pool's refresh steps follow it.
-    EXECUTION: ClassVar[tuple] = ("device", "threads", "checkpoint_every", "log_every")
+    EXECUTION: ClassVar[tuple] = ("device", "threads", "prefetch", "checkpoint_every", "log_every")
 
     def validate(self, where) -> None:
         lo, hi = self.gamma_range

@@ -54,6 +54,7 @@ from drwlc.io import list_images, write_json
 from drwlc.training.checkpoint import clear_resume, json_fingerprint, resume_state, save_checkpoint, weights_fingerprint
 from drwlc.training.dist import Context, to_device
 from drwlc.training.log import Logger
+from drwlc.training.prefetch import prefetch
 from drwlc.training.schedule import Schedule
 
 LOG_KEYS = ("loss",) + TERMS
@@ -288,6 +289,8 @@ def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[n
             predict_rects(model, pool, slice(0, len(pool)))
         batches = CheckBatches(pool, model, backgrounds, cfg, aug, aug.effects if cfg.composite.camera_effects else None,
                                input_size, when, step, ctx.rank, ctx.device)
+        # A refresh step's batch needs the weights the step before it leaves: drawn after that step.
+        batches = prefetch(batches, step, ahead=lambda s: s not in when, enabled=cfg.prefetch)
         logger = Logger(LOG_KEYS, live_dir, start=step, total=stop, progress=progress, desc="check", main=ctx.main,
                         resumed=step > 0)
 

@@ -152,10 +152,12 @@ class LearnConfig:
     checkpoint_every: int = knob(250, 1, None)
     log_every: int = knob(10, 1, None)
     num_workers: int = knob(0, 0, 64)
+    prefetch: bool = knob(True)             # the next step's batch drawn on a second thread (`drwlc.training.prefetch`)
 
     # What changes how a run executes, not what it computes (`drwlc.training.checkpoint`).
     # Not `steps` or `epochs`: the schedule follows them, so a run of other steps is another run.
-    EXECUTION: ClassVar[tuple] = ("device", "nproc", "threads", "num_workers", "checkpoint_every", "log_every")
+    EXECUTION: ClassVar[tuple] = ("device", "nproc", "threads", "num_workers", "prefetch", "checkpoint_every",
+                                  "log_every")
 
     def steps_for(self, n_images: int) -> int:
         """The run's optimizer steps on `n_images` training images: `steps`, or with `epochs`

@@ -59,6 +59,7 @@ from drwlc.training.checkpoint import (clear_resume, discard_finished, json_fing
                                        weights_fingerprint)
 from drwlc.training.dist import Context, to_device
 from drwlc.training.log import Logger
+from drwlc.training.prefetch import prefetch
 from drwlc.training.schedule import Schedule, delayed_ramp, ramp_to_one, released_ramp
 
 LOG_KEYS = ("loss",) + LOSS_TERMS
@@ -143,7 +144,8 @@ def train(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir=
                                           find_unused_parameters=unused)
         criterion = build_criterion(cfg, num_classes).to(ctx.device)
         batches = Batches(dataset, cfg.batch_size, ctx, cfg.seed, cfg.num_workers)
-        data = ((images, [to_device(t, ctx.device) for t in targets]) for images, targets in batches.from_step(step))
+        data = prefetch(((images, [to_device(t, ctx.device) for t in targets]) for images, targets in batches.from_step(step)),
+                        step, enabled=cfg.prefetch)
         logger = Logger(LOG_KEYS, live_dir, start=step, total=stop, progress=progress, desc="learn", main=ctx.main,
                         resumed=step > 0)
 
