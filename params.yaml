@@ -304,7 +304,7 @@ refine:
   alternative_iterations: 4  # first-level steps of the starts other than the detection's
   finalist_margin: 0.02      # the best other start goes on to the finer levels if within this of the detection's score
   finalists: 1               # other starts (best first-level scores) that go on to the finer levels, 0-16
-  switch_margin: 0.05        # at the end another start replaces the detection's only if its score is higher by this, in [0, 1]
+  switch_margin: 0.02        # at the end another start replaces the detection's only if its score is higher by this, in [0, 1] (0.05: rooms_heldout refined theta mean 29.27 against 26.43, benchmarks/refine_choice.py)
   margin: 0.25               # the crop: the detection box grown by this share of its size a side
   damping: 0.01              # Levenberg-Marquardt's initial damping (its step size)
   align_box: true            # first move and scale each start so its silhouette fills the box
@@ -317,9 +317,9 @@ refine:
   template_size: 32          # templates' side in px, 8-128
   template_separation: 20.0  # degrees of viewing direction between template starts and from the detection's
   template_rolls: [0.0]      # the crop matched turned by each of these rolls (degrees): a template start keeps its best
-  template_box_scales: [1.0]  # the match also about the detection's box scaled by each (a loose box in clutter), 0.5-2
-  template_box_shift: 0.0    # ... and shifted by this share of its larger side left, right, up and down, 0-0.5
-  template_box_start: false  # a template start placed (and aligned, align_box) on the box it matched best, not the detection's
+  template_box_scales: [0.87, 1.0, 1.15]  # the match also about the detection's box scaled by each (a loose box in clutter: [1.0] only, rooms_heldout template top-5 recall 0.69, 0.78 with these and the shift), 0.5-2
+  template_box_shift: 0.1    # ... and shifted by this share of its larger side left, right, up and down, 0-0.5
+  template_box_start: true   # a template start placed (and aligned, align_box) on the box it matched best, not the detection's
   template_finalists: 0      # the best this many template starts go on to the finer levels whatever their coarse score, 0-32
   template_weight: 0.0       # the template match's score at a refined viewpoint x this, added to its score where starts compete, 0-10
   w_colour: 1.0              # colour, per-channel gain and offset fitted each step

@@ -2,7 +2,7 @@
 
     python benchmarks/templates.py [--nerf data/nerf] [--test data/test] [--sets clean,scenes,photos]
                                    [--count 100] [--step 10 10] [--size 32] [--separation 20]
-                                   [--model data/check/model.pt]
+                                   [--model data/check/model.pt] [--box-scales 0.87 1 1.15] [--box-shift 0.1]
 
 Renders the `drwlc.refine.templates.TemplateBank` of the NerfTree (as evaluate's refiner does
 with `refine.template_*`), then for the first `--count` objects of each set matches the crop about
@@ -13,6 +13,8 @@ roll left out: the templates have none), and the match's milliseconds a detectio
 With `--model`, the crop is about that model's best box on the image instead (as evaluate's
 refiner sees it), and the recall is also split by that box's IoU with the true one (a box on
 another object, a loose box, a tight one), which tells a wrong detection from a poor match.
+`--box-scales` and `--box-shift` match about boxes scaled and shifted from it as well, as
+`refine.template_box_scales` and `refine.template_box_shift` do (`drwlc.refine.templates.jittered_boxes`).
 """
 
 from __future__ import annotations
@@ -44,6 +46,8 @@ def main(argv=None) -> int:
     ap.add_argument("--size", type=int, default=32)
     ap.add_argument("--separation", type=float, default=20.0)
     ap.add_argument("--model", default=None, help="match about this checkpoint's best box, not the true box")
+    ap.add_argument("--box-scales", type=float, nargs="+", default=[1.0], help="also about the box scaled by these")
+    ap.add_argument("--box-shift", type=float, default=0.0, help="... and shifted by this share of its larger side")
     args = ap.parse_args(argv)
 
     import torch
@@ -74,7 +78,7 @@ def main(argv=None) -> int:
                 ious.append(float(box_iou(box, ann["bbox"])))
             image = rgb.astype(np.float32) / 255.0
             started = time.perf_counter()
-            views = bank.hypotheses(image, box, 5, args.separation)
+            views = bank.hypotheses(image, box, 5, args.separation, scales=args.box_scales, shift=args.box_shift)
             seconds.append(time.perf_counter() - started)
             e = [direction_error(v, ann) for v in views]
             errors.append(e + [e[-1]] * (5 - len(e)))

@@ -74,10 +74,11 @@ def test_a_template_start_rescues_a_detection_far_off(renderer):  # noqa: F811
     assert [n for n, *_ in listed] == ["detection", "template 1", "template 2"]
     # Each start is aligned to a box: the detection's, or with template_box_start the template's own.
     views = [{**v, "box": [v["box"][0] + 3.0, *v["box"][1:]]} for v in template_starts(det, matched, cfg)]
-    assert all(b == det["bbox"] for *_, b in starts(det, [], INTR, cfg, views))
+    fixed = dataclasses.replace(cfg, template_box_start=False)
+    assert all(b == det["bbox"] for *_, b in starts(det, [], INTR, fixed, views))
     placed = starts(det, [], INTR, dataclasses.replace(cfg, template_box_start=True), views)
     assert placed[0][3] == det["bbox"] and [b for *_, b in placed[1:]] == [v["box"] for v in views]
-    assert not np.allclose(placed[1][2], listed[1][2])  # moved to the box's centre
+    assert not np.allclose(placed[1][2], starts(det, [], INTR, fixed, views)[1][2])  # moved to the box's centre
     # A match near the detection's own viewpoint, or near another start's, is no new start.
     near = template_starts({**det, "theta": matched[0]["theta"], "phi": matched[0]["phi"]}, matched, cfg)
     assert matched[0] not in near and len(near) == 2

@@ -22,7 +22,7 @@ class RefineConfig:
     alternative_iterations: int = knob(4, 0, 200)  # first-level steps of the starts other than the detection's
     finalist_margin: float = knob(0.02, 0.0, 1.0)  # the best other starts go on if their score is within this of the detection's or above
     finalists: int = knob(1, 0, 16)                # other starts (best first-level score) that go on to the finer levels
-    switch_margin: float = knob(0.05, 0.0, 1.0)    # at the end another start wins only if its score beats the detection's by this
+    switch_margin: float = knob(0.02, 0.0, 1.0)    # at the end another start wins only if its score beats the detection's by this
     margin: float = knob(0.25, 0.0, 2.0)      # the crop: the box grown by this share of its size on each side
     damping: float = knob(1e-2, 0.0, 1e6)    # Levenberg-Marquardt's initial damping (its step size)
     # Starts where the regression may be wrong: the detector's pose, theta + 180 (front / back
@@ -44,9 +44,9 @@ class RefineConfig:
     template_rolls: list = knob([0.0], items=(-180.0, 180.0))  # the crop matched turned by each (degrees): a template start's roll
     # The match also about the box scaled by each of these and shifted by this share of its
     # larger side (a loose detector box in clutter; `drwlc.refine.templates.jittered_boxes`).
-    template_box_scales: list = knob([1.0], items=(0.5, 2.0))
-    template_box_shift: float = knob(0.0, 0.0, 0.5)
-    template_box_start: bool = knob(False)  # a template start placed on the box it matched best (else the detection's)
+    template_box_scales: list = knob([0.87, 1.0, 1.15], items=(0.5, 2.0))
+    template_box_shift: float = knob(0.1, 0.0, 0.5)
+    template_box_start: bool = knob(True)  # a template start placed on the box it matched best (else the detection's)
     template_finalists: int = knob(0, 0, 32)  # the best this many template starts go on to the finer levels, whatever their coarse score
     template_weight: float = knob(0.0, 0.0, 10.0)  # the template match's score at a refined viewpoint, weighted by this, added to its score where starts compete
     # Loss weights: colour (per-channel affine gain and offset fitted each step), image

@@ -1,0 +1,45 @@
+"""benchmarks/refine_choice.py on a fabricated refine.py result: the run's own margin gives the
+run's choice, a smaller one switches, the oracle takes the candidate nearest the truth, and a
+pick that does not beat the unrefined pose falls back to it."""
+
+from __future__ import annotations
+
+import json
+
+from benchmarks import refine_choice
+
+
+def image(image_id, before, candidates, start=0.5):
+    return {"image_id": image_id, "theta_before": before, "theta_after": 0.0,
+            "scores": {"start": {"robust": start}, "candidates": candidates}}
+
+
+def candidate(theta, robust, ncc):
+    return {"theta": theta, "robust": robust, "ncc": ncc}
+
+
+IMAGES = [
+    # The detection's candidate (first) is 20 off; another 1 off scores 0.03 higher.
+    image(1, 25.0, [candidate(30.0, 0.70, 0.9), candidate(11.0, 0.73, 0.8)]),
+    # No candidate beats the unrefined pose: its error (7) stands whatever the rule.
+    image(2, 7.0, [candidate(100.0, 0.40, 0.99)], start=0.6),
+]
+TRUTH = {1: {"theta": 10.0}, 2: {"theta": 93.0}}
+
+
+def test_rules_and_oracle():
+    errors = lambda choose: list(refine_choice.set_errors(IMAGES, TRUTH, choose))  # noqa: E731
+    assert errors(refine_choice.by_margin(0.05)) == [20.0, 7.0]
+    assert errors(refine_choice.by_margin(0.02)) == [1.0, 7.0]
+    assert errors(refine_choice.rules([0.05])["ncc"]) == [20.0, 7.0]
+    assert errors(None) == [1.0, 7.0]  # the oracle: the nearest candidate
+
+
+def test_the_command_prints_a_line_a_set(tmp_path, capsys):
+    (tmp_path / "test" / "scenes").mkdir(parents=True)
+    (tmp_path / "test" / "scenes" / "annotations.json").write_text(json.dumps(
+        {"annotations": [{"image_id": k, **v} for k, v in TRUTH.items()]}))
+    (tmp_path / "out.json").write_text(json.dumps({"images": {"scenes": IMAGES}}))
+    assert refine_choice.main([str(tmp_path / "out.json"), "--test", str(tmp_path / "test")]) == 0
+    line = capsys.readouterr().out.strip()
+    assert line.startswith("scenes: margin 0.05 13.50 (13.50) | margin 0.02 4.00 (4.00)") and "oracle 4.00 (4.00)" in line
