@@ -1,9 +1,9 @@
 """Viewpoint hypotheses by template matching: NerfTree renders over a viewpoint grid against the crop.
 
 A detector whose viewpoint head has not learnt an object gives the refiner a start about 90
-degrees off (theta at chance: reports/objects.md), which no local refinement recovers, and even
-a head that has learnt it confuses look-alike sides. The NerfTree renders the object from
-anywhere, so the coarse viewpoint can also be found without the detector, as template-based
+degrees off (the kuka's theta is at chance: reports/objects.md), which no local refinement
+recovers, and even a head that has learnt it confuses look-alike sides. The NerfTree renders
+the object from anywhere, so the coarse viewpoint can also be found without the detector, as template-based
 pose systems find it (GigaPose's and MegaPose's coarse stages match the crop against renders of
 a viewpoint grid): `TemplateBank` renders the grid once (theta every `theta_step` degrees, phi
 from 0 to 90 every `phi_step`, roll 0, the object filling the view), each render cropped to its

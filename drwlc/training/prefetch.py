@@ -3,7 +3,7 @@
 DVC runs one stage at a time, and learn and check train on one torch thread (two measured
 slower on these two cores: docs/experiments.md), so the second core idles while a step's
 batch is decoded, augmented, composited or rendered (a quarter of learn's step, more of
-check's). `Prefetch` wraps the batch iterator of a training loop: while step k trains, a
+check's). `prefetch` wraps the batch iterator of a training loop: while step k trains, a
 worker thread draws step k + 1's batch, unless `ahead(k + 1)` says that batch depends on the
 weights step k is still changing (check's Rect predictions when it refreshes its pool); that
 one is drawn in the loop's own thread when asked for, after step k.
