@@ -169,6 +169,10 @@ class CheckBatches:
             if not p_img and not c_img:
                 raise InputError(f"check: no render of step {step + 1} shows the object; widen "
                                  "check.gamma_range or check the NerfTree")
+            if step + 1 in self.refresh:
+                # The next step refreshes the pool: its renders need no weights, so they are drawn
+                # now, with this batch (on the prefetch thread when there is one).
+                pool.prerender()
             self.step += 1
             yield torch.stack(p_img + c_img), CheckTargets(len(p_img), [to_device(t, self.device) for t in p_tgt],
                                                            [to_device(t, self.device) for t in c_tgt])

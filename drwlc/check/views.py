@@ -64,6 +64,7 @@ class RenderPool:
         self.cursor = 0     # the oldest slot once the pool is full
         self.rendered = 0
         self.render_seconds = 0.0
+        self._ahead = None  # (chunk, n, its renders) from `prerender`, for the next `render_chunk`
 
     def __len__(self) -> int:
         return int(self.viewpoints.shape[0])
@@ -80,11 +81,19 @@ class RenderPool:
         boxes = np.array([mask_to_box(a > 0.5) or [np.nan] * 4 for a in alpha], dtype=np.float64).reshape(n, 4)
         return vp, rgb, alpha, boxes
 
+    def prerender(self, n: int | None = None) -> None:
+        """Render the next chunk now, for the next `render_chunk` to put in the pool without
+        rendering (a chunk's renders depend on its index alone, so they are the same bits)."""
+        n = self.render_batch if n is None else n
+        self._ahead = (self.next_chunk, n, self._render(self.next_chunk, n))
+
     def render_chunk(self, n: int | None = None) -> slice:
-        """Render the next chunk and put it in the pool (replacing the oldest); its slice."""
+        """Render the next chunk (or take `prerender`'s) and put it in the pool (replacing the
+        oldest); its slice."""
         n = self.render_batch if n is None else n
         chunk = self.next_chunk
-        vp, rgb, alpha, boxes = self._render(chunk, n)
+        ahead, self._ahead = self._ahead, None
+        vp, rgb, alpha, boxes = ahead[2] if ahead is not None and ahead[:2] == (chunk, n) else self._render(chunk, n)
         self.next_chunk += 1
         self.rendered += n
         if len(self) + n <= self.pool_size:
