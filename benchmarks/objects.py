@@ -125,6 +125,7 @@ COLUMNS = (
     ("check clean top-5 recall", metric("evaluate", "check", "clean", "top5_recall_15deg"), 2),
     ("template clean top-5 recall", metric("evaluate", "refined", "clean", "template_top5_recall_15deg"), 2),
     ("refined clean theta med", metric("evaluate", "refined", "clean", "theta_median_deg"), 2),
+    ("refined ... modulo symmetry", metric("evaluate", "refined", "clean", "theta_sym_median_deg"), 2),
     ("refined clean phi med", metric("evaluate", "refined", "clean", "phi_median_deg"), 2),
     ("refined clean ADD-0.1d", metric("evaluate", "refined", "clean", "add_recall"), 3),
     ("check scenes AP50", metric("evaluate", "check", "scenes", "ap50"), 3),
