@@ -120,6 +120,7 @@ stages:
       - testsets.min_visible
       - testsets.seed
       - testsets.bop
+      - testsets.workers
       - testsets.effects.exposure_jitter
       - testsets.effects.white_balance_jitter
       - testsets.effects.noise_std

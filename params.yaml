@@ -56,6 +56,7 @@ testsets:
   min_visible: 0.4           # scenes: least visible share of the object when occluded
   seed: 1000
   bop: true                  # also BOP layout (<set>/bop: scene_gt, scene_camera, targets) and models/ in mm
+  workers: 2                 # processes drawing the sets side by side (the same bytes at any count)
   effects:
     exposure_jitter: 0.08
     white_balance_jitter: 0.04

@@ -57,6 +57,24 @@ def simulated(cfg: TestsetsConfig, capture) -> bool:
     return bool(cfg.simulated)
 
 
+def _call(job):
+    fn, args = job
+    return fn(*args)
+
+
+def run_jobs(jobs: list, workers: int) -> None:
+    """Each (function, args) of `jobs`, on `workers` forked processes (one: here, in order). The
+    sets draw from their own seeded streams and simulators, so where each runs changes no byte."""
+    import multiprocessing
+
+    if workers <= 1 or len(jobs) < 2 or "fork" not in multiprocessing.get_all_start_methods():
+        for job in jobs:
+            _call(job)
+        return
+    with multiprocessing.get_context("fork").Pool(min(workers, len(jobs))) as pool:
+        pool.map(_call, jobs, chunksize=1)
+
+
 def run_testsets(cfg: TestsetsConfig, capture, rig, out, heldout=None) -> list[str]:
     """The testsets stage (module docstring) under `out`: the simulated sets at distances around
     the rig radius the capture recorded in its transforms.json `rig` (`drwlc.poses.rig_geometry`),
@@ -68,16 +86,20 @@ def run_testsets(cfg: TestsetsConfig, capture, rig, out, heldout=None) -> list[s
     skipped = {}
     with atomic_dir(Path(out)) as tmp:
         if simulated(cfg, capture):
-            make_clean_test(geometry, cfg.clean_count, tmp / "clean", capture.object)
-            make_scenes_test(geometry, cfg.scenes_count, tmp / "scenes", capture.object, cfg.effects, cfg.min_visible)
+            # The biggest sets first, so that two processes finish together.
+            jobs = [(make_clean_test, (geometry, cfg.clean_count, tmp / "clean", capture.object)),
+                    (make_scenes_test, (geometry, cfg.scenes_count, tmp / "scenes", capture.object, cfg.effects,
+                                        cfg.min_visible))]
             if cfg.shadows_count:
-                make_shadows_test(geometry, cfg.shadows_count, tmp / "shadows", capture.object, cfg.effects,
-                                  cfg.min_visible)
+                jobs.append((make_shadows_test, (geometry, cfg.shadows_count, tmp / "shadows", capture.object,
+                                                 cfg.effects, cfg.min_visible)))
             if cfg.photos_count:
-                make_photos_test(geometry, cfg.photos_count, tmp / "photos", capture.object, cfg.min_visible)
+                jobs.append((make_photos_test, (geometry, cfg.photos_count, tmp / "photos", capture.object,
+                                                cfg.min_visible)))
             if cfg.rooms_heldout_count:
-                make_rooms_heldout_test(geometry, cfg.rooms_heldout_count, tmp / "rooms_heldout", capture.object,
-                                        cfg.min_visible)
+                jobs.append((make_rooms_heldout_test, (geometry, cfg.rooms_heldout_count, tmp / "rooms_heldout",
+                                                       capture.object, cfg.min_visible)))
+            run_jobs(jobs, cfg.workers)
         else:
             reason = (f"capture.source: {capture.source}: the simulator's capture.object ({capture.object}) is not "
                       "the captured object (set testsets.simulated: true if it is)")

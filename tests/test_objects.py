@@ -109,6 +109,25 @@ def test_test_sets_and_backgrounds_follow_the_recorded_radius(duck_capture, tmp_
     assert len(list((tmp_path / "bg").glob("*.png"))) == 2
 
 
+def test_test_sets_drawn_on_two_processes_are_the_same_bytes(duck_capture, tmp_path):
+    from drwlc.scenes import TestsetsConfig
+    from drwlc.testsets import run_testsets
+
+    rig = duck_capture / "rig" / "transforms.json"
+    capture = from_params(CaptureConfig, {"object": DUCK}, "capture")
+    trees = {}
+    for workers in (1, 2):
+        cfg = from_params(TestsetsConfig, {"clean_count": 2, "scenes_count": 2, "shadows_count": 1, "photos_count": 1,
+                                           "rooms_heldout_count": 1, "size": 32, "bop": False, "workers": workers},
+                          "testsets")
+        out = tmp_path / f"w{workers}"
+        run_testsets(cfg, capture, rig, out)
+        trees[workers] = {p.relative_to(out): p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+    assert len(trees[1]) > 10 and {p.parts[0] for p in trees[1]} >= {"clean", "scenes", "shadows", "photos",
+                                                                       "rooms_heldout"}
+    assert trees[1] == trees[2]
+
+
 def _room_positions(scale: float) -> np.ndarray:
     with Simulator("racecar/racecar.urdf") as sim:
         builder = SceneBuilder(sim, scale=scale)

@@ -7,6 +7,10 @@ ray marcher) as it is; spawned workers unpickle and recompile it, and their pose
 one process's in the 8th digit. A forked child must not touch a thread pool its parent has
 run (cv2.setNumThreads in a forked worker never returned in the test suite), so OpenCV and
 torch are put on one thread in the parent before the fork, and back after.
+
+numpy's BLAS (OpenBLAS) runs on one thread throughout: the template match's products are
+small, and two forked workers each waking two BLAS threads on two cores spent half their time
+waiting (scenes, 60 images on 2 workers: 356 ms a detection, 173 on one BLAS thread).
 """
 
 from __future__ import annotations
@@ -14,6 +18,8 @@ from __future__ import annotations
 import multiprocessing
 import time
 from contextlib import contextmanager
+
+from threadpoolctl import threadpool_limits
 
 _refiner = None  # the forked workers' refiner, set before the fork
 
@@ -50,11 +56,12 @@ def refine_images(refiner, items: list, workers: int = 1) -> list[tuple[list[dic
     (`Refiner.refine_image_results`), seconds)], in the items' order, on `workers` processes
     (1, or no fork on this platform: this one)."""
     global _refiner
-    if workers <= 1 or len(items) < 2 or "fork" not in multiprocessing.get_all_start_methods():
-        return [_refine_timed(refiner, item) for item in items]
-    _refiner = refiner
-    try:
-        with _one_thread(), multiprocessing.get_context("fork").Pool(min(workers, len(items))) as pool:
-            return pool.map(_refine_in_worker, items, chunksize=1)
-    finally:
-        _refiner = None
+    with threadpool_limits(limits=1, user_api="blas"):  # forked workers inherit it
+        if workers <= 1 or len(items) < 2 or "fork" not in multiprocessing.get_all_start_methods():
+            return [_refine_timed(refiner, item) for item in items]
+        _refiner = refiner
+        try:
+            with _one_thread(), multiprocessing.get_context("fork").Pool(min(workers, len(items))) as pool:
+                return pool.map(_refine_in_worker, items, chunksize=1)
+        finally:
+            _refiner = None
