@@ -363,7 +363,7 @@ stages:
 
   check:
     cmd: >-
-      python stages/check.py --model data/learn/model.pt --nerf data/nerf --watch data/watch --backgrounds data/backgrounds --out data/check --resume-dir .cache/check --reports reports/check
+      python stages/check.py --model data/learn/model.pt --nerf data/nerf --rig data/rig --watch data/watch --backgrounds data/backgrounds --out data/check --resume-dir .cache/check --reports reports/check
     deps:
       - stages/check.py
       - drwlc/boxes.py
@@ -384,6 +384,7 @@ stages:
       - drwlc/watch.py
       - data/learn
       - data/nerf
+      - data/rig/transforms.json
       - data/watch/watch.json
       - data/backgrounds
     params:
@@ -451,6 +452,10 @@ stages:
       - check.composite.occluder_texture
       - check.composite.shapes
       - check.composite.min_background_px
+      - check.composite.relit
+      - check.composite.relit_ambient
+      - check.composite.relit_diffuse
+      - check.composite.relit_colour
     outs:
     - data/check
     - reports/check/metrics.json:

@@ -282,6 +282,14 @@ check:
     occluder_texture: 0.0
     shapes: 0.0
     min_background_px: 16
+    # Relit objects (the relightable NerfTree, drwlc/nerf/relight.py; 0: off): the chance a pasted
+    # object is re-shaded from its albedo and normals (from the render's depth) under a random
+    # directional light plus ambient, with its cast shadow (`shadow`) falling away from that light;
+    # the ambient and diffuse coefficients' ranges; the spread of each light's colour per channel.
+    relit: 0.0
+    relit_ambient: [0.15, 0.7]
+    relit_diffuse: [0.3, 1.0]
+    relit_colour: 0.25
 
 evaluate:
   paper_count: 300           # NerfTree views of the paper protocol (the paper: 1800 and 5400)

@@ -164,3 +164,40 @@ def test_rig_light_reads_the_capture_record(tmp_path):
     (tmp_path / "transforms.json").write_text(json.dumps(doc))
     with pytest.raises(InputError, match="transforms.json: lighting.direction"):
         rig_light(tmp_path)
+
+
+def test_depth_normals_of_a_sphere_point_outward(sphere_tree):
+    """The cheap normal map (from the render's depth) against the sphere's true normals."""
+    from drwlc.nerf.relight import depth_normals
+
+    r = Renderer(sphere_tree, full_occupancy(16), toy_renderer().sampling, (1, 1, 1))
+    out = r.render_viewpoints(VIEWS, SIZE, FOV)
+    c2w = viewpoint_to_c2w(VIEWS[:, 0], VIEWS[:, 1], VIEWS[:, 2])
+    n = torch.as_tensor(depth_normals(out.depth.numpy(), out.alpha.numpy(), c2w, Intrinsics.from_fov(SIZE, FOV)))
+    solid = out.alpha.reshape(-1) > 0.99
+    empty = out.alpha.reshape(-1) <= 0.5
+    assert float(n.reshape(-1, 3)[empty].abs().max()) == 0.0
+    err = angle_deg(n.reshape(-1, 3)[solid].float(), surface_normals(out, VIEWS)[solid])
+    # Measured: median 1.4, 90th percentile 5.4 degrees (the silhouette's pixels, grazing, the worst).
+    assert float(err.median()) < 3.0 and float(err.quantile(0.9)) < 10.0, (err.median(), err.quantile(0.9))
+
+
+def test_a_pool_render_reshaded_under_the_rig_light_is_the_render():
+    """Checking's pool keeps camera-frame normals and albedo; shading that albedo under the rig's
+    light (turned into each camera's frame) gives the render back."""
+    from drwlc.check.views import RenderPool
+
+    lit = NerfTree.bake(LitSphere(RIG_DEFAULT), full_occupancy(16), subdiv=3)
+    renderer = Renderer(lit, lit.occupancy, toy_renderer().sampling, background=(1, 1, 1))
+    pool = RenderPool(renderer, SIZE, FOV, (1.2, 1.4), pool_size=4, render_batch=4, seed=0, rig=RIG_DEFAULT)
+    pool.fill()
+    assert pool.normals.shape == pool.albedo.shape == (4, SIZE, SIZE, 3)
+    c2w = viewpoint_to_c2w(pool.viewpoints[:, 0], pool.viewpoints[:, 1], pool.viewpoints[:, 2])
+    to_camera = np.einsum("i,nij->nj", np.array(RIG_DEFAULT.direction) / np.linalg.norm(RIG_DEFAULT.direction),
+                          c2w[:, :3, :3])
+    lambert = np.clip(np.einsum("nhwi,ni->nhw", pool.normals, to_camera), 0, None)[..., None]
+    shade = RIG_DEFAULT.ambient + RIG_DEFAULT.diffuse * lambert
+    solid = pool.alpha > 0.99
+    assert solid.sum() > 400
+    err = (pool.albedo * shade - pool.rgb)[solid]
+    assert -10.0 * math.log10(float((err ** 2).mean())) > 30.0

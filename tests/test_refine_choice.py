@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from benchmarks import refine_choice
 
 
@@ -14,13 +16,13 @@ def image(image_id, before, candidates, start=0.5):
             "scores": {"start": {"robust": start}, "candidates": candidates}}
 
 
-def candidate(theta, robust, ncc):
-    return {"theta": theta, "robust": robust, "ncc": ncc}
+def candidate(theta, robust, ncc, census=0.0):
+    return {"theta": theta, "robust": robust, "ncc": ncc, "census": census}
 
 
 IMAGES = [
     # The detection's candidate (first) is 20 off; another 1 off scores 0.03 higher.
-    image(1, 25.0, [candidate(30.0, 0.70, 0.9), candidate(11.0, 0.73, 0.8)]),
+    image(1, 25.0, [candidate(30.0, 0.70, 0.9, census=0.5), candidate(11.0, 0.73, 0.8, census=0.1)]),
     # No candidate beats the unrefined pose: its error (7) stands whatever the rule.
     image(2, 7.0, [candidate(100.0, 0.40, 0.99)], start=0.6),
 ]
@@ -28,11 +30,24 @@ TRUTH = {1: {"theta": 10.0}, 2: {"theta": 93.0}}
 
 
 def test_rules_and_oracle():
-    errors = lambda choose: list(refine_choice.set_errors(IMAGES, TRUTH, choose))  # noqa: E731
+    errors = lambda choose: list(refine_choice.set_errors(IMAGES, TRUTH, choose)[:, 0])  # noqa: E731
     assert errors(refine_choice.by_margin(0.05)) == [20.0, 7.0]
     assert errors(refine_choice.by_margin(0.02)) == [1.0, 7.0]
     assert errors(refine_choice.rules([0.05])["ncc"]) == [20.0, 7.0]
     assert errors(None) == [1.0, 7.0]  # the oracle: the nearest candidate
+    # robust + census: the detection's candidate (0.70 + 0.5) now beats the other (0.73 + 0.1),
+    # and a pick is kept only if its sum beats the unrefined pose's (0.5 + 0 here).
+    assert errors(refine_choice.rules([], ["robust+census"])["robust+census"]) == [20.0, 7.0]
+    assert errors(refine_choice.rules([], ["robust-1*census"])["robust-1*census"]) == [1.0, 7.0]
+
+
+def test_a_weighted_sum_reads_signs_weights_and_names():
+    value = refine_choice.weighted_sum("robust + 0.5*census - 2*edges")
+    assert value({"robust": 1.0, "census": 1.0, "edges": 0.25}) == 1.0
+    assert refine_choice.weighted_sum("-robust")({"robust": 2.0}) == -2.0
+    assert refine_choice.weighted_sum("1e-1*template")({"template": 10.0}) == 1.0
+    with pytest.raises(SystemExit, match="--scores robust\\*: read as"):
+        refine_choice.weighted_sum("robust*")
 
 
 def test_the_command_prints_a_line_a_set(tmp_path, capsys):

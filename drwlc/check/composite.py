@@ -14,7 +14,10 @@ object (a directional ramp across it, a colour cast, a gamma, over- or under-exp
 occluders cut from the background photos pasted over part of it (they hide pixels, so the
 label shrinks to what stays visible), and look-alike negatives under it (patches of other
 photos, blobs in the object's own colours: never labelled). The NeRF bakes the rig's light;
-the detector must not learn that the object always looks like that.
+the detector must not learn that the object always looks like that. With the render's
+normals and albedo (the relightable tree, `drwlc.nerf.relight`), the object is re-shaded
+under a random directional light plus ambient of random colours (`relit`), and its cast
+shadow falls away from that light.
 
 Domain randomisation, each with its knob (0: off), so Checking sees far more of the world
 than one room generator: procedural backgrounds (`drwlc.textures`: noise at several scales,
@@ -28,7 +31,7 @@ labels stay exact under every randomisation (tests/test_check_composite.py).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -77,6 +80,13 @@ class CompositeConfig:
     occluder_texture: float = knob(0.0, 0.0, 1.0)  # chance an occluder is a procedural patch, not a photo patch
     shapes: float = knob(0.0, 0.0, 1.0)       # chance a composite gets 1-4 procedural shapes as negatives
     min_background_px: int = knob(16, 1, 4096)  # a background image's short side must be at least this (px)
+    # Relit objects (the render's normals and albedo; 0: off): the chance a pasted object is
+    # re-shaded under a random light, its ambient and diffuse coefficients' ranges, and the
+    # spread of the light's and the ambient's colour per channel.
+    relit: float = knob(0.0, 0.0, 1.0)
+    relit_ambient: list = knob([0.15, 0.7], length=2, items=(0.0, 5.0))
+    relit_diffuse: list = knob([0.3, 1.0], length=2, items=(0.0, 5.0))
+    relit_colour: float = knob(0.25, 0.0, 1.0)
 
     def validate(self, where) -> None:
         if self.close_kernel % 2 == 0:
@@ -85,6 +95,9 @@ class CompositeConfig:
             raise where.error(f".objects={self.objects!r} must be integers [min, max] with min <= max")
         if self.scale[0] > self.scale[1]:
             raise where.error(f".scale={self.scale!r} has min > max")
+        for name in ("relit_ambient", "relit_diffuse"):
+            if getattr(self, name)[0] > getattr(self, name)[1]:
+                raise where.error(f".{name}={getattr(self, name)!r} has min > max")
         if not self.textures or any(k not in KINDS for k in self.textures):
             raise where.error(f".textures={self.textures!r} must be a non-empty list of {', '.join(KINDS)}")
 
@@ -109,10 +122,15 @@ def load_backgrounds(files: list, size: int, min_side: int = 1) -> list[np.ndarr
 
 @dataclass
 class Cutout:
-    """An object cut out of a render: pixels (h, w, 3) uint8 and its mask (h, w) bool."""
+    """An object cut out of a render: pixels (h, w, 3) uint8 and its mask (h, w) bool; from a
+    relightable render also its camera-frame normals and albedo (h, w, 3) float, and once
+    relit the light's direction in the image (x right, y down) for its shadow."""
 
     rgb: np.ndarray
     mask: np.ndarray
+    normals: np.ndarray | None = None
+    albedo: np.ndarray | None = None
+    light: tuple | None = None
 
 
 def integer_rect(box, width: int, height: int) -> tuple[int, int, int, int] | None:
@@ -127,8 +145,10 @@ def integer_rect(box, width: int, height: int) -> tuple[int, int, int, int] | No
 
 
 def cut_out(render_rgb: np.ndarray, rect_box, cfg: CompositeConfig,
-            alpha: np.ndarray | None = None) -> Cutout | None:
-    """The object inside Rect: morphology AND Rect (the paper), or alpha > 0.5 AND Rect."""
+            alpha: np.ndarray | None = None, normals: np.ndarray | None = None,
+            albedo: np.ndarray | None = None) -> Cutout | None:
+    """The object inside Rect: morphology AND Rect (the paper), or alpha > 0.5 AND Rect (with
+    the render's `normals` and `albedo` inside Rect, when given)."""
     h, w = render_rgb.shape[:2]
     rect = integer_rect(rect_box, w, h)
     if rect is None:
@@ -148,7 +168,8 @@ def cut_out(render_rgb: np.ndarray, rect_box, cfg: CompositeConfig,
         mask = gray < level
     if mask.sum() < cfg.min_pixels:
         return None
-    return Cutout(rgb=np.ascontiguousarray(crop), mask=mask)
+    window = lambda a: None if a is None else np.ascontiguousarray(a[y0:y1, x0:x1])  # noqa: E731
+    return Cutout(rgb=np.ascontiguousarray(crop), mask=mask, normals=window(normals), albedo=window(albedo))
 
 
 def background_crop(photo: np.ndarray, size: int, rng: np.random.Generator, scale_min: float) -> np.ndarray:
@@ -300,7 +321,28 @@ def relight(cut: Cutout, rng: np.random.Generator, cfg: CompositeConfig) -> Cuto
     ramp = ((xx - w / 2) * np.cos(a) + (yy - h / 2) * np.sin(a)) / (0.5 * max(h, w))
     shade = 1.0 + rng.uniform(-cfg.light, cfg.light) * ramp
     out = np.clip(x ** g * gain.astype(np.float32) * shade[..., None].astype(np.float32), 0.0, 1.0)
-    return Cutout(rgb=np.round(out * 255).astype(np.uint8), mask=cut.mask)
+    return replace(cut, rgb=np.round(out * 255).astype(np.uint8))
+
+
+def relit(cut: Cutout, rng: np.random.Generator, cfg: CompositeConfig) -> Cutout:
+    """The cut-out re-shaded from its albedo under a random light (`cfg.relit`'s chance; a
+    cut-out without normals is returned as it is): a direction toward the light, in the camera's
+    frame, anywhere in front of the object and a little behind it; `relit_ambient` and
+    `relit_diffuse` coefficients; each of the light's and the ambient's channels in 1 +-
+    `relit_colour`, brightest at 1. The mask is unchanged (the label stays exact)."""
+    if not cfg.relit or cut.normals is None or rng.random() >= cfg.relit:
+        return cut
+    z = rng.uniform(-0.2, 1.0)
+    a = rng.uniform(0.0, 2.0 * np.pi)
+    l = np.array([np.sqrt(1 - z * z) * np.cos(a), np.sqrt(1 - z * z) * np.sin(a), z])
+    tint = lambda: (lambda c: c / c.max())(1.0 + rng.uniform(-cfg.relit_colour, cfg.relit_colour, 3))  # noqa: E731
+    colour, ambient_colour = tint(), tint()
+    ambient, diffuse = rng.uniform(*cfg.relit_ambient), rng.uniform(*cfg.relit_diffuse)
+    lambert = np.clip(cut.normals @ l, 0.0, None)[..., None]
+    shade = ambient * ambient_colour + diffuse * lambert * colour
+    out = np.where(cut.mask[..., None], np.clip(cut.albedo * shade, 0.0, 1.0) * 255.0, cut.rgb)
+    # The camera's y axis is up, the image's down.
+    return replace(cut, rgb=np.round(out).astype(np.uint8), light=(float(l[0]), float(-l[1])))
 
 
 def scaled_mask(mask: np.ndarray, scale: float) -> np.ndarray:
@@ -309,15 +351,22 @@ def scaled_mask(mask: np.ndarray, scale: float) -> np.ndarray:
     return cv2.resize(mask.astype(np.uint8), (nw, nh), interpolation=cv2.INTER_NEAREST) > 0
 
 
-def cast_shadow(canvas: np.ndarray, mask: np.ndarray, x: int, y: int, rng: np.random.Generator) -> None:
+def cast_shadow(canvas: np.ndarray, mask: np.ndarray, x: int, y: int, rng: np.random.Generator,
+                light: tuple | None = None) -> None:
     """Darken the canvas (in place) under and beside an object about to be pasted with its
-    top-left corner at (x, y): its silhouette squashed, shifted away from the light, blurred."""
+    top-left corner at (x, y): its silhouette squashed, shifted away from the light, blurred.
+    Without `light` (its direction in the image) the light is somewhere above; with it the
+    shadow falls away from it, the farther the more it comes from the side."""
     H, W = canvas.shape[:2]
     h, w = mask.shape
     squash = rng.uniform(0.3, 1.0)
     sh = max(1, int(round(h * squash)))
     shadow = cv2.resize(mask.astype(np.float32), (w, sh), interpolation=cv2.INTER_LINEAR)
-    dx, dy = rng.uniform(-0.4, 0.4) * w, rng.uniform(0.1, 0.5) * h
+    if light is None:
+        dx, dy = rng.uniform(-0.4, 0.4) * w, rng.uniform(0.1, 0.5) * h
+    else:
+        reach = rng.uniform(0.1, 0.5)
+        dx, dy = -light[0] * reach * w, -light[1] * reach * h
     layer = np.zeros((H, W), np.float32)
     x0, y0 = int(round(x + dx)), int(round(y + h - sh + dy))
     cx0, cy0, cx1, cy1 = max(x0, 0), max(y0, 0), min(x0 + w, W), min(y0 + sh, H)
@@ -430,9 +479,9 @@ def compose(background: np.ndarray, cutouts: list[Cutout], rng: np.random.Genera
         out_w, out_h = int(round(cfg.border * w)), int(round(cfg.border * h))
         x = int(rng.integers(-out_w, size - w + out_w + 1))
         y = int(rng.integers(-out_h, size - h + out_h + 1))
-        cut = relight(cut, rng, cfg)
+        cut = relight(relit(cut, rng, cfg), rng, cfg)
         if cfg.shadow and rng.random() < cfg.shadow:
-            cast_shadow(canvas, scaled_mask(cut.mask, scale), x, y, rng)
+            cast_shadow(canvas, scaled_mask(cut.mask, scale), x, y, rng, cut.light)
         blend = draw_blend(rng, cfg)
         masks.append((paste(canvas, cut, scale, x, y, blend), cut.mask.sum() * scale * scale, scale,
                       (x, y, x + w, y + h)))

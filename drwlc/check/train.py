@@ -117,7 +117,9 @@ def composite_items(pool: RenderPool, backgrounds: list[np.ndarray], n: int, rng
         cutouts: list[Cutout] = []
         views: list[np.ndarray] = []
         for i in rng.choice(sources, size=k, replace=len(sources) < k):
-            cut = cut_out(to_uint8(pool.rgb[i]), pool.rects[i], cc, alpha=pool.alpha[i])
+            cut = cut_out(to_uint8(pool.rgb[i]), pool.rects[i], cc, alpha=pool.alpha[i],
+                          normals=None if pool.normals is None else pool.normals[i],
+                          albedo=None if pool.albedo is None else pool.albedo[i])
             if cut is not None:
                 cutouts.append(cut)
                 views.append(pool.viewpoints[i])
@@ -230,8 +232,11 @@ def learn_config_of(init_state: dict) -> dict:
 def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[np.ndarray], checkpoint,
                 render_size: int, fov_deg: float, gamma_ref: float, tree_path=None, live_dir=None,
                 resume: bool = True, progress: bool = True, stop_at: int | None = None,
-                resume_finished: bool = True) -> dict:
+                resume_finished: bool = True, rig_light=None) -> dict:
     """Fine-tune the learn model; returns a summary (steps, loss terms, render share, seconds).
+
+    rig_light: the capture's light (`drwlc.nerf.relight.Light`), which relit composites
+    (`check.composite.relit`) divide out of the renders.
 
     resume_finished: continue (return) a checkpoint that has all `cfg.steps`; the stage passes
     False, so a forced re-run trains again (every process decides alike: nothing is deleted)."""
@@ -279,7 +284,7 @@ def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[n
 
         lo, hi = cfg.gamma_range
         pool = RenderPool(renderer, render_size, fov_deg, (lo * gamma_ref, hi * gamma_ref), cfg.pool_size,
-                          cfg.render_batch, cfg.seed, ctx.rank)
+                          cfg.render_batch, cfg.seed, ctx.rank, rig=rig_light if cfg.composite.relit else None)
         refreshes = max(0, math.ceil((cfg.R // ctx.world - cfg.pool_size) / cfg.render_batch))
         when = refresh_steps(cfg.steps, refreshes)
         pools = (state or {}).get("pools") or []
@@ -342,11 +347,13 @@ def check_inputs(init_checkpoint, backgrounds_dir) -> None:
 
 
 def run_check(cfg: CheckConfig, model, nerf, watch, backgrounds, out, resume_dir, reports,
-              progress: bool = True) -> dict | None:
+              progress: bool = True, rig=None) -> dict | None:
     """The check stage: fine-tune the learn `model` with the NerfTree in `nerf` and the photos in
     `backgrounds` into `resume_dir`/model.pt, copy it to `out`/model.pt at the end and write
     `reports`/metrics.json (steps, loss terms, rendered views and the render share); returns
-    the metrics (None in the processes of a torchrun run other than the first)."""
+    the metrics (None in the processes of a torchrun run other than the first). `rig`: the
+    capture's folder, whose light relit composites divide out (`drwlc.nerf.relight.rig_light`;
+    none: a uniform light)."""
     from drwlc.nerf import load_renderer
     from drwlc.nerf.artifact import TREE_FILE
     from drwlc.watch import read_watch_meta
@@ -356,11 +363,14 @@ def run_check(cfg: CheckConfig, model, nerf, watch, backgrounds, out, resume_dir
     size = int(cfg.render_size or meta["size"])
     fov = float(cfg.fov_deg or meta["fov_deg"])
     renderer = load_renderer(nerf)
+    from drwlc.nerf.relight import UNIFORM, rig_light
+
+    light = rig_light(rig) if rig is not None else UNIFORM
     photos = load_backgrounds(list_images(backgrounds, "background folder"), size, cfg.composite.min_background_px)
     resume = Path(resume_dir) / "model.pt"
     summary = train_check(cfg, model, renderer, photos, resume, size, fov, float(meta["gamma"]),
                           tree_path=Path(nerf) / TREE_FILE, live_dir=Path(reports) / "live", progress=progress,
-                          resume_finished=False)
+                          resume_finished=False, rig_light=light)
     if int(os.environ.get("RANK", "0")) != 0:
         return None
     out = Path(out)

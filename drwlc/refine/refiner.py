@@ -36,6 +36,7 @@ from drwlc.poses import Intrinsics, Rt_to_pose, camera_position, pose_to_Rt, rol
 from drwlc.refine.config import RefineConfig
 from drwlc.refine.crop import Crop, anchor_at_box, crop_bounds, crop_level, object_rays, step
 from drwlc.refine.loss import Evaluation, blur, evaluate
+from drwlc.refine.robust import choice_features
 
 BLACK = (0.0, 0.0, 0.0)  # renders on black are premultiplied: colour x opacity
 SAME_POSE_DEG = 3.0      # coarse-level poses this close in rotation are one finalist
@@ -220,10 +221,10 @@ class Refiner:
         return self.templates.hypotheses(image, det["bbox"], max(cfg.template_starts + 1, 5), cfg.template_separation,
                                          cfg.template_rolls, scored, cfg.template_box_scales, cfg.template_box_shift)
 
-    def template_agreement(self, match_scores, r, t, intr: Intrinsics) -> float:
+    def template_agreement(self, match_scores, r, t, intr: Intrinsics, weighted: bool = True) -> float:
         """The template match's score (`TemplateBank.match`) of the template nearest the pose's
-        viewpoint; 0 without."""
-        if match_scores is None or not self.cfg.template_weight:
+        viewpoint; 0 without (or, `weighted`, when `template_weight` is 0)."""
+        if match_scores is None or (weighted and not self.cfg.template_weight):
             return 0.0
         pose = Rt_to_pose(r, t, intr)
         return float(match_scores[self.templates.nearest(pose["theta"], pose["phi"])])
@@ -265,7 +266,7 @@ class Refiner:
         for name, r, t, ev in finalists:
             for crop, sigma, iterations in zip(crops[1:], cfg.blur[1:], cfg.iterations[1:]):
                 r, t, ev = self.level(r, t, crop, intr, sigma, iterations, name not in rolled)
-            candidates.append({"start": name, "theta": float(Rt_to_pose(r, t, intr)["theta"]), **ev.scores})
+            candidates.append(self.candidate(name, r, t, ev, crops[-1], intr, match_scores))
             # Another start replaces the detection's only by `switch_margin`: front / back
             # look-alikes score alike, and the detector is right more often than not. With
             # `template_weight` the template match's say on the refined viewpoint counts too.
@@ -281,7 +282,20 @@ class Refiner:
             r, t = r0, t0
         return Refined(r, t, Rt_to_pose(r, t, intr), keep, end_score if keep else start_score, start_score,
                        name if keep else "detection", time.perf_counter() - started,
-                       {"start": start_ev.scores, "end": ev.scores, "candidates": candidates}, matched)
+                       {"start": self.candidate("unrefined", r0, t0, start_ev, crops[-1], intr, match_scores),
+                        "end": ev.scores, "candidates": candidates}, matched)
+
+    def candidate(self, name: str, r, t, ev: Evaluation, crop: Crop, intr: Intrinsics, match_scores) -> dict:
+        """A refined candidate as the result records it: its start, pose (theta, phi, R, t) and every
+        score and `choice_features` at the finest level, and the template match's score at its
+        viewpoint: what another choice rule can be tried on offline (benchmarks/refine_choice.py)."""
+        pose = Rt_to_pose(r, t, intr)
+        image = crop.image.reshape(-1, 3)
+        modelled = ev.model.gain * ev.rgb + ev.model.offset * ev.alpha[:, None]
+        return {"start": name, "theta": float(pose["theta"]), "phi": float(pose["phi"]),
+                "R": np.round(r, 6).reshape(-1).tolist(), "t": np.round(t, 6).tolist(), **ev.scores,
+                **choice_features(image, modelled, ev.alpha, crop.ring.reshape(-1), crop.shape),
+                "template": self.template_agreement(match_scores, r, t, intr, weighted=False)}
 
 
     def refine_image_results(self, image: np.ndarray, results: list[dict], intr: Intrinsics) -> list[dict]:

@@ -133,3 +133,45 @@ def occlusion_mask(image: np.ndarray, modelled: np.ndarray, background: np.ndarr
         cut = np.quantile(e_object[on], 0.5)
         out &= e_object > cut
     return out
+
+
+CENSUS_OFFSETS = ((0, 1), (1, 0), (1, 1), (1, -1), (0, 2), (2, 0))  # (dy, dx) grid cells: each pair once
+
+
+def census_agreement(image: np.ndarray, rendered: np.ndarray, alpha: np.ndarray, shape) -> float:
+    """The soft census transform's agreement of crop and render inside the silhouette, in [-1, 1].
+
+    For each pixel pair (p, p + offset) both well inside the render (A > 0.9, so the
+    silhouette's own edge against black does not count), tanh of the luminance difference
+    over the crop's (or the render's) median absolute difference: the order of the two
+    brightnesses, softly. The score is the render-confidence-weighted mean of the products:
+    a monotone change of the image's light leaves it alone, a shadow across the object moves
+    only the pairs it crosses, and the front of an object against its back disagree where
+    their markings differ (a silhouette and a colour histogram are alike for both). 0 where
+    the render has no texture."""
+    gh, gw = shape
+    li, lr = (image @ LUMA).reshape(gh, gw), (rendered @ LUMA).reshape(gh, gw)
+    inside = (alpha > 0.9).reshape(gh, gw)
+    di, dr, both = [], [], []
+    for dy, dx in CENSUS_OFFSETS:
+        a = (slice(0, gh - dy), slice(max(0, -dx), gw - max(0, dx)))
+        b = (slice(dy, gh), slice(max(0, dx), gw + min(0, dx)))
+        di.append((li[b] - li[a]).ravel())
+        dr.append((lr[b] - lr[a]).ravel())
+        both.append((inside[a] & inside[b]).ravel())
+    di, dr, both = np.concatenate(di), np.concatenate(dr), np.concatenate(both)
+    if both.sum() < 8:
+        return 0.0
+    di, dr = di[both], dr[both]
+    si = np.tanh(di / max(float(np.median(np.abs(di))), 1e-3))
+    sr = np.tanh(dr / max(float(np.median(np.abs(dr))), 1e-3))
+    w = np.abs(sr)
+    return float((w * si * sr).sum() / max(float(w.sum()), 1e-9))
+
+
+def choice_features(image: np.ndarray, rendered: np.ndarray, alpha: np.ndarray, ring: np.ndarray, shape) -> dict:
+    """What a candidate's choice can be read from, beside its score: the robust score's two
+    parts (`region`, `edges`) and the soft census inside the silhouette (`census`)."""
+    region = region_agreement(alpha, colour_posterior(image, ~ring, ring)) if ring.any() and (~ring).any() else 0.0
+    return {"region": region, "edges": edge_agreement(image, rendered, shape),
+            "census": census_agreement(image, rendered, alpha, shape)}
