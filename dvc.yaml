@@ -542,6 +542,7 @@ stages:
       - refine.w_region
       - refine.region_band
       - refine.roll_prior
+      - refine.roll_prior_power
       - refine.huber
       - refine.light_ramp
       - refine.m_estimator

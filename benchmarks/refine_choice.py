@@ -13,9 +13,12 @@ when its robust score is higher by M; at the run's own margin it is the run's ch
 recorded scores and features (``robust+0.5*census-0.2*edges``: `drwlc.refine.robust.choice_features`,
 ``template``: the template match at its viewpoint), chosen by the refiner's rule at ``--margin``
 and kept only if it beats the unrefined pose's sum; ``oracle``: the candidate nearest the
-truth, what a perfect score would choose. A chosen candidate whose score does not beat the unrefined pose's
-falls back to it, as the refiner's kept rule does. Only theta is re-scored (the candidates
-carry no phi): the question is which start a score picks.
+truth in theta, what a perfect score would choose if theta were all; ``oracle rotation``: the
+candidate of least rotation error (its theta can be farther: a candidate with the right theta
+and a wrong elevation or roll is no better a pose). Each cell: theta's mean (median) and the
+rotation error's median, in degrees. A chosen candidate whose score does not beat the unrefined pose's
+falls back to it, as the refiner's kept rule does. The rotation error needs the candidates'
+R (recorded since the choice features; older outputs print theta only).
 """
 
 from __future__ import annotations
@@ -92,8 +95,8 @@ def set_errors(images: list[dict], truth: dict, choose, symmetry=None) -> np.nda
             continue
         ann = truth[int(im["image_id"])]
         theta = lambda c: float(symmetric_theta_error(c["theta"], ann["theta"], symmetry))  # noqa: E731
-        if choose is None:  # the oracle
-            pick = min(candidates, key=theta)
+        if choose in (None, "rotation"):  # the oracles
+            pick = min(candidates, key=theta if choose is None else lambda c: rotation_error(c, ann))
             errors.append((theta(pick), rotation_error(pick, ann)))
             continue
         pick = choose(candidates)
@@ -120,7 +123,9 @@ def main(argv=None) -> int:
         labels = json.loads((Path(args.test) / name / "annotations.json").read_text())
         truth = {int(a["image_id"]): a for a in labels["annotations"]}
         cells = []
-        for label, choose in [*rules(args.margins, args.scores, args.margin).items(), ("oracle", None)]:
+        posed = any("R" in (im.get("scores") or {}).get("start", {}) for im in images)
+        oracles = [("oracle", None)] + ([("oracle rotation", "rotation")] if posed else [])
+        for label, choose in [*rules(args.margins, args.scores, args.margin).items(), *oracles]:
             e = set_errors(images, truth, choose, symmetry)
             rot = "" if np.isnan(e[:, 1]).all() else f" rot {np.nanmedian(e[:, 1]):.2f}"
             cells.append(f"{label} {e[:, 0].mean():.2f} ({np.median(e[:, 0]):.2f}){rot}" if len(e) else f"{label} -")

@@ -395,6 +395,14 @@ def roll_of(r: np.ndarray, t: np.ndarray) -> tuple[float, np.ndarray]:
     return roll, (-z[1] * dz[0] + z[0] * dz[1]) / max(n, 1e-12)
 
 
+def pole_closeness(r: np.ndarray, t: np.ndarray) -> float:
+    """How near one pose (R (3, 3), t (3,)) is to the top view, in [0, 1]: the squared cosine of
+    the angle between the object's z axis and the ray to it (1 at the pole, where roll and theta
+    turn the image alike and `roll_of` is undefined; 0 at a side view)."""
+    z = axis_to_ray(t / np.linalg.norm(t)).T @ r[:, 2]
+    return float(np.clip(z[2] * z[2], 0.0, 1.0))
+
+
 def Rt_to_pose(r, t, intr: Intrinsics) -> dict:
     """The inverse of `pose_to_Rt`: {theta, phi, gamma, roll, u, v} (numpy arrays) of (R, t).
 

@@ -293,3 +293,12 @@ def test_roll_of_one_pose_and_its_derivative():
             assert d[i] == pytest.approx(fd, abs=1e-5)
     assert np.allclose(so3_exp(np.zeros(3)), np.eye(3))
     assert np.allclose(so3_exp(np.array([0.0, 0.0, np.pi / 2])) @ [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+
+
+def test_pole_closeness_is_one_at_the_top_view_and_zero_at_a_side_view():
+    from drwlc.poses import pole_closeness
+
+    intr = Intrinsics.from_fov(64, 40.0)
+    close = [pole_closeness(*pose_to_Rt(30.0, phi, 1.2, 7.0, 32.0, 32.0, intr)) for phi in (90.0, 60.0, 0.0)]
+    assert close[0] == pytest.approx(1.0, abs=1e-9) and close[2] == pytest.approx(0.0, abs=1e-9)
+    assert close[1] == pytest.approx(np.sin(np.radians(60.0)) ** 2, abs=1e-3)

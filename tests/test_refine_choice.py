@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from benchmarks import refine_choice
@@ -58,3 +59,15 @@ def test_the_command_prints_a_line_a_set(tmp_path, capsys):
     assert refine_choice.main([str(tmp_path / "out.json"), "--test", str(tmp_path / "test")]) == 0
     line = capsys.readouterr().out.strip()
     assert line.startswith("scenes: margin 0.05 13.50 (13.50) | margin 0.02 4.00 (4.00)") and "oracle 4.00 (4.00)" in line
+
+
+def test_the_rotation_oracle_takes_the_least_rotation_error_not_the_nearest_theta():
+    turned = np.array([[1.0, 0.0, 0.0], [0.0, 0.5, -np.sqrt(0.75)], [0.0, np.sqrt(0.75), 0.5]])  # 60 deg about x
+    right_theta = {"theta": 10.0, "robust": 0.7, "ncc": 0.0, "R": turned.ravel().tolist()}
+    right_pose = {"theta": 15.0, "robust": 0.6, "ncc": 0.0, "R": np.eye(3).ravel().tolist()}
+    images = [{"image_id": 1, "theta_before": 30.0, "theta_after": 0.0,
+               "scores": {"start": {"robust": 0.1, "R": np.eye(3).ravel().tolist()},
+                          "candidates": [right_theta, right_pose]}}]
+    truth = {1: {"theta": 10.0, "R": np.eye(3).ravel().tolist()}}
+    assert np.allclose(refine_choice.set_errors(images, truth, None), [[0.0, 60.0]])
+    assert np.allclose(refine_choice.set_errors(images, truth, "rotation"), [[5.0, 0.0]])

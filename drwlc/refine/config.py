@@ -60,6 +60,9 @@ class RefineConfig:
     w_region: float = knob(0.0, 0.0, 1e6)
     region_band: float = knob(2.0, 0.5, 50.0)  # the band's half-width scale in grid cells (a Gaussian's sigma)
     roll_prior: float = knob(0.1, 0.0, 1e6)  # weight of the prior that the view is not rolled (per rad^2)
+    # The prior's weight times `drwlc.poses.pole_closeness` to this power (0: the same everywhere):
+    # only near the top view do roll and theta look alike; elsewhere the image shows the roll.
+    roll_prior_power: float = knob(0.0, 0.0, 100.0)
     huber: float = knob(1.0, 1e-6, 10.0)      # residuals beyond this (colour units) count linearly
     # Robustness (drwlc.refine.robust): the M-estimator of every term, its scale (0: `huber`, fixed;
     # else this x the term's robust scale, 1.4826 x median |r| at the pose the colour model is

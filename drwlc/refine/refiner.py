@@ -32,7 +32,8 @@ import numpy as np
 import torch
 
 from drwlc.camera import detection_Rt
-from drwlc.poses import Intrinsics, Rt_to_pose, camera_position, pose_to_Rt, roll_of, rotation_error_deg, wrap_theta
+from drwlc.poses import (Intrinsics, Rt_to_pose, camera_position, pole_closeness, pose_to_Rt, roll_of,
+                         rotation_error_deg, wrap_theta)
 from drwlc.refine.config import RefineConfig
 from drwlc.refine.crop import Crop, anchor_at_box, crop_bounds, crop_level, object_rays, step
 from drwlc.refine.loss import Evaluation, blur, evaluate
@@ -163,6 +164,8 @@ class Refiner:
         w = self.cfg.roll_prior
         if not w or not upright:
             return 0.0, np.zeros(6), np.zeros((6, 6))
+        if self.cfg.roll_prior_power:  # held where roll and theta look alike: near the top view
+            w *= pole_closeness(r, t) ** self.cfg.roll_prior_power
         roll, d_roll = roll_of(r, t)
         jac = np.concatenate([d_roll, np.zeros(3)])  # the ray's own turn with t is left out: it is small
         return 0.5 * w * roll * roll, w * roll * jac, w * np.outer(jac, jac)
