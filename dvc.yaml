@@ -543,6 +543,7 @@ stages:
       - refine.region_band
       - refine.roll_prior
       - refine.roll_prior_power
+      - refine.roll_prior_fine
       - refine.huber
       - refine.light_ramp
       - refine.m_estimator

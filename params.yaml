@@ -337,6 +337,7 @@ refine:
   w_region: 0.0              # region term: the contour against the test image's colour statistics along it, >= 0 (0: off; 0.5 measured worse ADD)
   region_band: 2.0           # region term: the band around the contour, a Gaussian's sigma in grid cells, in [0.5, 50]
   roll_prior: 0.1            # weight of the prior that the view is not rolled (per rad^2): near the top view roll and theta look alike
+  roll_prior_fine: 1.0       # the prior's weight on the levels after the first, x this (0: held on the coarse level only)
   roll_prior_power: 0.0      # the prior's weight x pole closeness (drwlc.poses.pole_closeness) to this power (0: everywhere); 4 and the prior off measured: clutter better, clean worse (docs/experiments.md)
   huber: 1.0                 # the M-estimator's scale with robust_scale 0 (huber: residuals beyond this count linearly), in [1e-6, 10]
   light_ramp: false          # colour gain linear across the crop (a light from one side), not one gain a channel (true measured worse on photos)

@@ -43,8 +43,9 @@ def refine_from(refiner: Refiner, image: np.ndarray, r, t, box, intr: Intrinsics
     bounds = crop_bounds(box, cfg.margin, intr.width, intr.height)
     if bounds is None:
         return None
-    for n, sigma, iterations in zip(cfg.rays, cfg.blur, cfg.iterations):
-        r, t, _ = refiner.level(r, t, crop_level(image, bounds, n, box), intr, sigma, iterations)
+    for k, (n, sigma, iterations) in enumerate(zip(cfg.rays, cfg.blur, cfg.iterations)):
+        r, t, _ = refiner.level(r, t, crop_level(image, bounds, n, box), intr, sigma, iterations,
+                                cfg.roll_prior_fine if k else 1.0)  # as the refiner holds the roll on its levels
     return r, t
 
 

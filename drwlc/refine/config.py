@@ -63,6 +63,7 @@ class RefineConfig:
     # The prior's weight times `drwlc.poses.pole_closeness` to this power (0: the same everywhere):
     # only near the top view do roll and theta look alike; elsewhere the image shows the roll.
     roll_prior_power: float = knob(0.0, 0.0, 100.0)
+    roll_prior_fine: float = knob(1.0, 0.0, 1.0)  # the prior's weight on the levels after the first, times this (0: free there)
     huber: float = knob(1.0, 1e-6, 10.0)      # residuals beyond this (colour units) count linearly
     # Robustness (drwlc.refine.robust): the M-estimator of every term, its scale (0: `huber`, fixed;
     # else this x the term's robust scale, 1.4826 x median |r| at the pose the colour model is

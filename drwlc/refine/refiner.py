@@ -156,13 +156,14 @@ class Refiner:
         return evaluate(image, blur(image, crop.shape, sigma), rgb, alpha, j_rgb, j_alpha, crop.shape,
                         crop.ring.reshape(-1), sigma, self.cfg, model)
 
-    def roll_prior(self, r, t, intr: Intrinsics, upright: bool = True):
+    def roll_prior(self, r, t, intr: Intrinsics, upright: float = 1.0):
         """(cost, gradient (6,), Gauss-Newton matrix (6, 6)) of the prior that the image is not
         rolled about the ray to the object: the detector learnt upright views, and near the top
-        view a roll and a turn of theta look alike, so the images alone leave them loose. None
-        for a start the template match found rolled (`upright` False)."""
-        w = self.cfg.roll_prior
-        if not w or not upright:
+        view a roll and a turn of theta look alike, so the images alone leave them loose. Its
+        weight times `upright`: 0 for a start the template match found rolled,
+        `roll_prior_fine` on the levels after the first."""
+        w = self.cfg.roll_prior * float(upright)
+        if not w:
             return 0.0, np.zeros(6), np.zeros((6, 6))
         if self.cfg.roll_prior_power:  # held where roll and theta look alike: near the top view
             w *= pole_closeness(r, t) ** self.cfg.roll_prior_power
@@ -170,8 +171,8 @@ class Refiner:
         jac = np.concatenate([d_roll, np.zeros(3)])  # the ray's own turn with t is left out: it is small
         return 0.5 * w * roll * roll, w * roll * jac, w * np.outer(jac, jac)
 
-    def level(self, r, t, crop: Crop, intr: Intrinsics, sigma: float, iterations: int, upright: bool = True):
-        """Levenberg-Marquardt on one level (the roll prior with `upright`): (R, t, its evaluation)."""
+    def level(self, r, t, crop: Crop, intr: Intrinsics, sigma: float, iterations: int, upright: float = 1.0):
+        """Levenberg-Marquardt on one level (the roll prior's weight times `upright`): (R, t, its evaluation)."""
         cur = self.with_prior(self.evaluate(r, t, crop, intr, sigma), r, t, intr, upright)
         lam = self.cfg.damping
         for _ in range(iterations):
@@ -193,7 +194,7 @@ class Refiner:
                 lam *= 4.0
         return r, t, cur
 
-    def with_prior(self, ev: Evaluation, r, t, intr: Intrinsics, upright: bool = True) -> Evaluation:
+    def with_prior(self, ev: Evaluation, r, t, intr: Intrinsics, upright: float = 1.0) -> Evaluation:
         cost, grad, h = self.roll_prior(r, t, intr, upright)
         ev.cost, ev.gradient, ev.hessian = ev.cost + cost, ev.gradient + grad, ev.hessian + h
         return ev
@@ -267,8 +268,9 @@ class Refiner:
         finalists += [c for c in coarse if c[0] in trusted and all(c[0] != f[0] for f in finalists)]
         best, candidates = None, []
         for name, r, t, ev in finalists:
+            upright = float(name not in rolled) * cfg.roll_prior_fine
             for crop, sigma, iterations in zip(crops[1:], cfg.blur[1:], cfg.iterations[1:]):
-                r, t, ev = self.level(r, t, crop, intr, sigma, iterations, name not in rolled)
+                r, t, ev = self.level(r, t, crop, intr, sigma, iterations, upright)
             candidates.append(self.candidate(name, r, t, ev, crops[-1], intr, match_scores))
             # Another start replaces the detection's only by `switch_margin`: front / back
             # look-alikes score alike, and the detector is right more often than not. With
