@@ -552,6 +552,7 @@ stages:
       - refine.score
       - refine.score_edge_share
       - refine.min_gain
+      - refine.refit_box
       - refine.subset
       - refine.workers
       - capture.symmetry

@@ -347,5 +347,6 @@ refine:
   score: robust              # the score that picks starts and keeps a refinement: ncc (raw colour) or robust (region + edges)
   score_edge_share: 0.5      # robust score: the edge-orientation agreement's share (the rest: region agreement), in [0, 1]
   min_gain: 0.0              # keep the refined pose only if its score beats the start's by this
+  refit_box: true            # a kept refined pose's box is its NerfTree silhouette's (the detector's stays as detector_bbox): refined mAP +0.11-0.17 a set, shadows AP50 -0.04 (docs/experiments.md)
   subset: 0                  # refine only the first this many images a set (0: all)
   workers: 2                 # processes refining a set's images side by side (the same results at any count)

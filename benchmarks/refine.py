@@ -18,7 +18,8 @@ Accuracy is scored as the evaluate stage scores the `refined` model (`drwlc.metr
 against the set's annotations.json: each ground-truth object's detection is the best-scoring one
 with box IoU >= 0.5; over those, theta's error (wrap-aware) and phi's, in degrees, of the best
 detection before refinement and after (refinement keeps the box, so both count the same objects).
-With a declared symmetry (``capture.symmetry``) theta's error modulo it too.
+With a declared symmetry (``capture.symmetry``) theta's error modulo it too. The boxes' COCO mAP
+and AP50 before and after (the same detections: they move only with ``refine.refit_box``).
 
 Prints one line a set: inference's median ms an image; refinement's median ms a detection
 (mean, 90th percentile); theta's and phi's mean error before -> after (their medians); the
@@ -48,7 +49,7 @@ from drwlc.detr.inference import load_model, predict  # noqa: E402
 from drwlc.errors import InputError  # noqa: E402
 from drwlc.evaluate import EvalSet, load_object_model, set_intrinsics  # noqa: E402
 from drwlc.io import read_rgb, write_json  # noqa: E402
-from drwlc.metrics import SYMMETRY_METRIC_NAMES, has_Rt, pose_errors, pose_metrics  # noqa: E402
+from drwlc.metrics import SYMMETRY_METRIC_NAMES, coco_ap, has_Rt, pose_errors, pose_metrics  # noqa: E402
 from drwlc.nerf import load_renderer, read_meta  # noqa: E402
 from drwlc.poses import symmetry_period  # noqa: E402
 from drwlc.refine import RefineConfig, Refiner  # noqa: E402
@@ -97,6 +98,11 @@ def error_summary(labels: dict, results: list[dict], symmetry=None) -> dict:
     return {**{k: errors[k] for k in keys}, "n_found": errors["n_found"], "n_gt": errors["n_gt"]}
 
 
+def box_summary(labels: dict, results: list[dict]) -> dict:
+    """COCO mAP, AP50 and AP75 of `results` (one a refined image: the box moves with `refine.refit_box`)."""
+    return coco_ap(labels, results)
+
+
 def add_summary(labels: dict, results: list[dict], obj, cams: dict, model) -> dict:
     """ADD-0.1d recall and the rotation error's median (degrees) of `results` (results without
     R, t get the detection's, as evaluate gives them: `drwlc.camera.with_Rt`), as evaluate scores
@@ -135,8 +141,9 @@ def _ms(seconds: list[float], how) -> float | None:
 
 
 def _deg(summary: dict) -> dict:
-    """`error_summary`'s degrees rounded to 0.01 (the counts as they are)."""
-    return {k: round(v, 2) if isinstance(v, float) else v for k, v in summary.items()}
+    """`error_summary`'s degrees rounded to 0.01, the APs to 0.001 (the counts as they are)."""
+    return {k: round(v, 3 if k in ("map", "ap50", "ap75") else 2) if isinstance(v, float) else v
+            for k, v in summary.items()}
 
 
 def _f(value, digits: int) -> str:
@@ -154,6 +161,8 @@ def set_line(name: str, row: dict) -> str:
     sym = f", theta sym {change('theta_sym')}" if "theta_sym_mean_deg" in before else ""
     if before.get("add_recall") is not None:
         sym += f", ADD-0.1d {_f(before['add_recall'], 3)} -> {_f(after['add_recall'], 3)}"
+    if before.get("map") is not None:
+        sym += f", mAP {_f(before['map'], 3)} -> {_f(after['map'], 3)} (AP50 {_f(before['ap50'], 3)} -> {_f(after['ap50'], 3)})"
     return (f"{name}: inference {_f(row['inference_ms_median'], 1)} ms an image, refinement "
             f"{_f(row['refine_ms_median'], 0)} ms a detection (median; mean {_f(row['refine_ms_mean'], 0)}, "
             f"90th percentile {_f(row['refine_ms_p90'], 0)}); theta {change('theta')}, phi {change('phi')}{sym}; "
@@ -204,9 +213,9 @@ def main(argv=None) -> int:
         row = {"inference_ms_median": _ms(infer, statistics.median), "refine_ms_median": _ms(refine, statistics.median),
                "refine_ms_mean": _ms(refine, np.mean), "refine_ms_p90": _ms(refine, lambda s: np.percentile(s, 90)),
                "refined_share": float(np.mean([r.get("refined", False) for r in refined])) if refined else 0.0,
-               "unrefined": _deg({**error_summary(labels, unrefined, symmetry),
+               "unrefined": _deg({**error_summary(labels, unrefined, symmetry), **box_summary(labels, unrefined),
                                   **add_summary(labels, unrefined, obj, ids, model)}),
-               "refined": _deg({**error_summary(labels, refined, symmetry),
+               "refined": _deg({**error_summary(labels, refined, symmetry), **box_summary(labels, refined),
                                 **add_summary(labels, refined, obj, ids, model)})}
         out[name] = row
         out.setdefault("images", {})[name] = per_image(labels, unrefined, refined)

@@ -209,3 +209,15 @@ def test_the_drift_benchmark_stays_at_the_truth_on_white_and_comes_back_from_fiv
         r1, _ = refine_from(refiner, image.astype(np.float64) / 255.0, r, t, box, INTR)
         assert float(rotation_error_deg(r1, r0)) < 1.0
     assert refine_from(refiner, image / 255.0, r0, t0, [500.0, 500.0, 10.0, 10.0], INTR) is None  # no crop
+
+
+def test_refit_box_gives_a_kept_pose_its_silhouettes_box_and_keeps_the_detectors(renderer):
+    image, box = picture(renderer)
+    x, y, w, h = box
+    loose = {**detection(box), "bbox": [x - 3.0, y + 2.0, w * 1.3, h * 1.25]}  # shifted and a third too big
+    plain = Refiner(renderer, config(refit_box=False)).refine_image_results(image, [loose], INTR)[0]
+    refit = Refiner(renderer, config(refit_box=True)).refine_image_results(image, [loose], INTR)[0]
+    assert plain["bbox"] == loose["bbox"] and "detector_bbox" not in plain
+    assert refit["refined"] and refit["detector_bbox"] == loose["bbox"]
+    assert np.allclose(refit["bbox"], box, atol=1.0)  # the true silhouette's box, to a pixel
+    assert np.allclose(refit["R"], plain["R"])       # the pose is the same either way

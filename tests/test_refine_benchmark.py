@@ -119,8 +119,12 @@ def test_main_times_and_scores_two_images_before_and_after_refinement(tmp_path, 
     assert doc["refine"]["rays"] == [300, 900]
     row = doc["clean"]
     before, after = row["unrefined"], row["refined"]
+    aps = {k: before.pop(k) for k in ("map", "ap50", "ap75")}
     assert before == {"theta_mean_deg": 7.5, "theta_median_deg": 7.5, "phi_mean_deg": 6.0, "phi_median_deg": 6.0,
                       "n_found": 2, "n_gt": 2}
+    # refit_box (the default): the refined boxes are the silhouette's at the refined pose, tighter
+    # than the detections' (shifted by 2.5 px).
+    assert aps["ap50"] == after["ap50"] == 1.0 and after["map"] > aps["map"]
     assert after["n_found"] == 2 and row["refined_share"] == 1.0
     for key in bench.ERROR_KEYS:
         assert after[key] < 0.5, (key, after)  # (iterations [1, 1] of the params file leave about 1 degree)
@@ -131,3 +135,4 @@ def test_main_times_and_scores_two_images_before_and_after_refinement(tmp_path, 
     line = capsys.readouterr().out.strip()
     assert line.startswith("clean: inference ") and "theta 7.50 -> " in line and "phi 6.00 -> " in line
     assert "(median 7.50 -> " in line and "2 of 2 objects found, 100% refined" in line and len(line.splitlines()) == 1
+    assert f"mAP {aps['map']:.3f} -> {after['map']:.3f} (AP50 1.000 -> 1.000)" in line

@@ -16,7 +16,10 @@ intrinsics:
    levels, and at the end another one wins only if its score beats the detection's by
    `switch_margin`;
 4. the refined pose is kept only if its score beats the start's (by `min_gain`) at the finest
-   level; otherwise the unrefined pose stays, flagged.
+   level; otherwise the unrefined pose stays, flagged;
+5. with `refit_box`, a kept pose's box is its own silhouette's (`Refiner.silhouette_box`): in
+   clutter the detector's box is often loose or shifted (a red sleeve beside the red car), the
+   NerfTree's outline at the refined pose much less so.
 
 The score is `score`'s kind (`drwlc.refine.loss.evaluate`): by default the robust one of
 `drwlc.refine.robust` (region and edge agreement), which shadows and clutter move less than
@@ -31,6 +34,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import torch
 
+from drwlc.boxes import mask_to_box
 from drwlc.camera import detection_Rt
 from drwlc.poses import (Intrinsics, Rt_to_pose, camera_position, pole_closeness, pose_to_Rt, roll_of,
                          rotation_error_deg, wrap_theta)
@@ -58,10 +62,12 @@ class Refined:
     seconds: float
     scores: dict | None = None  # every score kind's at the start and the end: {"start": {...}, "end": {...}}
     templates: list | None = None  # the template match's viewpoints [{theta, phi, match}], best first
+    box: list | None = None  # [x, y, w, h] of the refined pose's silhouette (`refit_box`), else None
 
     def as_result(self) -> dict:
-        """The fields a COCO result gains (R row-major, t in scene units)."""
-        return {"theta": float(self.pose["theta"]), "phi": float(self.pose["phi"]), "gamma": float(self.pose["gamma"]),
+        """The fields a COCO result gains (R row-major, t in scene units; the box with `refit_box`,
+        the detector's kept as ``detector_bbox``)."""
+        return {**({"bbox": self.box} if self.box is not None else {}), "theta": float(self.pose["theta"]), "phi": float(self.pose["phi"]), "gamma": float(self.pose["gamma"]),
                 "roll": float(self.pose["roll"]), "R": self.r.reshape(-1).tolist(), "t": self.t.tolist(),
                 "refined": bool(self.refined), "refine_score": float(self.score),
                 "refine_start_score": float(self.start_score), "refine_start": self.start,
@@ -285,10 +291,25 @@ class Refiner:
         keep = end_score > start_score + cfg.min_gain
         if not keep:
             r, t = r0, t0
+        box = self.silhouette_box(r, t, intr, det["bbox"]) if keep and cfg.refit_box else None
         return Refined(r, t, Rt_to_pose(r, t, intr), keep, end_score if keep else start_score, start_score,
                        name if keep else "detection", time.perf_counter() - started,
                        {"start": self.candidate("unrefined", r0, t0, start_ev, crops[-1], intr, match_scores),
-                        "end": ev.scores, "candidates": candidates}, matched)
+                        "end": ev.scores, "candidates": candidates}, matched, box)
+
+    def silhouette_box(self, r, t, intr: Intrinsics, box) -> list | None:
+        """[x, y, w, h] (pixel edges) of the NerfTree's silhouette (alpha > 0.5) at pose (R, t),
+        rendered at every pixel of a window about `box` (grown by its size on each side, clipped
+        to the image: the refined outline lies near the detector's box); None if nothing shows."""
+        bounds = crop_bounds(box, 1.0, intr.width, intr.height)
+        if bounds is None:
+            return None
+        x0, y0, x1, y1 = bounds
+        uu, vv = np.meshgrid(np.arange(x0, x1) + 0.5, np.arange(y0, y1) + 0.5)
+        o, d, _, _ = object_rays(r, t, Crop(uu, vv, None, np.zeros(uu.shape, bool)), intr)
+        alpha = self.renderer.render_rays(torch.from_numpy(o).float(), torch.from_numpy(d).float(), BLACK)["alpha"]
+        found = mask_to_box(alpha.numpy().reshape(uu.shape) > 0.5)
+        return None if found is None else [found[0] + x0, found[1] + y0, found[2], found[3]]
 
     def candidate(self, name: str, r, t, ev: Evaluation, crop: Crop, intr: Intrinsics, match_scores) -> dict:
         """A refined candidate as the result records it: its start, pose (theta, phi, R, t) and every
@@ -315,7 +336,8 @@ class Refiner:
             r, t = detection_pose(best, intr)
             return [{**best, "R": r.reshape(-1).tolist(), "t": t.tolist(), "refined": False,
                      "refine_error": "the box leaves no crop in the image"}]
-        return [{**best, **out.as_result()}]
+        extra = {"detector_bbox": best["bbox"]} if out.box is not None else {}
+        return [{**best, **out.as_result(), **extra}]
 
 
 def render_pose(renderer, r: np.ndarray, t: np.ndarray, intr: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
