@@ -2,7 +2,7 @@
 
     python benchmarks/refine.py [--params params.yaml] [--model data/check/model.pt] [--nerf data/nerf]
                                 [--test data/test] [--sets clean,scenes] [--count 50]
-                                [--out reports/refine/benchmark.json] [-S refine.KEY=VALUE ...]
+                                [--out reports/refine/benchmark.json] [--record] [-S refine.KEY=VALUE ...]
 
     python benchmarks/refine.py --count 100 -S refine.iterations=[6,5,3] --out reports/refine/iter653.json
 
@@ -178,6 +178,8 @@ def main(argv=None) -> int:
     ap.add_argument("--sets", default="clean,scenes")
     ap.add_argument("--count", type=int, default=50)
     ap.add_argument("--out", default="reports/refine/benchmark.json")
+    ap.add_argument("--record", action="store_true",
+                    help="every candidate also records the choice features (benchmarks/refine_choice.py; a few ms more)")
     ap.add_argument("-S", dest="overrides", action="append", default=[], metavar="refine.KEY=VALUE",
                     help="override a key of params.yaml's refine section (repeatable; VALUE read as YAML)")
     args = ap.parse_args(argv)
@@ -188,7 +190,7 @@ def main(argv=None) -> int:
     symmetry = load_config(args.params, "capture", CaptureConfig).symmetry
     torch.set_num_threads(1)
     model = load_model(args.model)
-    refiner = Refiner(load_renderer(args.nerf), cfg)
+    refiner = Refiner(load_renderer(args.nerf), cfg, record=args.record)
     fov = float(read_meta(args.nerf)["fov_deg"])
     obj = load_object_model(Path(args.test))
     out = {"threads": 1, "count": args.count, "target_ms": 250.0, "overrides": overrides, "refine": to_dict(cfg)}

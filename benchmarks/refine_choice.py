@@ -5,7 +5,8 @@
                                        [--scores robust "robust+0.5*census" ...] [--margin 0.02]
 
 Reads the `--out` of benchmarks/refine.py (each image's candidates: every start that reached
-the fine levels, with its refined theta and its final scores) and the sets' annotations, and
+the fine levels, with its refined pose and its final scores; run it with ``--record`` for the
+choice features the ``--scores`` sums read) and the sets' annotations, and
 prints a line a set: theta's mean (median) error in degrees for each rule. ``margin M``: the
 refiner's own rule (`refine.switch_margin` M: a later candidate replaces the best so far only
 when its robust score is higher by M; at the run's own margin it is the run's choice);

@@ -129,14 +129,17 @@ def starts(det: dict, others: list[dict], intr: Intrinsics, cfg: RefineConfig,
 class Refiner:
     """Refines detections with one renderer (a `drwlc.nerf.render.Renderer` of the NerfTree)."""
 
-    def __init__(self, renderer, cfg: RefineConfig):
+    def __init__(self, renderer, cfg: RefineConfig, record: bool = False):
+        """`record`: each candidate also records `choice_features` and the template match at its
+        viewpoint (benchmarks/refine.py --record, for benchmarks/refine_choice.py; a few ms a
+        candidate that evaluate and detect do not spend)."""
         if cfg.per_pivot is not None and cfg.per_pivot != renderer.sampling.per_pivot:
             # Fewer fine samples: alignment needs the surface, not the last decibel of colour.
             from drwlc.nerf.render import Renderer
 
             renderer = Renderer(renderer.field, renderer.occupancy, replace(renderer.sampling, per_pivot=cfg.per_pivot),
                                 renderer.background)
-        self.renderer, self.cfg = renderer, cfg
+        self.renderer, self.cfg, self.record = renderer, cfg, record
         self.templates = None
         if cfg.template_starts:
             from drwlc.refine.templates import TemplateBank
@@ -313,15 +316,18 @@ class Refiner:
 
     def candidate(self, name: str, r, t, ev: Evaluation, crop: Crop, intr: Intrinsics, match_scores) -> dict:
         """A refined candidate as the result records it: its start, pose (theta, phi, R, t) and every
-        score and `choice_features` at the finest level, and the template match's score at its
-        viewpoint: what another choice rule can be tried on offline (benchmarks/refine_choice.py)."""
+        score at the finest level, and with `record` its `choice_features` and the template
+        match's score at its viewpoint: what another choice rule can be tried on offline
+        (benchmarks/refine_choice.py)."""
         pose = Rt_to_pose(r, t, intr)
-        image = crop.image.reshape(-1, 3)
-        modelled = ev.model.gain * ev.rgb + ev.model.offset * ev.alpha[:, None]
-        return {"start": name, "theta": float(pose["theta"]), "phi": float(pose["phi"]),
-                "R": np.round(r, 6).reshape(-1).tolist(), "t": np.round(t, 6).tolist(), **ev.scores,
-                **choice_features(image, modelled, ev.alpha, crop.ring.reshape(-1), crop.shape),
-                "template": self.template_agreement(match_scores, r, t, intr, weighted=False)}
+        out = {"start": name, "theta": float(pose["theta"]), "phi": float(pose["phi"]),
+               "R": np.round(r, 6).reshape(-1).tolist(), "t": np.round(t, 6).tolist(), **ev.scores}
+        if self.record:
+            image = crop.image.reshape(-1, 3)
+            modelled = ev.model.gain * ev.rgb + ev.model.offset * ev.alpha[:, None]
+            out.update(choice_features(image, modelled, ev.alpha, crop.ring.reshape(-1), crop.shape),
+                       template=self.template_agreement(match_scores, r, t, intr, weighted=False))
+        return out
 
 
     def refine_image_results(self, image: np.ndarray, results: list[dict], intr: Intrinsics) -> list[dict]:
