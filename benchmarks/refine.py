@@ -179,7 +179,7 @@ def main(argv=None) -> int:
     ap.add_argument("--count", type=int, default=50)
     ap.add_argument("--out", default="reports/refine/benchmark.json")
     ap.add_argument("--record", action="store_true",
-                    help="every candidate also records the choice features (benchmarks/refine_choice.py; a few ms more)")
+                    help="each candidate also records the choice features (for benchmarks/refine_choice.py)")
     ap.add_argument("-S", dest="overrides", action="append", default=[], metavar="refine.KEY=VALUE",
                     help="override a key of params.yaml's refine section (repeatable; VALUE read as YAML)")
     args = ap.parse_args(argv)
