@@ -35,12 +35,14 @@ from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
+import torch
 
 from drwlc.boxes import clip_box, mask_to_box
 from drwlc.config import knob
 from drwlc.errors import InputError
 from drwlc.io import read_rgb
 from drwlc.labels import close_kernel, threshold_level, to_gray
+from drwlc.nerf.relight import Light, shading
 from drwlc.textures import KINDS, colour_jitter, polygon_mask, texture
 
 MASK_METHODS = ("morphology", "alpha")
@@ -338,8 +340,8 @@ def relit(cut: Cutout, rng: np.random.Generator, cfg: CompositeConfig) -> Cutout
     tint = lambda: (lambda c: c / c.max())(1.0 + rng.uniform(-cfg.relit_colour, cfg.relit_colour, 3))  # noqa: E731
     colour, ambient_colour = tint(), tint()
     ambient, diffuse = rng.uniform(*cfg.relit_ambient), rng.uniform(*cfg.relit_diffuse)
-    lambert = np.clip(cut.normals @ l, 0.0, None)[..., None]
-    shade = ambient * ambient_colour + diffuse * lambert * colour
+    light = Light(tuple(l.tolist()), tuple(colour.tolist()), float(ambient), float(diffuse), tuple(ambient_colour.tolist()))
+    shade = shading(torch.from_numpy(np.asarray(cut.normals, np.float64)), light).numpy().astype(np.float64)
     out = np.where(cut.mask[..., None], np.clip(cut.albedo * shade, 0.0, 1.0) * 255.0, cut.rgb)
     # The camera's y axis is up, the image's down.
     return replace(cut, rgb=np.round(out).astype(np.uint8), light=(float(l[0]), float(-l[1])))
