@@ -544,8 +544,10 @@ stages:
       - refine.roll_prior
       - refine.roll_prior_power
       - refine.roll_prior_fine
+      - refine.roll_prior_last_power
       - refine.huber
       - refine.light_ramp
+      - refine.light_normals
       - refine.m_estimator
       - refine.robust_scale
       - refine.occlusion

@@ -338,9 +338,11 @@ refine:
   region_band: 2.0           # region term: the band around the contour, a Gaussian's sigma in grid cells, in [0.5, 50]
   roll_prior: 0.1            # weight of the prior that the view is not rolled (per rad^2): near the top view roll and theta look alike
   roll_prior_fine: 1.0       # the prior's weight on the levels after the first, x this (0: held on the coarse level only)
+  roll_prior_last_power: 8.0 # on the last level the prior's weight x pole closeness (sin^2 phi) to this power: held near the top view only (0: as on the other levels; docs/experiments.md)
   roll_prior_power: 0.0      # the prior's weight x pole closeness (drwlc.poses.pole_closeness) to this power (0: everywhere); 4 and the prior off measured: clutter better, clean worse (docs/experiments.md)
   huber: 1.0                 # the M-estimator's scale with robust_scale 0 (huber: residuals beyond this count linearly), in [1e-6, 10]
   light_ramp: false          # colour gain linear across the crop (a light from one side), not one gain a channel (true measured worse on photos)
+  light_normals: false       # colour gain = ambient + a directional light on the render's surface normals, fitted each step (light_ramp wins if both)
   m_estimator: huber         # every term's M-estimator: huber, cauchy or tukey
   robust_scale: 0.0          # M-estimator scale: 0 = huber (fixed); else this x the term's 1.4826 x median |r|, in [0, 100] (3 with cauchy measured worse)
   occlusion: 0.0             # pixels on the render this many scales from object and background colour leave the cost, in [0, 100] (0: off; 4 measured worse on photos, rooms_heldout, clean)

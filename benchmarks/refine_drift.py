@@ -43,9 +43,9 @@ def refine_from(refiner: Refiner, image: np.ndarray, r, t, box, intr: Intrinsics
     bounds = crop_bounds(box, cfg.margin, intr.width, intr.height)
     if bounds is None:
         return None
-    for k, (n, sigma, iterations) in enumerate(zip(cfg.rays, cfg.blur, cfg.iterations)):
-        r, t, _ = refiner.level(r, t, crop_level(image, bounds, n, box), intr, sigma, iterations,
-                                cfg.roll_prior_fine if k else 1.0)  # as the refiner holds the roll on its levels
+    crops = [crop_level(image, bounds, n, box) for n in cfg.rays]
+    r, t, ev = refiner.level(r, t, crops[0], intr, cfg.blur[0], cfg.iterations[0])
+    r, t, _ = refiner.finer_levels(r, t, ev, crops[1:], intr)  # the roll prior held as the refiner holds it
     return r, t
 
 

@@ -13,8 +13,8 @@ from drwlc.nerf.occupancy import OccupancyGrid
 from drwlc.nerf.render import Renderer, SamplingConfig
 from drwlc.nerf.tree import NerfTree
 from drwlc.refine import Refiner
-from drwlc.refine.crop import crop_bounds, crop_level, step
-from drwlc.refine.loss import fit_colour_model, region_residuals
+from drwlc.refine.crop import Crop, crop_bounds, crop_level, object_rays, step
+from drwlc.refine.loss import fit_colour_model, fit_gain_field, region_residuals
 from drwlc.refine.refiner import render_pose
 from drwlc.refine.robust import m_cost, m_weights, occlusion_mask, robust_score
 
@@ -173,3 +173,48 @@ def test_under_a_light_from_the_side_on_a_textured_floor_returns_within_a_degree
     out = Refiner(renderer, config(light_ramp=True)).refine(image, detection(box, 10.0, 0.0), INTR)
     rot, dth, dph = errors(out)
     assert out.refined and rot < 1.0 and dth < 1.0 and dph < 1.0, (rot, dth, dph)
+
+
+def lit_by(renderer, light: np.ndarray, ambient: float, diffuse: float) -> np.ndarray:
+    """The toy at the true pose shaded ambient + diffuse max(0, n . light) (camera frame), its
+    normals the tree's own (the density's gradient, not the depth the refiner's fit uses)."""
+    r, t = truth_pose()
+    uu, vv = np.meshgrid(np.arange(INTR.width) + 0.5, np.arange(INTR.height) + 0.5)
+    o, d, _, _ = object_rays(r, t, Crop(uu, vv, None, np.zeros(uu.shape, bool)), INTR)
+    out = renderer.render_rays(torch.from_numpy(o).float(), torch.from_numpy(d).float(), (0.0, 0.0, 0.0),
+                               normals=True)
+    n = out["normals"].detach().numpy().astype(np.float64) @ r.T
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-9)
+    shade = ambient + diffuse * np.clip(n @ (light / np.linalg.norm(light)), 0.0, None)
+    rgb = out["rgb"].detach().numpy().astype(np.float64) * shade[:, None]
+    return rgb.reshape(INTR.height, INTR.width, 3), out["alpha"].detach().numpy().reshape(INTR.height, INTR.width)
+
+
+@pytest.mark.parametrize("light", [(-1.0, -0.3, -0.5), (0.2, -1.0, -0.3)])
+def test_under_a_directional_light_the_normals_light_fit_returns_within_a_degree(renderer, room_photo, light):  # noqa: F811
+    """A directional light on the toy's faces (the rig baked none: one face dark, another
+    bright) on the room's crop: with the light fitted on the render's normals (`light_normals`)
+    refinement from a 10-degree start comes back within a degree, where one gain a channel
+    stays at the start."""
+    rgb, alpha = lit_by(renderer, np.array(light), 0.3, 0.9)
+    _, box = picture(renderer)
+    image = np.clip(np.clip(rgb, 0, 1) + (1.0 - alpha[..., None]) * textured_background(room_photo), 0, 1)
+    found = {name: errors(Refiner(renderer, config(**knobs)).refine(image, detection(box, 10.0, 0.0), INTR))
+             for name, knobs in (("affine", {}), ("normals", dict(light_normals=True)))}
+    rot, dth, dph = found["normals"]
+    assert rot < 1.0 and dth < 1.0 and dph < 1.0, found
+    assert found["affine"][0] > 3.0 * rot, found
+
+
+def test_the_gain_field_fit_recovers_an_ambient_and_directional_light():
+    """fit_gain_field on the normals: a per-channel ambient g0 plus light g (any direction, one
+    a channel) and an offset, recovered from target = (g0 + n . g) C + b A to the ridge's pull."""
+    rng = np.random.default_rng(3)
+    n = rng.normal(size=(400, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    rgb, alpha = rng.uniform(0.1, 0.9, (400, 3)), np.ones(400)
+    g0, g, b = np.array([0.8, 0.9, 0.7]), np.array([[0.3, -0.2, 0.1], [0.25, -0.1, 0.1], [0.35, -0.3, 0.0]]), np.array([0.05, 0.0, -0.03])
+    gain_true = g0 + n @ g.T
+    target = gain_true * rgb + b * alpha[:, None]
+    gain, offset = fit_gain_field(target, rgb, alpha, alpha, n, ridge=1e-9)
+    assert np.abs(gain - gain_true).max() < 1e-5 and np.abs(offset - b).max() < 1e-5

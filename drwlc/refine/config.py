@@ -64,6 +64,10 @@ class RefineConfig:
     # only near the top view do roll and theta look alike; elsewhere the image shows the roll.
     roll_prior_power: float = knob(0.0, 0.0, 100.0)
     roll_prior_fine: float = knob(1.0, 0.0, 1.0)  # the prior's weight on the levels after the first, times this (0: free there)
+    # On the last level, the prior's weight also times the pose's pole closeness to this power
+    # (0: as on the levels before): held near the top view only, where roll and theta look
+    # alike; elsewhere a rolled camera's image says its roll (`Refiner.finer_levels`).
+    roll_prior_last_power: float = knob(8.0, 0.0, 100.0)
     huber: float = knob(1.0, 1e-6, 10.0)      # residuals beyond this (colour units) count linearly
     # Robustness (drwlc.refine.robust): the M-estimator of every term, its scale (0: `huber`, fixed;
     # else this x the term's robust scale, 1.4826 x median |r| at the pose the colour model is
@@ -73,6 +77,9 @@ class RefineConfig:
     # (region agreement with the crop's own colour statistics and edge-orientation agreement, in
     # shares 1 - score_edge_share and score_edge_share).
     light_ramp: bool = knob(False)  # the colour gain varies linearly across the crop (a light from one side)
+    # The colour gain an ambient plus a directional light on the render's surface normals (from
+    # its depth on the crop's grid, `Refiner.surface_normals`), fitted in closed form each step.
+    light_normals: bool = knob(False)
     m_estimator: str = knob("huber", choices=("huber", "cauchy", "tukey"))
     robust_scale: float = knob(0.0, 0.0, 100.0)
     occlusion: float = knob(0.0, 0.0, 100.0)

@@ -77,10 +77,12 @@ class Evaluation:
 
 
 def fit_colour_model(image: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, ring: np.ndarray, shape,
-                     occlusion: float = 0.0, region_band: float = 0.0, light_ramp: bool = False) -> ColourModel:
+                     occlusion: float = 0.0, region_band: float = 0.0, light_ramp: bool = False,
+                     normals: np.ndarray | None = None) -> ColourModel:
     """Fit gain, offset, background and segmentation to the crop (N pixels; `ring` (N,) bool),
-    with `occlusion` > 0 the mask of pixels neither object nor background explains, and with
-    `region_band` > 0 the region term's band and colour statistics (`region_statistics`)."""
+    with `occlusion` > 0 the mask of pixels neither object nor background explains, with
+    `region_band` > 0 the region term's band and colour statistics (`region_statistics`), and
+    with the render's camera-frame `normals` (N, 3) the gain a light on them (`fit_gain_field`)."""
     free = ring & (alpha < 0.05)
     if free.sum() < 4:  # the render covers the ring: any free pixel stands in
         free = alpha < 0.05
@@ -105,6 +107,9 @@ def fit_colour_model(image: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, ring
     if light_ramp:  # a light from one side: the gain varies linearly across the crop (`fit_ramp`)
         seen = np.where(occluded, 0.0, alpha)
         gain, offset = fit_ramp(image - (1.0 - alpha)[:, None] * background, rgb, seen, alpha, shape)
+    elif normals is not None:  # a light of its own on the object's surface: ambient + directional
+        seen = np.where(occluded, 0.0, alpha)
+        gain, offset = fit_gain_field(image - (1.0 - alpha)[:, None] * background, rgb, seen, alpha, normals)
     region = region_statistics(image, alpha, shape, region_band) if region_band > 0 else None
     return ColourModel(gain, offset, background, trust, p, np.abs(2.0 * p - 1.0), occluded, region=region)
 
@@ -164,21 +169,31 @@ def fit_affine(target: np.ndarray, rgb: np.ndarray, w: np.ndarray, alpha: np.nda
 
 def fit_ramp(target: np.ndarray, rgb: np.ndarray, w: np.ndarray, alpha: np.ndarray, shape, ridge: float = 1e-3):
     """Per channel, a gain that varies linearly across the crop, g0 + gx x + gy y (x, y in
-    [-1, 1] over the grid), and an offset, minimising sum w (target - g C - b A)^2: the first
-    order of a directional light the rig's baked light lacks. Returns (gain (N, 3), offset (3,));
-    a little ridge toward g = 1, b = 0 as in `fit_affine`."""
+    [-1, 1] over the grid), and an offset (`fit_gain_field`): the first order of a directional
+    light the rig's baked light lacks, seen in the image plane."""
     gh, gw = shape
     yy, xx = np.meshgrid(np.linspace(-1.0, 1.0, gh), np.linspace(-1.0, 1.0, gw), indexing="ij")
-    x, y = xx.reshape(-1), yy.reshape(-1)
+    return fit_gain_field(target, rgb, w, alpha, np.stack([xx.reshape(-1), yy.reshape(-1)], 1), ridge)
+
+
+def fit_gain_field(target: np.ndarray, rgb: np.ndarray, w: np.ndarray, alpha: np.ndarray, fields: np.ndarray,
+                   ridge: float = 1e-3):
+    """Per channel, a gain linear in per-pixel `fields` (N, k), g0 + fields @ g, and an offset,
+    minimising sum w (target - g C - b A)^2 in closed form. With the render's camera-frame
+    surface normals as the fields, g0 + n . g is an ambient plus a directional light (its
+    first order, unclamped) relative to the light baked into C. Returns (gain (N, 3), offset
+    (3,)); a little ridge toward g = 1, b = 0 as in `fit_affine`."""
     n = max(float(w.sum()), 1e-6)
-    prior = np.array([1.0, 0.0, 0.0, 0.0])
+    k = fields.shape[1]
+    prior = np.zeros(k + 2)
+    prior[0] = 1.0
     gain, offset = np.empty_like(rgb), np.empty(3)
     for c in range(3):
-        basis = np.stack([rgb[:, c], rgb[:, c] * x, rgb[:, c] * y, alpha], 1)  # (N, 4)
-        a = (basis * w[:, None]).T @ basis + ridge * n * np.eye(4)
+        basis = np.concatenate([rgb[:, c:c + 1], rgb[:, c:c + 1] * fields, alpha[:, None]], 1)  # (N, k + 2)
+        a = (basis * w[:, None]).T @ basis + ridge * n * np.eye(k + 2)
         coef = np.linalg.solve(a, (basis * w[:, None]).T @ target[:, c] + ridge * n * prior)
-        gain[:, c] = np.clip(coef[0] + coef[1] * x + coef[2] * y, 0.2, 5.0)
-        offset[c] = np.clip(coef[3], -1.0, 1.0)
+        gain[:, c] = np.clip(coef[0] + fields @ coef[1:k + 1], 0.2, 5.0)
+        offset[c] = np.clip(coef[k + 1], -1.0, 1.0)
     return gain, offset
 
 
@@ -260,12 +275,13 @@ def region_residuals(alpha: np.ndarray, j_alpha, model: ColourModel, shape, sigm
 
 
 def evaluate(image, blurred, rgb, alpha, j_rgb, j_alpha, shape, ring, sigma, cfg,
-             model: ColourModel | None = None) -> Evaluation:
+             model: ColourModel | None = None, normals: np.ndarray | None = None) -> Evaluation:
     """The cost, Gauss-Newton system and score of a render of the crop `image` (N, 3) (and the
-    crop blurred by `sigma` cells, `blurred`); the colour model is fitted here unless one is
-    given (to judge a step with the model of the pose it started from)."""
+    crop blurred by `sigma` cells, `blurred`); the colour model is fitted here (a light on the
+    render's `normals` (N, 3) when given) unless one is given (to judge a step with the model
+    of the pose it started from)."""
     model = model or fit_colour_model(image, rgb, alpha, ring, shape, cfg.occlusion,
-                                      cfg.region_band if cfg.w_region else 0.0, cfg.light_ramp)
+                                      cfg.region_band if cfg.w_region else 0.0, cfg.light_ramp, normals)
     parts, pred = terms(blurred, rgb, alpha, j_rgb, j_alpha, model, shape, sigma, cfg)
     if model.scales is None:  # each term's M-estimator scale, from its residuals at the model's pose
         model.scales = [cfg.robust_scale * robust_scale(r) if cfg.robust_scale > 0 else cfg.huber

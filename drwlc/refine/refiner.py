@@ -36,6 +36,7 @@ import torch
 
 from drwlc.boxes import mask_to_box
 from drwlc.camera import detection_Rt
+from drwlc.nerf.relight import grid_normals
 from drwlc.poses import (Intrinsics, Rt_to_pose, camera_position, pole_closeness, pose_to_Rt, roll_of,
                          rotation_error_deg, wrap_theta)
 from drwlc.refine.config import RefineConfig
@@ -162,8 +163,22 @@ class Refiner:
                  model=None) -> Evaluation:
         rgb, alpha, j_rgb, j_alpha = self.render(r, t, crop, intr, jacobian)
         image = crop.image.reshape(-1, 3)
+        normals = self.surface_normals(r, t, crop, intr) if self.cfg.light_normals and model is None else None
         return evaluate(image, blur(image, crop.shape, sigma), rgb, alpha, j_rgb, j_alpha, crop.shape,
-                        crop.ring.reshape(-1), sigma, self.cfg, model)
+                        crop.ring.reshape(-1), sigma, self.cfg, model, normals)
+
+    def surface_normals(self, r, t, crop: Crop, intr: Intrinsics) -> np.ndarray:
+        """The render's unit surface normals at the crop's pixels (N, 3), in the camera's frame
+        (the frame a test image's light stays in while the pose moves), zero off the object:
+        the surface from a forward render's depth on the crop's grid (`grid_normals`), about
+        the cost of one render, where the tree's own normals take the torch path."""
+        o, d, d_o, d_d = object_rays(r, t, crop, intr)
+        o, _ = anchor_at_box(o, d, d_o, d_d, self.box, self.lead)
+        out = self.renderer.render_rays(torch.from_numpy(o).float(), torch.from_numpy(d).float(), BLACK)
+        depth, alpha = out["depth"].numpy().astype(np.float64), out["alpha"].numpy().astype(np.float64)
+        points = (o + depth[:, None] * d).reshape(*crop.shape, 3)
+        n = grid_normals(points, alpha.reshape(crop.shape) > 0.5, -r.T @ t).reshape(-1, 3)
+        return n @ r.T  # object frame -> camera: R n, a row each
 
     def roll_prior(self, r, t, intr: Intrinsics, upright: float = 1.0):
         """(cost, gradient (6,), Gauss-Newton matrix (6, 6)) of the prior that the image is not
@@ -202,6 +217,22 @@ class Refiner:
             else:
                 lam *= 4.0
         return r, t, cur
+
+    def finer_levels(self, r, t, ev: Evaluation, crops: list, intr: Intrinsics, upright: float = 1.0):
+        """The levels after the first (`crops` theirs, coarse to fine) from (R, t) and the first
+        level's evaluation `ev`: (R, t, the last level's evaluation). The roll prior's weight is
+        `upright` x `roll_prior_fine`, and on the last level also x the pose's pole closeness to
+        `roll_prior_last_power`: by then the pose is near its end and the image can say its
+        roll (the test images' cameras are rolled a few degrees, and the prior pulls them
+        upright), except near the top view, where a roll and a turn of theta look alike."""
+        cfg = self.cfg
+        levels = list(zip(crops, cfg.blur[1:], cfg.iterations[1:]))
+        for k, (crop, sigma, iterations) in enumerate(levels):
+            weight = upright * cfg.roll_prior_fine
+            if k == len(levels) - 1 and cfg.roll_prior_last_power:
+                weight *= pole_closeness(r, t) ** cfg.roll_prior_last_power
+            r, t, ev = self.level(r, t, crop, intr, sigma, iterations, weight)
+        return r, t, ev
 
     def with_prior(self, ev: Evaluation, r, t, intr: Intrinsics, upright: float = 1.0) -> Evaluation:
         cost, grad, h = self.roll_prior(r, t, intr, upright)
@@ -277,9 +308,7 @@ class Refiner:
         finalists += [c for c in coarse if c[0] in trusted and all(c[0] != f[0] for f in finalists)]
         best, candidates = None, []
         for name, r, t, ev in finalists:
-            upright = float(name not in rolled) * cfg.roll_prior_fine
-            for crop, sigma, iterations in zip(crops[1:], cfg.blur[1:], cfg.iterations[1:]):
-                r, t, ev = self.level(r, t, crop, intr, sigma, iterations, upright)
+            r, t, ev = self.finer_levels(r, t, ev, crops[1:], intr, float(name not in rolled))
             candidates.append(self.candidate(name, r, t, ev, crops[-1], intr, match_scores))
             # Another start replaces the detection's only by `switch_margin`: front / back
             # look-alikes score alike, and the detector is right more often than not. With
