@@ -12,3 +12,15 @@ def one_torch_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(before)
+
+
+# The slowest files first: `make test` runs pytest-xdist with --dist loadfile, which hands files to
+# the two workers in collection order, and a slow file handed out last becomes the suite's tail.
+SLOW_FIRST = ("test_pipeline.py", "test_folder_capture_pipeline.py")
+
+
+def pytest_collection_modifyitems(session, config, items):
+    def rank(item) -> int:
+        return SLOW_FIRST.index(item.path.name) if item.path.name in SLOW_FIRST else len(SLOW_FIRST)
+
+    items.sort(key=rank)  # stable: every file keeps its tests' order
