@@ -98,11 +98,6 @@ def error_summary(labels: dict, results: list[dict], symmetry=None) -> dict:
     return {**{k: errors[k] for k in keys}, "n_found": errors["n_found"], "n_gt": errors["n_gt"]}
 
 
-def box_summary(labels: dict, results: list[dict]) -> dict:
-    """COCO mAP, AP50 and AP75 of `results` (one a refined image: the box moves with `refine.refit_box`)."""
-    return coco_ap(labels, results)
-
-
 def add_summary(labels: dict, results: list[dict], obj, cams: dict, model) -> dict:
     """ADD-0.1d recall and the rotation error's median (degrees) of `results` (results without
     R, t get the detection's, as evaluate gives them: `drwlc.camera.with_Rt`), as evaluate scores
@@ -215,9 +210,9 @@ def main(argv=None) -> int:
         row = {"inference_ms_median": _ms(infer, statistics.median), "refine_ms_median": _ms(refine, statistics.median),
                "refine_ms_mean": _ms(refine, np.mean), "refine_ms_p90": _ms(refine, lambda s: np.percentile(s, 90)),
                "refined_share": float(np.mean([r.get("refined", False) for r in refined])) if refined else 0.0,
-               "unrefined": _deg({**error_summary(labels, unrefined, symmetry), **box_summary(labels, unrefined),
+               "unrefined": _deg({**error_summary(labels, unrefined, symmetry), **coco_ap(labels, unrefined),
                                   **add_summary(labels, unrefined, obj, ids, model)}),
-               "refined": _deg({**error_summary(labels, refined, symmetry), **box_summary(labels, refined),
+               "refined": _deg({**error_summary(labels, refined, symmetry), **coco_ap(labels, refined),
                                 **add_summary(labels, refined, obj, ids, model)})}
         out[name] = row
         out.setdefault("images", {})[name] = per_image(labels, unrefined, refined)
