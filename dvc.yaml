@@ -176,7 +176,6 @@ stages:
       - nerf_fit.lr_grid
       - nerf_fit.lr_mlp
       - nerf_fit.lr_min_ratio
-      - nerf_fit.tv_weight
       - nerf_fit.appearance
       - nerf_fit.log_every
       - nerf_fit.checkpoint_every
@@ -329,8 +328,6 @@ stages:
       - learn.loss.gamma
       - learn.loss.eos_coef
       - learn.loss.aux
-      - learn.loss.pose_delay
-      - learn.loss.pose_delay_mode
       - learn.loss.pose_feature_grad
       - learn.loss.pose_feature_grad_ramp
       - learn.loss.pose_feature_grad_gate
@@ -363,7 +360,7 @@ stages:
 
   check:
     cmd: >-
-      python stages/check.py --model data/learn/model.pt --nerf data/nerf --rig data/rig --watch data/watch --backgrounds data/backgrounds --out data/check --resume-dir .cache/check --reports reports/check
+      python stages/check.py --model data/learn/model.pt --nerf data/nerf --watch data/watch --backgrounds data/backgrounds --out data/check --resume-dir .cache/check --reports reports/check
     deps:
       - stages/check.py
       - drwlc/boxes.py
@@ -384,7 +381,6 @@ stages:
       - drwlc/watch.py
       - data/learn
       - data/nerf
-      - data/rig/transforms.json
       - data/watch/watch.json
       - data/backgrounds
     params:
@@ -405,7 +401,6 @@ stages:
       - check.lr
       - check.shared_lr_scale
       - check.pose_lr_scale
-      - check.ema
       - check.lr_min_ratio
       - check.warmup_steps
       - check.weight_decay
@@ -452,10 +447,6 @@ stages:
       - check.composite.occluder_texture
       - check.composite.shapes
       - check.composite.min_background_px
-      - check.composite.relit
-      - check.composite.relit_ambient
-      - check.composite.relit_diffuse
-      - check.composite.relit_colour
     outs:
     - data/check
     - reports/check/metrics.json:
@@ -514,7 +505,6 @@ stages:
       - refine.rays
       - refine.blur
       - refine.iterations
-      - refine.per_pivot
       - refine.alternative_iterations
       - refine.finalist_margin
       - refine.finalists
@@ -530,27 +520,14 @@ stages:
       - refine.template_step
       - refine.template_size
       - refine.template_separation
-      - refine.template_rolls
       - refine.template_box_scales
       - refine.template_box_shift
       - refine.template_box_start
-      - refine.template_finalists
-      - refine.template_weight
       - refine.w_colour
       - refine.w_gradient
-      - refine.w_silhouette
-      - refine.w_region
-      - refine.region_band
       - refine.roll_prior
-      - refine.roll_prior_power
-      - refine.roll_prior_fine
       - refine.roll_prior_last_power
       - refine.huber
-      - refine.light_ramp
-      - refine.light_normals
-      - refine.m_estimator
-      - refine.robust_scale
-      - refine.occlusion
       - refine.score
       - refine.score_edge_share
       - refine.min_gain

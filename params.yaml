@@ -95,7 +95,6 @@ nerf_fit:
   lr_grid: 0.03
   lr_mlp: 0.01
   lr_min_ratio: 0.1          # final learning rate as a fraction of the initial one (exponential decay)
-  tv_weight: 0.0             # total-variation weight on the finest grid
   appearance: true           # per-camera colour gains (exposure / white balance)
   log_every: 25              # steps between curve points (dvclive) and progress updates
   checkpoint_every: 200      # steps between resumable checkpoints (in .cache/nerf_fit, removed on success)
@@ -177,8 +176,6 @@ learn:
     gamma: 2.0
     eos_coef: 0.1
     aux: true
-    pose_delay: 0.0            # share of the steps before the pose terms enter the loss, then ramped in over as many; 0.1 / 0.25: the kuka's detector took off (learn mAP 0 to 0.72 / 0.80), racecar mAP 0.85 to 0.85 / 0.71 (docs/experiments.md)
-    pose_delay_mode: loss      # loss: the pose terms held out of the loss; features: the pose head trains, its gradient kept out of the shared features (docs/experiments.md)
     pose_feature_grad: 0.1     # scale of the pose gradient into the shared layers (the pose head's own at full rate) until the gate opens; 1.0 all run: the kuka's detector never took off (docs/experiments.md)
     pose_feature_grad_ramp: 0.2  # share of the steps over which that scale then rises linearly to 1 (0 and no gate: held all run)
     pose_feature_grad_gate: 0.3  # class loss (logged window mean) under which the ramp starts (0: no gate, it starts at step 0); against 1.0 / 0 / 0: kuka learn mAP 0 to 0.79, racecar at 144 views 0.849 to 0.868, theta median 1.48 to 1.36, at 3420 views mAP 0.896 both, theta median 1.17 to 1.43 (docs/experiments.md)
@@ -222,7 +219,6 @@ check:
   lr: 0.0003                 # 1e-4 measured: scenes AP50 0.53 (0.86 now)
   shared_lr_scale: 0.5       # lr multiplier of the shared features (backbone, transformer); 1.0: clean theta mean 4.15, 0.3: scenes AP50 0.80
   pose_lr_scale: 1.0         # lr multiplier of the pose head
-  ema: 0.0                   # decay of an average of the weights kept as the model (0: off)
   lr_min_ratio: 0.1
   warmup_steps: 20
   weight_decay: 0.0001
@@ -282,14 +278,6 @@ check:
     occluder_texture: 0.0
     shapes: 0.0
     min_background_px: 16
-    # Relit objects (the relightable NerfTree, drwlc/nerf/relight.py; 0: off): the chance a pasted
-    # object is re-shaded from its albedo and normals (from the render's depth) under a random
-    # directional light plus ambient, with its cast shadow (`shadow`) falling away from that light;
-    # the ambient and diffuse coefficients' ranges; the spread of each light's colour per channel.
-    relit: 0.0
-    relit_ambient: [0.15, 0.7]
-    relit_diffuse: [0.3, 1.0]
-    relit_colour: 0.25
 
 evaluate:
   paper_count: 300           # NerfTree views of the paper protocol (the paper: 1800 and 5400)
@@ -309,7 +297,6 @@ refine:
   rays: [300, 1600, 4000]    # at most this many of the crop's own pixels a level
   blur: [1.5, 1.0, 0.5]      # image and render compared blurred by this many of those pixels
   iterations: [6, 5, 2]      # Levenberg-Marquardt steps a level
-  per_pivot: null            # fine samples a pivot interval in its renders (null: the NeRF's; 2 measured worse)
   alternative_iterations: 4  # first-level steps of the starts other than the detection's
   finalist_margin: 0.02      # the best other start goes on to the finer levels if within this of the detection's score
   finalists: 1               # other starts (best first-level scores) that go on to the finer levels, 0-16
@@ -325,27 +312,14 @@ refine:
   template_step: [10.0, 10.0]  # the template grid: theta and phi steps in degrees
   template_size: 32          # templates' side in px, 8-128
   template_separation: 20.0  # degrees of viewing direction between template starts and from the detection's
-  template_rolls: [0.0]      # the crop matched turned by each of these rolls (degrees): a template start keeps its best
   template_box_scales: [0.87, 1.0, 1.15]  # the match also about the detection's box scaled by each (a loose box in clutter: [1.0] only, rooms_heldout template top-5 recall 0.69, 0.78 with these and the shift), 0.5-2
   template_box_shift: 0.1    # ... and shifted by this share of its larger side left, right, up and down, 0-0.5
   template_box_start: true   # a template start placed (and aligned, align_box) on the box it matched best, not the detection's
-  template_finalists: 0      # the best this many template starts go on to the finer levels whatever their coarse score, 0-32
-  template_weight: 0.0       # the template match's score at a refined viewpoint x this, added to its score where starts compete, 0-10
   w_colour: 1.0              # colour, per-channel gain and offset fitted each step
   w_gradient: 1.0            # image gradients (edges, texture)
-  w_silhouette: 0.0          # silhouette against the crop's colour segmentation
-  w_region: 0.0              # region term: the contour against the test image's colour statistics along it, >= 0 (0: off; 0.5 measured worse ADD)
-  region_band: 2.0           # region term: the band around the contour, a Gaussian's sigma in grid cells, in [0.5, 50]
   roll_prior: 0.1            # weight of the prior that the view is not rolled (per rad^2): near the top view roll and theta look alike
-  roll_prior_fine: 1.0       # the prior's weight on the levels after the first, x this (0: held on the coarse level only)
   roll_prior_last_power: 8.0 # on the last level the prior's weight x pole closeness (sin^2 phi) to this power: held near the top view only (0: as on the other levels; docs/experiments.md)
-  roll_prior_power: 0.0      # the prior's weight x pole closeness (drwlc.poses.pole_closeness) to this power (0: everywhere); 4 and the prior off measured: clutter better, clean worse (docs/experiments.md)
   huber: 1.0                 # the M-estimator's scale with robust_scale 0 (huber: residuals beyond this count linearly), in [1e-6, 10]
-  light_ramp: false          # colour gain linear across the crop (a light from one side), not one gain a channel (true measured worse on photos)
-  light_normals: false       # colour gain = ambient + a directional light on the render's surface normals, fitted each step (light_ramp wins if both)
-  m_estimator: huber         # every term's M-estimator: huber, cauchy or tukey
-  robust_scale: 0.0          # M-estimator scale: 0 = huber (fixed); else this x the term's 1.4826 x median |r|, in [0, 100] (3 with cauchy measured worse)
-  occlusion: 0.0             # pixels on the render this many scales from object and background colour leave the cost, in [0, 100] (0: off; 4 measured worse on photos, rooms_heldout, clean)
   score: robust              # the score that picks starts and keeps a refinement: ncc (raw colour) or robust (region + edges)
   score_edge_share: 0.5      # robust score: the edge-orientation agreement's share (the rest: region agreement), in [0, 1]
   min_gain: 0.0              # keep the refined pose only if its score beats the start's by this

@@ -2,7 +2,7 @@
 
     python benchmarks/refine.py [--params params.yaml] [--model data/check/model.pt] [--nerf data/nerf]
                                 [--test data/test] [--sets clean,scenes] [--count 50]
-                                [--out reports/refine/benchmark.json] [--record] [-S refine.KEY=VALUE ...]
+                                [--out reports/refine/benchmark.json] [-S refine.KEY=VALUE ...]
 
     python benchmarks/refine.py --count 100 -S refine.iterations=[6,5,3] --out reports/refine/iter653.json
 
@@ -10,7 +10,7 @@ For each set, the first `--count` images: DETR-DR's prediction alone (batch 1, t
 case), then refinement of its best detection with params.yaml's `refine` section (the
 NerfTree's compiled Jacobians; the first call compiles and is left out of the times, not of
 the errors). Each `-S refine.KEY=VALUE` (repeatable; VALUE read as YAML, as `dvc exp run -S`
-reads it: ``-S refine.iterations=[6,5,3] -S refine.per_pivot=null``) overrides one key of that
+reads it: ``-S refine.iterations=[6,5,3] -S refine.flip_start=true``) overrides one key of that
 section for this run; a key the section does not have, or a value out of its range, is refused
 in one line.
 
@@ -173,8 +173,6 @@ def main(argv=None) -> int:
     ap.add_argument("--sets", default="clean,scenes")
     ap.add_argument("--count", type=int, default=50)
     ap.add_argument("--out", default="reports/refine/benchmark.json")
-    ap.add_argument("--record", action="store_true",
-                    help="each candidate also records the choice features (for benchmarks/refine_choice.py)")
     ap.add_argument("-S", dest="overrides", action="append", default=[], metavar="refine.KEY=VALUE",
                     help="override a key of params.yaml's refine section (repeatable; VALUE read as YAML)")
     args = ap.parse_args(argv)
@@ -185,7 +183,7 @@ def main(argv=None) -> int:
     symmetry = load_config(args.params, "capture", CaptureConfig).symmetry
     torch.set_num_threads(1)
     model = load_model(args.model)
-    refiner = Refiner(load_renderer(args.nerf), cfg, record=args.record)
+    refiner = Refiner(load_renderer(args.nerf), cfg)
     fov = float(read_meta(args.nerf)["fov_deg"])
     obj = load_object_model(Path(args.test))
     out = {"threads": 1, "count": args.count, "target_ms": 250.0, "overrides": overrides, "refine": to_dict(cfg)}

@@ -8,13 +8,13 @@ from drwlc.check.config import CheckConfig
 
 
 def main(argv=None) -> None:
-    args = stage_arguments(__doc__, "model", "nerf", "rig", "watch", "backgrounds", "out", "resume_dir", "reports",
+    args = stage_arguments(__doc__, "model", "nerf", "watch", "backgrounds", "out", "resume_dir", "reports",
                            argv=argv)
     cfg = load_config(args.params, "check", CheckConfig)
     from drwlc.check.train import run_check  # lazy: torch only once the params parse
 
     m = run_check(cfg, args.model, args.nerf, args.watch, args.backgrounds, args.out, args.resume_dir, args.reports,
-                  progress=not args.no_progress, rig=args.rig)
+                  progress=not args.no_progress)
     if m is not None:
         print(f"check: {m['step']} steps, {m.get('rendered_views', 0)} NerfTree views "
               f"({100 * m.get('render_share', 0):.0f}% of the time rendering) -> {args.out}")

@@ -7,7 +7,7 @@ import pytest
 
 from drwlc.boxes import mask_to_box
 from drwlc.check.composite import (CompositeConfig, Cutout, background_crop, compose, cut_out, draw_background,
-                                  cast_shadow, load_backgrounds, paste, relight, relit)
+                                  cast_shadow, load_backgrounds, paste, relight)
 from drwlc.config import from_params
 from drwlc.errors import InputError
 
@@ -290,42 +290,3 @@ def test_unreadable_or_tiny_background_names_the_file(tmp_path):
         load_backgrounds([good, tiny], 32, 16)
     with pytest.raises(InputError, match=r"c.png: not a readable image"):
         load_backgrounds([good, broken], 32, 16)
-
-
-def _relightable_cut(normal=(0.0, 0.0, 1.0)):
-    cut = _object_cut()
-    h, w = cut.mask.shape
-    return dataclasses.replace(cut, normals=np.broadcast_to(np.asarray(normal, np.float32), (h, w, 3)).copy(),
-                               albedo=np.full((h, w, 3), 0.5, np.float32))
-
-
-def test_a_relit_object_changes_its_colour_not_its_mask_or_label():
-    rng = np.random.default_rng(5)
-    cfg = dataclasses.replace(CompositeConfig(), objects=[1, 1], min_visible=0.0, min_pixels=1, relit=1.0)
-    lit = relit(_relightable_cut(), rng, cfg)
-    assert np.array_equal(lit.mask, _object_cut().mask) and lit.light is not None
-    assert not np.array_equal(lit.rgb[lit.mask], _object_cut().rgb[lit.mask])
-    assert np.array_equal(lit.rgb[~lit.mask], _object_cut().rgb[~lit.mask])
-    plain = _object_cut()
-    assert relit(plain, rng, cfg) is plain  # no normals: nothing to relight
-    for _ in range(10):
-        image, boxes = compose(np.full((64, 64, 3), GREEN, np.uint8), [_relightable_cut()], rng, cfg)
-        object_pixels = (image != GREEN).any(-1)
-        assert boxes == [mask_to_box(object_pixels)]
-
-
-def test_a_relit_objects_shade_follows_the_light_and_its_shadow_falls_away_from_it():
-    cfg = dataclasses.replace(CompositeConfig(), relit=1.0, relit_colour=0.0, relit_ambient=[0.2, 0.2],
-                              relit_diffuse=[0.8, 0.8])
-    facing, away = (relit(_relightable_cut(n), np.random.default_rng(3), cfg) for n in [(0, 0, 1), (0, 0, -1)])
-    # The same light: a surface facing the camera gets its direct share, one facing away only ambient.
-    assert facing.light == away.light
-    assert (away.rgb[away.mask] == round(0.5 * 0.2 * 255)).all()
-    assert facing.rgb[facing.mask].mean() >= away.rgb[away.mask].mean()
-    canvas = np.full((64, 64, 3), 200, np.uint8)
-    mask = np.zeros((10, 10), bool)
-    mask[2:8, 2:8] = True
-    cast_shadow(canvas, mask, 27, 27, np.random.default_rng(0), light=(1.0, 0.0))  # the light on the right
-    dark = canvas.mean(-1) < 199
-    cols = np.nonzero(dark.any(0))[0]
-    assert dark.any() and cols.mean() < 32  # the shadow lies to the left of the object's centre

@@ -177,27 +177,6 @@ def test_bad_parameters_are_named(over, message):
         small_config(**over)
 
 
-def test_weight_average_is_the_model_kept_and_resumes_exactly(tree_renderer, learn_model, tmp_path):
-    from drwlc.detr.checkpoint import read_model_checkpoint
-    from drwlc.training.checkpoint import weights_fingerprint
-
-    cfg = small_config(ema=0.5, shared_lr_scale=0.5, pose_lr_scale=2.0)
-    straight = train_check(cfg, learn_model, tree_renderer, backgrounds(), tmp_path / "a.pt", SIZE, FOV, RADIUS,
-                           progress=False)
-    train_check(cfg, learn_model, tree_renderer, backgrounds(), tmp_path / "b.pt", SIZE, FOV, RADIUS,
-                progress=False, stop_at=2)
-    resumed = train_check(cfg, learn_model, tree_renderer, backgrounds(), tmp_path / "b.pt", SIZE, FOV, RADIUS,
-                          progress=False)
-    assert resumed["resumed_from"] == 2 and resumed["weights_sha256"] == straight["weights_sha256"]
-    a, b = read_model_checkpoint(tmp_path / "a.pt"), read_model_checkpoint(tmp_path / "b.pt")
-    for k in a["model"]:
-        assert torch.equal(a["model"][k], b["model"][k]), k  # the averages agree too
-    changed = [k for k in a["model"] if a["model"][k].dtype.is_floating_point
-               and not torch.equal(a["model"][k], a["train_model"][k])]
-    assert changed, "the kept model is the average, not the last weights"
-    assert weights_fingerprint(load_model(tmp_path / "a.pt")) != straight["weights_sha256"]
-
-
 def test_killed_between_checkpoints_resumes_bit_for_bit(tree_renderer, learn_model, tmp_path, monkeypatch):
     """A run stopped at step 5 (last checkpoint at 4) and resumed ends where an uninterrupted
     run ends: the pool (which chunk in which slot, the Rects earlier weights predicted), the

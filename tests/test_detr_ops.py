@@ -170,20 +170,6 @@ def test_theta_loss_sees_the_raw_pair_not_its_direction():
     assert torch.isfinite(origin.grad).all() and origin.grad[..., :2].abs().sum() > 0
 
 
-def test_pose_scale_weighs_the_pose_terms_in_the_sum_only():
-    t = _targets()
-    out = _perfect_outputs(t)
-    out = {**out, "pred_pose": out["pred_pose"] + 0.3}  # every pose term non-zero
-    crit = set_criterion()
-    full = crit(out, t)
-    crit.pose_scale = 0.0
-    off = crit(out, t)
-    detection = sum(v for k, v in off.items() if k != "loss" and k.split("_")[0] in ("ce", "bbox", "giou"))
-    assert off["loss"].item() == pytest.approx(detection.item(), rel=1e-6)
-    assert off["theta"].item() == pytest.approx(full["theta"].item()) and off["theta"].item() > 0  # logged as before
-    assert full["loss"].item() > off["loss"].item()
-
-
 def test_criterion_switchable_terms_and_pose_weight():
     t = _targets()
     out = _perfect_outputs(t)

@@ -198,19 +198,6 @@ def test_a_wrong_first_hypothesis_and_a_right_second_one_refine_to_the_truth(ren
     assert names(dataclasses.replace(cfg, hypothesis_starts=0)) == ["detection"]
 
 
-def test_the_drift_benchmark_stays_at_the_truth_on_white_and_comes_back_from_five_degrees(renderer):
-    from benchmarks.refine_drift import refine_from
-    from drwlc.refine.crop import step
-
-    image, box = picture(renderer)
-    refiner = Refiner(renderer, config(template_starts=0))
-    r0, t0 = truth_pose()
-    for r, t in [(r0, t0), step(r0, t0, np.array([0.06, -0.05, 0.04, 0.0, 0.0, 0.0]))]:  # the truth, 5 deg off
-        r1, _ = refine_from(refiner, image.astype(np.float64) / 255.0, r, t, box, INTR)
-        assert float(rotation_error_deg(r1, r0)) < 1.0
-    assert refine_from(refiner, image / 255.0, r0, t0, [500.0, 500.0, 10.0, 10.0], INTR) is None  # no crop
-
-
 def test_refit_box_gives_a_kept_pose_its_silhouettes_box_and_keeps_the_detectors(renderer):
     image, box = picture(renderer)
     x, y, w, h = box

@@ -30,10 +30,10 @@ def write_params(path, refine=REFINE):
 
 def test_overrides_are_read_as_yaml_and_laid_over_params_yaml(tmp_path):
     params = write_params(tmp_path / "params.yaml")
-    over = bench.refine_overrides(["refine.iterations=[6,5]", "refine.per_pivot=null", "refine.flip_start=false"])
-    assert over == {"iterations": [6, 5], "per_pivot": None, "flip_start": False}
+    over = bench.refine_overrides(["refine.iterations=[6,5]", "refine.huber=0.5", "refine.flip_start=false"])
+    assert over == {"iterations": [6, 5], "huber": 0.5, "flip_start": False}
     cfg = bench.refine_config(str(params), over)
-    assert cfg.iterations == [6, 5] and cfg.per_pivot is None and not cfg.flip_start
+    assert cfg.iterations == [6, 5] and cfg.huber == 0.5 and not cfg.flip_start
     assert cfg.rays == [300, 900] and cfg.blur == [1.5, 1.0]          # the rest from params.yaml
     assert bench.refine_config(str(params), {}).iterations == [1, 1]
 

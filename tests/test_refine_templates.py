@@ -91,42 +91,6 @@ def test_a_template_start_rescues_a_detection_far_off(renderer):  # noqa: F811
                                              dataclasses.replace(cfg, query_starts=1), query)
 
 
-def test_a_rolled_view_is_found_with_its_roll(renderer, bank):  # noqa: F811
-    """The toy seen with the camera rolled 28 degrees: matched turned by each candidate roll, the best
-    template keeps the viewpoint and says the roll (its sign as `pose_to_Rt`'s)."""
-    from drwlc.poses import pose_to_Rt
-    from drwlc.refine.refiner import render_pose
-
-    t = TRUTH
-    rgb, alpha = render_pose(renderer, *pose_to_Rt(t["theta"], t["phi"], t["gamma"], 28.0, 32.0, 32.0, INTR), INTR)
-    image = np.clip(rgb + (1.0 - alpha[..., None]), 0, 1)
-    ys, xs = np.nonzero(alpha > 0.5)
-    box = (xs.min(), ys.min(), xs.max() + 1 - xs.min(), ys.max() + 1 - ys.min())
-    rolls = (-30.0, -15.0, 0.0, 15.0, 30.0)
-    best = bank.hypotheses(image, box, 1, 30.0, rolls)[0]
-    assert best["roll"] == 30.0 and direction_error(best) < 12.0, best
-    assert bank.hypotheses(image, box, 1, 30.0, rolls)[0]["match"] > bank.hypotheses(image, box, 1, 30.0)[0]["match"]
-
-
-def test_a_template_start_with_its_roll_refines_a_rolled_view(renderer):  # noqa: F811
-    from drwlc.poses import pose_to_Rt, rotation_error_deg
-    from drwlc.refine.refiner import render_pose
-
-    t = TRUTH
-    r_true, t_true = pose_to_Rt(t["theta"], t["phi"], t["gamma"], 28.0, 32.0, 32.0, INTR)
-    rgb, alpha = render_pose(renderer, r_true, t_true, INTR)
-    image = np.clip(rgb + (1.0 - alpha[..., None]), 0, 1)
-    ys, xs = np.nonzero(alpha > 0.5)
-    box = [float(xs.min()), float(ys.min()), float(xs.max() + 1 - xs.min()), float(ys.max() + 1 - ys.min())]
-    det = {"image_id": 1, "category_id": 1, "score": 0.9, "bbox": box, "theta": t["theta"] + 120.0,
-           "phi": t["phi"] + 30.0, "gamma": t["gamma"]}
-    cfg = config(flip_start=False, query_starts=0, template_starts=2, template_step=[20.0, 15.0], template_size=24,
-                 template_rolls=[-30.0, -15.0, 0.0, 15.0, 30.0])
-    out = Refiner(renderer, cfg).refine(image, det, INTR)
-    assert out.refined and out.start.startswith("template"), out.start
-    assert float(rotation_error_deg(out.r, r_true)) < 1.0
-
-
 def test_jittered_boxes_scale_about_the_centre_and_shift_by_the_larger_side():
     boxes = np.array(jittered_boxes((10.0, 20.0, 40.0, 20.0), (1.2, 1.0, 0.8), 0.1))
     assert len(boxes) == 15 and np.allclose(boxes[0], (10.0, 20.0, 40.0, 20.0))  # the box itself first
@@ -142,10 +106,10 @@ def test_a_loose_box_is_matched_about_a_better_one(renderer, bank):  # noqa: F81
     x, y, w, h = box
     loose = (x - 0.12 * w, y + 0.1 * h, 1.2 * w, 1.15 * h)  # off-centre and too big, as in clutter
     plain = bank.match(image / 255.0, loose)
-    scores, rolls, boxes = bank.match(image / 255.0, loose, scales=(0.87, 1.0, 1.15), shift=0.1)
+    scores, boxes = bank.match(image / 255.0, loose, scales=(0.87, 1.0, 1.15), shift=0.1)
     best = int(np.argmax(scores))
     assert scores[best] > plain[0].max() and np.all(scores >= plain[0] - 1e-6)  # the box itself is one of them
     assert box_iou(boxes[best], box) > box_iou(loose, box) + 0.1
-    assert np.allclose(plain[2], loose) and np.all(rolls == 0.0)
+    assert np.allclose(plain[1], loose)
     views = bank.hypotheses(image / 255.0, loose, 3, 30.0, scales=(0.87, 1.0, 1.15), shift=0.1)
     assert direction_error(views[0]) < 12.0 and np.allclose(views[0]["box"], boxes[best], atol=0.01)

@@ -10,7 +10,7 @@ import torch
 from drwlc.errors import InputError
 from drwlc.training.checkpoint import (first_difference, read_checkpoint, resume_reason, resume_state,
                                        save_checkpoint)
-from drwlc.training.schedule import Schedule, delayed_ramp, ramp_to_one, released_ramp
+from drwlc.training.schedule import Schedule, ramp_to_one, released_ramp
 from drwlc.training.step import NonFiniteLossError, optimiser_step
 
 
@@ -23,11 +23,6 @@ def test_warmup_then_cosine_to_the_floor():
     assert s.rate(1e-3, 100) == pytest.approx(1e-4) and s.rate(1e-3, 500) == pytest.approx(1e-4)
     rates = [s.rate(1.0, k) for k in range(10, 101)]
     assert all(a >= b for a, b in zip(rates, rates[1:]))  # never rises after the warm-up
-
-
-def test_delayed_ramp_is_off_then_linear_then_full():
-    assert [delayed_ramp(s, 100, 0.25) for s in (0, 24, 25, 30, 50, 99)] == [0.0, 0.0, 0.0, 0.2, 1.0, 1.0]
-    assert delayed_ramp(0, 100, 0.0) == 1.0
 
 
 def test_ramp_to_one_rises_from_its_start_then_holds():

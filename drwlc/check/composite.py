@@ -14,10 +14,7 @@ object (a directional ramp across it, a colour cast, a gamma, over- or under-exp
 occluders cut from the background photos pasted over part of it (they hide pixels, so the
 label shrinks to what stays visible), and look-alike negatives under it (patches of other
 photos, blobs in the object's own colours: never labelled). The NeRF bakes the rig's light;
-the detector must not learn that the object always looks like that. With the render's
-normals and albedo (the relightable tree, `drwlc.nerf.relight`), the object is re-shaded
-under a random directional light plus ambient of random colours (`relit`), and its cast
-shadow falls away from that light.
+the detector must not learn that the object always looks like that.
 
 Domain randomisation, each with its knob (0: off), so Checking sees far more of the world
 than one room generator: procedural backgrounds (`drwlc.textures`: noise at several scales,
@@ -35,14 +32,12 @@ from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
-import torch
 
 from drwlc.boxes import clip_box, mask_to_box
 from drwlc.config import knob
 from drwlc.errors import InputError
 from drwlc.io import read_rgb
 from drwlc.labels import close_kernel, threshold_level, to_gray
-from drwlc.nerf.relight import Light, shading
 from drwlc.textures import KINDS, colour_jitter, polygon_mask, texture
 
 MASK_METHODS = ("morphology", "alpha")
@@ -82,13 +77,6 @@ class CompositeConfig:
     occluder_texture: float = knob(0.0, 0.0, 1.0)  # chance an occluder is a procedural patch, not a photo patch
     shapes: float = knob(0.0, 0.0, 1.0)       # chance a composite gets 1-4 procedural shapes as negatives
     min_background_px: int = knob(16, 1, 4096)  # a background image's short side must be at least this (px)
-    # Relit objects (the render's normals and albedo; 0: off): the chance a pasted object is
-    # re-shaded under a random light, its ambient and diffuse coefficients' ranges, and the
-    # spread of the light's and the ambient's colour per channel.
-    relit: float = knob(0.0, 0.0, 1.0)
-    relit_ambient: list = knob([0.15, 0.7], length=2, items=(0.0, 5.0))
-    relit_diffuse: list = knob([0.3, 1.0], length=2, items=(0.0, 5.0))
-    relit_colour: float = knob(0.25, 0.0, 1.0)
 
     def validate(self, where) -> None:
         if self.close_kernel % 2 == 0:
@@ -97,9 +85,6 @@ class CompositeConfig:
             raise where.error(f".objects={self.objects!r} must be integers [min, max] with min <= max")
         if self.scale[0] > self.scale[1]:
             raise where.error(f".scale={self.scale!r} has min > max")
-        for name in ("relit_ambient", "relit_diffuse"):
-            if getattr(self, name)[0] > getattr(self, name)[1]:
-                raise where.error(f".{name}={getattr(self, name)!r} has min > max")
         if not self.textures or any(k not in KINDS for k in self.textures):
             raise where.error(f".textures={self.textures!r} must be a non-empty list of {', '.join(KINDS)}")
 
@@ -124,15 +109,10 @@ def load_backgrounds(files: list, size: int, min_side: int = 1) -> list[np.ndarr
 
 @dataclass
 class Cutout:
-    """An object cut out of a render: pixels (h, w, 3) uint8 and its mask (h, w) bool; from a
-    relightable render also its camera-frame normals and albedo (h, w, 3) float, and once
-    relit the light's direction in the image (x right, y down) for its shadow."""
+    """An object cut out of a render: pixels (h, w, 3) uint8 and its mask (h, w) bool."""
 
     rgb: np.ndarray
     mask: np.ndarray
-    normals: np.ndarray | None = None
-    albedo: np.ndarray | None = None
-    light: tuple | None = None
 
 
 def integer_rect(box, width: int, height: int) -> tuple[int, int, int, int] | None:
@@ -147,10 +127,8 @@ def integer_rect(box, width: int, height: int) -> tuple[int, int, int, int] | No
 
 
 def cut_out(render_rgb: np.ndarray, rect_box, cfg: CompositeConfig,
-            alpha: np.ndarray | None = None, normals: np.ndarray | None = None,
-            albedo: np.ndarray | None = None) -> Cutout | None:
-    """The object inside Rect: morphology AND Rect (the paper), or alpha > 0.5 AND Rect (with
-    the render's `normals` and `albedo` inside Rect, when given)."""
+            alpha: np.ndarray | None = None) -> Cutout | None:
+    """The object inside Rect: morphology AND Rect (the paper), or alpha > 0.5 AND Rect."""
     h, w = render_rgb.shape[:2]
     rect = integer_rect(rect_box, w, h)
     if rect is None:
@@ -170,8 +148,7 @@ def cut_out(render_rgb: np.ndarray, rect_box, cfg: CompositeConfig,
         mask = gray < level
     if mask.sum() < cfg.min_pixels:
         return None
-    window = lambda a: None if a is None else np.ascontiguousarray(a[y0:y1, x0:x1])  # noqa: E731
-    return Cutout(rgb=np.ascontiguousarray(crop), mask=mask, normals=window(normals), albedo=window(albedo))
+    return Cutout(rgb=np.ascontiguousarray(crop), mask=mask)
 
 
 def background_crop(photo: np.ndarray, size: int, rng: np.random.Generator, scale_min: float) -> np.ndarray:
@@ -326,49 +303,22 @@ def relight(cut: Cutout, rng: np.random.Generator, cfg: CompositeConfig) -> Cuto
     return replace(cut, rgb=np.round(out * 255).astype(np.uint8))
 
 
-def relit(cut: Cutout, rng: np.random.Generator, cfg: CompositeConfig) -> Cutout:
-    """The cut-out re-shaded from its albedo under a random light (`cfg.relit`'s chance; a
-    cut-out without normals is returned as it is): a direction toward the light, in the camera's
-    frame, anywhere in front of the object and a little behind it; `relit_ambient` and
-    `relit_diffuse` coefficients; each of the light's and the ambient's channels in 1 +-
-    `relit_colour`, brightest at 1. The mask is unchanged (the label stays exact)."""
-    if not cfg.relit or cut.normals is None or rng.random() >= cfg.relit:
-        return cut
-    z = rng.uniform(-0.2, 1.0)
-    a = rng.uniform(0.0, 2.0 * np.pi)
-    l = np.array([np.sqrt(1 - z * z) * np.cos(a), np.sqrt(1 - z * z) * np.sin(a), z])
-    tint = lambda: (lambda c: c / c.max())(1.0 + rng.uniform(-cfg.relit_colour, cfg.relit_colour, 3))  # noqa: E731
-    colour, ambient_colour = tint(), tint()
-    ambient, diffuse = rng.uniform(*cfg.relit_ambient), rng.uniform(*cfg.relit_diffuse)
-    light = Light(tuple(l.tolist()), tuple(colour.tolist()), float(ambient), float(diffuse), tuple(ambient_colour.tolist()))
-    shade = shading(torch.from_numpy(np.asarray(cut.normals, np.float64)), light).numpy().astype(np.float64)
-    out = np.where(cut.mask[..., None], np.clip(cut.albedo * shade, 0.0, 1.0) * 255.0, cut.rgb)
-    # The camera's y axis is up, the image's down.
-    return replace(cut, rgb=np.round(out).astype(np.uint8), light=(float(l[0]), float(-l[1])))
-
-
 def scaled_mask(mask: np.ndarray, scale: float) -> np.ndarray:
     h, w = mask.shape
     nh, nw = max(1, int(round(h * scale))), max(1, int(round(w * scale)))
     return cv2.resize(mask.astype(np.uint8), (nw, nh), interpolation=cv2.INTER_NEAREST) > 0
 
 
-def cast_shadow(canvas: np.ndarray, mask: np.ndarray, x: int, y: int, rng: np.random.Generator,
-                light: tuple | None = None) -> None:
+def cast_shadow(canvas: np.ndarray, mask: np.ndarray, x: int, y: int, rng: np.random.Generator) -> None:
     """Darken the canvas (in place) under and beside an object about to be pasted with its
-    top-left corner at (x, y): its silhouette squashed, shifted away from the light, blurred.
-    Without `light` (its direction in the image) the light is somewhere above; with it the
-    shadow falls away from it, the farther the more it comes from the side."""
+    top-left corner at (x, y): its silhouette squashed, shifted away from a light somewhere
+    above, blurred."""
     H, W = canvas.shape[:2]
     h, w = mask.shape
     squash = rng.uniform(0.3, 1.0)
     sh = max(1, int(round(h * squash)))
     shadow = cv2.resize(mask.astype(np.float32), (w, sh), interpolation=cv2.INTER_LINEAR)
-    if light is None:
-        dx, dy = rng.uniform(-0.4, 0.4) * w, rng.uniform(0.1, 0.5) * h
-    else:
-        reach = rng.uniform(0.1, 0.5)
-        dx, dy = -light[0] * reach * w, -light[1] * reach * h
+    dx, dy = rng.uniform(-0.4, 0.4) * w, rng.uniform(0.1, 0.5) * h
     layer = np.zeros((H, W), np.float32)
     x0, y0 = int(round(x + dx)), int(round(y + h - sh + dy))
     cx0, cy0, cx1, cy1 = max(x0, 0), max(y0, 0), min(x0 + w, W), min(y0 + sh, H)
@@ -481,9 +431,9 @@ def compose(background: np.ndarray, cutouts: list[Cutout], rng: np.random.Genera
         out_w, out_h = int(round(cfg.border * w)), int(round(cfg.border * h))
         x = int(rng.integers(-out_w, size - w + out_w + 1))
         y = int(rng.integers(-out_h, size - h + out_h + 1))
-        cut = relight(relit(cut, rng, cfg), rng, cfg)
+        cut = relight(cut, rng, cfg)
         if cfg.shadow and rng.random() < cfg.shadow:
-            cast_shadow(canvas, scaled_mask(cut.mask, scale), x, y, rng, cut.light)
+            cast_shadow(canvas, scaled_mask(cut.mask, scale), x, y, rng)
         blend = draw_blend(rng, cfg)
         masks.append((paste(canvas, cut, scale, x, y, blend), cut.mask.sum() * scale * scale, scale,
                       (x, y, x + w, y + h)))

@@ -48,7 +48,6 @@ class CheckConfig:
     lr: float = knob(3e-4, 0.0, 1e6)
     shared_lr_scale: float = knob(0.5, 0.0, 1e3)  # lr multiplier of the shared features (backbone, transformer)
     pose_lr_scale: float = knob(1.0, 0.0, 1e3)    # lr multiplier of the pose head
-    ema: float = knob(0.0, 0.0, 0.99999)          # decay of an average of the weights kept as the model (0: off)
     lr_min_ratio: float = knob(0.1, 0.0, 1.0)
     warmup_steps: int = knob(20, 0, 10**8)
     weight_decay: float = knob(1e-4, 0.0, 1e6)

@@ -117,9 +117,7 @@ def composite_items(pool: RenderPool, backgrounds: list[np.ndarray], n: int, rng
         cutouts: list[Cutout] = []
         views: list[np.ndarray] = []
         for i in rng.choice(sources, size=k, replace=len(sources) < k):
-            cut = cut_out(to_uint8(pool.rgb[i]), pool.rects[i], cc, alpha=pool.alpha[i],
-                          normals=None if pool.normals is None else pool.normals[i],
-                          albedo=None if pool.albedo is None else pool.albedo[i])
+            cut = cut_out(to_uint8(pool.rgb[i]), pool.rects[i], cc, alpha=pool.alpha[i])
             if cut is not None:
                 cutouts.append(cut)
                 views.append(pool.viewpoints[i])
@@ -193,22 +191,6 @@ def parameter_groups(model: DETRDR, cfg: CheckConfig) -> list[dict]:
             {"params": heads, "lr": cfg.lr}]
 
 
-class WeightAverage:
-    """An exponential moving average of a model's weights (`decay` a step)."""
-
-    def __init__(self, model: DETRDR, decay: float, state: dict | None = None):
-        self.decay = decay
-        self.state = {k: v.detach().clone() for k, v in (state or model.state_dict()).items()}
-
-    @torch.no_grad()
-    def update(self, model: DETRDR) -> None:
-        for k, v in model.state_dict().items():
-            if v.dtype.is_floating_point:
-                self.state[k].mul_(self.decay).add_(v.detach(), alpha=1.0 - self.decay)
-            else:
-                self.state[k].copy_(v)
-
-
 def init_fingerprint(model: DETRDR, tree_path: Path | None, backgrounds: list[np.ndarray] = (),
                      camera: tuple = ()) -> str:
     """What a resumed run must share with the checkpoint: the starting weights, the tree, the
@@ -232,11 +214,8 @@ def learn_config_of(init_state: dict) -> dict:
 def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[np.ndarray], checkpoint,
                 render_size: int, fov_deg: float, gamma_ref: float, tree_path=None, live_dir=None,
                 resume: bool = True, progress: bool = True, stop_at: int | None = None,
-                resume_finished: bool = True, rig_light=None) -> dict:
+                resume_finished: bool = True) -> dict:
     """Fine-tune the learn model; returns a summary (steps, loss terms, render share, seconds).
-
-    rig_light: the capture's light (`drwlc.nerf.relight.Light`), which relit composites
-    (`check.composite.relit`) divide out of the renders.
 
     resume_finished: continue (return) a checkpoint that has all `cfg.steps`; the stage passes
     False, so a forced re-run trains again (every process decides alike: nothing is deleted)."""
@@ -259,11 +238,9 @@ def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[n
                              cfg.EXECUTION, data="another learn model, NerfTree, backgrounds or camera",
                              announce=ctx.main, map_location=ctx.device, finished=resume_finished) if resume else None
         if state is not None:
-            # With an average, "model" is the average (what inference reads) and "train_model" the weights trained.
-            model.load_state_dict(state.get("train_model", state["model"]))
+            model.load_state_dict(state["model"])
             optimizer.load_state_dict(state["optimizer"])
             step = int(state["step"])
-        average = WeightAverage(model, cfg.ema, state.get("model") if state else None) if cfg.ema else None
         stop = min(cfg.steps, stop_at if stop_at is not None else cfg.steps)
         summary = {"step": step, "resumed_from": step}
         if step >= stop:
@@ -284,7 +261,7 @@ def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[n
 
         lo, hi = cfg.gamma_range
         pool = RenderPool(renderer, render_size, fov_deg, (lo * gamma_ref, hi * gamma_ref), cfg.pool_size,
-                          cfg.render_batch, cfg.seed, ctx.rank, rig=rig_light if cfg.composite.relit else None)
+                          cfg.render_batch, cfg.seed, ctx.rank)
         refreshes = max(0, math.ceil((cfg.R // ctx.world - cfg.pool_size) / cfg.render_batch))
         when = refresh_steps(cfg.steps, refreshes)
         pools = (state or {}).get("pools") or []
@@ -308,8 +285,6 @@ def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[n
                     "seconds": time.perf_counter() - started}
 
         def on_step(done: int) -> None:
-            if average is not None:
-                average.update(model)
             if done % cfg.checkpoint_every == 0 or done == stop:
                 pools = ctx.all_gather_object(pool.state_dict())  # every process, for its own pool
                 if not ctx.main:
@@ -320,8 +295,6 @@ def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[n
                     fingerprint, init_state.get("meta"), learn_config=learn_cfg,
                     learn_step=int(init_state.get("learn_step", init_state.get("step", 0))),
                     check={"rendered_views": pool.rendered * ctx.world}, pools=pools)
-                if average is not None:
-                    state["train_model"], state["model"] = state["model"], average.state
                 save_checkpoint(checkpoint, state)
 
         try:
@@ -347,13 +320,11 @@ def check_inputs(init_checkpoint, backgrounds_dir) -> None:
 
 
 def run_check(cfg: CheckConfig, model, nerf, watch, backgrounds, out, resume_dir, reports,
-              progress: bool = True, rig=None) -> dict | None:
+              progress: bool = True) -> dict | None:
     """The check stage: fine-tune the learn `model` with the NerfTree in `nerf` and the photos in
     `backgrounds` into `resume_dir`/model.pt, copy it to `out`/model.pt at the end and write
     `reports`/metrics.json (steps, loss terms, rendered views and the render share); returns
-    the metrics (None in the processes of a torchrun run other than the first). `rig`: the
-    capture's folder, whose light relit composites divide out (`drwlc.nerf.relight.rig_light`;
-    none: a uniform light)."""
+    the metrics (None in the processes of a torchrun run other than the first)."""
     from drwlc.nerf import load_renderer
     from drwlc.nerf.artifact import TREE_FILE
     from drwlc.watch import read_watch_meta
@@ -363,14 +334,11 @@ def run_check(cfg: CheckConfig, model, nerf, watch, backgrounds, out, resume_dir
     size = int(cfg.render_size or meta["size"])
     fov = float(cfg.fov_deg or meta["fov_deg"])
     renderer = load_renderer(nerf)
-    from drwlc.nerf.relight import UNIFORM, rig_light
-
-    light = rig_light(rig) if rig is not None else UNIFORM
     photos = load_backgrounds(list_images(backgrounds, "background folder"), size, cfg.composite.min_background_px)
     resume = Path(resume_dir) / "model.pt"
     summary = train_check(cfg, model, renderer, photos, resume, size, fov, float(meta["gamma"]),
                           tree_path=Path(nerf) / TREE_FILE, live_dir=Path(reports) / "live", progress=progress,
-                          resume_finished=False, rig_light=light)
+                          resume_finished=False)
     if int(os.environ.get("RANK", "0")) != 0:
         return None
     out = Path(out)

@@ -10,9 +10,7 @@ re-renders exactly that pool (the Rects were predicted by earlier weights: they 
 Each render keeps the two boxes the Checking stage needs: the object's box from the
 render's own opacity (alpha > 0.5), which matches renders to queries for the pose
 loss, and Rect, the box DETR-DR itself predicts on the render, which the composites cut
-the object out of (the paper's procedure). With the rig's light (`rig`), each render also keeps
-its normals, in the camera's frame, from its depth (`drwlc.nerf.relight.depth_normals`), and its
-albedo (the rig's shading divided out), for composites under other lights (`check.composite.relit`).
+the object out of (the paper's procedure).
 """
 
 from __future__ import annotations
@@ -46,18 +44,15 @@ def refresh_steps(steps: int, refreshes: int) -> set[int]:
 
 class RenderPool:
     """Renders of random viewpoints: rgb (N, S, S, 3) float, alpha (N, S, S), viewpoints (N, 3),
-    alpha boxes and Rect boxes [x, y, w, h] (N, 4; NaN where there is none), and with `rig`
-    (the capture's `drwlc.nerf.relight.Light`) camera-frame normals and albedo (N, S, S, 3)."""
+    alpha boxes and Rect boxes [x, y, w, h] (N, 4; NaN where there is none)."""
 
     def __init__(self, renderer, size: int, fov_deg: float, gamma_range: tuple[float, float],
-                 pool_size: int, render_batch: int, seed: int, rank: int = 0, rig=None):
+                 pool_size: int, render_batch: int, seed: int, rank: int = 0):
         self.renderer, self.size, self.fov_deg = renderer, int(size), float(fov_deg)
         self.gamma_range = gamma_range
         self.pool_size, self.render_batch = int(pool_size), int(render_batch)
         self.seed, self.rank = int(seed), int(rank)
-        self.rig = rig
         self.rgb = np.zeros((0, size, size, 3), np.float32)
-        self.normals = self.albedo = None if rig is None else np.zeros((0, size, size, 3), np.float32)
         self.alpha = np.zeros((0, size, size), np.float32)
         self.viewpoints = np.zeros((0, 3))
         self.boxes = np.zeros((0, 4))
@@ -75,28 +70,16 @@ class RenderPool:
         return int(self.viewpoints.shape[0])
 
     def _render(self, chunk: int, n: int) -> tuple:
-        """Chunk `chunk`'s n views: viewpoints (n, 3), rgb, alpha, alpha boxes, and with `rig`
-        (normals, albedo) (None without)."""
+        """Chunk `chunk`'s n views: viewpoints (n, 3), rgb, alpha and alpha boxes."""
         vp = draw_viewpoints(chunk_rng(self.seed, self.rank, chunk), n, *self.gamma_range)
         start = time.perf_counter()
         with torch.no_grad():
             out = self.renderer.render_viewpoints(vp, self.size, self.fov_deg, batch_size=n)
         rgb = out["rgb"].cpu().numpy().astype(np.float32)
         alpha = out["alpha"].cpu().numpy().astype(np.float32)
-        shading = None if self.rig is None else self._shading(vp, rgb, alpha, out["depth"].cpu().numpy())
         self.render_seconds += time.perf_counter() - start
         boxes = np.array([mask_to_box(a > 0.5) or [np.nan] * 4 for a in alpha], dtype=np.float64).reshape(n, 4)
-        return vp, rgb, alpha, boxes, shading
-
-    def _shading(self, vp, rgb, alpha, depth) -> tuple[np.ndarray, np.ndarray]:
-        """Camera-frame normals and albedo (n, S, S, 3) of renders on white from their depth."""
-        from drwlc.nerf.relight import albedo, depth_normals
-        from drwlc.poses import Intrinsics, viewpoint_to_c2w
-
-        c2w = np.asarray(viewpoint_to_c2w(vp[:, 0], vp[:, 1], vp[:, 2]), np.float64)
-        world = depth_normals(depth, alpha, c2w, Intrinsics.from_fov(self.size, self.fov_deg))
-        alb = albedo(rgb, alpha, world, self.rig).numpy().astype(np.float32)
-        return np.einsum("nhwi,nij->nhwj", world, c2w[:, :3, :3]).astype(np.float32), alb
+        return vp, rgb, alpha, boxes
 
     def prerender(self, n: int | None = None) -> None:
         """Render the next chunk now, for the next `render_chunk` to put in the pool without
@@ -110,7 +93,7 @@ class RenderPool:
         n = self.render_batch if n is None else n
         chunk = self.next_chunk
         ahead, self._ahead = self._ahead, None
-        vp, rgb, alpha, boxes, shading = ahead[2] if ahead is not None and ahead[:2] == (chunk, n) \
+        vp, rgb, alpha, boxes = ahead[2] if ahead is not None and ahead[:2] == (chunk, n) \
             else self._render(chunk, n)
         self.next_chunk += 1
         self.rendered += n
@@ -125,8 +108,6 @@ class RenderPool:
         sl = slice(at, at + n)
         self.rgb[sl], self.alpha[sl], self.viewpoints[sl] = rgb[:n], alpha[:n], vp[:n]
         self.boxes[sl], self.rects[sl] = boxes[:n], np.nan
-        if shading is not None:
-            self.normals[sl], self.albedo[sl] = shading[0][:n], shading[1][:n]
         self.slot_chunk[sl], self.slot_index[sl] = chunk, np.arange(n)
         self.chunk_sizes[chunk] = len(vp)
         self.chunk_sizes = {c: k for c, k in self.chunk_sizes.items() if c in set(self.slot_chunk.tolist())}
@@ -139,9 +120,6 @@ class RenderPool:
             return
         s = self.size
         self.rgb = np.concatenate([self.rgb, np.zeros((extra, s, s, 3), np.float32)])
-        if self.rig is not None:
-            self.normals = np.concatenate([self.normals, np.zeros((extra, s, s, 3), np.float32)])
-            self.albedo = np.concatenate([self.albedo, np.zeros((extra, s, s, 3), np.float32)])
         self.alpha = np.concatenate([self.alpha, np.zeros((extra, s, s), np.float32)])
         self.viewpoints = np.concatenate([self.viewpoints, np.zeros((extra, 3))])
         self.boxes = np.concatenate([self.boxes, np.full((extra, 4), np.nan)])
@@ -166,12 +144,10 @@ class RenderPool:
         self.slot_index = np.asarray(state["slot_index"], np.int64)
         self.chunk_sizes = {int(c): int(k) for c, k in state["chunk_sizes"].items()}
         for chunk, n in sorted(self.chunk_sizes.items()):
-            vp, rgb, alpha, boxes, shading = self._render(chunk, n)
+            vp, rgb, alpha, boxes = self._render(chunk, n)
             slots = np.nonzero(self.slot_chunk == chunk)[0]
             at = self.slot_index[slots]
             self.rgb[slots], self.alpha[slots], self.viewpoints[slots] = rgb[at], alpha[at], vp[at]
-            if shading is not None:
-                self.normals[slots], self.albedo[slots] = shading[0][at], shading[1][at]
             self.boxes[slots] = boxes[at]
         self.rects = np.asarray(state["rects"], np.float64).reshape(-1, 4)
         self.next_chunk, self.cursor = int(state["next_chunk"]), int(state["cursor"])

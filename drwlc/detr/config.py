@@ -86,14 +86,6 @@ class LossConfig:
     gamma: float = knob(2.0, 0.0, None)
     eos_coef: float = knob(0.1, 0.0, 1.0)   # weight of the "no object" class
     aux: bool = knob(True)                  # the loss on every decoder layer
-    # Share of the run's steps before the pose terms enter the loss; they then ramp in linearly
-    # over as many steps (`drwlc.training.schedule.delayed_ramp`). Detection first: an unlearnt pose
-    # head's gradient drowned the box and class gradients of the shared features on the Kuka.
-    pose_delay: float = knob(0.0, 0.0, 0.5)
-    # What the delay holds back: "loss" (the pose terms out of the sum, ramped in) or "features"
-    # (the pose head trains from the start on features the pose gradient does not reach, until
-    # the delay's end; `DETRDR.pose_feature_grad` 0).
-    pose_delay_mode: str = knob("loss", choices=("loss", "features"))
     # Scale of the pose gradient that reaches the shared layers (the pose head's own weights
     # train at full rate): the Kuka's unlearnable-at-first pose drowned its detection gradient.
     pose_feature_grad: float = knob(0.1, 0.0, 1.0)

@@ -15,8 +15,6 @@ weights 0, e.g. on composites whose pose is unknown) and pose-only training
 (detection weights 0) are the same loss with different weights. A target may carry
 ``pose_weight`` (n,) to switch the pose terms per object within a mixed batch.
 With ``aux`` the loss is added for every decoder layer (keys suffixed ``_0``, ``_1``...).
-``pose_scale`` (set by the training loop, 1 by default) multiplies the pose terms in the sum
-``loss`` only, so the terms as returned and logged stay comparable while it ramps in.
 Box and pose terms are averaged over the number of objects (across processes when
 running distributed), as in DETR.
 """
@@ -48,7 +46,6 @@ class SetCriterion(nn.Module):
         self.aux, self.gamma_ref = aux, gamma_ref
         # The model's pose code (`DETRDR.pose_code`); None: the regression.
         self.pose_code = pose_code if pose_code is not None else pose_codes.RegressPose(gamma_ref)
-        self.pose_scale = 1.0
         class_weight = torch.ones(num_classes + 1)
         class_weight[-1] = eos_coef
         self.register_buffer("class_weight", class_weight)
@@ -62,9 +59,7 @@ class SetCriterion(nn.Module):
         if self.aux:
             for i, aux_out in enumerate(outputs.get("aux_outputs", [])):
                 losses.update({f"{k}_{i}": v for k, v in self.layer_losses(aux_out, targets, num_boxes).items()})
-        scale = lambda key: self.pose_scale if key.split("_")[0] in POSE_TERMS else 1.0  # noqa: E731
-        losses["loss"] = (sum(v * scale(k) for k, v in losses.items()) if losses
-                          else outputs["pred_boxes"].sum() * 0)
+        losses["loss"] = sum(losses.values()) if losses else outputs["pred_boxes"].sum() * 0
         return losses
 
     def layer_losses(self, outputs: dict, targets: list[dict], num_boxes: float) -> dict:

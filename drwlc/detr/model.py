@@ -60,8 +60,7 @@ class DETRDR(nn.Module):
         self.class_head = nn.Linear(cfg.d_model, cfg.num_classes + 1)
         self.box_head = MLP(cfg.d_model, cfg.d_model, 4, 3)
         self.pose_head = MLP(cfg.d_model, cfg.d_model, self.pose_code.dim, 3)
-        # Training scales the pose gradient into the shared features (learn.loss.pose_feature_grad),
-        # or keeps it out for a while (0, learn.loss.pose_delay_mode: features).
+        # Training scales the pose gradient into the shared features (learn.loss.pose_feature_grad).
         self.pose_feature_grad = 1.0
         self.register_buffer("pixel_mean", torch.tensor([0.5, 0.5, 0.5]).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("pixel_std", torch.tensor([0.25, 0.25, 0.25]).view(1, 3, 1, 1), persistent=False)

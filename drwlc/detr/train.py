@@ -60,7 +60,7 @@ from drwlc.training.checkpoint import (clear_resume, discard_finished, json_fing
 from drwlc.training.dist import Context, to_device
 from drwlc.training.log import Logger
 from drwlc.training.prefetch import prefetch
-from drwlc.training.schedule import Schedule, delayed_ramp, ramp_to_one, released_ramp
+from drwlc.training.schedule import Schedule, ramp_to_one, released_ramp
 
 LOG_KEYS = ("loss",) + LOSS_TERMS
 
@@ -166,10 +166,6 @@ def train(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir=
                     gate["opened_at"] = at
                 feature_grad = released_ramp(at, cfg.steps, loss.pose_feature_grad, loss.pose_feature_grad_ramp,
                                              gate["opened_at"])
-            if loss.pose_delay_mode == "loss":
-                criterion.pose_scale = delayed_ramp(at, cfg.steps, loss.pose_delay)
-            elif at < loss.pose_delay * cfg.steps:
-                feature_grad = 0.0
             model.pose_feature_grad = feature_grad
 
         def on_step(done: int) -> None:

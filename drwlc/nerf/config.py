@@ -49,7 +49,6 @@ class NerfFitConfig:
     lr_grid: float = knob(0.03, 0.0, 10.0)
     lr_mlp: float = knob(0.01, 0.0, 10.0)
     lr_min_ratio: float = knob(0.1, 0.0, 1.0)  # exponential decay to lr x lr_min_ratio at the last step
-    tv_weight: float = knob(0.0, 0.0, 1e6)     # total variation of the finest grid
     appearance: bool = knob(True)              # per-image colour gains (exposure / white balance)
     log_every: int = knob(25, 1, 1000000)
     checkpoint_every: int = knob(200, 1, 10000000)

@@ -141,14 +141,3 @@ class GridField(nn.Module):
         sigma = density_activation(self.sigma_head(h)[:, 0])
         sh = self.color_head(F.relu(self.l2(h)))
         return sigma, sh
-
-    def total_variation(self, level: int = -1, samples: int = 4096) -> torch.Tensor:
-        """Mean squared difference of neighbouring vertices of one level's grid, on random cells."""
-        g = self.grids[level][0]
-        c, d, h, w = g.shape
-        iz = torch.randint(0, d - 1, (samples,))
-        iy = torch.randint(0, h - 1, (samples,))
-        ix = torch.randint(0, w - 1, (samples,))
-        v = g[:, iz, iy, ix]
-        return (((g[:, iz + 1, iy, ix] - v) ** 2).mean() + ((g[:, iz, iy + 1, ix] - v) ** 2).mean()
-                + ((g[:, iz, iy, ix + 1] - v) ** 2).mean())

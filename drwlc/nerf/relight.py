@@ -164,52 +164,6 @@ def relight(rgb, alpha, normals, light_dir, ambient: float = 0.6, diffuse: float
     return relight_with(rgb, alpha, normals, Light(light_dir, colour, ambient, diffuse), rig, background, max_albedo)
 
 
-def depth_normals(depth, alpha, c2w, intr) -> np.ndarray:
-    """World-frame unit normals (N, H, W, 3) from z-depth renders (N, H, W) of cameras c2w
-    (N, 4, 4), facing the camera; zero where alpha <= 0.5.
-
-    The cheap normal map, for relighting many small renders (Checking's composites): the
-    cross product of the back-projected surface's differences across the image, about a
-    millisecond a view where the tree's own normals (``normals=True``) take the torch path
-    (about 0.2 s a 128 px view), by `grid_normals`."""
-    from drwlc.nerf.rays import camera_directions
-
-    depth, alpha = np.asarray(depth, np.float64), np.asarray(alpha, np.float64)
-    c2w = np.asarray(c2w, np.float64).reshape(-1, 4, 4)
-    dirs = camera_directions(intr, dtype=torch.float64).numpy()                   # (H, W, 3), z = -1
-    points = np.einsum("nij,nhwj->nhwi", c2w[:, :3, :3], depth[..., None] * dirs[None]) + c2w[:, None, None, :3, 3]
-    return grid_normals(points, alpha > 0.5, c2w[:, None, None, :3, 3])
-
-
-def grid_normals(points, on, eye) -> np.ndarray:
-    """Unit normals (..., H, W, 3) of a surface sampled on an image grid: `points` (..., H, W, 3)
-    where `on` (..., H, W), each normal turned toward `eye` (broadcast against `points`); zero
-    off the surface. The cross product of the points' differences across the grid; a difference
-    reaching past the silhouette is taken on the other side (or left out), so the object's edge
-    does not tilt its normals."""
-    points, on = np.asarray(points, np.float64), np.asarray(on, bool)
-    rows, cols = points.ndim - 3, points.ndim - 2
-
-    def along(axis: int) -> np.ndarray:
-        fwd = np.zeros_like(points)
-        back = np.zeros_like(points)
-        ok_f, ok_b = np.zeros(on.shape, bool), np.zeros(on.shape, bool)
-        sl = lambda a, b: tuple(slice(a, b) if k == axis else slice(None) for k in range(on.ndim))  # noqa: E731
-        fwd[sl(0, -1)] = points[sl(1, None)] - points[sl(0, -1)]
-        ok_f[sl(0, -1)] = on[sl(1, None)] & on[sl(0, -1)]
-        back[sl(1, None)] = points[sl(1, None)] - points[sl(0, -1)]
-        ok_b[sl(1, None)] = on[sl(1, None)] & on[sl(0, -1)]
-        n_ok = (ok_f.astype(np.float64) + ok_b)[..., None]
-        return (fwd * ok_f[..., None] + back * ok_b[..., None]) / np.maximum(n_ok, 1.0)
-
-    du, dv = along(cols), along(rows)                # across columns (image right), rows (down)
-    n = np.cross(dv, du)
-    toward = eye - points                            # the surface's normal faces its camera
-    n *= np.where((n * toward).sum(-1, keepdims=True) < 0, -1.0, 1.0)
-    length = np.linalg.norm(n, axis=-1, keepdims=True)
-    return np.where(on[..., None] & (length > 1e-12), n / np.maximum(length, 1e-12), 0.0)
-
-
 # ---- the figure -------------------------------------------------------------------------
 # The three lights beside the rig's in reports/nerf_fit/relit.png: from the other side, low;
 # from straight above; a warm light from behind.

@@ -180,8 +180,6 @@ def fit(capture: Capture, cfg: NerfFitConfig, resume_dir: Path | None = None, pr
             pred = (pred * gain[img]).clamp(max=1.0)
         mse = F.mse_loss(pred, pixels[sel])
         loss = mse
-        if cfg.tv_weight > 0:
-            loss = loss + cfg.tv_weight * field.total_variation()
         optimiser_step(loss, opt, params, 0.0, {"loss": float(loss.detach())}, "nerf_fit", step + 1,
                        "nothing was written (lower nerf_fit.lr_grid / lr_mlp or check the capture images)")
         m = float(mse.detach())

@@ -18,7 +18,6 @@ class RefineConfig:
     rays: list = knob([300, 1600, 4000], items=(16, 100000))
     blur: list = knob([1.5, 1.0, 0.5], items=(0.0, 20.0))
     iterations: list = knob([6, 5, 2], items=(0, 200))
-    per_pivot: int | None = knob(None, 1, 64)  # fine samples a pivot interval in refinement's renders (null: the NeRF's)
     alternative_iterations: int = knob(4, 0, 200)  # first-level steps of the starts other than the detection's
     finalist_margin: float = knob(0.02, 0.0, 1.0)  # the best other starts go on if their score is within this of the detection's or above
     finalists: int = knob(1, 0, 16)                # other starts (best first-level score) that go on to the finer levels
@@ -41,48 +40,24 @@ class RefineConfig:
     template_step: list = knob([10.0, 10.0], items=(1.0, 90.0))
     template_size: int = knob(32, 8, 128)
     template_separation: float = knob(20.0, 0.0, 180.0)
-    template_rolls: list = knob([0.0], items=(-180.0, 180.0))  # the crop matched turned by each (degrees): a template start's roll
     # The match also about the box scaled by each of these and shifted by this share of its
     # larger side (a loose detector box in clutter; `drwlc.refine.templates.jittered_boxes`).
     template_box_scales: list = knob([0.87, 1.0, 1.15], items=(0.5, 2.0))
     template_box_shift: float = knob(0.1, 0.0, 0.5)
     template_box_start: bool = knob(True)  # a template start placed on the box it matched best (else the detection's)
-    template_finalists: int = knob(0, 0, 32)  # the best this many template starts go on to the finer levels, whatever their coarse score
-    template_weight: float = knob(0.0, 0.0, 10.0)  # the template match's score at a refined viewpoint, weighted by this, added to its score where starts compete
-    # Loss weights: colour (per-channel affine gain and offset fitted each step), image
-    # gradients (unchanged by the offset: edges and texture), and the silhouette against the
-    # crop's colour segmentation (object colours from inside the render, background from the band).
+    # Loss weights: colour (per-channel affine gain and offset fitted each step) and image
+    # gradients (unchanged by the offset: edges and texture).
     w_colour: float = knob(1.0, 0.0, 1e6)
     w_gradient: float = knob(1.0, 0.0, 1e6)
-    w_silhouette: float = knob(0.0, 0.0, 1e6)
-    # Region term: along the render's contour, its blurred silhouette against the test image's
-    # colour posterior, object and background statistics from the band at the current pose.
-    w_region: float = knob(0.0, 0.0, 1e6)
-    region_band: float = knob(2.0, 0.5, 50.0)  # the band's half-width scale in grid cells (a Gaussian's sigma)
     roll_prior: float = knob(0.1, 0.0, 1e6)  # weight of the prior that the view is not rolled (per rad^2)
-    # The prior's weight times `drwlc.poses.pole_closeness` to this power (0: the same everywhere):
-    # only near the top view do roll and theta look alike; elsewhere the image shows the roll.
-    roll_prior_power: float = knob(0.0, 0.0, 100.0)
-    roll_prior_fine: float = knob(1.0, 0.0, 1.0)  # the prior's weight on the levels after the first, times this (0: free there)
     # On the last level, the prior's weight also times the pose's pole closeness to this power
     # (0: as on the levels before): held near the top view only, where roll and theta look
     # alike; elsewhere a rolled camera's image says its roll (`Refiner.finer_levels`).
     roll_prior_last_power: float = knob(8.0, 0.0, 100.0)
     huber: float = knob(1.0, 1e-6, 10.0)      # residuals beyond this (colour units) count linearly
-    # Robustness (drwlc.refine.robust): the M-estimator of every term, its scale (0: `huber`, fixed;
-    # else this x the term's robust scale, 1.4826 x median |r| at the pose the colour model is
-    # fitted at), the occlusion mask (pixels on the render farther than this many robust scales
-    # from the object's model and from the background's leave the colour and gradient terms; 0: off),
-    # and the score that picks starts and keeps or drops a refinement: ncc (raw colour) or robust
+    # The score that picks starts and keeps or drops a refinement: ncc (raw colour) or robust
     # (region agreement with the crop's own colour statistics and edge-orientation agreement, in
-    # shares 1 - score_edge_share and score_edge_share).
-    light_ramp: bool = knob(False)  # the colour gain varies linearly across the crop (a light from one side)
-    # The colour gain an ambient plus a directional light on the render's surface normals (from
-    # its depth on the crop's grid, `Refiner.surface_normals`), fitted in closed form each step.
-    light_normals: bool = knob(False)
-    m_estimator: str = knob("huber", choices=("huber", "cauchy", "tukey"))
-    robust_scale: float = knob(0.0, 0.0, 100.0)
-    occlusion: float = knob(0.0, 0.0, 100.0)
+    # shares 1 - score_edge_share and score_edge_share; drwlc.refine.robust).
     score: str = knob("robust", choices=("ncc", "robust"))
     score_edge_share: float = knob(0.5, 0.0, 1.0)
     min_gain: float = knob(0.0, -1.0, 1.0)    # keep the refined pose only if its score beats the start by this

@@ -29,20 +29,18 @@ raw colour's normalised cross-correlation.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from drwlc.boxes import mask_to_box
 from drwlc.camera import detection_Rt
-from drwlc.nerf.relight import grid_normals
 from drwlc.poses import (Intrinsics, Rt_to_pose, camera_position, pole_closeness, pose_to_Rt, roll_of,
                          rotation_error_deg, wrap_theta)
 from drwlc.refine.config import RefineConfig
 from drwlc.refine.crop import Crop, anchor_at_box, crop_bounds, crop_level, object_rays, step
 from drwlc.refine.loss import Evaluation, blur, evaluate
-from drwlc.refine.robust import choice_features
 
 BLACK = (0.0, 0.0, 0.0)  # renders on black are premultiplied: colour x opacity
 SAME_POSE_DEG = 3.0      # coarse-level poses this close in rotation are one finalist
@@ -76,13 +74,10 @@ class Refined:
                 **({"template_hypotheses": self.templates} if self.templates else {})}
 
 
-def detection_pose(det: dict, intr: Intrinsics, box=None, roll: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+def detection_pose(det: dict, intr: Intrinsics, box=None) -> tuple[np.ndarray, np.ndarray]:
     """(R, t) of a detection's (theta, phi, gamma) seen at the centre of its box (or `box`),
-    rolled by `roll` degrees (0: `drwlc.camera.detection_Rt`)."""
-    if not roll:
-        return detection_Rt(det if box is None else {**det, "bbox": box}, intr)
-    x, y, w, h = (float(b) for b in (det["bbox"] if box is None else box))
-    return pose_to_Rt(float(det["theta"]), float(det["phi"]), float(det["gamma"]), roll, x + w / 2, y + h / 2, intr)
+    no roll (`drwlc.camera.detection_Rt`)."""
+    return detection_Rt(det if box is None else {**det, "bbox": box}, intr)
 
 
 def start_viewpoints(det: dict, others: list[dict], cfg: RefineConfig) -> list[tuple[str, dict, list | None]]:
@@ -115,7 +110,7 @@ def template_starts(det: dict, matched: list[dict], cfg: RefineConfig, others: l
 def starts(det: dict, others: list[dict], intr: Intrinsics, cfg: RefineConfig,
            templates: list[dict] = ()) -> list[tuple[str, np.ndarray, np.ndarray, list]]:
     """(name, R, t, box) of the starting poses, the detection's first, each with the box it is
-    aligned to (`Refiner.align_to_box`); `templates` are viewpoints ({theta, phi, roll, box}) of
+    aligned to (`Refiner.align_to_box`); `templates` are viewpoints ({theta, phi, box}) of
     the template match (`template_starts`), on the box they matched best with
     `template_box_start`, else on the detection's."""
     out = [(name, *detection_pose(view, intr, box=box), det["bbox"])
@@ -123,24 +118,15 @@ def starts(det: dict, others: list[dict], intr: Intrinsics, cfg: RefineConfig,
     for k, view in enumerate(templates):
         box = view.get("box") if cfg.template_box_start and view.get("box") is not None else det["bbox"]
         out.append((f"template {k + 1}", *detection_pose({**det, "theta": view["theta"], "phi": view["phi"]}, intr,
-                                                          box=box, roll=view.get("roll", 0.0)), box))
+                                                          box=box), box))
     return out
 
 
 class Refiner:
     """Refines detections with one renderer (a `drwlc.nerf.render.Renderer` of the NerfTree)."""
 
-    def __init__(self, renderer, cfg: RefineConfig, record: bool = False):
-        """`record`: each candidate also records `choice_features` and the template match at its
-        viewpoint (benchmarks/refine.py --record, for benchmarks/refine_choice.py; a few ms a
-        candidate that evaluate and detect do not spend)."""
-        if cfg.per_pivot is not None and cfg.per_pivot != renderer.sampling.per_pivot:
-            # Fewer fine samples: alignment needs the surface, not the last decibel of colour.
-            from drwlc.nerf.render import Renderer
-
-            renderer = Renderer(renderer.field, renderer.occupancy, replace(renderer.sampling, per_pivot=cfg.per_pivot),
-                                renderer.background)
-        self.renderer, self.cfg, self.record = renderer, cfg, record
+    def __init__(self, renderer, cfg: RefineConfig):
+        self.renderer, self.cfg = renderer, cfg
         self.templates = None
         if cfg.template_starts:
             from drwlc.refine.templates import TemplateBank
@@ -163,34 +149,17 @@ class Refiner:
                  model=None) -> Evaluation:
         rgb, alpha, j_rgb, j_alpha = self.render(r, t, crop, intr, jacobian)
         image = crop.image.reshape(-1, 3)
-        normals = self.surface_normals(r, t, crop, intr) if self.cfg.light_normals and model is None else None
         return evaluate(image, blur(image, crop.shape, sigma), rgb, alpha, j_rgb, j_alpha, crop.shape,
-                        crop.ring.reshape(-1), sigma, self.cfg, model, normals)
-
-    def surface_normals(self, r, t, crop: Crop, intr: Intrinsics) -> np.ndarray:
-        """The render's unit surface normals at the crop's pixels (N, 3), in the camera's frame
-        (the frame a test image's light stays in while the pose moves), zero off the object:
-        the surface from a forward render's depth on the crop's grid (`grid_normals`), about
-        the cost of one render, where the tree's own normals take the torch path."""
-        o, d, d_o, d_d = object_rays(r, t, crop, intr)
-        o, _ = anchor_at_box(o, d, d_o, d_d, self.box, self.lead)
-        out = self.renderer.render_rays(torch.from_numpy(o).float(), torch.from_numpy(d).float(), BLACK)
-        depth, alpha = out["depth"].numpy().astype(np.float64), out["alpha"].numpy().astype(np.float64)
-        points = (o + depth[:, None] * d).reshape(*crop.shape, 3)
-        n = grid_normals(points, alpha.reshape(crop.shape) > 0.5, -r.T @ t).reshape(-1, 3)
-        return n @ r.T  # object frame -> camera: R n, a row each
+                        crop.ring.reshape(-1), sigma, self.cfg, model)
 
     def roll_prior(self, r, t, intr: Intrinsics, upright: float = 1.0):
         """(cost, gradient (6,), Gauss-Newton matrix (6, 6)) of the prior that the image is not
         rolled about the ray to the object: the detector learnt upright views, and near the top
         view a roll and a turn of theta look alike, so the images alone leave them loose. Its
-        weight times `upright`: 0 for a start the template match found rolled,
-        `roll_prior_fine` on the levels after the first."""
+        weight times `upright` (on the last level, `Refiner.finer_levels`)."""
         w = self.cfg.roll_prior * float(upright)
         if not w:
             return 0.0, np.zeros(6), np.zeros((6, 6))
-        if self.cfg.roll_prior_power:  # held where roll and theta look alike: near the top view
-            w *= pole_closeness(r, t) ** self.cfg.roll_prior_power
         roll, d_roll = roll_of(r, t)
         jac = np.concatenate([d_roll, np.zeros(3)])  # the ray's own turn with t is left out: it is small
         return 0.5 * w * roll * roll, w * roll * jac, w * np.outer(jac, jac)
@@ -218,17 +187,17 @@ class Refiner:
                 lam *= 4.0
         return r, t, cur
 
-    def finer_levels(self, r, t, ev: Evaluation, crops: list, intr: Intrinsics, upright: float = 1.0):
+    def finer_levels(self, r, t, ev: Evaluation, crops: list, intr: Intrinsics):
         """The levels after the first (`crops` theirs, coarse to fine) from (R, t) and the first
-        level's evaluation `ev`: (R, t, the last level's evaluation). The roll prior's weight is
-        `upright` x `roll_prior_fine`, and on the last level also x the pose's pole closeness to
-        `roll_prior_last_power`: by then the pose is near its end and the image can say its
-        roll (the test images' cameras are rolled a few degrees, and the prior pulls them
-        upright), except near the top view, where a roll and a turn of theta look alike."""
+        level's evaluation `ev`: (R, t, the last level's evaluation). On the last level the roll
+        prior's weight is times the pose's pole closeness to `roll_prior_last_power`: by then the
+        pose is near its end and the image can say its roll (the test images' cameras are rolled
+        a few degrees, and the prior pulls them upright), except near the top view, where a roll
+        and a turn of theta look alike."""
         cfg = self.cfg
         levels = list(zip(crops, cfg.blur[1:], cfg.iterations[1:]))
         for k, (crop, sigma, iterations) in enumerate(levels):
-            weight = upright * cfg.roll_prior_fine
+            weight = 1.0
             if k == len(levels) - 1 and cfg.roll_prior_last_power:
                 weight *= pole_closeness(r, t) ** cfg.roll_prior_last_power
             r, t, ev = self.level(r, t, crop, intr, sigma, iterations, weight)
@@ -256,22 +225,14 @@ class Refiner:
                           pose["u"] + du, pose["v"] + dv, intr)
 
     def template_match(self, image: np.ndarray, det: dict, scored=None) -> list[dict]:
-        """The template match's best viewpoints [{theta, phi, roll, match}] for a detection, best
+        """The template match's best viewpoints [{theta, phi, match, box}] for a detection, best
         first, at least five (evaluate's top-K recall), or none without templates; `scored`: the
         crop's `TemplateBank.match`, when already computed."""
         if self.templates is None:
             return []
         cfg = self.cfg
         return self.templates.hypotheses(image, det["bbox"], max(cfg.template_starts + 1, 5), cfg.template_separation,
-                                         cfg.template_rolls, scored, cfg.template_box_scales, cfg.template_box_shift)
-
-    def template_agreement(self, match_scores, r, t, intr: Intrinsics, weighted: bool = True) -> float:
-        """The template match's score (`TemplateBank.match`) of the template nearest the pose's
-        viewpoint; 0 without (or, `weighted`, when `template_weight` is 0)."""
-        if match_scores is None or (weighted and not self.cfg.template_weight):
-            return 0.0
-        pose = Rt_to_pose(r, t, intr)
-        return float(match_scores[self.templates.nearest(pose["theta"], pose["phi"])])
+                                         scored, cfg.template_box_scales, cfg.template_box_shift)
 
     def refine(self, image: np.ndarray, det: dict, intr: Intrinsics, others: list[dict] = ()) -> Refined | None:
         """Refine one detection in a float image (H, W, 3) in [0, 1]; None when its box leaves no crop."""
@@ -281,21 +242,17 @@ class Refiner:
         if bounds is None:
             return None
         crops = [crop_level(image, bounds, n, det["bbox"]) for n in cfg.rays]
-        scored = self.templates.match(image, det["bbox"], cfg.template_rolls, cfg.template_box_scales,
+        scored = self.templates.match(image, det["bbox"], cfg.template_box_scales,
                                       cfg.template_box_shift) if self.templates else None
         matched = self.template_match(image, det, scored)
-        match_scores = None if scored is None else scored[0]
         views = template_starts(det, matched, cfg, list(others))
         first = starts(det, list(others), intr, cfg, views)
-        trusted = {f"template {k + 1}" for k in range(cfg.template_finalists)}
-        # A template start found rolled has the image's word for it: no prior holds it upright.
-        rolled = {f"template {k + 1}" for k, v in enumerate(views) if v.get("roll", 0.0)}
         if cfg.align_box:
             first = [(name, *self.align_to_box(r, t, box, crops[0], intr)) for name, r, t, box in first]
         else:
             first = [(name, r, t) for name, r, t, _ in first]
         coarse = [(name, *self.level(r, t, crops[0], intr, cfg.blur[0],
-                                     cfg.iterations[0] if k == 0 else cfg.alternative_iterations, name not in rolled))
+                                     cfg.iterations[0] if k == 0 else cfg.alternative_iterations))
                   for k, (name, r, t) in enumerate(first)]
         # A start whose coarse level ended on the detection's own pose adds only time from here.
         coarse = coarse[:1] + [c for c in coarse[1:] if rotation_error_deg(c[1], coarse[0][1]) > SAME_POSE_DEG]
@@ -303,20 +260,15 @@ class Refiner:
         # look-alike can win on the coarse level and lose once the details show.
         finalists = coarse[:1] + [c for c in sorted(coarse[1:], key=lambda c: -c[3].score)[:cfg.finalists]
                                   if c[3].score >= coarse[0][3].score - cfg.finalist_margin]
-        # The template match's best go on whatever their coarse score: it ranks a viewpoint by the
-        # whole crop, where a coarse level a few steps from a start is often still off.
-        finalists += [c for c in coarse if c[0] in trusted and all(c[0] != f[0] for f in finalists)]
         best, candidates = None, []
         for name, r, t, ev in finalists:
-            r, t, ev = self.finer_levels(r, t, ev, crops[1:], intr, float(name not in rolled))
-            candidates.append(self.candidate(name, r, t, ev, crops[-1], intr, match_scores))
+            r, t, ev = self.finer_levels(r, t, ev, crops[1:], intr)
+            candidates.append(self.candidate(name, r, t, ev, intr))
             # Another start replaces the detection's only by `switch_margin`: front / back
-            # look-alikes score alike, and the detector is right more often than not. With
-            # `template_weight` the template match's say on the refined viewpoint counts too.
-            ranked = ev.score + cfg.template_weight * self.template_agreement(match_scores, r, t, intr)
-            if best is None or ranked > best[4] + cfg.switch_margin:
-                best = (name, r, t, ev, ranked)
-        name, r, t, ev, _ = best
+            # look-alikes score alike, and the detector is right more often than not.
+            if best is None or ev.score > best[3].score + cfg.switch_margin:
+                best = (name, r, t, ev)
+        name, r, t, ev = best
         r0, t0 = detection_pose(det, intr)  # the unrefined pose, before any alignment
         start_ev = self.evaluate(r0, t0, crops[-1], intr, cfg.blur[-1], jacobian=False)
         start_score, end_score = start_ev.score, ev.score
@@ -326,7 +278,7 @@ class Refiner:
         box = self.silhouette_box(r, t, intr, det["bbox"]) if keep and cfg.refit_box else None
         return Refined(r, t, Rt_to_pose(r, t, intr), keep, end_score if keep else start_score, start_score,
                        name if keep else "detection", time.perf_counter() - started,
-                       {"start": self.candidate("unrefined", r0, t0, start_ev, crops[-1], intr, match_scores),
+                       {"start": self.candidate("unrefined", r0, t0, start_ev, intr),
                         "end": ev.scores, "candidates": candidates}, matched, box)
 
     def silhouette_box(self, r, t, intr: Intrinsics, box) -> list | None:
@@ -343,20 +295,13 @@ class Refiner:
         found = mask_to_box(alpha.numpy().reshape(uu.shape) > 0.5)
         return None if found is None else [found[0] + x0, found[1] + y0, found[2], found[3]]
 
-    def candidate(self, name: str, r, t, ev: Evaluation, crop: Crop, intr: Intrinsics, match_scores) -> dict:
+    @staticmethod
+    def candidate(name: str, r, t, ev: Evaluation, intr: Intrinsics) -> dict:
         """A refined candidate as the result records it: its start, pose (theta, phi, R, t) and every
-        score at the finest level, and with `record` its `choice_features` and the template
-        match's score at its viewpoint: what another choice rule can be tried on offline
-        (benchmarks/refine_choice.py)."""
+        score at the finest level."""
         pose = Rt_to_pose(r, t, intr)
-        out = {"start": name, "theta": float(pose["theta"]), "phi": float(pose["phi"]),
-               "R": np.round(r, 6).reshape(-1).tolist(), "t": np.round(t, 6).tolist(), **ev.scores}
-        if self.record:
-            image = crop.image.reshape(-1, 3)
-            modelled = ev.model.gain * ev.rgb + ev.model.offset * ev.alpha[:, None]
-            out.update(choice_features(image, modelled, ev.alpha, crop.ring.reshape(-1), crop.shape),
-                       template=self.template_agreement(match_scores, r, t, intr, weighted=False))
-        return out
+        return {"start": name, "theta": float(pose["theta"]), "phi": float(pose["phi"]),
+                "R": np.round(r, 6).reshape(-1).tolist(), "t": np.round(t, 6).tolist(), **ev.scores}
 
 
     def refine_image_results(self, image: np.ndarray, results: list[dict], intr: Intrinsics) -> list[dict]:

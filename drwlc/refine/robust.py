@@ -1,5 +1,5 @@
-"""Robust pieces of refinement: M-estimator weights, the occlusion mask, and the score that
-chooses among starts and decides whether a refined pose is kept.
+"""Robust pieces of refinement: the Huber M-estimator, and the score that chooses among starts
+and decides whether a refined pose is kept.
 
 Raw-colour agreement (the normalised cross-correlation of crop and modelled image) rewards a
 pose for explaining a shadow, an occluder or a lamp's gradient across the floor; it is the
@@ -27,7 +27,6 @@ import numpy as np
 
 HIST_BINS = 8  # per channel
 LUMA = np.array([0.299, 0.587, 0.114])
-MAD_TO_SIGMA = 1.4826  # a normal distribution's sigma from its median absolute deviation
 
 
 def colour_index(image: np.ndarray) -> np.ndarray:
@@ -84,94 +83,16 @@ def robust_score(image: np.ndarray, rendered: np.ndarray, alpha: np.ndarray, rin
     return (1.0 - edge_share) * region + edge_share * edges
 
 
-def robust_scale(r: np.ndarray, floor: float = 1e-3) -> float:
-    """A residual's scale that outliers do not move: 1.4826 x its median absolute value."""
-    return max(MAD_TO_SIGMA * float(np.median(np.abs(r))) if r.size else 0.0, floor)
-
-
-def m_weights(r: np.ndarray, k: float, kind: str) -> np.ndarray:
-    """Iteratively-reweighted-least-squares weights w(r) of the M-estimator `kind` at scale k."""
+def m_weights(r: np.ndarray, k: float) -> np.ndarray:
+    """Iteratively-reweighted-least-squares weights w(r) of the Huber M-estimator at scale k."""
     a = np.abs(r) / k
-    if kind == "cauchy":
-        return 1.0 / (1.0 + a * a)
-    if kind == "tukey":
-        return np.where(a < 1.0, (1.0 - a * a) ** 2, 0.0)
-    return np.where(a <= 1.0, 1.0, 1.0 / np.maximum(a, 1e-12))  # huber
+    return np.where(a <= 1.0, 1.0, 1.0 / np.maximum(a, 1e-12))
 
 
-def m_cost(r: np.ndarray, k: float, kind: str) -> float:
-    """The mean M-estimator cost rho(r) of `kind` at scale k (rho ~ r^2 / 2 near 0)."""
+def m_cost(r: np.ndarray, k: float) -> float:
+    """The mean Huber cost rho(r) at scale k (rho ~ r^2 / 2 near 0, linear beyond k)."""
     if r.size == 0:
         return 0.0
     a = np.abs(r) / k
-    if kind == "cauchy":
-        rho = 0.5 * np.log1p(a * a)
-    elif kind == "tukey":
-        rho = np.where(a < 1.0, (1.0 - (1.0 - a * a) ** 3) / 6.0, 1.0 / 6.0)
-    else:
-        rho = np.where(a <= 1.0, 0.5 * a * a, a - 0.5)
+    rho = np.where(a <= 1.0, 0.5 * a * a, a - 0.5)
     return float(k * k * np.mean(rho))
-
-
-def occlusion_mask(image: np.ndarray, modelled: np.ndarray, background: np.ndarray, alpha: np.ndarray,
-                   threshold: float) -> np.ndarray:
-    """Pixels (N,) bool that neither the object's model nor the background explains: on the
-    render (A > 0.5), colour farther than `threshold` scales from the modelled image's
-    (`modelled` (N, 3): the object over the background by its opacity) and from the
-    background's (an occluder in front, a shadow or a highlight the model lacks). The scale is
-    the median norm of the render's own colour residuals, so the mask follows each image's noise
-    and light; at most half the render is masked (beyond that the pose is wrong, not occluded).
-    """
-    on = alpha > 0.5
-    if threshold <= 0 or on.sum() < 8:
-        return np.zeros(alpha.shape, bool)
-    e_object = np.linalg.norm(image - modelled, axis=1)
-    e_background = np.linalg.norm(image - background, axis=1)
-    k = threshold * max(float(np.median(e_object[on])), 0.02)  # a norm's median: already a scale
-    out = on & (e_object > k) & (e_background > k)
-    if out.sum() > 0.5 * on.sum():  # then the model is wrong here, not occluded: mask the worst half only
-        cut = np.quantile(e_object[on], 0.5)
-        out &= e_object > cut
-    return out
-
-
-CENSUS_OFFSETS = ((0, 1), (1, 0), (1, 1), (1, -1), (0, 2), (2, 0))  # (dy, dx) grid cells: each pair once
-
-
-def census_agreement(image: np.ndarray, rendered: np.ndarray, alpha: np.ndarray, shape) -> float:
-    """The soft census transform's agreement of crop and render inside the silhouette, in [-1, 1].
-
-    For each pixel pair (p, p + offset) both well inside the render (A > 0.9, so the
-    silhouette's own edge against black does not count), tanh of the luminance difference
-    over the crop's (or the render's) median absolute difference: the order of the two
-    brightnesses, softly. The score is the render-confidence-weighted mean of the products:
-    a monotone change of the image's light leaves it alone, a shadow across the object moves
-    only the pairs it crosses, and the front of an object against its back disagree where
-    their markings differ (a silhouette and a colour histogram are alike for both). 0 where
-    the render has no texture."""
-    gh, gw = shape
-    li, lr = (image @ LUMA).reshape(gh, gw), (rendered @ LUMA).reshape(gh, gw)
-    inside = (alpha > 0.9).reshape(gh, gw)
-    di, dr, both = [], [], []
-    for dy, dx in CENSUS_OFFSETS:
-        a = (slice(0, gh - dy), slice(max(0, -dx), gw - max(0, dx)))
-        b = (slice(dy, gh), slice(max(0, dx), gw + min(0, dx)))
-        di.append((li[b] - li[a]).ravel())
-        dr.append((lr[b] - lr[a]).ravel())
-        both.append((inside[a] & inside[b]).ravel())
-    di, dr, both = np.concatenate(di), np.concatenate(dr), np.concatenate(both)
-    if both.sum() < 8:
-        return 0.0
-    di, dr = di[both], dr[both]
-    si = np.tanh(di / max(float(np.median(np.abs(di))), 1e-3))
-    sr = np.tanh(dr / max(float(np.median(np.abs(dr))), 1e-3))
-    w = np.abs(sr)
-    return float((w * si * sr).sum() / max(float(w.sum()), 1e-9))
-
-
-def choice_features(image: np.ndarray, rendered: np.ndarray, alpha: np.ndarray, ring: np.ndarray, shape) -> dict:
-    """What a candidate's choice can be read from, beside its score: the robust score's two
-    parts (`region`, `edges`) and the soft census inside the silhouette (`census`)."""
-    region = region_agreement(alpha, colour_posterior(image, ~ring, ring)) if ring.any() and (~ring).any() else 0.0
-    return {"region": region, "edges": edge_agreement(image, rendered, shape),
-            "census": census_agreement(image, rendered, alpha, shape)}

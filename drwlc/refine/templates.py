@@ -34,37 +34,20 @@ TEMPLATE_FOV_DEG = 30.0
 TEMPLATE_FILL = 0.8       # the object's bounding sphere, as a share of the render's half-width
 
 
-def square_crop(image: np.ndarray, box, size: int, roll_deg: float = 0.0) -> np.ndarray:
+def square_crop(image: np.ndarray, box, size: int) -> np.ndarray:
     """The square of side max(w, h) centred on `box` (x, y, w, h in pixels) of a float image
-    (H, W, C), turned by `roll_deg` about the box centre (clockwise on screen, as a pose's roll
-    turns the object, `drwlc.poses.pose_to_Rt`: an object rolled by it comes out upright), edges
-    replicated where it leaves the image, resampled to (size, size, C)."""
+    (H, W, C), edges replicated where it leaves the image, resampled to (size, size, C)."""
     x, y, w, h = (float(b) for b in box)
-    side = max(unrolled_side(w, h, roll_deg), 1.0)
-    scale = side / size
-    a = np.radians(roll_deg)
-    rot = scale * np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
-    # dst pixel centre p (from the square's centre) samples src (continuous) c + rot @ p; pixel
+    scale = max(w, h, 1.0) / size
+    # dst pixel centre p (from the square's centre) samples src (continuous) c + scale p; pixel
     # indices sit 0.5 below continuous coordinates on both sides.
     centre = np.array([x + w / 2, y + h / 2])
-    offset = centre - 0.5 + rot @ np.full(2, 0.5 - size / 2)
+    offset = centre - 0.5 + scale * np.full(2, 0.5 - size / 2)
     src = cv2.GaussianBlur(image, (0, 0), 0.5 * scale) if scale > 1.5 else image
-    m = np.concatenate([rot, offset[:, None]], 1)
+    m = np.array([[scale, 0.0, offset[0]], [0.0, scale, offset[1]]])
     out = cv2.warpAffine(src.astype(np.float32), m, (size, size), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                          borderMode=cv2.BORDER_REPLICATE)
     return out.reshape(size, size, -1)
-
-
-def unrolled_side(w: float, h: float, roll_deg: float) -> float:
-    """The larger side of the box an object rolled by `roll_deg` had before the roll, from its
-    box now (w, h): a rectangle w' x h' turned by a fills |cos a| w' + |sin a| h' across; near
-    45 degrees, where that cannot be undone, the square's answer."""
-    c, s = abs(np.cos(np.radians(roll_deg))), abs(np.sin(np.radians(roll_deg)))
-    if abs(c * c - s * s) > 0.3:
-        side = max((c * w - s * h) / (c * c - s * s), (c * h - s * w) / (c * c - s * s))
-    else:
-        side = max(w, h) / (c + s)
-    return float(np.clip(side, 0.5 * max(w, h), max(w, h)))
 
 
 def features(crop: np.ndarray) -> np.ndarray:
@@ -134,10 +117,10 @@ class TemplateBank:
                 centred.append((c / spread).reshape(-1))
         return cls(np.array(views, np.float64), np.array(weights, np.float32), np.array(centred, np.float32), size)
 
-    def scores(self, image: np.ndarray, box, roll_deg: float = 0.0) -> np.ndarray:
+    def scores(self, image: np.ndarray, box) -> np.ndarray:
         """Normalised cross-correlation (N,) in [-1, 1] of every template with the crop of a float
-        image (H, W, 3) about `box`, turned by `roll_deg` (`square_crop`), over each template's silhouette."""
-        f = features(square_crop(image.astype(np.float32), box, self.size, roll_deg))  # (P, F)
+        image (H, W, 3) about `box` (`square_crop`), over each template's silhouette."""
+        f = features(square_crop(image.astype(np.float32), box, self.size))  # (P, F)
         mean = self.weights @ f                                                         # (N, F)
         spread = np.sqrt(np.maximum(self.weights @ (f * f).sum(-1) - (mean * mean).sum(-1), 1e-12))
         return (self.centred @ f.reshape(-1)) / spread
@@ -146,24 +129,20 @@ class TemplateBank:
         """The index of the template whose viewing direction is nearest (theta, phi) degrees."""
         return int(np.argmax(_view_directions(self.viewpoints) @ camera_position(theta, phi, 1.0)))
 
-    def match(self, image: np.ndarray, box, rolls=(0.0,), scales=(1.0,), shift: float = 0.0
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Every template's best score (N,) over the crop turned by each of `rolls` (degrees) about
-        each of the `jittered_boxes` of `box`, and the roll (N,) and box (N, 4) it had there."""
-        boxes = np.asarray(jittered_boxes(box, scales, shift), np.float64)                  # (B, 4)
-        s = np.stack([[self.scores(image, b, r) for b in boxes] for r in rolls])           # (R, B, N)
-        flat = s.reshape(-1, s.shape[-1])
-        best = flat.argmax(0)                                                               # (N,)
-        return flat.max(0), np.asarray(rolls, np.float64)[best // len(boxes)], boxes[best % len(boxes)]
+    def match(self, image: np.ndarray, box, scales=(1.0,), shift: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """Every template's best score (N,) over the crop about each of the `jittered_boxes` of
+        `box`, and the box (N, 4) it had there."""
+        boxes = np.asarray(jittered_boxes(box, scales, shift), np.float64)  # (B, 4)
+        s = np.stack([self.scores(image, b) for b in boxes])               # (B, N)
+        return s.max(0), boxes[s.argmax(0)]
 
-    def hypotheses(self, image: np.ndarray, box, k: int, separation_deg: float, rolls=(0.0,),
-                   scored=None, scales=(1.0,), shift: float = 0.0) -> list[dict]:
-        """The `k` best viewpoints [{theta, phi, roll, match, box}] for the object in `box`, best first,
+    def hypotheses(self, image: np.ndarray, box, k: int, separation_deg: float, scored=None, scales=(1.0,),
+                   shift: float = 0.0) -> list[dict]:
+        """The `k` best viewpoints [{theta, phi, match, box}] for the object in `box`, best first,
         each more than `separation_deg` of viewing direction from those before it; the crop is
-        matched turned by each of `rolls` (degrees) about each of the boxes `jittered_boxes`
-        makes with `scales` and `shift`, and a template keeps its best roll and box (`match`, or
-        `scored`, its result when already computed)."""
-        s, roll, boxes = self.match(image, box, rolls, scales, shift) if scored is None else scored
+        matched about each of the boxes `jittered_boxes` makes with `scales` and `shift`, and a
+        template keeps its best box (`match`, or `scored`, its result when already computed)."""
+        s, boxes = self.match(image, box, scales, shift) if scored is None else scored
         dirs = _view_directions(self.viewpoints)
         cos_sep = np.cos(np.radians(separation_deg))
         out, taken = [], []
@@ -174,5 +153,5 @@ class TemplateBank:
                 continue
             taken.append(i)
             out.append({"theta": float(self.viewpoints[i, 0]), "phi": float(self.viewpoints[i, 1]),
-                        "roll": float(roll[i]), "match": float(s[i]), "box": [round(float(b), 2) for b in boxes[i]]})
+                        "match": float(s[i]), "box": [round(float(b), 2) for b in boxes[i]]})
         return out

@@ -56,16 +56,6 @@ def steps_for_epochs(epochs: float, n_items: int, batch_size: int) -> int:
     return max(1, math.ceil(round(epochs * n_items / batch_size, 9)))
 
 
-def delayed_ramp(step: int, steps: int, delay: float) -> float:
-    """A loss term's weight factor before step `step` (0-based) of `steps`: 0 for the first
-    `delay` share of the steps, then rising linearly to 1 over as many steps (1 throughout
-    when `delay` is 0)."""
-    if delay <= 0:
-        return 1.0
-    start = delay * steps
-    return min(1.0, max(0.0, (step - start) / start))
-
-
 def ramp_to_one(step: int, steps: int, start: float, share: float) -> float:
     """A factor before step `step` (0-based) of `steps` that rises linearly from `start` at
     step 0 to 1 at the `share` of the steps and stays there (`start` throughout when `share`
