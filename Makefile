@@ -1,5 +1,5 @@
 # `make run`  : create .venv, install, and run the whole pipeline (dvc repro).
-# `make test` : create .venv, install, and run the test suite on both cores (pytest-xdist).
+# `make test` : create .venv, install, lint (ruff) and run the test suite on both cores (pytest-xdist).
 PYTHON ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
@@ -22,6 +22,7 @@ run: install
 	$(BIN)/drwlc summary
 
 test: install
+	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q -n 2 --dist loadfile  # both cores; a file's tests on one worker (module fixtures built once)
 
 clean-venv:

@@ -12,17 +12,25 @@ stages:
       python stages/capture.py --rig data/rig --rig-gt data/rig_gt --heldout data/heldout --sheet reports/capture/contact_sheet.png
     deps:
       - stages/capture.py
-      - drwlc/boxes.py
-      - drwlc/camera.py
-      - drwlc/cli_support.py
-      - drwlc/coco.py
-      - drwlc/config.py
-      - drwlc/effects.py
-      - drwlc/errors.py
-      - drwlc/io.py
-      - drwlc/poses.py
-      - drwlc/rig.py
-      - drwlc/sim.py
+      - drwlc/__init__.py
+      - drwlc/capture/__init__.py
+      - drwlc/capture/config.py
+      - drwlc/capture/folder.py
+      - drwlc/capture/simulate.py
+      - drwlc/capture/stage.py
+      - drwlc/core
+      - drwlc/formats/__init__.py
+      - drwlc/formats/coco.py
+      - drwlc/formats/transforms_json.py
+      - drwlc/geometry/__init__.py
+      - drwlc/geometry/boxes.py
+      - drwlc/geometry/intrinsics.py
+      - drwlc/geometry/pose6d.py
+      - drwlc/geometry/symmetry.py
+      - drwlc/geometry/viewpoint.py
+      - drwlc/sim/__init__.py
+      - drwlc/sim/effects.py
+      - drwlc/sim/simulator.py
       - ${capture.folder}
     params:
       - capture.source
@@ -55,18 +63,24 @@ stages:
       python stages/backgrounds.py --rig data/rig/transforms.json --out data/backgrounds
     deps:
       - stages/backgrounds.py
-      - drwlc/boxes.py
-      - drwlc/camera.py
-      - drwlc/cli_support.py
-      - drwlc/coco.py
-      - drwlc/config.py
-      - drwlc/effects.py
-      - drwlc/errors.py
-      - drwlc/io.py
-      - drwlc/poses.py
-      - drwlc/rig.py
-      - drwlc/scenes.py
-      - drwlc/sim.py
+      - drwlc/__init__.py
+      - drwlc/capture/__init__.py
+      - drwlc/capture/config.py
+      - drwlc/core
+      - drwlc/formats/__init__.py
+      - drwlc/formats/transforms_json.py
+      - drwlc/geometry/__init__.py
+      - drwlc/geometry/intrinsics.py
+      - drwlc/geometry/pose6d.py
+      - drwlc/geometry/symmetry.py
+      - drwlc/geometry/viewpoint.py
+      - drwlc/sim/__init__.py
+      - drwlc/sim/assets.py
+      - drwlc/sim/backgrounds.py
+      - drwlc/sim/effects.py
+      - drwlc/sim/lighting.py
+      - drwlc/sim/rooms.py
+      - drwlc/sim/simulator.py
       - ${backgrounds.folder}
       - data/rig/transforms.json
     params:
@@ -89,23 +103,29 @@ stages:
       python stages/testsets.py --rig data/rig/transforms.json --heldout data/heldout --out data/test
     deps:
       - stages/testsets.py
-      - drwlc/bop.py
-      - drwlc/boxes.py
-      - drwlc/capture_sets.py
-      - drwlc/camera.py
-      - drwlc/cli_support.py
-      - drwlc/coco.py
-      - drwlc/config.py
-      - drwlc/effects.py
-      - drwlc/errors.py
-      - drwlc/io.py
-      - drwlc/mesh.py
-      - drwlc/photos.py
-      - drwlc/poses.py
-      - drwlc/rig.py
-      - drwlc/scenes.py
-      - drwlc/sim.py
-      - drwlc/testsets.py
+      - drwlc/__init__.py
+      - drwlc/capture/__init__.py
+      - drwlc/capture/config.py
+      - drwlc/core
+      - drwlc/formats/__init__.py
+      - drwlc/formats/bop.py
+      - drwlc/formats/coco.py
+      - drwlc/formats/ply.py
+      - drwlc/formats/transforms_json.py
+      - drwlc/geometry/__init__.py
+      - drwlc/geometry/boxes.py
+      - drwlc/geometry/intrinsics.py
+      - drwlc/geometry/pose6d.py
+      - drwlc/geometry/symmetry.py
+      - drwlc/geometry/viewpoint.py
+      - drwlc/sim/__init__.py
+      - drwlc/sim/assets.py
+      - drwlc/sim/effects.py
+      - drwlc/sim/lighting.py
+      - drwlc/sim/mesh.py
+      - drwlc/sim/rooms.py
+      - drwlc/sim/simulator.py
+      - drwlc/testsets
       - data/rig/transforms.json
       - data/heldout
     params:
@@ -136,13 +156,24 @@ stages:
       python stages/nerf_fit.py --rig data/rig --heldout data/heldout --out data/nerf --reports reports/nerf_fit --resume-dir .cache/nerf_fit
     deps:
       - stages/nerf_fit.py
-      - drwlc/cli_support.py
-      - drwlc/config.py
-      - drwlc/errors.py
-      - drwlc/io.py
+      - drwlc/__init__.py
+      - drwlc/core/__init__.py
+      - drwlc/core/config.py
+      - drwlc/core/errors.py
+      - drwlc/core/io.py
+      - drwlc/core/stage.py
+      - drwlc/formats/__init__.py
+      - drwlc/formats/transforms_json.py
+      - drwlc/geometry/__init__.py
+      - drwlc/geometry/intrinsics.py
+      - drwlc/geometry/pose6d.py
+      - drwlc/geometry/viewpoint.py
       - drwlc/nerf
-      - drwlc/poses.py
-      - drwlc/training
+      - drwlc/training/__init__.py
+      - drwlc/training/checkpoint.py
+      - drwlc/training/log.py
+      - drwlc/training/schedule.py
+      - drwlc/training/step.py
       - data/rig
       - data/heldout
     params:
@@ -203,13 +234,31 @@ stages:
       python stages/watch.py --nerf data/nerf --rig data/rig --out data/watch
     deps:
       - stages/watch.py
-      - drwlc/cli_support.py
-      - drwlc/config.py
-      - drwlc/errors.py
-      - drwlc/io.py
-      - drwlc/nerf
-      - drwlc/poses.py
-      - drwlc/watch.py
+      - drwlc/__init__.py
+      - drwlc/core/__init__.py
+      - drwlc/core/config.py
+      - drwlc/core/errors.py
+      - drwlc/core/io.py
+      - drwlc/core/stage.py
+      - drwlc/formats/__init__.py
+      - drwlc/formats/transforms_json.py
+      - drwlc/geometry/__init__.py
+      - drwlc/geometry/intrinsics.py
+      - drwlc/geometry/pose6d.py
+      - drwlc/geometry/viewpoint.py
+      - drwlc/nerf/__init__.py
+      - drwlc/nerf/_march_kernels.py
+      - drwlc/nerf/artifact.py
+      - drwlc/nerf/field.py
+      - drwlc/nerf/march.py
+      - drwlc/nerf/numba_cache.py
+      - drwlc/nerf/occupancy.py
+      - drwlc/nerf/rays.py
+      - drwlc/nerf/render.py
+      - drwlc/nerf/sampling.py
+      - drwlc/nerf/sh.py
+      - drwlc/nerf/tree.py
+      - drwlc/watch
       - data/nerf
       - data/rig/transforms.json
     params:
@@ -231,20 +280,28 @@ stages:
       python stages/label_boxes.py --watch data/watch --labels data/labels --reports reports/label_boxes
     deps:
       - stages/label_boxes.py
-      - drwlc/boxes.py
-      - drwlc/camera.py
-      - drwlc/cli_support.py
-      - drwlc/coco.py
-      - drwlc/config.py
-      - drwlc/effects.py
-      - drwlc/errors.py
-      - drwlc/io.py
-      - drwlc/labels.py
-      - drwlc/nerf
-      - drwlc/poses.py
-      - drwlc/rig.py
-      - drwlc/sim.py
-      - drwlc/watch.py
+      - drwlc/__init__.py
+      - drwlc/capture/__init__.py
+      - drwlc/capture/config.py
+      - drwlc/core/__init__.py
+      - drwlc/core/config.py
+      - drwlc/core/errors.py
+      - drwlc/core/io.py
+      - drwlc/core/stage.py
+      - drwlc/formats/__init__.py
+      - drwlc/formats/coco.py
+      - drwlc/geometry/__init__.py
+      - drwlc/geometry/boxes.py
+      - drwlc/geometry/intrinsics.py
+      - drwlc/geometry/pose6d.py
+      - drwlc/geometry/symmetry.py
+      - drwlc/geometry/viewpoint.py
+      - drwlc/labels
+      - drwlc/sim/__init__.py
+      - drwlc/sim/effects.py
+      - drwlc/sim/simulator.py
+      - drwlc/watch/__init__.py
+      - drwlc/watch/folder.py
       - data/watch
     params:
       - label_boxes.T_occ
@@ -276,17 +333,37 @@ stages:
       python stages/learn.py --labels data/labels/labels.json --watch data/watch --out data/learn --resume-dir .cache/learn --reports reports/learn
     deps:
       - stages/learn.py
-      - drwlc/cli_support.py
-      - drwlc/coco.py
-      - drwlc/config.py
-      - drwlc/detr
-      - drwlc/effects.py
-      - drwlc/errors.py
-      - drwlc/io.py
-      - drwlc/nerf
-      - drwlc/poses.py
+      - drwlc/__init__.py
+      - drwlc/core/__init__.py
+      - drwlc/core/config.py
+      - drwlc/core/errors.py
+      - drwlc/core/io.py
+      - drwlc/core/stage.py
+      - drwlc/detr/__init__.py
+      - drwlc/detr/augment.py
+      - drwlc/detr/backbone.py
+      - drwlc/detr/box_ops.py
+      - drwlc/detr/checkpoint.py
+      - drwlc/detr/config.py
+      - drwlc/detr/criterion.py
+      - drwlc/detr/data.py
+      - drwlc/detr/engine.py
+      - drwlc/detr/matcher.py
+      - drwlc/detr/model.py
+      - drwlc/detr/pose.py
+      - drwlc/detr/pose_bins.py
+      - drwlc/detr/position_encoding.py
+      - drwlc/detr/train.py
+      - drwlc/detr/transformer.py
+      - drwlc/formats/__init__.py
+      - drwlc/formats/coco.py
+      - drwlc/geometry/__init__.py
+      - drwlc/geometry/viewpoint.py
+      - drwlc/sim/__init__.py
+      - drwlc/sim/effects.py
       - drwlc/training
-      - drwlc/watch.py
+      - drwlc/watch/__init__.py
+      - drwlc/watch/folder.py
       - data/labels
       - data/watch
     params:
@@ -363,22 +440,55 @@ stages:
       python stages/check.py --model data/learn/model.pt --nerf data/nerf --watch data/watch --backgrounds data/backgrounds --out data/check --resume-dir .cache/check --reports reports/check
     deps:
       - stages/check.py
-      - drwlc/boxes.py
+      - drwlc/__init__.py
       - drwlc/check
-      - drwlc/cli_support.py
-      - drwlc/coco.py
-      - drwlc/config.py
-      - drwlc/detr
-      - drwlc/effects.py
-      - drwlc/errors.py
-      - drwlc/io.py
-      - drwlc/labels.py
-      - drwlc/nerf
-      - drwlc/poses.py
-      - drwlc/sim.py
-      - drwlc/textures.py
+      - drwlc/core/__init__.py
+      - drwlc/core/config.py
+      - drwlc/core/errors.py
+      - drwlc/core/io.py
+      - drwlc/core/stage.py
+      - drwlc/detr/__init__.py
+      - drwlc/detr/augment.py
+      - drwlc/detr/backbone.py
+      - drwlc/detr/box_ops.py
+      - drwlc/detr/checkpoint.py
+      - drwlc/detr/config.py
+      - drwlc/detr/criterion.py
+      - drwlc/detr/data.py
+      - drwlc/detr/engine.py
+      - drwlc/detr/inference.py
+      - drwlc/detr/matcher.py
+      - drwlc/detr/model.py
+      - drwlc/detr/pose.py
+      - drwlc/detr/pose_bins.py
+      - drwlc/detr/position_encoding.py
+      - drwlc/detr/transformer.py
+      - drwlc/formats/__init__.py
+      - drwlc/formats/coco.py
+      - drwlc/geometry/__init__.py
+      - drwlc/geometry/boxes.py
+      - drwlc/geometry/intrinsics.py
+      - drwlc/geometry/viewpoint.py
+      - drwlc/labels/__init__.py
+      - drwlc/labels/morphology.py
+      - drwlc/nerf/__init__.py
+      - drwlc/nerf/_march_kernels.py
+      - drwlc/nerf/artifact.py
+      - drwlc/nerf/field.py
+      - drwlc/nerf/march.py
+      - drwlc/nerf/numba_cache.py
+      - drwlc/nerf/occupancy.py
+      - drwlc/nerf/rays.py
+      - drwlc/nerf/render.py
+      - drwlc/nerf/sampling.py
+      - drwlc/nerf/sh.py
+      - drwlc/nerf/tree.py
+      - drwlc/sim/__init__.py
+      - drwlc/sim/effects.py
+      - drwlc/sim/textures.py
       - drwlc/training
-      - drwlc/watch.py
+      - drwlc/watch/__init__.py
+      - drwlc/watch/folder.py
       - data/learn
       - data/nerf
       - data/watch/watch.json
@@ -461,30 +571,74 @@ stages:
       python stages/evaluate.py --models learn=data/learn/model.pt,check=data/check/model.pt --nerf data/nerf --watch data/watch --test data/test --extra data/extra_sets --reports reports
     deps:
       - stages/evaluate.py
-      - drwlc/bop.py
-      - drwlc/boxes.py
-      - drwlc/cli_support.py
-      - drwlc/camera.py
-      - drwlc/coco.py
-      - drwlc/config.py
-      - drwlc/detr
-      - drwlc/effects.py
-      - drwlc/errors.py
-      - drwlc/evaluate.py
-      - drwlc/extra_sets.py
-      - drwlc/io.py
-      - drwlc/labels.py
-      - drwlc/metrics.py
-      - drwlc/mesh.py
-      - drwlc/nerf
-      - drwlc/overlay.py
-      - drwlc/paper.py
-      - drwlc/poses.py
+      - drwlc/__init__.py
+      - drwlc/capture/__init__.py
+      - drwlc/capture/config.py
+      - drwlc/core/__init__.py
+      - drwlc/core/config.py
+      - drwlc/core/errors.py
+      - drwlc/core/io.py
+      - drwlc/core/stage.py
+      - drwlc/detr/__init__.py
+      - drwlc/detr/augment.py
+      - drwlc/detr/backbone.py
+      - drwlc/detr/box_ops.py
+      - drwlc/detr/checkpoint.py
+      - drwlc/detr/config.py
+      - drwlc/detr/criterion.py
+      - drwlc/detr/data.py
+      - drwlc/detr/inference.py
+      - drwlc/detr/matcher.py
+      - drwlc/detr/model.py
+      - drwlc/detr/pose.py
+      - drwlc/detr/pose_bins.py
+      - drwlc/detr/position_encoding.py
+      - drwlc/detr/transformer.py
+      - drwlc/evaluation/__init__.py
+      - drwlc/evaluation/config.py
+      - drwlc/evaluation/figures.py
+      - drwlc/evaluation/metrics.py
+      - drwlc/evaluation/overlay.py
+      - drwlc/evaluation/paper.py
+      - drwlc/evaluation/scoring.py
+      - drwlc/evaluation/sets.py
+      - drwlc/evaluation/stage.py
+      - drwlc/evaluation/tables.py
+      - drwlc/formats/__init__.py
+      - drwlc/formats/bop.py
+      - drwlc/formats/coco.py
+      - drwlc/formats/ply.py
+      - drwlc/formats/user_sets.py
+      - drwlc/geometry
+      - drwlc/labels/__init__.py
+      - drwlc/labels/config.py
+      - drwlc/labels/label_set.py
+      - drwlc/labels/morphology.py
+      - drwlc/nerf/__init__.py
+      - drwlc/nerf/_march_kernels.py
+      - drwlc/nerf/artifact.py
+      - drwlc/nerf/field.py
+      - drwlc/nerf/march.py
+      - drwlc/nerf/numba_cache.py
+      - drwlc/nerf/occupancy.py
+      - drwlc/nerf/rays.py
+      - drwlc/nerf/render.py
+      - drwlc/nerf/sampling.py
+      - drwlc/nerf/sh.py
+      - drwlc/nerf/tree.py
       - drwlc/refine
-      - drwlc/rig.py
-      - drwlc/sim.py
-      - drwlc/training
-      - drwlc/watch.py
+      - drwlc/sim/__init__.py
+      - drwlc/sim/effects.py
+      - drwlc/sim/simulator.py
+      - drwlc/training/__init__.py
+      - drwlc/training/checkpoint.py
+      - drwlc/training/dist.py
+      - drwlc/training/schedule.py
+      - drwlc/watch/__init__.py
+      - drwlc/watch/config.py
+      - drwlc/watch/folder.py
+      - drwlc/watch/render.py
+      - drwlc/watch/strategies.py
       - data/learn
       - data/check
       - data/nerf

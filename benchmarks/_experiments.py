@@ -32,7 +32,7 @@ from pathlib import Path
 
 import yaml
 
-from drwlc.paper import published
+from drwlc.evaluation.paper import published
 
 METRICS_FILES = {"evaluate": "reports/evaluate/metrics.json", "learn": "reports/learn/metrics.json",
                  "check": "reports/check/metrics.json", "nerf_fit": "reports/nerf_fit/metrics.json",
@@ -164,7 +164,8 @@ def folder_experiment(name: str, folder) -> Experiment:
         sys.exit(f"{folder / METRICS_FILES['evaluate']}: missing (the pipeline has not finished there)")
     head = subprocess.run(["git", "-C", str(folder), "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
     stamp = max((folder / p).stat().st_mtime for p in METRICS_FILES.values() if (folder / p).is_file())
-    return Experiment(name=name, rev=head.stdout.strip() or "?", params=yaml.safe_load((folder / "params.yaml").read_text()),
+    return Experiment(name=name, rev=head.stdout.strip() or "?",
+                      params=yaml.safe_load((folder / "params.yaml").read_text()),
                       metrics=metrics, timestamp=time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(stamp)),
                       folder=str(folder))
 
@@ -298,7 +299,7 @@ def spread(values) -> Spread:
 
 
 def beside(ours: Spread, theirs: float | None, digits: int = 3) -> str:
-    """A cell: our seeds' `Spread`, the paper's number in parentheses (as `drwlc.paper.beside`)."""
+    """A cell: our seeds' `Spread`, the paper's number in parentheses (as `drwlc.evaluation.paper.beside`)."""
     return ours.text(digits) if theirs is None else f"{ours.text(digits)} {published(theirs)}"
 
 

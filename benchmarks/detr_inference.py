@@ -5,7 +5,7 @@
 
 Builds the default model (`drwlc.detr.config.ModelConfig`, random weights: speed does not
 depend on them) at the requested input size, or loads `--model`, exports it to a temporary
-ONNX file (`drwlc.onnx_detr`), and times both runtimes with the same number of threads
+ONNX file (`drwlc.detr.onnx`), and times both runtimes with the same number of threads
 (torch.set_num_threads and onnxruntime's intra_op_num_threads): for each batch size, after a
 warm-up of each, the two alternate call by call for about `--seconds` each (so load from
 other jobs on shared cores hits both alike), and the median call counts. Prints one JSON line
@@ -31,7 +31,7 @@ import torch
 from drwlc.detr.config import ModelConfig
 from drwlc.detr.inference import load_model, predict
 from drwlc.detr.model import DETRDR, count_parameters
-from drwlc.onnx_detr import export_onnx, load_onnx
+from drwlc.detr.onnx import export_onnx, load_onnx
 
 
 def alternate(calls: dict, seconds: float, min_calls: int = 5) -> dict:

@@ -1,4 +1,4 @@
-"""The default pipeline on a capture folder made the way a person's looks (`drwlc.demo_capture`).
+"""The default pipeline on a capture folder made the way a person's looks (`drwlc.capture.demo`).
 
     python benchmarks/folder_capture.py [--work /tmp/folder_bench] [--frames 60] [--simulated]
 
@@ -27,7 +27,7 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from drwlc.demo_capture import make_demo_capture  # noqa: E402
+from drwlc.capture.demo import make_demo_capture  # noqa: E402
 
 KEYS = ("map", "ap50", "theta_median_deg", "phi_median_deg", "rot_err_median_deg", "add_recall")
 

@@ -33,11 +33,11 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from drwlc.io import write_json  # noqa: E402
+from drwlc.core.io import write_json  # noqa: E402
+from drwlc.geometry.viewpoint import viewpoint_to_c2w  # noqa: E402
 from drwlc.nerf import load_renderer, march, read_meta  # noqa: E402
 from drwlc.nerf.rays import Intrinsics, camera_rays  # noqa: E402
 from drwlc.nerf.render import Renderer  # noqa: E402
-from drwlc.poses import viewpoint_to_c2w  # noqa: E402
 
 
 def viewpoints(n: int, gamma: float, seed: int = 0) -> np.ndarray:
@@ -169,7 +169,8 @@ def main(argv=None) -> int:
                        "jacobian_ms": round(statistics.median(ts), 2), "forward_ms_same_rays": round(fwd, 2)})
     write_json(args.out, result)
     line = (f"{args.size}x{args.size}, {args.views} views, {args.threads} thread(s): compiled tree {comp:.1f} ms/view, "
-            f"torch tree {tor:.1f}, network {netm:.1f} ({netm / comp:.1f}x the network, {tor / comp:.1f}x the torch tree; "
+            f"torch tree {tor:.1f}, network {netm:.1f} ({netm / comp:.1f}x the network, "
+            f"{tor / comp:.1f}x the torch tree; "
             f"compiled vs torch {result['compiled_vs_torch_psnr']:.1f} dB)")
     if "r5000_render_seconds" in result:
         line += f"; R={args.r5000} views {result['r5000_render_seconds']:.1f} s"

@@ -11,7 +11,7 @@ object already run on this commit is not run again. A new object changes every s
 --all-commits`` and writes reports/objects.md: a row an object with the NeRF's held-out quality,
 the label audit, both models on the exact-ground-truth sets, the refined pose where evaluate
 refined, and the time the timed stages took; next to it reports/objects/<name>.png, each object
-rendered by `drwlc.sim.Simulator` from its URDF (the rig's camera and light, no camera effects)
+rendered by `drwlc.sim.simulator.Simulator` from its URDF (the rig's camera and light, no camera effects)
 at theta 30, phi 30 deg and its auto rig radius, which needs no experiment output.
 ``--folder NAME=PATH`` (repeatable) adds a pipeline run outside the queue: a clone of the
 repository where `dvc repro` finished on one of the objects (the demo's own run, with its
@@ -24,7 +24,7 @@ exports a mesh for the BOP model (checked when they were chosen):
 * ``racecar/racecar.urdf``: the demo object (auto radius 1.31 against params.yaml's 1.3).
 * ``a1/a1.urdf``: legged, the Unitree A1 quadruped standing, thin orange legs under a dark body.
   (laikago/laikago_toes*.urdf were not taken: their toes are spheres of radius 0, which give the
-  object's mesh NaN vertices in `drwlc.mesh.object_mesh`.)
+  object's mesh NaN vertices in `drwlc.sim.mesh.object_mesh`.)
 * ``kuka_iiwa/model.urdf``: an arm, the KUKA iiwa upright in its zero pose, 1.31 m tall and 0.26 m
   wide, nearly a body of revolution: a quarter turn changes a view by 2-3 grey levels on average
   (the racecar's: 7-19), through the joint housings only. No symmetry is declared (it is not
@@ -219,10 +219,10 @@ def thumbnail(obj: PipelineObject, params: str = "params.yaml"):
     overrides, no camera effects) from `THUMBNAIL_VIEW` at its rig radius: RGB (size, size, 3) uint8."""
     import numpy as np
 
-    from drwlc.config import from_params
-    from drwlc.io import load_params
-    from drwlc.rig import CaptureConfig
-    from drwlc.sim import Simulator
+    from drwlc.capture.config import CaptureConfig
+    from drwlc.core.config import from_params
+    from drwlc.core.io import load_params
+    from drwlc.sim.simulator import Simulator
 
     section = {**(load_params(params).get("capture") or {}), "object": obj.urdf, "radius": "auto",
                "symmetry": obj.symmetry}
@@ -235,7 +235,7 @@ def thumbnail(obj: PipelineObject, params: str = "params.yaml"):
 
 def write_thumbnails(folder: Path, objects=OBJECTS, params: str = "params.yaml") -> None:
     """`folder`/objects/<name>.png for each object (the table links them from there)."""
-    from drwlc.io import write_png
+    from drwlc.core.io import write_png
 
     out = Path(folder) / THUMBNAIL_FOLDER
     out.mkdir(parents=True, exist_ok=True)

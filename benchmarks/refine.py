@@ -14,7 +14,7 @@ reads it: ``-S refine.iterations=[6,5,3] -S refine.flip_start=true``) overrides 
 section for this run; a key the section does not have, or a value out of its range, is refused
 in one line.
 
-Accuracy is scored as the evaluate stage scores the `refined` model (`drwlc.metrics.pose_errors`)
+Accuracy is scored as the evaluate stage scores the `refined` model (`drwlc.evaluation.metrics.pose_errors`)
 against the set's annotations.json: each ground-truth object's detection is the best-scoring one
 with box IoU >= 0.5; over those, theta's error (wrap-aware) and phi's, in degrees, of the best
 detection before refinement and after (refinement keeps the box, so both count the same objects).
@@ -42,16 +42,17 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from benchmarks._experiments import parse_override  # noqa: E402
-from drwlc.cli_support import load_config, run_stage  # noqa: E402
-from drwlc.coco import read_labels  # noqa: E402
-from drwlc.config import from_params, to_dict  # noqa: E402
+from drwlc.core.config import from_params, to_dict  # noqa: E402
+from drwlc.core.errors import InputError  # noqa: E402
+from drwlc.core.io import read_rgb, write_json  # noqa: E402
+from drwlc.core.stage import load_config, run_stage  # noqa: E402
 from drwlc.detr.inference import load_model, predict  # noqa: E402
-from drwlc.errors import InputError  # noqa: E402
-from drwlc.evaluate import EvalSet, load_object_model, set_intrinsics  # noqa: E402
-from drwlc.io import read_rgb, write_json  # noqa: E402
-from drwlc.metrics import SYMMETRY_METRIC_NAMES, coco_ap, has_Rt, pose_errors, pose_metrics  # noqa: E402
+from drwlc.evaluation.metrics import SYMMETRY_METRIC_NAMES, coco_ap, has_Rt, pose_errors, pose_metrics  # noqa: E402
+from drwlc.evaluation.scoring import load_object_model  # noqa: E402
+from drwlc.evaluation.sets import EvalSet, set_intrinsics  # noqa: E402
+from drwlc.formats.coco import read_labels  # noqa: E402
+from drwlc.geometry.symmetry import symmetry_period  # noqa: E402
 from drwlc.nerf import load_renderer, read_meta  # noqa: E402
-from drwlc.poses import symmetry_period  # noqa: E402
 from drwlc.refine import RefineConfig, Refiner  # noqa: E402
 
 SECTION = "refine"
@@ -90,7 +91,7 @@ def first_images(labels: dict, count: int) -> dict:
 
 def error_summary(labels: dict, results: list[dict], symmetry=None) -> dict:
     """Theta's and phi's mean and median errors (degrees) of `results` against `labels`, as the
-    evaluate stage computes them (`drwlc.metrics.pose_errors`: matched at IoU >= 0.5, theta
+    evaluate stage computes them (`drwlc.evaluation.metrics.pose_errors`: matched at IoU >= 0.5, theta
     wrap-aware; modulo a declared `symmetry` too), and the objects found (n_found of n_gt).
     An error is None when no object is found."""
     errors = pose_errors(labels, results, symmetry)
@@ -100,9 +101,9 @@ def error_summary(labels: dict, results: list[dict], symmetry=None) -> dict:
 
 def add_summary(labels: dict, results: list[dict], obj, cams: dict, model) -> dict:
     """ADD-0.1d recall and the rotation error's median (degrees) of `results` (results without
-    R, t get the detection's, as evaluate gives them: `drwlc.camera.with_Rt`), as evaluate scores
+    R, t get the detection's, as evaluate gives them: `drwlc.geometry.detection_pose.with_Rt`), as evaluate scores
     them; {} when the set has no object model or no exact R, t."""
-    from drwlc.camera import with_Rt
+    from drwlc.geometry.detection_pose import with_Rt
 
     if obj is None or not labels["annotations"] or not has_Rt(labels["annotations"]):
         return {}
@@ -116,8 +117,8 @@ def per_image(labels: dict, unrefined: list[dict], refined: list[dict]) -> list[
     """A row a ground-truth object: its image, theta's error (degrees, wrap-aware) before and
     after refinement (None where not found), whether the refined pose was kept, and the scores
     at the start and the end: what a keep rule can be tried on offline."""
-    from drwlc.metrics import match_poses
-    from drwlc.poses import angle_error
+    from drwlc.evaluation.metrics import match_poses
+    from drwlc.geometry.viewpoint import angle_error
 
     rows = []
     for (ann, before), (_, after) in zip(match_poses(labels, unrefined), match_poses(labels, refined)):
@@ -157,7 +158,8 @@ def set_line(name: str, row: dict) -> str:
     if before.get("add_recall") is not None:
         sym += f", ADD-0.1d {_f(before['add_recall'], 3)} -> {_f(after['add_recall'], 3)}"
     if before.get("map") is not None:
-        sym += f", mAP {_f(before['map'], 3)} -> {_f(after['map'], 3)} (AP50 {_f(before['ap50'], 3)} -> {_f(after['ap50'], 3)})"
+        sym += (f", mAP {_f(before['map'], 3)} -> {_f(after['map'], 3)} "
+                f"(AP50 {_f(before['ap50'], 3)} -> {_f(after['ap50'], 3)})")
     return (f"{name}: inference {_f(row['inference_ms_median'], 1)} ms an image, refinement "
             f"{_f(row['refine_ms_median'], 0)} ms a detection (median; mean {_f(row['refine_ms_mean'], 0)}, "
             f"90th percentile {_f(row['refine_ms_p90'], 0)}); theta {change('theta')}, phi {change('phi')}{sym}; "
@@ -178,7 +180,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     overrides = refine_overrides(args.overrides)
     cfg = refine_config(args.params, overrides)
-    from drwlc.rig import CaptureConfig
+    from drwlc.capture.config import CaptureConfig
 
     symmetry = load_config(args.params, "capture", CaptureConfig).symmetry
     torch.set_num_threads(1)

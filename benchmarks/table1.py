@@ -9,7 +9,7 @@ the seed overrides (learn.seed, check.seed and watch.seed, which draws the rando
 views) and the profile's, starts the queue with ``dvc queue start -j <jobs>`` and waits for
 it; a cell already run on this commit is not run again. The NeRF and the test sets come from
 the run cache, so only watch .. evaluate run per experiment. `table` reads ``dvc exp show
---json --all-commits`` and writes every cell beside the paper's (`drwlc.paper`) on the paper
+--json --all-commits`` and writes every cell beside the paper's (`drwlc.evaluation.paper`) on the paper
 protocol and on exact ground truth, each strategy's global average over the four settings as
 the paper does, and a ranking that is claimed only where it is larger than the seeds' spread.
 
@@ -41,7 +41,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks._experiments import beside, cli, matches, newest, ranking, seed_overrides, spread  # noqa: E402
-from drwlc import paper  # noqa: E402
+from drwlc.evaluation import paper  # noqa: E402
 
 STRATEGIES = paper.STRATEGIES
 STEPS = paper.TABLE1_STEPS
@@ -96,7 +96,8 @@ def table(exps, profile: str) -> str:
     by_cell = {}
     for (s, t, p, seed), exp in runs.items():
         by_cell.setdefault((s, t, p), {})[seed] = exp
-    budget = sorted({(e.metric("learn", "n_train_images"), e.metric("learn", "steps"), e.metric("learn", "train_epochs"))
+    budget = sorted({(e.metric("learn", "n_train_images"), e.metric("learn", "steps"),
+                      e.metric("learn", "train_epochs"))
                      for e in runs.values()}, key=lambda b: tuple(x or 0 for x in b))
     lines = ["# Table 1: watching strategies, beside the paper's", "",
              f"Profile `{profile}` of benchmarks/table1.py: {' '.join(PROFILES[profile]) or 'params.yaml as is'}.",

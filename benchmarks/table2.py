@@ -8,7 +8,7 @@ The paper's setting: every strategy at theta step 2 / phi step 5 deg (`drwlc.wat
 `run` queues one experiment a strategy (and seed) with those overrides and the profile's;
 the whole pipeline after the NeRF runs in it, and evaluate scores both models, so one
 experiment gives a strategy's Learning row (the learn model) and its Checking row (the check
-model). `table` writes reports/table2.md: every cell beside the paper's (`drwlc.paper`),
+model). `table` writes reports/table2.md: every cell beside the paper's (`drwlc.evaluation.paper`),
 on the paper protocol, on exact ground truth (`clean`) and in clutter (`scenes`), with which
 profile produced it, each stage's ranking (claimed only beyond the seeds' spread) and what
 Checking changed for each strategy.
@@ -36,7 +36,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks._experiments import beside, cli, matches, newest, ranking, seed_overrides, spread  # noqa: E402
-from drwlc import paper  # noqa: E402
+from drwlc.evaluation import paper  # noqa: E402
 
 STRATEGIES = paper.STRATEGIES
 NAME_PREFIX = "t2-"
@@ -123,8 +123,8 @@ def table(exps, profile: str) -> str:
         cells = []
         for metric, _, digits in COLUMNS[:4]:
             deltas = spread(_delta(e, metric) for e in by_strategy.get(s, {}).values())
-            theirs = paper.paper_value(paper.TABLE2[("check", s)], metric) - paper.paper_value(paper.TABLE2[("learn", s)],
-                                                                                               metric)
+            theirs = (paper.paper_value(paper.TABLE2[("check", s)], metric)
+                      - paper.paper_value(paper.TABLE2[("learn", s)], metric))
             cells.append(beside(deltas, theirs, digits))
         lines.append(f"| {s} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

@@ -1,5 +1,5 @@
 import sys
 
-from drwlc.cli import main
+from drwlc.cli.parser import main
 
 sys.exit(main())

@@ -1,9 +1,9 @@
 """DVC stage `backgrounds`: unlabeled environment images without the object, in rooms sized to
 the rig radius the capture recorded (`--rig`, its transforms.json)."""
 
-from drwlc.cli_support import load_config, run_stage, stage_arguments
-from drwlc.rig import CaptureConfig
-from drwlc.scenes import BackgroundsConfig, run_backgrounds
+from drwlc.capture.config import CaptureConfig
+from drwlc.core.stage import load_config, run_stage, stage_arguments
+from drwlc.sim.backgrounds import BackgroundsConfig, run_backgrounds
 
 
 def main(argv=None) -> None:

@@ -1,7 +1,8 @@
 """DVC stage `capture`: the rig capture (simulated by default, or a user's folder)."""
 
-from drwlc.cli_support import load_config, run_stage, stage_arguments
-from drwlc.rig import CaptureConfig, run_capture
+from drwlc.capture.config import CaptureConfig
+from drwlc.capture.stage import run_capture
+from drwlc.core.stage import load_config, run_stage, stage_arguments
 
 
 def main(argv=None) -> None:

@@ -3,8 +3,8 @@
 Also runs under torchrun (`torchrun --standalone --nproc_per_node 2 stages/check.py ...`).
 """
 
-from drwlc.cli_support import load_config, run_stage, stage_arguments
 from drwlc.check.config import CheckConfig
+from drwlc.core.stage import load_config, run_stage, stage_arguments
 
 
 def main(argv=None) -> None:

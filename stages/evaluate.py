@@ -5,12 +5,13 @@ capture.symmetry, also the errors modulo it).
 `--models` names each model and its checkpoint: learn=data/learn/model.pt,check=data/check/model.pt.
 """
 
-from drwlc.cli_support import load_config, run_stage, stage_arguments
-from drwlc.errors import InputError
-from drwlc.evaluate import EvaluateConfig, run_evaluate
-from drwlc.labels import LabelBoxesConfig
+from drwlc.capture.config import CaptureConfig
+from drwlc.core.errors import InputError
+from drwlc.core.stage import load_config, run_stage, stage_arguments
+from drwlc.evaluation.config import EvaluateConfig
+from drwlc.evaluation.stage import run_evaluate
+from drwlc.labels.config import LabelBoxesConfig
 from drwlc.refine.config import RefineConfig
-from drwlc.rig import CaptureConfig
 
 
 def main(argv=None) -> None:
@@ -21,8 +22,8 @@ def main(argv=None) -> None:
         raise InputError(f"--models={args.models!r} must be name=checkpoint[,name=checkpoint...]") from None
     run_evaluate(load_config(args.params, "evaluate", EvaluateConfig),
                  load_config(args.params, "label_boxes", LabelBoxesConfig),
-                 load_config(args.params, "refine", RefineConfig), models, args.nerf, args.watch, args.test, args.reports,
-                 symmetry=load_config(args.params, "capture", CaptureConfig).symmetry, extra=args.extra)
+                 load_config(args.params, "refine", RefineConfig), models, args.nerf, args.watch, args.test,
+                 args.reports, symmetry=load_config(args.params, "capture", CaptureConfig).symmetry, extra=args.extra)
 
 
 if __name__ == "__main__":

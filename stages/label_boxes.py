@@ -1,8 +1,9 @@
 """DVC stage `label_boxes`: morphological boxes (Eqs. 3, 4) of the watch set, as COCO, and their audit."""
 
-from drwlc.cli_support import load_config, run_stage, stage_arguments
-from drwlc.labels import LabelBoxesConfig, run_label_boxes
-from drwlc.rig import CaptureConfig
+from drwlc.capture.config import CaptureConfig
+from drwlc.core.stage import load_config, run_stage, stage_arguments
+from drwlc.labels.config import LabelBoxesConfig
+from drwlc.labels.stage import run_label_boxes
 
 
 def main(argv=None) -> None:

@@ -5,7 +5,7 @@ Trains into the resume folder (DVC removes the output folder before a run, so an
 learn.nproc > 1 (`drwlc.detr.train.launch`).
 """
 
-from drwlc.cli_support import load_config, run_stage, stage_arguments
+from drwlc.core.stage import load_config, run_stage, stage_arguments
 from drwlc.detr.config import LearnConfig
 
 

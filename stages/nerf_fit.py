@@ -1,6 +1,6 @@
 """DVC stage `nerf_fit`: fit the E-NeRF to the rig capture and bake it into a NerfTree."""
 
-from drwlc.cli_support import load_config, run_stage, stage_arguments
+from drwlc.core.stage import load_config, run_stage, stage_arguments
 from drwlc.nerf.config import NerfFitConfig
 
 

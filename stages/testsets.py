@@ -1,11 +1,11 @@
-"""DVC stage `testsets`: the test sets with exact ground truth (`drwlc.testsets`): from the
+"""DVC stage `testsets`: the test sets with exact ground truth (`drwlc.testsets.stage`): from the
 simulator's object at the rig radius the capture recorded (`--rig`, its transforms.json), and
 from a real capture's held-out frames (`--heldout`)."""
 
-from drwlc.cli_support import load_config, run_stage, stage_arguments
-from drwlc.rig import CaptureConfig
-from drwlc.scenes import TestsetsConfig
-from drwlc.testsets import run_testsets
+from drwlc.capture.config import CaptureConfig
+from drwlc.core.stage import load_config, run_stage, stage_arguments
+from drwlc.testsets.config import TestsetsConfig
+from drwlc.testsets.stage import run_testsets
 
 
 def main(argv=None) -> None:

@@ -1,7 +1,8 @@
 """DVC stage `watch`: render the NeRF from the strategy's viewpoints into the watch folder."""
 
-from drwlc.cli_support import load_config, run_stage, stage_arguments
-from drwlc.watch import WatchConfig, run_watch
+from drwlc.core.stage import load_config, run_stage, stage_arguments
+from drwlc.watch.config import WatchConfig
+from drwlc.watch.stage import run_watch
 
 
 def main(argv=None) -> None:

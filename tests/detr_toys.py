@@ -6,12 +6,12 @@ import dataclasses
 
 import torch
 
-from drwlc.config import to_dict
+from drwlc.core.config import to_dict
 from drwlc.detr.augment import AugmentConfig
 from drwlc.detr.checkpoint import checkpoint_state
 from drwlc.detr.config import LearnConfig
 from drwlc.detr.model import DETRDR
-from drwlc.effects import CameraEffects
+from drwlc.sim.effects import CameraEffects
 from drwlc.training.checkpoint import save_checkpoint
 
 

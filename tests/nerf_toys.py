@@ -8,11 +8,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from drwlc.io import write_png
+from drwlc.core.io import write_png
+from drwlc.formats.transforms_json import Frame, Transforms, write_transforms
+from drwlc.geometry.viewpoint import rig_viewpoints, viewpoint_to_c2w
 from drwlc.nerf.occupancy import OccupancyGrid
 from drwlc.nerf.render import Renderer, SamplingConfig
 from drwlc.nerf.sh import rgb_to_sh_dc
-from drwlc.poses import Frame, Transforms, rig_viewpoints, viewpoint_to_c2w, write_transforms
 
 RADIUS = 0.3
 BOX = [[-0.45, -0.45, -0.45], [0.45, 0.45, 0.45]]

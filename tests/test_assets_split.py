@@ -1,4 +1,4 @@
-"""The assets split (drwlc/scenes.py): training and evaluation never share a source of appearance,
+"""The assets split (drwlc/sim/assets.py): training and evaluation never share a source of appearance,
 and the held-out sets built from the evaluation part have exact labels."""
 
 from __future__ import annotations
@@ -8,14 +8,23 @@ from pathlib import Path
 
 import numpy as np
 import pybullet_data
-import pytest
 
-from drwlc.effects import EvalCameraEffects
-from drwlc.io import read_gray
-from drwlc.photos import PHOTOS, make_photos_test
-from drwlc.poses import c2w_to_Rt
-from drwlc.scenes import (EVAL_ASSETS, EVAL_CAMERA_EFFECTS, EVAL_LIGHTS, TRAIN_ASSETS, TRAIN_CAMERA_EFFECTS,
-                          TRAIN_LIGHTS, SceneSetConfig, make_rooms_heldout_test, package_photo, same_object)
+from drwlc.core.io import read_gray
+from drwlc.geometry.pose6d import c2w_to_Rt
+from drwlc.sim.assets import (
+    EVAL_ASSETS,
+    EVAL_CAMERA_EFFECTS,
+    EVAL_LIGHTS,
+    TRAIN_ASSETS,
+    TRAIN_CAMERA_EFFECTS,
+    TRAIN_LIGHTS,
+    package_photo,
+    same_object,
+)
+from drwlc.sim.effects import EvalCameraEffects
+from drwlc.sim.rooms import SceneSetConfig
+from drwlc.testsets.photos import PHOTOS, make_photos_test
+from drwlc.testsets.rooms import make_rooms_heldout_test
 
 ROOT = Path(pybullet_data.getDataPath())
 OBJ = "racecar/racecar.urdf"
@@ -51,12 +60,11 @@ def test_no_training_module_reads_the_evaluation_part():
     # evaluation assets, the package photographs, or the evaluation camera.
     package = Path(__file__).resolve().parents[1] / "drwlc"
     forbidden = ("EVAL_ASSETS", "package_photo", "EvalCameraEffects", "skimage", "eval_lighting")
-    for path in [*(package / "check").rglob("*.py"), *(package / "detr").rglob("*.py"), *(package / "nerf").rglob("*.py"),
-                 package / "watch.py", package / "labels.py"]:
+    training = ("check", "detr", "nerf", "watch", "labels", "training")
+    for path in [*(p for name in training for p in (package / name).rglob("*.py")), package / "sim" / "backgrounds.py"]:
         text = path.read_text()
         assert not any(word in text for word in forbidden), path
-    scenes = (package / "scenes.py").read_text()
-    backgrounds = scenes[scenes.index("def make_backgrounds("):scenes.index("def random_viewpoint(")]
+    backgrounds = (package / "sim" / "backgrounds.py").read_text()
     assert "EVAL" not in backgrounds and "SceneBuilder(sim, exclude=object_urdf, scale=k)" in backgrounds
 
 
@@ -96,8 +104,8 @@ def test_rooms_heldout_set_has_exact_boxes(tmp_path):
 
 def test_photos_pose_is_the_camera_of_the_render():
     # A viewpoint-only camera through the origin: the annotation's R, t are c2w_to_Rt of it.
-    from drwlc.poses import viewpoint_to_c2w
-    from drwlc.scenes import object_to_camera
+    from drwlc.geometry.viewpoint import viewpoint_to_c2w
+    from drwlc.testsets.framing import object_to_camera
 
     c2w = viewpoint_to_c2w(30.0, 40.0, 1.3)
     r, t = object_to_camera(c2w, np.zeros(3), 0.0)

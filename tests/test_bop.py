@@ -5,15 +5,27 @@ import json
 import numpy as np
 import pytest
 
-from drwlc.bop import (HEADER, bop_image_ids, read_models_info, read_results_csv, read_scene_camera, read_scene_gt,
-                       read_test_targets, result_rows, results_csv_text, write_bop_model, write_bop_set,
-                       write_results_csv)
-from drwlc.camera import read_camera
-from drwlc.coco import CocoBuilder
-from drwlc.errors import InputError
-from drwlc.io import write_png
-from drwlc.mesh import ObjectMesh, read_ply
-from drwlc.poses import Intrinsics, rotation_about
+from drwlc.core.errors import InputError
+from drwlc.core.io import write_png
+from drwlc.formats.bop import (
+    HEADER,
+    bop_image_ids,
+    read_models_info,
+    read_results_csv,
+    read_scene_camera,
+    read_scene_gt,
+    read_test_targets,
+    result_rows,
+    results_csv_text,
+    write_bop_model,
+    write_bop_set,
+    write_results_csv,
+)
+from drwlc.formats.camera_file import read_camera
+from drwlc.formats.coco import CocoBuilder
+from drwlc.formats.ply import ObjectMesh, read_ply
+from drwlc.geometry.intrinsics import Intrinsics
+from drwlc.geometry.pose6d import rotation_about
 
 # A known pose: 30 degrees about the camera's z, the object 1.2 m ahead, 10 cm right, 5 cm up.
 R = rotation_about(np.array([0.0, 0.0, 1.0]), np.radians(30.0))

@@ -1,15 +1,17 @@
 """Camera files (both spellings and their pixel conventions) and a detection's pose in that camera."""
 
 import json
+import math
 
 import numpy as np
 import pytest
 
-from drwlc import cli
-from drwlc.camera import (add_Rt, camera_dict, detection_Rt, gamma_scale, intrinsics_from_opencv, model_camera,
-                          read_camera)
-from drwlc.errors import InputError
-from drwlc.poses import Intrinsics, Rt_to_pose, angle_error, project
+from drwlc.core.errors import InputError
+from drwlc.formats.camera_file import camera_dict, read_camera
+from drwlc.geometry.detection_pose import add_Rt, detection_Rt, gamma_scale, model_camera
+from drwlc.geometry.intrinsics import Intrinsics, intrinsics_from_opencv
+from drwlc.geometry.pose6d import Rt_to_pose, project
+from drwlc.geometry.viewpoint import angle_error
 
 
 def _write(tmp_path, doc, name="camera.json"):
@@ -58,10 +60,12 @@ class Model:
     fov_deg = 40.0
 
 
-def test_gamma_scale_agrees_with_the_field_of_view_path():
+def test_gamma_scale_is_the_ratio_of_the_focal_lengths():
     for fov, (w, h) in ((40.0, (128, 128)), (20.0, (128, 128)), (60.0, (640, 480))):
         intr = Intrinsics.from_fov((w, h), fov)
-        assert gamma_scale(Model(), intr) == pytest.approx(cli.gamma_scale(Model(), fov, w, h))
+        # The model's camera: its 40 degrees across the image's longer side.
+        expected = (w / max(w, h)) * math.tan(math.radians(40.0) / 2) / math.tan(math.radians(fov) / 2)
+        assert gamma_scale(Model(), intr) == pytest.approx(expected)
     assert gamma_scale(Model(), model_camera(Model(), 640, 480)) == pytest.approx(1.0)
     assert gamma_scale(object(), Intrinsics.from_fov(128, 40.0)) == 1.0  # unknown training camera
     assert model_camera(object(), 128, 128) is None
@@ -81,7 +85,7 @@ def test_a_detection_pose_sits_on_its_box_centre_with_its_viewpoint():
 
 
 def test_results_get_R_t_in_their_images_camera():
-    from drwlc.camera import labels_intrinsics, with_Rt
+    from drwlc.geometry.detection_pose import labels_intrinsics, with_Rt
 
     intr = Intrinsics.from_fov(128, 40.0)
     labels = {"images": [{"id": 3, "width": 128, "height": 128, "K": intr.opencv_matrix().tolist()}]}
@@ -92,4 +96,4 @@ def test_results_get_R_t_in_their_images_camera():
     assert "R" not in det and out["gamma"] == pytest.approx(1.3)
     assert np.allclose(project(np.asarray(out["t"]), intr), [60.0, 55.0])
     (half,) = with_Rt([det], {3: Intrinsics.from_fov(128, 20.0)}, Model())
-    assert half["gamma"] == pytest.approx(1.3 * cli.gamma_scale(Model(), 20.0, 128, 128))
+    assert half["gamma"] == pytest.approx(1.3 * gamma_scale(Model(), Intrinsics.from_fov(128, 20.0)))

@@ -8,14 +8,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drwlc.errors import InputError
-from drwlc.io import read_mask, read_rgb, write_png
-from drwlc.poses import read_transforms, viewpoint_to_c2w
-from drwlc.config import from_params
-from drwlc.effects import CameraEffects
-from drwlc.rig import CaptureConfig, import_capture, run_capture
-from drwlc.rig import DEFAULT_OBJECT
-from drwlc.sim import Simulator
+from drwlc.capture.config import DEFAULT_OBJECT, CaptureConfig
+from drwlc.capture.folder import import_capture
+from drwlc.capture.stage import run_capture
+from drwlc.core.config import from_params
+from drwlc.core.errors import InputError
+from drwlc.core.io import read_mask, read_rgb, write_png
+from drwlc.formats.transforms_json import read_transforms
+from drwlc.geometry.viewpoint import viewpoint_to_c2w
+from drwlc.sim.effects import CameraEffects
+from drwlc.sim.simulator import Simulator
 
 ROOT = Path(__file__).resolve().parents[1]
 

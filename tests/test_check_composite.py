@@ -5,11 +5,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from drwlc.boxes import mask_to_box
-from drwlc.check.composite import (CompositeConfig, Cutout, background_crop, compose, cut_out, draw_background,
-                                  cast_shadow, load_backgrounds, paste, relight)
-from drwlc.config import from_params
-from drwlc.errors import InputError
+from drwlc.check.backgrounds import background_crop, draw_background, load_backgrounds
+from drwlc.check.composite import Cutout, compose, cut_out, paste, relight
+from drwlc.check.config import CompositeConfig
+from drwlc.core.config import from_params
+from drwlc.core.errors import InputError
+from drwlc.geometry.boxes import mask_to_box
 
 
 def render_with_car(size=64):
@@ -215,7 +216,8 @@ def test_procedural_occluders_and_shapes_keep_labels_exact(effect):
         assert boxes == [mask_to_box(object_pixels)]
         scale = placed[0][1]
         x, y, w, h = boxes[0]
-        hidden += int(object_pixels.sum() < 0.95 * round(12 * scale) * round(20 * scale) and w * h > object_pixels.sum())
+        hidden += int(object_pixels.sum() < 0.95 * round(12 * scale) * round(20 * scale)
+                      and w * h > object_pixels.sum())
     assert ((image != GREEN).all(-1) & ~object_pixels).any()  # something procedural was drawn
     if effect == "occluder_texture":
         assert hidden > 5  # the occluders did hide part of the object inside its box
@@ -226,8 +228,8 @@ def test_every_randomisation_at_once_keeps_the_box_of_the_visible_mask():
     object's visible mask, and the mask lies where the object was pasted."""
     rng = np.random.default_rng(8)
     cfg = dataclasses.replace(CompositeConfig(), objects=[1, 3], min_visible=0.0, min_pixels=1, **ALL_ON)
-    photos = [np.full((40, 40, 3), MAGENTA, np.uint8), (np.indices((50, 70)).sum(0) % 2 * 255).astype(np.uint8)[..., None]
-              .repeat(3, -1)]
+    photos = [np.full((40, 40, 3), MAGENTA, np.uint8),
+              (np.indices((50, 70)).sum(0) % 2 * 255).astype(np.uint8)[..., None].repeat(3, -1)]
     cut = _object_cut()
     labelled = 0
     for _ in range(30):
@@ -279,14 +281,15 @@ def test_textures_config_names_the_parameter():
 
 
 def test_unreadable_or_tiny_background_names_the_file(tmp_path):
-    from drwlc.io import write_png
+    from drwlc.core.io import write_png
 
     good, tiny, broken = tmp_path / "a.png", tmp_path / "b.png", tmp_path / "c.png"
     write_png(good, np.zeros((40, 40, 3), np.uint8))
     write_png(tiny, np.zeros((8, 300, 3), np.uint8))
     broken.write_bytes(b"not a png")
     assert load_backgrounds([good], 32, 16)[0].shape == (40, 40, 3)
-    with pytest.raises(InputError, match=r"b.png: background image is 300x8 px, under check.composite.min_background_px=16"):
+    with pytest.raises(InputError, match=r"b.png: background image is 300x8 px, "
+                                         r"under check.composite.min_background_px=16"):
         load_backgrounds([good, tiny], 32, 16)
     with pytest.raises(InputError, match=r"c.png: not a readable image"):
         load_backgrounds([good, broken], 32, 16)

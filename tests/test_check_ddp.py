@@ -23,7 +23,7 @@ with open(os.path.join(os.path.dirname(sys.argv[2]), f"rank{os.environ['RANK']}.
 """
 
 
-def test_two_process_check_keeps_ranks_identical(learn_model, tmp_path):
+def test_two_process_check_keeps_ranks_identical(learn_model, tmp_path):  # noqa: F811
     script = tmp_path / "ddp_check.py"
     script.write_text(SCRIPT)
     env = {**os.environ, "PYTHONPATH": str(REPO), "OMP_NUM_THREADS": "1"}

@@ -58,7 +58,8 @@ def _phi_gradient(cfg, phi_true: float, error: float = 2.0) -> float:
     phi = torch.tensor(phi_true - error, requires_grad=True)
     raw = pose_code.encode(torch.stack([torch.tensor(40.0), phi, torch.tensor(1.3)]), 1.3).reshape(1, 1, 4)
     outputs = {"pred_logits": torch.tensor([[[4.0, -4.0]]]), "pred_boxes": box, "pred_pose": raw}
-    target = {"labels": torch.zeros(1, dtype=torch.int64), "boxes": box[0], "pose": torch.tensor([[40.0, phi_true, 1.3]])}
+    target = {"labels": torch.zeros(1, dtype=torch.int64), "boxes": box[0],
+              "pose": torch.tensor([[40.0, phi_true, 1.3]])}
     losses = crit.pose_losses(outputs, [target])
     sum(losses[k] for k in ("iou", "code") if k in losses).backward()
     return abs(float(phi.grad))

@@ -8,18 +8,18 @@ import re
 import numpy as np
 import pytest
 import torch
+from detr_toys import write_learn_checkpoint
 
 from drwlc.check.config import CheckConfig
-from drwlc.config import from_params
 from drwlc.check.criterion import CheckCriterion, CheckTargets
 from drwlc.check.train import train_check
 from drwlc.check.views import RenderPool, refresh_steps
+from drwlc.core.config import from_params
+from drwlc.core.errors import InputError
+from drwlc.detr.config import MatcherConfig
 from drwlc.detr.inference import load_model
 from drwlc.detr.matcher import HungarianMatcher
 from drwlc.detr.model import DETRDR
-from detr_toys import write_learn_checkpoint
-from drwlc.detr.config import MatcherConfig
-from drwlc.errors import InputError
 from drwlc.nerf.occupancy import OccupancyGrid
 from drwlc.nerf.render import Renderer, SamplingConfig
 from drwlc.nerf.sh import rgb_to_sh_dc

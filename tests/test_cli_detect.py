@@ -8,10 +8,13 @@ import sys
 
 import numpy as np
 import pytest
-
 from detr_toys import write_learn_checkpoint
-from drwlc import cli
-from drwlc.io import write_png
+
+from drwlc.cli import parser as cli
+from drwlc.core.errors import InputError
+from drwlc.core.io import write_png
+from drwlc.geometry.detection_pose import gamma_scale
+from drwlc.geometry.intrinsics import Intrinsics
 
 TINY_MODEL = {"input_size": 32, "channels": [8, 8, 16, 16], "d_model": 16, "nhead": 2, "ffn_dim": 32,
               "num_queries": 3, "enc_layers": 1, "dec_layers": 1, "gamma_ref": 1.3}
@@ -56,10 +59,10 @@ def test_folder_with_a_corrupt_file(model_path, folder, tmp_path, capsys):
 def test_field_of_view_rescales_gamma(model_path):
     class M:
         fov_deg = 40.0
-    assert cli.gamma_scale(M(), 40.0, 128, 128) == pytest.approx(1.0)
+    assert gamma_scale(M(), Intrinsics.from_fov(128, 40.0)) == pytest.approx(1.0)
     # A narrower lens (longer focal) sees the object larger at the same distance: gamma grows.
-    assert cli.gamma_scale(M(), 20.0, 128, 128) > 2.0
-    assert cli.gamma_scale(M(), None, 128, 128) == 1.0
+    assert gamma_scale(M(), Intrinsics.from_fov(128, 20.0)) > 2.0
+    assert gamma_scale(M(), None) == 1.0
 
 
 def test_bad_input_is_one_line(model_path, tmp_path):
@@ -73,9 +76,10 @@ def test_bad_input_is_one_line(model_path, tmp_path):
 
 # ---- camera, 6-DoF pose, BOP results ---------------------------------------------------------
 
-from drwlc.bop import read_results_csv  # noqa: E402
-from drwlc.camera import read_camera  # noqa: E402
-from drwlc.poses import Rt_to_pose, angle_error, project  # noqa: E402
+from drwlc.formats.bop import read_results_csv  # noqa: E402
+from drwlc.formats.camera_file import read_camera  # noqa: E402
+from drwlc.geometry.pose6d import Rt_to_pose, project  # noqa: E402
+from drwlc.geometry.viewpoint import angle_error  # noqa: E402
 
 
 @pytest.fixture()
@@ -153,3 +157,43 @@ def test_missing_camera_key_from_the_command_line_is_one_line(model_path, same_s
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "lacks fl_y" in proc.stderr and str(cam) in proc.stderr
     assert not (tmp_path / "p.json").exists()
+
+
+def readme_python_example() -> str:
+    """The README's "From Python" code block, as written."""
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = text[text.index("## From Python"):]
+    return section[section.index("```python\n") + len("```python\n"):section.index("\n```")]
+
+
+def test_the_readme_python_example_runs_as_written(model_path, tmp_path, monkeypatch, capsys):
+    import shutil
+
+    (tmp_path / "data" / "check").mkdir(parents=True)
+    shutil.copyfile(model_path, tmp_path / "data" / "check" / "model.pt")
+    write_png(tmp_path / "data/test/scenes/images/00000.png",
+              np.random.default_rng(1).integers(0, 255, (48, 64, 3), dtype=np.uint8))
+    monkeypatch.chdir(tmp_path)
+    exec(compile(readme_python_example(), "README.md", "exec"), {})
+    capsys.readouterr()
+
+
+def test_the_detector_gives_boxes_viewpoints_and_poses_in_the_images_camera(model_path, tmp_path):
+    from drwlc import Detector
+    from drwlc.geometry.pose6d import project
+
+    image = np.random.default_rng(2).integers(0, 255, (48, 64, 3), dtype=np.uint8)
+    found = Detector(model_path, fov_deg=50.0, score_threshold=0.0, top_k=2).detect(image)
+    assert len(found) == 2 and found[0].score >= found[1].score
+    intr = Intrinsics.from_fov((64, 48), 50.0)
+    for det in found:
+        x, y, w, h = det.box
+        assert det.R.shape == (3, 3) and np.allclose(det.R @ det.R.T, np.eye(3), atol=1e-9)
+        assert np.allclose(project(det.t, intr), [x + w / 2, y + h / 2])  # the object's centre: the box's
+        assert det.viewpoint == (det.theta, det.phi, det.gamma) and det.result["bbox"] == det.box
+    with pytest.raises(InputError, match="camera and fov_deg both give the camera"):
+        Detector(model_path, fov_deg=50.0, camera=intr)
+    with pytest.raises(InputError, match="model checkpoint not found"):
+        Detector(tmp_path / "missing.pt")

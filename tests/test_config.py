@@ -8,18 +8,19 @@ from pathlib import Path
 import pytest
 import yaml
 
+from drwlc.capture.config import CaptureConfig
 from drwlc.check.config import CheckConfig
-from drwlc.config import from_params, knob, to_dict
+from drwlc.core.config import from_params, knob, to_dict
+from drwlc.core.errors import InputError
 from drwlc.detr.config import LearnConfig
-from drwlc.effects import CameraEffects
-from drwlc.errors import InputError
-from drwlc.evaluate import EvaluateConfig
-from drwlc.labels import LabelBoxesConfig
+from drwlc.evaluation.config import EvaluateConfig
+from drwlc.labels.config import LabelBoxesConfig
 from drwlc.nerf.config import NerfFitConfig
 from drwlc.refine.config import RefineConfig
-from drwlc.rig import CaptureConfig
-from drwlc.scenes import BackgroundsConfig, TestsetsConfig
-from drwlc.watch import WatchConfig
+from drwlc.sim.backgrounds import BackgroundsConfig
+from drwlc.sim.effects import CameraEffects
+from drwlc.testsets.config import TestsetsConfig
+from drwlc.watch.config import WatchConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = yaml.safe_load((ROOT / "params.yaml").read_text())

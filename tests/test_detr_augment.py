@@ -3,17 +3,17 @@
 import numpy as np
 import pytest
 import torch
-
-from drwlc.boxes import mask_to_box
-from drwlc.coco import CocoBuilder
 from detr_toys import plain_augment
-from drwlc.config import from_params
+
+from drwlc.core.config import from_params
+from drwlc.core.errors import InputError
+from drwlc.core.io import write_png
 from drwlc.detr.augment import AugmentConfig, augment, transform_boxes
-from drwlc.effects import CameraEffects
 from drwlc.detr.data import ImageDataset, RenderDataset, letterbox
 from drwlc.detr.synthetic import write_synthetic_renders
-from drwlc.errors import InputError
-from drwlc.io import write_png
+from drwlc.formats.coco import CocoBuilder
+from drwlc.geometry.boxes import mask_to_box
+from drwlc.sim.effects import CameraEffects
 
 RED = np.array([0.9, 0.1, 0.1], np.float32)
 

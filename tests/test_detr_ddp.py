@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from drwlc.detr.synthetic import write_synthetic_renders
 from drwlc.detr.checkpoint import read_model_checkpoint as read_checkpoint
+from drwlc.detr.synthetic import write_synthetic_renders
 
 REPO = Path(__file__).resolve().parents[1]
 

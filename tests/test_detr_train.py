@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 import torch
 
+from drwlc.core.errors import InputError
 from drwlc.detr import criterion as criterion_module
-from drwlc.detr.inference import load_model, predict
-from drwlc.detr.synthetic import write_synthetic_renders
 from drwlc.detr.checkpoint import read_model_checkpoint as read_checkpoint
 from drwlc.detr.config import LearnConfig
+from drwlc.detr.inference import load_model, predict
+from drwlc.detr.synthetic import write_synthetic_renders
 from drwlc.detr.train import learn_config, train
-from drwlc.errors import InputError
 from drwlc.training.checkpoint import weights_fingerprint
 from drwlc.training.step import NonFiniteLossError
 

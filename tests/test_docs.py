@@ -14,9 +14,10 @@ from pathlib import Path
 import pytest
 import yaml
 
-from drwlc import cli, docs_tables
-from drwlc.evaluate import HEADLINE_KEYS, headline
-from drwlc.io import read_json
+from drwlc.cli import parser as cli
+from drwlc.core.io import read_json
+from drwlc.evaluation import docs_tables
+from drwlc.evaluation.tables import HEADLINE_KEYS, headline
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCUMENTS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
@@ -25,7 +26,7 @@ MAX_COLUMNS = 250
 
 def test_committed_tables_match_the_committed_metrics():
     assert docs_tables.regenerate(ROOT, ROOT / docs_tables.METRICS, check=True) == [], \
-        "run `python -m drwlc.docs_tables` after a pipeline run"
+        "run `python -m drwlc.evaluation.docs_tables` after a pipeline run"
 
 
 def test_every_marker_pair_is_filled():
@@ -123,7 +124,8 @@ def test_every_option_has_a_one_line_help(monkeypatch):
                 continue
             assert action.help, f"drwlc {name}: {action.dest} has no help"
             flag = (action.option_strings or [action.metavar or action.dest])[0]
-            line = next(line for line in text.splitlines() if re.match(rf"  {re.escape(flag)}[ ,]", line))  # its help entry
+            line = next(line for line in text.splitlines()
+                        if re.match(rf"  {re.escape(flag)}[ ,]", line))  # its help entry
             assert action.help in line, f"drwlc {name} {flag}: help not on the option's line: {line!r}"
 
 
@@ -187,7 +189,7 @@ def test_dvc_metrics_show_fits_a_wide_terminal():
 
 
 def test_write_headline_replaces_the_folder_whole(tmp_path):
-    from drwlc.evaluate import write_headline
+    from drwlc.evaluation.tables import write_headline
 
     folder = tmp_path / "headline"
     write_headline(folder, _metrics(["paper", "clean", "photos"]))

@@ -1,4 +1,5 @@
-"""dvc.yaml's code deps match the code: every module a stage's script can import is a dependency.
+"""dvc.yaml's code deps match the code: every module a stage's script can import is a dependency,
+and no dependency is code the stage never imports (`python tests/test_dvc_deps.py` prints them).
 
 The import closure is read from the source (AST, every import statement, also the ones inside
 functions), within the drwlc package; a module is covered when its file, or a folder above it,
@@ -67,14 +68,52 @@ def stage_script(stage: dict) -> Path:
     return ROOT / next(w for w in words if w.endswith(".py"))
 
 
+def code_deps(stage: dict) -> list[Path]:
+    """The stage's deps that are code (under drwlc/ or stages/)."""
+    return [ROOT / d for d in stage.get("deps", []) if isinstance(d, str) and d.split("/")[0] in ("drwlc", "stages")]
+
+
+def covered_files(dep: Path) -> set[Path]:
+    """The Python files a dep makes the stage depend on: the file, or every file under the folder."""
+    return {dep} if dep.is_file() else set(dep.rglob("*.py"))
+
+
 def uncovered(name: str) -> list[str]:
+    """Modules the stage's script can import that no dep of the stage covers."""
     stage = STAGES[name]
-    deps = [ROOT / d for d in stage.get("deps", []) if isinstance(d, str)]
-    missing = []
-    for f in sorted(import_closure(stage_script(stage))):
-        if not any(f == d or d in f.parents for d in deps):
-            missing.append(str(f.relative_to(ROOT)))
-    return missing
+    deps = code_deps(stage)
+    return [str(f.relative_to(ROOT)) for f in sorted(import_closure(stage_script(stage)))
+            if not any(f == d or d in f.parents for d in deps)]
+
+
+def superfluous(name: str) -> list[str]:
+    """Code deps of the stage that cover a file its script never imports (editing that file would
+    re-run the stage for nothing), each with the first such file."""
+    stage = STAGES[name]
+    closure = import_closure(stage_script(stage))
+    out = []
+    for dep in code_deps(stage):
+        extra = sorted(covered_files(dep) - closure)
+        if not dep.exists():
+            out.append(f"{dep.relative_to(ROOT)} (no such file)")
+        elif extra:
+            out.append(f"{dep.relative_to(ROOT)} (covers {extra[0].relative_to(ROOT)})")
+    return out
+
+
+def minimal_deps(name: str) -> list[str]:
+    """The code deps dvc.yaml should list for a stage: a package folder where the stage imports
+    every file of it, else each file it imports."""
+    closure = import_closure(stage_script(STAGES[name]))
+    folders = sorted({f.parent for f in closure if f.parent != ROOT / "stages"}, key=lambda p: len(p.parts))
+    whole = [d for d in folders if set(d.rglob("*.py")) <= closure]
+    deps = []
+    for f in sorted(closure):
+        top = next((d for d in whole if d == f.parent or d in f.parents), None)
+        entry = top if top is not None else f
+        if entry not in deps:
+            deps.append(entry)
+    return [str(d.relative_to(ROOT)) for d in deps]
 
 
 def test_every_stage_depends_on_every_module_it_imports():
@@ -82,12 +121,27 @@ def test_every_stage_depends_on_every_module_it_imports():
     assert not problems, f"dvc.yaml deps miss modules their stage imports: {problems}"
 
 
+def test_no_stage_depends_on_code_it_never_imports():
+    problems = {name: extra for name in STAGES if (extra := superfluous(name))}
+    assert not problems, (f"dvc.yaml deps cover code their stage never imports: {problems}; "
+                          "`python tests/test_dvc_deps.py` prints each stage's deps")
+
+
 def test_the_closure_follows_imports_inside_functions(tmp_path):
     # evaluate imports the NeRF package lazily, inside run_evaluate: it must still count.
     closure = {str(f.relative_to(ROOT)) for f in import_closure(stage_script(STAGES["evaluate"]))}
-    assert "drwlc/nerf/artifact.py" in closure and "drwlc/labels.py" in closure
+    assert "drwlc/nerf/artifact.py" in closure and "drwlc/labels/morphology.py" in closure
+    # ... and only what it imports: the label figure is label_boxes' alone.
+    assert "drwlc/labels/figure.py" not in closure
 
 
 def test_bytecode_is_ignored_by_dvc():
     patterns = (ROOT / ".dvcignore").read_text().split()
     assert "__pycache__/" in patterns or "**/__pycache__" in patterns
+
+
+if __name__ == "__main__":
+    for stage in STAGES:
+        print(f"{stage}:")
+        for dep in minimal_deps(stage):
+            print(f"  - {dep}")

@@ -31,7 +31,8 @@ def test_undeclared_metrics_files_are_read_from_the_experiments_commit():
 def test_committed_json_reads_a_file_of_a_commit(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "m.json").write_text(json.dumps({"a": 1}))
-    for args in (["init", "-q"], ["add", "m.json"], ["-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "m"]):
+    for args in (["init", "-q"], ["add", "m.json"],
+                 ["-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "m"]):
         subprocess.run(["git", *args], check=True, capture_output=True)
     head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
     assert ex.committed_json(head, "m.json") == {"a": 1}

@@ -8,13 +8,15 @@ import shutil
 import numpy as np
 import pytest
 
-from drwlc.bop import write_bop_set
-from drwlc.errors import InputError
-from drwlc.evaluate import EvaluateConfig, load_user_sets
-from drwlc.config import from_params
-from drwlc.extra_sets import load_extra_set
-from drwlc.metrics import score
-from drwlc.scenes import SceneSetConfig, make_clean_test
+from drwlc.core.config import from_params
+from drwlc.core.errors import InputError
+from drwlc.evaluation.config import EvaluateConfig
+from drwlc.evaluation.metrics import score
+from drwlc.evaluation.sets import load_user_sets
+from drwlc.formats.bop import write_bop_set
+from drwlc.formats.user_sets import load_extra_set
+from drwlc.sim.rooms import SceneSetConfig
+from drwlc.testsets.clean import make_clean_test
 
 OBJ = "racecar/racecar.urdf"
 

@@ -11,11 +11,12 @@ import json
 
 import numpy as np
 import pytest
-
-from drwlc.demo_capture import make_demo_capture
-from drwlc.poses import look_at_c2w
-from drwlc.rig import heldout_frames
 from test_pipeline import _dvc, tiny_repo  # the tiny configuration and its helpers
+
+from drwlc.capture.demo import make_demo_capture
+from drwlc.capture.folder import heldout_frames
+from drwlc.geometry.viewpoint import look_at_c2w
+
 
 def test_heldout_frames_spread_over_the_sphere_and_depend_on_the_poses_only():
     rng = np.random.default_rng(1)
@@ -58,11 +59,12 @@ def test_a_person_s_capture_runs_through_and_is_scored_on_its_own_heldout_frames
 
 
 def test_a_capture_too_small_to_hold_frames_out_is_one_line_and_writes_nothing(tmp_path):
-    from drwlc.errors import InputError
-    from drwlc.rig import import_capture
+    from drwlc.capture.folder import import_capture
+    from drwlc.core.errors import InputError
 
     make_demo_capture(tmp_path / "in", count=8, width=48, height=36)
-    with pytest.raises(InputError, match=r"in/transforms.json: 8 frames, too few to hold any out .* capture.heldout_share: 0"):
+    with pytest.raises(InputError, match=r"in/transforms.json: 8 frames, too few to hold any out "
+                                         r".* capture.heldout_share: 0"):
         import_capture(tmp_path / "in", tmp_path / "rig", 32, 40.0, tmp_path / "heldout", 0.15)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["in"]
     import_capture(tmp_path / "in", tmp_path / "rig", 32, 40.0, tmp_path / "heldout", 0.0)  # none held out: fine

@@ -14,13 +14,17 @@ import cv2
 import numpy as np
 import pytest
 
-from drwlc.boxes import mask_to_box
-from drwlc.config import from_params
-from drwlc.errors import InputError
-from drwlc.io import read_rgb, write_png
-from drwlc.labels import (LabelBoxesConfig, LabelConfig, audit_labels, build_coco, label_image, label_summary,
-                          label_watch, labelled_figure, occupied_region, rejected_list, true_boxes)
-from drwlc.watch import loop_viewpoints, render_views
+from drwlc.core.config import from_params
+from drwlc.core.errors import InputError
+from drwlc.core.io import read_rgb, write_png
+from drwlc.geometry.boxes import mask_to_box
+from drwlc.labels.audit import audit_labels, true_boxes
+from drwlc.labels.config import LabelBoxesConfig
+from drwlc.labels.figure import labelled_figure
+from drwlc.labels.label_set import build_coco, label_summary, label_watch, rejected_list
+from drwlc.labels.morphology import LabelConfig, label_image, occupied_region
+from drwlc.watch.render import render_views
+from drwlc.watch.strategies import loop_viewpoints
 
 ROOT = Path(__file__).resolve().parents[1]
 S = 64

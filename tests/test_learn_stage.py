@@ -11,18 +11,19 @@ import numpy as np
 import pytest
 import torch
 import yaml
-
-from drwlc.cli import gamma_scale
-from drwlc.cli_support import run_stage
-from drwlc.coco import CocoBuilder
 from detr_toys import plain_augment
+
+from drwlc.core.errors import InputError
+from drwlc.core.io import read_rgb, write_png
+from drwlc.core.stage import run_stage
 from drwlc.detr.augment import augment
+from drwlc.detr.checkpoint import read_model_checkpoint as read_checkpoint
 from drwlc.detr.data import RenderDataset, render_meta
 from drwlc.detr.inference import load_model, predict, predict_coco_set
 from drwlc.detr.synthetic import write_synthetic_renders
-from drwlc.detr.checkpoint import read_model_checkpoint as read_checkpoint
-from drwlc.errors import InputError
-from drwlc.io import read_rgb, write_png
+from drwlc.formats.coco import CocoBuilder
+from drwlc.geometry.detection_pose import gamma_scale
+from drwlc.geometry.intrinsics import Intrinsics
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -129,7 +130,7 @@ def test_epochs_choose_the_steps_from_the_view_count(workspace, tmp_path, capsys
 
 
 def test_steps_for_epochs():
-    from drwlc.config import from_params
+    from drwlc.core.config import from_params
     from drwlc.detr.config import LearnConfig
     from drwlc.training.schedule import steps_for_epochs
 
@@ -170,11 +171,11 @@ def test_checkpoint_meta_reaches_inference_and_gamma_scale(workspace):
     assert model.fov_deg == 35.0 and model.render_size == 48
     # Same camera: no rescaling. A camera of half the focal length (wider fov) sees the object
     # half as large at a given distance, so the model's distance is halved.
-    assert gamma_scale(model, 35.0, 64, 64) == pytest.approx(1.0)
+    assert gamma_scale(model, Intrinsics.from_fov(64, 35.0)) == pytest.approx(1.0)
     f_model = 0.5 / np.tan(np.radians(35.0) / 2)
     wide = np.degrees(2 * np.arctan(0.5 / (f_model / 2)))
-    assert gamma_scale(model, wide, 64, 64) == pytest.approx(0.5)
-    assert gamma_scale(model, None, 64, 64) == 1.0
+    assert gamma_scale(model, Intrinsics.from_fov(64, wide)) == pytest.approx(0.5)
+    assert gamma_scale(model, None) == 1.0
 
 
 def test_predict_coco_set_matches_predict(workspace):

@@ -4,11 +4,13 @@ import cv2
 import numpy as np
 import pytest
 
-from drwlc.errors import InputError
-from drwlc.mesh import object_mesh
-from drwlc.poses import Intrinsics, c2w_to_Rt, viewpoint_to_c2w
-from drwlc.rig import DEFAULT_OBJECT
-from drwlc.sim import Simulator
+from drwlc.capture.config import DEFAULT_OBJECT
+from drwlc.core.errors import InputError
+from drwlc.geometry.intrinsics import Intrinsics
+from drwlc.geometry.pose6d import c2w_to_Rt
+from drwlc.geometry.viewpoint import viewpoint_to_c2w
+from drwlc.sim.mesh import object_mesh
+from drwlc.sim.simulator import Simulator
 
 SIZE, FOV = 96, 40.0
 
@@ -27,7 +29,8 @@ PRIMITIVES_URDF = """<?xml version="1.0"?>
     <visual><origin xyz="0 0 0.06" rpy="0.3 0 0"/><geometry><cylinder radius="0.03" length="0.12"/></geometry></visual>
   </link>
   <joint name="j" type="revolute"><parent link="base"/><child link="arm"/>
-    <origin xyz="0.1 0 0.1" rpy="0 0.5 0"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+    <origin xyz="0.1 0 0.1" rpy="0 0.5 0"/><axis xyz="0 0 1"/>\
+<limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
   <link name="ball">
     <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.1"/>
       <inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial>

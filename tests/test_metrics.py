@@ -2,9 +2,9 @@
 
 import pytest
 
-from drwlc.coco import CocoBuilder
-from drwlc.errors import InputError
-from drwlc.metrics import METRIC_NAMES, coco_ap, match_poses, score
+from drwlc.core.errors import InputError
+from drwlc.evaluation.metrics import METRIC_NAMES, coco_ap, match_poses, score
+from drwlc.formats.coco import CocoBuilder
 
 
 def _labels(boxes_per_image, poses=None):
@@ -93,7 +93,7 @@ def test_pose_median_and_mean_differ():
 
 
 def test_topk_recall_counts_a_hypothesis_within_15_degrees():
-    from drwlc.metrics import topk_recall
+    from drwlc.evaluation.metrics import topk_recall
 
     labels = {"images": [{"id": i, "width": 64, "height": 64} for i in (1, 2)], "categories": [{"id": 1}],
               "annotations": [{"id": i, "image_id": i, "category_id": 1, "bbox": [0, 0, 10, 10], "theta": 10.0,

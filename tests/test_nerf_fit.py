@@ -12,16 +12,16 @@ import numpy as np
 import pytest
 import torch
 import yaml
+from nerf_toys import TOY_FIT, toy_viewpoints, write_capture
 
-from drwlc.errors import InputError
+from drwlc.core.config import from_params
+from drwlc.core.errors import InputError
+from drwlc.geometry.viewpoint import look_at_c2w, viewpoint_to_c2w
 from drwlc.nerf import load_renderer, read_meta
 from drwlc.nerf import train as train_mod
-from drwlc.config import from_params
 from drwlc.nerf.config import NerfFitConfig
 from drwlc.nerf.data import load_capture
 from drwlc.nerf.pipeline import run_nerf_fit
-from drwlc.poses import look_at_c2w, viewpoint_to_c2w
-from nerf_toys import TOY_FIT, toy_viewpoints, write_capture
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -8,13 +8,13 @@ import warnings
 import numpy as np
 import pytest
 import torch
+from nerf_toys import BOX, ToySphere, full_occupancy, toy_renderer
 
+from drwlc.geometry.viewpoint import viewpoint_to_c2w
 from drwlc.nerf import march
 from drwlc.nerf.rays import Intrinsics, camera_rays
 from drwlc.nerf.render import Renderer
 from drwlc.nerf.tree import FORMAT, NerfTree
-from drwlc.poses import viewpoint_to_c2w
-from nerf_toys import BOX, ToySphere, full_occupancy, toy_renderer
 
 pytestmark = pytest.mark.skipif(not march.available(), reason="compiled marcher unavailable (see its warning)")
 

@@ -10,15 +10,15 @@ from dataclasses import asdict
 import numpy as np
 import pytest
 import torch
+from nerf_toys import RADIUS, ToySphere, full_occupancy, toy_renderer
 
-from drwlc.errors import InputError
+from drwlc.core.errors import InputError
+from drwlc.geometry.viewpoint import viewpoint_to_c2w
 from drwlc.nerf.field import density_normals
 from drwlc.nerf.rays import Intrinsics, camera_rays
 from drwlc.nerf.relight import RIG_DEFAULT, UNIFORM, Light, relight, relight_with, rig_light, shading
 from drwlc.nerf.render import Renderer
 from drwlc.nerf.tree import NerfTree
-from drwlc.poses import viewpoint_to_c2w
-from nerf_toys import RADIUS, ToySphere, full_occupancy, toy_renderer
 
 VIEWS = np.array([[30.0, 20.0, 1.3], [200.0, 55.0, 1.3]])
 SIZE, FOV = 32, 40.0
@@ -151,7 +151,7 @@ def test_bad_light_is_one_line_naming_the_parameter(kwargs, where):
 
 
 def test_rig_light_reads_the_capture_record(tmp_path):
-    from drwlc.rig import CaptureConfig
+    from drwlc.capture.config import CaptureConfig
 
     doc = {"camera_angle_x": 0.7, "frames": []}
     (tmp_path / "transforms.json").write_text(json.dumps(doc))

@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from nerf_toys import ToySphere, full_occupancy, toy_renderer
 
-from drwlc.errors import InputError
+from drwlc.core.errors import InputError
+from drwlc.geometry.viewpoint import viewpoint_to_c2w
 from drwlc.nerf import load_renderer
 from drwlc.nerf.render import Renderer
 from drwlc.nerf.tree import NerfTree
-from drwlc.poses import viewpoint_to_c2w
-from nerf_toys import ToySphere, full_occupancy, toy_renderer
 
 
 def test_render_viewpoints_shapes_and_background():

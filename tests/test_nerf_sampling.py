@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import pytest
 import torch
-
-from drwlc.nerf.occupancy import OccupancyGrid
-from drwlc.nerf.sampling import packed_weights, pivotal_samples, ray_bounds, valid_samples
-from drwlc.nerf.rays import Intrinsics
-from drwlc.poses import viewpoint_to_c2w
 from nerf_toys import RADIUS, ToySphere, full_occupancy
+
+from drwlc.geometry.viewpoint import viewpoint_to_c2w
+from drwlc.nerf.occupancy import OccupancyGrid
+from drwlc.nerf.rays import Intrinsics
+from drwlc.nerf.sampling import packed_weights, pivotal_samples, ray_bounds, valid_samples
 
 
 def block_grid():

@@ -10,15 +10,19 @@ import numpy as np
 import pybullet
 import pytest
 
-from drwlc.boxes import mask_to_box
-from drwlc.config import from_params
-from drwlc.errors import InputError
-from drwlc.metrics import SYMMETRY_METRIC_NAMES, pose_metrics, score
-from drwlc.poses import (read_transforms, rig_geometry, rig_viewpoints, rotation_about, symmetric_rotation_error_deg,
-                         symmetric_theta_error)
-from drwlc.rig import CaptureConfig, simulate_capture, run_capture
-from drwlc.scenes import DISTRACTORS, SceneBuilder, same_object
-from drwlc.sim import Simulator
+from drwlc.capture.config import CaptureConfig
+from drwlc.capture.stage import run_capture
+from drwlc.core.config import from_params
+from drwlc.core.errors import InputError
+from drwlc.evaluation.metrics import SYMMETRY_METRIC_NAMES, pose_metrics, score
+from drwlc.formats.transforms_json import read_transforms, rig_geometry
+from drwlc.geometry.boxes import mask_to_box
+from drwlc.geometry.pose6d import rotation_about
+from drwlc.geometry.symmetry import symmetric_rotation_error_deg, symmetric_theta_error
+from drwlc.geometry.viewpoint import rig_viewpoints
+from drwlc.sim.assets import DISTRACTORS, same_object
+from drwlc.sim.rooms import SceneBuilder
+from drwlc.sim.simulator import Simulator
 
 DUCK = "duck_vhacd.urdf"
 
@@ -90,8 +94,9 @@ def test_the_capture_resolves_the_radius_once_and_records_it(duck_capture):
 
 
 def test_test_sets_and_backgrounds_follow_the_recorded_radius(duck_capture, tmp_path):
-    from drwlc.scenes import BackgroundsConfig, TestsetsConfig, run_backgrounds
-    from drwlc.testsets import run_testsets
+    from drwlc.sim.backgrounds import BackgroundsConfig, run_backgrounds
+    from drwlc.testsets.config import TestsetsConfig
+    from drwlc.testsets.stage import run_testsets
 
     rig = duck_capture / "rig" / "transforms.json"
     radius = rig_geometry(rig)[0]
@@ -110,8 +115,8 @@ def test_test_sets_and_backgrounds_follow_the_recorded_radius(duck_capture, tmp_
 
 
 def test_test_sets_drawn_on_two_processes_are_the_same_bytes(duck_capture, tmp_path):
-    from drwlc.scenes import TestsetsConfig
-    from drwlc.testsets import run_testsets
+    from drwlc.testsets.config import TestsetsConfig
+    from drwlc.testsets.stage import run_testsets
 
     rig = duck_capture / "rig" / "transforms.json"
     capture = from_params(CaptureConfig, {"object": DUCK}, "capture")
@@ -210,7 +215,7 @@ def test_scores_keep_both_errors_when_a_symmetry_is_declared():
 
 
 def test_tables_show_the_symmetric_errors_only_when_declared():
-    from drwlc.evaluate import tables_markdown
+    from drwlc.evaluation.tables import tables_markdown
 
     labels, results = _one_object(10.0, 190.0)
     assert "symmetry" not in tables_markdown({"check": {"clean": score(labels, results)}})

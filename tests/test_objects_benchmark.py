@@ -13,7 +13,7 @@ from exp_show_payload import evaluate_metrics, group, params_of, payload, rev  #
 
 from benchmarks import _experiments as ex
 from benchmarks import objects
-from drwlc.io import read_rgb
+from drwlc.core.io import read_rgb
 
 FILES = ex.METRICS_FILES
 DASHES = (len(objects.COLUMNS) + 1) * " - |" + "\n"   # a row's metric cells and its run, all missing, to its end
@@ -78,10 +78,12 @@ def test_table_has_a_row_an_object_over_its_seeds():
     assert "Profile `full` of benchmarks/objects.py: params.yaml as is" in text and "Seeds: 0, 1" in text
     assert ("| ![racecar](objects/racecar.png) | racecar | `racecar/racecar.urdf` | - | 27.50 ± 0.50 "
             "| 0.970 ± 0.000 | 0.980 ± 0.000 | 0.820 ± 0.020 | 1.000 ± 0.000 | 40.00 ± 0.00 | - | 3.00 ± 0.00 | - | - "
-            "| - | - | - | - | 0.800 ± 0.000 | 9.00 ± 0.00 | - | 0.870 ± 0.020 | 0.90 ± 0.00 | 34.3 ± 0.0 | obj-full-racecar-s") in text
+            "| - | - | - | - | 0.800 ± 0.000 | 9.00 ± 0.00 | - | 0.870 ± 0.020 | 0.90 ± 0.00 | 34.3 ± 0.0 "
+            "| obj-full-racecar-s") in text
     # Declared symmetry: theta modulo it, and the refined model's medians.
     assert ("| table_square | `table_square/table_square.urdf` | 2 | 25.00 | 0.970 | 0.980 | 0.700 | 1.000 | 40.00 "
-            "| 2.00 | 3.00 | - | - | 1.50 | - | 1.25 | - | 0.800 | 9.00 | - | 0.750 | 0.90 | 34.3 | obj-full-table_square-s0 @ ") in text
+            "| 2.00 | 3.00 | - | - | 1.50 | - | 1.25 | - | 0.800 | 9.00 | - | 0.750 | 0.90 | 34.3 "
+            "| obj-full-table_square-s0 @ ") in text
     header = next(line for line in text.splitlines() if line.startswith("| | object |"))
     assert header.count("|") - 1 == 4 + len(objects.COLUMNS) + 1
 

@@ -7,13 +7,13 @@ import json
 import numpy as np
 import pytest
 import torch
-
 from detr_toys import write_learn_checkpoint
-from drwlc import cli
+
+from drwlc.cli import parser as cli
+from drwlc.core.errors import InputError
+from drwlc.core.io import write_png
 from drwlc.detr.inference import load_model, predict
-from drwlc.errors import InputError
-from drwlc.io import write_png
-from drwlc.onnx_detr import OUTPUTS, export_checkpoint, export_onnx, load_onnx
+from drwlc.detr.onnx import OUTPUTS, export_checkpoint, export_onnx, load_onnx
 
 TINY_MODEL = {"input_size": 32, "channels": [8, 8, 16], "d_model": 16, "nhead": 2, "ffn_dim": 32,
               "num_queries": 3, "enc_layers": 1, "dec_layers": 2, "gamma_ref": 1.3}

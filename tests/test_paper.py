@@ -1,4 +1,4 @@
-"""drwlc.paper holds the paper's Tables 1 and 2 exactly as the LaTeX source prints them.
+"""drwlc.evaluation.paper holds the paper's Tables 1 and 2 exactly as the LaTeX source prints them.
 
 The tables are parsed from the paper's .tex (``../shared/paper/dr-wlc.tex`` beside the
 repository, as DESIGN.md places it; ``DRWLC_PAPER_TEX`` points elsewhere), so a typo in the
@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from drwlc import paper
+from drwlc.evaluation import paper
 
 ROOT = Path(__file__).resolve().parents[1]
 TEX = Path(os.environ.get("DRWLC_PAPER_TEX", ROOT.parent / "shared" / "paper" / "dr-wlc.tex"))

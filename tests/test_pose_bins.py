@@ -9,18 +9,18 @@ import json
 import numpy as np
 import pytest
 import torch
-
 from detr_toys import write_learn_checkpoint
-from drwlc import cli
-from drwlc.config import from_params
+
+from drwlc.cli import parser as cli
+from drwlc.core.config import from_params
+from drwlc.core.errors import InputError
+from drwlc.core.io import write_png
 from drwlc.detr.config import LearnConfig
 from drwlc.detr.inference import load_model, predict
+from drwlc.detr.onnx import export_checkpoint, load_onnx
 from drwlc.detr.pose import RegressPose, pose_head
 from drwlc.detr.pose_bins import BinnedPose, angle_to_bin, bin_to_angle, soft_labels
-from drwlc.errors import InputError
-from drwlc.io import write_png
-from drwlc.onnx_detr import export_checkpoint, load_onnx
-from drwlc.poses import angle_error
+from drwlc.geometry.viewpoint import angle_error
 from drwlc.training.checkpoint import read_checkpoint, save_checkpoint
 
 TINY_BINS = {"input_size": 32, "channels": [8, 8, 16], "d_model": 16, "nhead": 2, "ffn_dim": 32, "num_queries": 3,

@@ -3,12 +3,22 @@
 import numpy as np
 import pytest
 
-from drwlc.coco import CocoBuilder
-from drwlc.errors import InputError
-from drwlc.mesh import ObjectMesh
-from drwlc.metrics import (METRIC_NAMES, POSE_METRIC_NAMES, add_errors, adds_errors, deg_cm_accuracy, pose_metrics,
-                           recall_below, rotation_errors, score, translation_errors)
-from drwlc.poses import rotation_about
+from drwlc.core.errors import InputError
+from drwlc.evaluation.metrics import (
+    METRIC_NAMES,
+    POSE_METRIC_NAMES,
+    add_errors,
+    adds_errors,
+    deg_cm_accuracy,
+    pose_metrics,
+    recall_below,
+    rotation_errors,
+    score,
+    translation_errors,
+)
+from drwlc.formats.coco import CocoBuilder
+from drwlc.formats.ply import ObjectMesh
+from drwlc.geometry.pose6d import rotation_about
 
 HALF = 0.1  # a cube of side 0.2 m centred on the origin
 CORNERS = np.array([[x, y, z] for x in (-HALF, HALF) for y in (-HALF, HALF) for z in (-HALF, HALF)])

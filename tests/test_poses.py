@@ -1,4 +1,4 @@
-"""Property tests of the viewpoint convention (drwlc.poses)."""
+"""Property tests of the viewpoint convention (drwlc.geometry)."""
 
 import json
 import math
@@ -7,9 +7,27 @@ import numpy as np
 import pytest
 import torch
 
-from drwlc.errors import InputError
-from drwlc.poses import (Frame, Transforms, angle_error, c2w_to_viewpoint, camera_position, look_at_c2w,
-                         read_transforms, rig_viewpoints, viewpoint_to_c2w, write_transforms)
+from drwlc.core.errors import InputError
+from drwlc.formats.transforms_json import Frame, Transforms, read_transforms, write_transforms
+from drwlc.geometry.intrinsics import Intrinsics
+from drwlc.geometry.pose6d import (
+    Rt_to_c2w,
+    Rt_to_pose,
+    c2w_to_Rt,
+    pixel_ray,
+    pose_to_Rt,
+    project,
+    rotation_error_deg,
+    so3_exp,
+)
+from drwlc.geometry.viewpoint import (
+    angle_error,
+    c2w_to_viewpoint,
+    camera_position,
+    look_at_c2w,
+    rig_viewpoints,
+    viewpoint_to_c2w,
+)
 
 RNG = np.random.default_rng(0)
 THETA = RNG.uniform(0, 360, 500)
@@ -164,9 +182,6 @@ def test_reader_rejects_unparsable_json(tmp_path):
 
 # ---- full 6-DoF pose (R, t) ----------------------------------------------------------------
 
-from drwlc.poses import (Intrinsics, Rt_to_c2w, Rt_to_pose, c2w_to_Rt, pixel_ray, pose_to_Rt,  # noqa: E402
-                         project, rotation_error_deg, so3_exp)
-
 INTR = Intrinsics(width=160, height=120, fx=150.0, fy=140.0, cx=83.0, cy=57.5)
 
 
@@ -278,11 +293,12 @@ def test_intrinsics_opencv_matrix_and_checks():
 
 
 def test_roll_of_one_pose_and_its_derivative():
-    from drwlc.poses import roll_of
+    from drwlc.geometry.pose6d import roll_of
 
     rng = np.random.default_rng(7)
     for _ in range(20):
-        args = rng.uniform(0, 360), rng.uniform(0, 85), rng.uniform(0.5, 2), rng.uniform(-60, 60), *rng.uniform(10, 110, 2)
+        args = (rng.uniform(0, 360), rng.uniform(0, 85), rng.uniform(0.5, 2), rng.uniform(-60, 60),
+                *rng.uniform(10, 110, 2))
         r, t = pose_to_Rt(*args, INTR)
         roll, d = roll_of(r, t)
         assert np.degrees(roll) == pytest.approx(float(Rt_to_pose(r, t, INTR)["roll"]), abs=1e-7)
@@ -296,7 +312,7 @@ def test_roll_of_one_pose_and_its_derivative():
 
 
 def test_pole_closeness_is_one_at_the_top_view_and_zero_at_a_side_view():
-    from drwlc.poses import pole_closeness
+    from drwlc.geometry.pose6d import pole_closeness
 
     intr = Intrinsics.from_fov(64, 40.0)
     close = [pole_closeness(*pose_to_Rt(30.0, phi, 1.2, 7.0, 32.0, 32.0, intr)) for phi in (90.0, 60.0, 0.0)]

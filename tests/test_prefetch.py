@@ -96,8 +96,8 @@ def test_learn_with_and_without_prefetch_trains_the_same_weights(tmp_path):
 
 def test_check_with_and_without_prefetch_trains_the_same_weights(tmp_path):
     from drwlc.check.train import train_check
-    from tests.test_check_train import FOV, RADIUS, SIZE, TINY_MODEL, backgrounds, small_config, toy_tree_renderer
     from tests.detr_toys import write_learn_checkpoint
+    from tests.test_check_train import FOV, RADIUS, SIZE, TINY_MODEL, backgrounds, small_config, toy_tree_renderer
 
     learn = tmp_path / "learn.pt"
     write_learn_checkpoint(learn, TINY_MODEL)

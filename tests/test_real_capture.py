@@ -18,12 +18,15 @@ import cv2
 import numpy as np
 import pytest
 
-from drwlc.config import from_params
-from drwlc.errors import InputError
-from drwlc.io import read_rgb
-from drwlc.poses import read_transforms, rig_viewpoints, viewpoint_to_c2w
-from drwlc.rig import CaptureConfig, import_capture, run_capture
-from drwlc.sim import Simulator
+from drwlc.capture.config import CaptureConfig
+from drwlc.capture.folder import import_capture
+from drwlc.capture.stage import run_capture
+from drwlc.core.config import from_params
+from drwlc.core.errors import InputError
+from drwlc.core.io import read_rgb
+from drwlc.formats.transforms_json import read_transforms
+from drwlc.geometry.viewpoint import rig_viewpoints, viewpoint_to_c2w
+from drwlc.sim.simulator import Simulator
 
 ROOT = Path(__file__).resolve().parents[1]
 OBJ = "racecar/racecar.urdf"
@@ -173,8 +176,10 @@ def _edit(folder: Path, change) -> None:
      r"frames\[0\] \(images/frame_00000.png\): no intrinsics: needs fl_x"),
     (lambda f: _edit(f, lambda d: d.update(w=100, h=100)),
      r"frames\[0\] .*intrinsics are for a 100x100 image, the image is 112x63"),
-    (lambda f: _edit(f, lambda d: d.update(camera_model="OPENCV_FISHEYE")), r"camera_model OPENCV_FISHEYE is not supported"),
-    (lambda f: (f / "masks" / "frame_00001.png").unlink(), r"frames\[1\] .*mask from none, the frames before from masks"),
+    (lambda f: _edit(f, lambda d: d.update(camera_model="OPENCV_FISHEYE")),
+     r"camera_model OPENCV_FISHEYE is not supported"),
+    (lambda f: (f / "masks" / "frame_00001.png").unlink(),
+     r"frames\[1\] .*mask from none, the frames before from masks"),
 ])
 def test_bad_input_is_one_clear_line_and_no_output(small, breakage, message):
     breakage(small / "in")
@@ -191,7 +196,8 @@ def test_an_object_cut_by_the_border_needs_a_narrower_view(small):
     mask = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
     mask[0, 50:60] = 255
     cv2.imwrite(str(path), mask)
-    with pytest.raises(InputError, match=r"frames\[0\] .*touches the image border .* lower capture.fov_deg to at most") as err:
+    with pytest.raises(InputError, match=r"frames\[0\] .*touches the image border "
+                                         r".* lower capture.fov_deg to at most") as err:
         import_capture(small / "in", small / "rig", RIG_SIZE, 70.0)
     assert [p.name for p in (small / "rig").iterdir()] == ["keep.txt"]
     widest = float(re.search(r"at most ([0-9.]+)", str(err.value)).group(1))

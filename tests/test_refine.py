@@ -9,14 +9,17 @@ import numpy as np
 import pytest
 import torch
 
-from drwlc import cli
+from drwlc.cli import parser as cli
+from drwlc.geometry.intrinsics import Intrinsics
+from drwlc.geometry.pose6d import Rt_to_pose, pose_to_Rt, rotation_error_deg
+from drwlc.geometry.viewpoint import angle_error
 from drwlc.nerf.occupancy import OccupancyGrid
 from drwlc.nerf.render import Renderer, SamplingConfig
 from drwlc.nerf.sh import rgb_to_sh_dc
 from drwlc.nerf.tree import NerfTree
-from drwlc.poses import Intrinsics, Rt_to_pose, angle_error, pose_to_Rt, rotation_error_deg
 from drwlc.refine import RefineConfig, Refiner
-from drwlc.refine.refiner import render_pose, starts
+from drwlc.refine.refiner import starts
+from drwlc.refine.render import render_pose
 
 INTR = Intrinsics.from_fov(64, 40.0)
 TRUTH = dict(theta=40.0, phi=25.0, gamma=1.1, roll=0.0, u=33.0, v=31.0)
@@ -96,10 +99,10 @@ def test_refinement_returns_to_the_truth_on_white(renderer, dtheta, dphi):
 @pytest.fixture(scope="module")
 def room_photo():
     """A photo of a random pybullet room, as the backgrounds stage makes them."""
-    from drwlc.poses import camera_position, look_at_c2w
-    from drwlc.rig import DEFAULT_OBJECT
-    from drwlc.scenes import SceneBuilder, hide_object
-    from drwlc.sim import Simulator
+    from drwlc.capture.config import DEFAULT_OBJECT
+    from drwlc.geometry.viewpoint import camera_position, look_at_c2w
+    from drwlc.sim.rooms import SceneBuilder, hide_object
+    from drwlc.sim.simulator import Simulator
 
     rng = np.random.default_rng(8)
     with Simulator(DEFAULT_OBJECT) as sim:
@@ -111,7 +114,7 @@ def room_photo():
 
 
 def test_refinement_returns_to_the_truth_pasted_on_a_background(renderer, room_photo):
-    from drwlc.check.composite import background_crop
+    from drwlc.check.backgrounds import background_crop
 
     rng = np.random.default_rng(0)
     crops = [background_crop(room_photo, 64, rng, 0.4).astype(np.float64) / 255.0 for _ in range(20)]
@@ -172,7 +175,7 @@ def test_a_nerf_of_another_capture_is_refused(tmp_path):
     import json
     import types
 
-    from drwlc.errors import InputError
+    from drwlc.core.errors import InputError
     from drwlc.refine import check_nerf
 
     (tmp_path / "meta.json").write_text(json.dumps({"sampling": {}, "nerf_id": "aaaa"}))

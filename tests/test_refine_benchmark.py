@@ -14,8 +14,8 @@ from test_refine import TRUTH, ToyBlock, detection, picture
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the benchmarks package
 from benchmarks import refine as bench  # noqa: E402
-from drwlc.errors import InputError  # noqa: E402
-from drwlc.io import write_json, write_png  # noqa: E402
+from drwlc.core.errors import InputError  # noqa: E402
+from drwlc.core.io import write_json, write_png  # noqa: E402
 from drwlc.nerf.occupancy import OccupancyGrid  # noqa: E402
 from drwlc.nerf.render import Renderer, SamplingConfig  # noqa: E402
 from drwlc.nerf.tree import NerfTree  # noqa: E402

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 from test_refine import INTR, TRUTH, ToyBlock, config, detection, errors, picture, renderer, room_photo, truth_pose  # noqa: F401
 
 from drwlc.refine import Refiner
@@ -16,7 +15,7 @@ ROBUST = dict(score="robust")
 
 
 def textured_background(room_photo):  # noqa: F811
-    from drwlc.check.composite import background_crop
+    from drwlc.check.backgrounds import background_crop
 
     rng = np.random.default_rng(0)
     crops = [background_crop(room_photo, 64, rng, 0.4).astype(np.float64) / 255.0 for _ in range(20)]
@@ -89,6 +88,7 @@ def test_another_start_replaces_the_detections_only_by_the_switch_margin(rendere
     won = Refiner(renderer, config(**cfg, switch_margin=0.0)).refine(image / 255.0, det, INTR)
     assert won.start == "theta+180" and errors(won)[1] < 1.0
     names = [c["start"] for c in won.scores["candidates"]]
-    assert names == ["detection", "theta+180"] and all({"ncc", "robust", "theta"} <= set(c) for c in won.scores["candidates"])
+    assert names == ["detection", "theta+180"] and all({"ncc", "robust", "theta"} <= set(c)
+                                                       for c in won.scores["candidates"])
     held = Refiner(renderer, config(**cfg, switch_margin=1.0)).refine(image / 255.0, det, INTR)
     assert held.start == "detection" and errors(held)[1] > 90.0  # no score beats another by 1

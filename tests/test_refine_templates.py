@@ -9,10 +9,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from drwlc.poses import camera_position
+from drwlc.geometry.boxes import box_iou
+from drwlc.geometry.viewpoint import camera_position
 from drwlc.refine import Refiner
 from drwlc.refine.refiner import starts, template_starts
-from drwlc.boxes import box_iou
 from drwlc.refine.templates import TemplateBank, jittered_boxes, square_crop
 from tests.test_refine import INTR, TRUTH, config, detection, errors, picture, renderer  # noqa: F401
 
@@ -66,7 +66,8 @@ def test_a_template_start_rescues_a_detection_far_off(renderer):  # noqa: F811
     assert out.refined and out.start.startswith("template"), out.start
     assert rot < 0.5 and dth < 0.5 and dph < 0.5, (rot, dth, dph)
     # Without the templates the detection's pose is the only start, and it stays far off.
-    alone = Refiner(renderer, config(flip_start=False, query_starts=0, template_starts=0)).refine(image / 255.0, det, INTR)
+    alone = Refiner(renderer, config(flip_start=False, query_starts=0,
+                                     template_starts=0)).refine(image / 255.0, det, INTR)
     assert errors(alone)[0] > 20.0
     matched = refiner.template_match(image / 255.0, det)
     assert len(matched) == 5 and out.as_result()["template_hypotheses"] == matched

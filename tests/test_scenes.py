@@ -5,16 +5,22 @@ import json
 import numpy as np
 import pytest
 
-from drwlc.boxes import mask_to_box
-from drwlc.errors import InputError
-from drwlc.io import read_mask, read_rgb, write_png
-from drwlc.poses import camera_position, look_at_c2w, viewpoint_to_c2w
-from drwlc.effects import CameraEffects
-from drwlc.rig import STREAM_CAPTURE, STREAM_TEST_CLEAN, CaptureConfig, rng_for
-from drwlc.scenes import (BackgroundsConfig, SceneSetConfig, import_backgrounds, make_backgrounds, make_clean_test,
-                          make_scenes_test, run_backgrounds, viewpoint_in_object_frame, yaw_matrix)
-from drwlc.rig import DEFAULT_OBJECT
-from drwlc.sim import Simulator
+from drwlc.capture.config import DEFAULT_OBJECT, CaptureConfig
+from drwlc.core.errors import InputError
+from drwlc.core.io import read_mask, read_rgb, write_png
+from drwlc.core.seeds import STREAM_CAPTURE, STREAM_TEST_CLEAN, rng_for
+from drwlc.geometry.boxes import mask_to_box
+from drwlc.geometry.intrinsics import Intrinsics, intrinsics_from_opencv
+from drwlc.geometry.pose6d import Rt_to_pose, project
+from drwlc.geometry.viewpoint import angle_error, camera_position, look_at_c2w, viewpoint_to_c2w
+from drwlc.sim.backgrounds import BackgroundsConfig, import_backgrounds, make_backgrounds, run_backgrounds
+from drwlc.sim.effects import CameraEffects
+from drwlc.sim.mesh import object_mesh
+from drwlc.sim.rooms import SceneSetConfig
+from drwlc.sim.simulator import Simulator
+from drwlc.testsets.clean import make_clean_test
+from drwlc.testsets.framing import viewpoint_in_object_frame, yaw_matrix
+from drwlc.testsets.rooms import make_scenes_test
 
 CFG = SceneSetConfig(size=64)
 OBJ = "racecar/racecar.urdf"
@@ -101,10 +107,6 @@ def test_empty_or_missing_background_folder_is_an_error(tmp_path):
 
 # ---- exact 6-DoF ground truth (R, t, K) ------------------------------------------------------
 
-from drwlc.camera import intrinsics_from_opencv  # noqa: E402
-from drwlc.mesh import object_mesh  # noqa: E402
-from drwlc.poses import Intrinsics, Rt_to_pose, angle_error, project  # noqa: E402
-
 
 def _pose(img, ann):
     intr = intrinsics_from_opencv(img["K"], img["width"], img["height"])
@@ -147,7 +149,7 @@ def test_pose_ground_truth_matches_the_pixels(sets, name):
 
 @pytest.fixture(scope="module")
 def shadows(tmp_path_factory):
-    from drwlc.scenes import make_shadows_test
+    from drwlc.testsets.rooms import make_shadows_test
 
     out = tmp_path_factory.mktemp("shadows")
     make_shadows_test(CFG, 6, out / "shadows", OBJ, CameraEffects())
@@ -155,8 +157,10 @@ def shadows(tmp_path_factory):
 
 
 def test_shadows_set_ground_truth_is_the_simulators(shadows):
-    from drwlc.poses import Intrinsics, Rt_to_pose, angle_error
-    from drwlc.scenes import wide_view
+    from drwlc.geometry.intrinsics import Intrinsics
+    from drwlc.geometry.pose6d import Rt_to_pose
+    from drwlc.geometry.viewpoint import angle_error
+    from drwlc.testsets.framing import wide_view
 
     doc = json.loads((shadows / "annotations.json").read_text())
     assert len(doc["images"]) == len(doc["annotations"]) == 6
@@ -173,7 +177,7 @@ def test_shadows_set_ground_truth_is_the_simulators(shadows):
 
 
 def test_distractors_are_never_the_object(shadows):
-    from drwlc.scenes import SceneBuilder
+    from drwlc.sim.rooms import SceneBuilder
 
     with Simulator("duck_vhacd.urdf") as sim:
         names = [u for u, _ in SceneBuilder(sim, exclude="duck_vhacd.urdf").distractors]

@@ -13,7 +13,7 @@ from exp_show_payload import evaluate_metrics, group, params_of, payload, rev  #
 
 from benchmarks import _experiments as ex
 from benchmarks import table1, table2
-from drwlc import paper
+from drwlc.evaluation import paper
 
 EVALUATE = ex.METRICS_FILES["evaluate"]
 LEARN = ex.METRICS_FILES["learn"]
@@ -140,7 +140,8 @@ def table2_groups(profile="reduced", seeds=(0, 1)) -> list[dict]:
                 values[(stage, set_name, "gamma_abs_err")] = 0.03
                 values[(stage, set_name, "ap50")] = 1.0
                 values[(stage, set_name, "gamma_rel_err")] = 0.02
-        metrics = {EVALUATE: evaluate_metrics(values), LEARN: {"steps": 2138, "n_train_images": 3420, "train_epochs": 20.005},
+        metrics = {EVALUATE: evaluate_metrics(values),
+                   LEARN: {"steps": 2138, "n_train_images": 3420, "train_epochs": 20.005},
                    CHECK: {"step": 800, "rendered_views": 5000}}
         groups.append(group(rev(name, p, metrics, f"2026-12-14T12:0{seed}:00"), None))
     return groups
@@ -164,7 +165,7 @@ def test_table2_rows_beside_the_paper_and_what_checking_changed():
 
 
 def test_table2_setting_gives_the_papers_view_count():
-    from drwlc.watch import view_counts
+    from drwlc.watch.strategies import view_counts
 
     n, m = view_counts(paper.TABLE2_THETA_STEP, paper.TABLE2_PHI_STEP)
     assert n * m == paper.TABLE2_VIEWS == 3420
@@ -180,7 +181,8 @@ def test_dvc_retries_a_failing_read_and_then_gives_up(monkeypatch):
     def flaky(cmd, **kw):
         calls.append(cmd)
         ok = len(calls) >= 3
-        return ex.subprocess.CompletedProcess(cmd, 0 if ok else 255, "Running\n" if ok else "", "" if ok else "bad json")
+        return ex.subprocess.CompletedProcess(cmd, 0 if ok else 255, "Running\n" if ok else "",
+                                              "" if ok else "bad json")
 
     monkeypatch.setattr(ex.subprocess, "run", flaky)
     monkeypatch.setattr(ex, "POLL_SECONDS", 0)

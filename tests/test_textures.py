@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from drwlc import textures
+from drwlc.sim import textures
 
 
 @pytest.mark.parametrize("kind", textures.KINDS)
@@ -39,9 +39,10 @@ def test_colour_jitter_strength_zero_is_identity_and_keeps_the_shape():
 def test_composites_never_load_packaged_photographs():
     """skimage.data, matplotlib's sample_data and sklearn's images are evaluation-only: the
     composite and texture modules must not even import those packages."""
-    code = ("import sys, numpy as np, drwlc.textures, drwlc.check.composite as c; "
-            "cfg = c.CompositeConfig(procedural=1.0, shapes=1.0, occluder=1.0, occluder_texture=1.0); "
-            "c.compose(c.draw_background([np.zeros((8, 8, 3), np.uint8)], 32, np.random.default_rng(0), cfg), [], "
+    code = ("import sys, numpy as np, drwlc.sim.textures, drwlc.check.composite as c, drwlc.check.backgrounds as b; "
+            "from drwlc.check.config import CompositeConfig; "
+            "cfg = CompositeConfig(procedural=1.0, shapes=1.0, occluder=1.0, occluder_texture=1.0); "
+            "c.compose(b.draw_background([np.zeros((8, 8, 3), np.uint8)], 32, np.random.default_rng(0), cfg), [], "
             "np.random.default_rng(0), cfg); "
             "print(sorted(m for m in sys.modules if m.split('.')[0] in ('skimage', 'matplotlib', 'sklearn')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout

@@ -7,9 +7,8 @@ import math
 import pytest
 import torch
 
-from drwlc.errors import InputError
-from drwlc.training.checkpoint import (first_difference, read_checkpoint, resume_reason, resume_state,
-                                       save_checkpoint)
+from drwlc.core.errors import InputError
+from drwlc.training.checkpoint import first_difference, read_checkpoint, resume_reason, resume_state, save_checkpoint
 from drwlc.training.schedule import Schedule, ramp_to_one, released_ramp
 from drwlc.training.step import NonFiniteLossError, optimiser_step
 

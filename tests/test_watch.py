@@ -15,12 +15,22 @@ import cv2
 import numpy as np
 import pytest
 
-from drwlc.boxes import mask_to_box
-from drwlc.errors import InputError
-from drwlc.poses import Frame, Transforms, viewpoint_to_c2w, write_transforms
-from drwlc.config import from_params
-from drwlc.watch import (STRATEGIES, WatchConfig, helix_viewpoints, loop_viewpoints, random_viewpoints,
-                         read_watch, render_views, rig_geometry, view_counts, watch_viewpoints)
+from drwlc.core.config import from_params
+from drwlc.core.errors import InputError
+from drwlc.formats.transforms_json import Frame, Transforms, rig_geometry, write_transforms
+from drwlc.geometry.boxes import mask_to_box
+from drwlc.geometry.viewpoint import viewpoint_to_c2w
+from drwlc.watch.config import WatchConfig
+from drwlc.watch.folder import read_watch
+from drwlc.watch.render import render_views
+from drwlc.watch.strategies import (
+    STRATEGIES,
+    helix_viewpoints,
+    loop_viewpoints,
+    random_viewpoints,
+    view_counts,
+    watch_viewpoints,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_COUNTS = [((10, 30), 144), ((5, 30), 288), ((10, 15), 252), ((5, 15), 504), ((2, 5), 3420)]

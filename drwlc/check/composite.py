@@ -17,7 +17,7 @@ photos, blobs in the object's own colours: never labelled). The NeRF bakes the r
 the detector must not learn that the object always looks like that.
 
 Domain randomisation, each with its knob (0: off), so Checking sees far more of the world
-than one room generator: procedural backgrounds (`drwlc.textures`: noise at several scales,
+than one room generator: procedural backgrounds (`drwlc.sim.textures`: noise at several scales,
 stripes, checkers, gradients, polygons, flat colours) mixed with the stage's backgrounds,
 turns and colour jitter of every background, the object's boundary feathered, defocused or
 motion-blurred, camera noise over the whole composite, occluders cut from procedural
@@ -33,78 +33,10 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
-from drwlc.boxes import clip_box, mask_to_box
-from drwlc.config import knob
-from drwlc.errors import InputError
-from drwlc.io import read_rgb
-from drwlc.labels import close_kernel, threshold_level, to_gray
-from drwlc.textures import KINDS, colour_jitter, polygon_mask, texture
-
-MASK_METHODS = ("morphology", "alpha")
-
-
-@dataclass(frozen=True)
-class CompositeConfig:
-    """Knobs of the composites (the `check.composite` section of params.yaml)."""
-
-    mask: str = knob("morphology", choices=MASK_METHODS)  # morphology (the paper's) or alpha (the render's)
-    T_single: float = knob(0.9, 1e-6, 1.0)  # morphology: object = closed gray below T_single x max(gray)
-    close_kernel: int = knob(3, 1, 99)      # odd
-    objects: list = knob([1, 3], length=2, items=(1, 100))   # pasted objects a composite, [min, max]
-    scale: list = knob([0.6, 1.4], length=2, items=(1e-3, 100.0))  # pasted size relative to the render
-    min_visible: float = knob(0.3, 0.0, 1.0)  # least share of a pasted object left visible to keep its label
-    min_pixels: int = knob(12, 0, None)
-    background_scale_min: float = knob(0.4, 1e-3, 1.0)  # background crop side relative to the photo's short side
-    camera_effects: bool = knob(True)  # learn.augment.effects on each composite: the pasted render is clean
-    border: float = knob(0.33, 0.0, 0.9)      # share of a pasted object that may lie outside the image (a side)
-    light: float = knob(0.0, 0.0, 2.0)        # directional ramp across the object: gain 1 +- light at its edges
-    colour_cast: float = knob(0.0, 0.0, 1.0)  # per-channel gain on the object in 1 +- this
-    gamma: float = knob(0.0, 0.0, 3.0)        # the object's gamma in [1 / (1 + g), 1 + g]
-    exposure: float = knob(0.0, 0.0, 1.0)     # the object's gain in 1 +- this (over / under exposure)
-    shadow: float = knob(0.0, 0.0, 1.0)       # chance of a cast shadow under and beside each object
-    occluder: float = knob(0.0, 0.0, 1.0)     # chance of an occluder (a background patch) over each object
-    distractors: float = knob(0.0, 0.0, 1.0)  # chance a composite gets look-alike negatives under the objects
-    # Domain randomisation (0: off).
-    procedural: float = knob(0.0, 0.0, 1.0)   # chance a composite's background is a procedural texture
-    textures: list = knob(list(KINDS))        # the procedural kinds drawn from (drwlc.textures.KINDS)
-    background_turn: float = knob(0.0, 0.0, 1.0)    # chance a background is upside down or turned 90 deg
-    background_jitter: float = knob(0.0, 0.0, 1.0)  # colour jitter of every background (brightness ... hue)
-    feather: float = knob(0.0, 0.0, 1.0)      # chance the object's edge is feathered (a soft alpha)
-    defocus: float = knob(0.0, 0.0, 1.0)      # chance the object is out of focus (object and edge blurred)
-    motion_blur: float = knob(0.0, 0.0, 1.0)  # chance the object is motion-blurred along a random direction
-    blur_px: float = knob(2.0, 0.1, 50.0)     # largest feather / defocus sigma and motion half-length (px)
-    noise: float = knob(0.0, 0.0, 0.5)        # camera noise std over the composite in [0, noise] of full scale
-    occluder_texture: float = knob(0.0, 0.0, 1.0)  # chance an occluder is a procedural patch, not a photo patch
-    shapes: float = knob(0.0, 0.0, 1.0)       # chance a composite gets 1-4 procedural shapes as negatives
-    min_background_px: int = knob(16, 1, 4096)  # a background image's short side must be at least this (px)
-
-    def validate(self, where) -> None:
-        if self.close_kernel % 2 == 0:
-            raise where.error(f".close_kernel={self.close_kernel!r} must be odd")
-        if self.objects[0] > self.objects[1] or not all(isinstance(v, int) for v in self.objects):
-            raise where.error(f".objects={self.objects!r} must be integers [min, max] with min <= max")
-        if self.scale[0] > self.scale[1]:
-            raise where.error(f".scale={self.scale!r} has min > max")
-        if not self.textures or any(k not in KINDS for k in self.textures):
-            raise where.error(f".textures={self.textures!r} must be a non-empty list of {', '.join(KINDS)}")
-
-
-def load_backgrounds(files: list, size: int, min_side: int = 1) -> list[np.ndarray]:
-    """Background photos as uint8 RGB, downscaled so their short side is at most 2 x size;
-    InputError naming the file if one is unreadable or its short side is under `min_side`."""
-    out = []
-    for f in files:
-        img = read_rgb(f)
-        short = min(img.shape[:2])
-        if short < min_side:
-            raise InputError(f"{f}: background image is {img.shape[1]}x{img.shape[0]} px, under "
-                             f"check.composite.min_background_px={min_side}")
-        if short > 2 * size:
-            r = 2 * size / short
-            img = cv2.resize(img, (max(1, round(img.shape[1] * r)), max(1, round(img.shape[0] * r))),
-                             interpolation=cv2.INTER_AREA)
-        out.append(img)
-    return out
+from drwlc.check.config import CompositeConfig
+from drwlc.geometry.boxes import clip_box, mask_to_box
+from drwlc.labels.morphology import close_kernel, threshold_level, to_gray
+from drwlc.sim.textures import KINDS, polygon_mask, texture
 
 
 @dataclass
@@ -149,38 +81,6 @@ def cut_out(render_rgb: np.ndarray, rect_box, cfg: CompositeConfig,
     if mask.sum() < cfg.min_pixels:
         return None
     return Cutout(rgb=np.ascontiguousarray(crop), mask=mask)
-
-
-def background_crop(photo: np.ndarray, size: int, rng: np.random.Generator, scale_min: float) -> np.ndarray:
-    """A random square crop of a photo of any size, resized to size x size (uint8 RGB)."""
-    h, w = photo.shape[:2]
-    side = max(1, int(round(min(h, w) * rng.uniform(scale_min, 1.0))))
-    y, x = rng.integers(0, h - side + 1), rng.integers(0, w - side + 1)
-    crop = photo[y:y + side, x:x + side]
-    if rng.random() < 0.5:
-        crop = crop[:, ::-1]
-    interp = cv2.INTER_AREA if side > size else cv2.INTER_LINEAR
-    return cv2.resize(np.ascontiguousarray(crop), (size, size), interpolation=interp)
-
-
-def turn(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Upside down, or a quarter turn either way (square images keep their shape)."""
-    k = int(rng.integers(3))
-    return np.ascontiguousarray(image[::-1] if k == 0 else np.rot90(image, 1 if k == 1 else 3))
-
-
-def draw_background(photos: list[np.ndarray], size: int, rng: np.random.Generator, cfg: CompositeConfig) -> np.ndarray:
-    """A composite's (size, size, 3) background: a procedural texture (chance `procedural`) or a
-    random crop of a random photo, then maybe turned and colour-jittered."""
-    if cfg.procedural and rng.random() < cfg.procedural:
-        bg = texture(size, size, rng, cfg.textures)
-    else:
-        bg = background_crop(photos[int(rng.integers(len(photos)))], size, rng, cfg.background_scale_min)
-    if cfg.background_turn and rng.random() < cfg.background_turn:
-        bg = turn(bg, rng)
-    if cfg.background_jitter:
-        bg = colour_jitter(bg, rng, rng.uniform(0, cfg.background_jitter))
-    return bg
 
 
 @dataclass(frozen=True)
@@ -368,7 +268,8 @@ def add_distractors(canvas: np.ndarray, cutouts: list[Cutout], photos, rng: np.r
             rgb = np.clip(colour + noise, 0, 255).astype(np.uint8)
         else:
             rgb = patch_from(photos, size, h, w, rng, canvas)
-        paste_patch(canvas, rgb, mask, int(rng.integers(-w // 2, size - w // 2)), int(rng.integers(-h // 2, size - h // 2)))
+        paste_patch(canvas, rgb, mask, int(rng.integers(-w // 2, size - w // 2)),
+                    int(rng.integers(-h // 2, size - h // 2)))
 
 
 def shape_patch(h: int, w: int, rng: np.random.Generator, kinds=KINDS) -> tuple[np.ndarray, np.ndarray]:

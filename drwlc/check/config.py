@@ -8,11 +8,58 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
-from drwlc.check.composite import CompositeConfig
-from drwlc.config import knob
+from drwlc.core.config import knob
+from drwlc.sim.textures import KINDS
 from drwlc.training.dist import DEVICES
 
 POSE_LOSSES = ("iou", "code", "iou+code")
+MASK_METHODS = ("morphology", "alpha")
+
+
+@dataclass(frozen=True)
+class CompositeConfig:
+    """Knobs of the composites (the `check.composite` section of params.yaml)."""
+
+    mask: str = knob("morphology", choices=MASK_METHODS)  # morphology (the paper's) or alpha (the render's)
+    T_single: float = knob(0.9, 1e-6, 1.0)  # morphology: object = closed gray below T_single x max(gray)
+    close_kernel: int = knob(3, 1, 99)      # odd
+    objects: list = knob([1, 3], length=2, items=(1, 100))   # pasted objects a composite, [min, max]
+    scale: list = knob([0.6, 1.4], length=2, items=(1e-3, 100.0))  # pasted size relative to the render
+    min_visible: float = knob(0.3, 0.0, 1.0)  # least share of a pasted object left visible to keep its label
+    min_pixels: int = knob(12, 0, None)
+    background_scale_min: float = knob(0.4, 1e-3, 1.0)  # background crop side relative to the photo's short side
+    camera_effects: bool = knob(True)  # learn.augment.effects on each composite: the pasted render is clean
+    border: float = knob(0.33, 0.0, 0.9)      # share of a pasted object that may lie outside the image (a side)
+    light: float = knob(0.0, 0.0, 2.0)        # directional ramp across the object: gain 1 +- light at its edges
+    colour_cast: float = knob(0.0, 0.0, 1.0)  # per-channel gain on the object in 1 +- this
+    gamma: float = knob(0.0, 0.0, 3.0)        # the object's gamma in [1 / (1 + g), 1 + g]
+    exposure: float = knob(0.0, 0.0, 1.0)     # the object's gain in 1 +- this (over / under exposure)
+    shadow: float = knob(0.0, 0.0, 1.0)       # chance of a cast shadow under and beside each object
+    occluder: float = knob(0.0, 0.0, 1.0)     # chance of an occluder (a background patch) over each object
+    distractors: float = knob(0.0, 0.0, 1.0)  # chance a composite gets look-alike negatives under the objects
+    # Domain randomisation (0: off).
+    procedural: float = knob(0.0, 0.0, 1.0)   # chance a composite's background is a procedural texture
+    textures: list = knob(list(KINDS))        # the procedural kinds drawn from (drwlc.sim.textures.KINDS)
+    background_turn: float = knob(0.0, 0.0, 1.0)    # chance a background is upside down or turned 90 deg
+    background_jitter: float = knob(0.0, 0.0, 1.0)  # colour jitter of every background (brightness ... hue)
+    feather: float = knob(0.0, 0.0, 1.0)      # chance the object's edge is feathered (a soft alpha)
+    defocus: float = knob(0.0, 0.0, 1.0)      # chance the object is out of focus (object and edge blurred)
+    motion_blur: float = knob(0.0, 0.0, 1.0)  # chance the object is motion-blurred along a random direction
+    blur_px: float = knob(2.0, 0.1, 50.0)     # largest feather / defocus sigma and motion half-length (px)
+    noise: float = knob(0.0, 0.0, 0.5)        # camera noise std over the composite in [0, noise] of full scale
+    occluder_texture: float = knob(0.0, 0.0, 1.0)  # chance an occluder is a procedural patch, not a photo patch
+    shapes: float = knob(0.0, 0.0, 1.0)       # chance a composite gets 1-4 procedural shapes as negatives
+    min_background_px: int = knob(16, 1, 4096)  # a background image's short side must be at least this (px)
+
+    def validate(self, where) -> None:
+        if self.close_kernel % 2 == 0:
+            raise where.error(f".close_kernel={self.close_kernel!r} must be odd")
+        if self.objects[0] > self.objects[1] or not all(isinstance(v, int) for v in self.objects):
+            raise where.error(f".objects={self.objects!r} must be integers [min, max] with min <= max")
+        if self.scale[0] > self.scale[1]:
+            raise where.error(f".scale={self.scale!r} has min > max")
+        if not self.textures or any(k not in KINDS for k in self.textures):
+            raise where.error(f".textures={self.textures!r} must be a non-empty list of {', '.join(KINDS)}")
 
 
 @dataclass(frozen=True)

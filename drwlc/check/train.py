@@ -34,11 +34,14 @@ import numpy as np
 import torch
 from torch.nn.parallel import DistributedDataParallel
 
-from drwlc.check.composite import Cutout, compose, cut_out, draw_background, load_backgrounds
+from drwlc.check.backgrounds import draw_background, load_backgrounds
+from drwlc.check.composite import Cutout, compose, cut_out
 from drwlc.check.config import CheckConfig
 from drwlc.check.criterion import TERMS, CheckCriterion, CheckTargets
 from drwlc.check.views import RenderPool, refresh_steps
-from drwlc.config import from_params, to_dict
+from drwlc.core.config import from_params, to_dict
+from drwlc.core.errors import InputError
+from drwlc.core.io import list_images, write_json
 from drwlc.detr.augment import AugmentConfig, augment
 from drwlc.detr.checkpoint import CHECKPOINT_FORMAT, checkpoint_state, load_weights, read_model_checkpoint
 from drwlc.detr.config import MatcherConfig
@@ -48,9 +51,7 @@ from drwlc.detr.inference import predict
 from drwlc.detr.matcher import HungarianMatcher
 from drwlc.detr.model import DETRDR
 from drwlc.detr.pose import pose_head
-from drwlc.effects import CameraEffects
-from drwlc.errors import InputError
-from drwlc.io import list_images, write_json
+from drwlc.sim.effects import CameraEffects
 from drwlc.training.checkpoint import clear_resume, json_fingerprint, resume_state, save_checkpoint, weights_fingerprint
 from drwlc.training.dist import Context, to_device
 from drwlc.training.log import Logger
@@ -273,7 +274,8 @@ def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[n
             pool.next_chunk = sum(1 for s in when if s < step)
             pool.fill()
             predict_rects(model, pool, slice(0, len(pool)))
-        batches = CheckBatches(pool, model, backgrounds, cfg, aug, aug.effects if cfg.composite.camera_effects else None,
+        batches = CheckBatches(pool, model, backgrounds, cfg, aug,
+                               aug.effects if cfg.composite.camera_effects else None,
                                input_size, when, step, ctx.rank, ctx.device)
         # A refresh step's batch needs the weights the step before it leaves: drawn after that step.
         batches = prefetch(batches, step, ahead=lambda s: s not in when, enabled=cfg.prefetch)
@@ -327,7 +329,7 @@ def run_check(cfg: CheckConfig, model, nerf, watch, backgrounds, out, resume_dir
     the metrics (None in the processes of a torchrun run other than the first)."""
     from drwlc.nerf import load_renderer
     from drwlc.nerf.artifact import TREE_FILE
-    from drwlc.watch import read_watch_meta
+    from drwlc.watch.folder import read_watch_meta
 
     check_inputs(model, backgrounds)
     meta = read_watch_meta(watch, require=("size", "fov_deg", "gamma"), stage="check")

@@ -20,7 +20,7 @@ import time
 import numpy as np
 import torch
 
-from drwlc.boxes import mask_to_box
+from drwlc.geometry.boxes import mask_to_box
 
 
 def draw_viewpoints(rng: np.random.Generator, n: int, gamma_min: float, gamma_max: float) -> np.ndarray:

@@ -16,13 +16,14 @@ goes to ``s * u + (1 - s) * c + t``. Labels follow exactly:
   (for the small objects of the rig, where the pinhole is nearly affine);
 * theta and phi are unchanged.
 
-Last, optionally, a real camera's look (`drwlc.effects.CameraEffects`: exposure,
+Last, optionally, a real camera's look (`drwlc.sim.effects.CameraEffects`: exposure,
 white balance, blur, sensor noise) goes on the composite, at the output resolution:
 NeRF renders come out clean, the images the detector will see do not.
 
 Resampling is separable (a tent filter, widened when shrinking so it does not
-alias): two small matrix products (numpy weights, torch products); every random draw comes from the `numpy.random.Generator`
-passed in, so one seed fixes the whole augmentation.
+alias): two small matrix products (numpy weights, torch products); every random
+draw comes from the `numpy.random.Generator` passed in, so one seed fixes the
+whole augmentation.
 """
 
 from __future__ import annotations
@@ -33,8 +34,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from drwlc.config import knob
-from drwlc.effects import CameraEffects
+from drwlc.core.config import knob
+from drwlc.sim.effects import CameraEffects
 
 
 @dataclass(frozen=True)

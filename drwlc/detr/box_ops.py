@@ -1,7 +1,7 @@
 """Box conversions and generalized IoU for torch tensors.
 
 DETR-DR's boxes are normalised (cx, cy, w, h) in [0, 1] of the input image; the
-pixel-space COCO side lives in `drwlc.boxes`.
+pixel-space COCO side lives in `drwlc.geometry.boxes`.
 """
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ import random
 
 import torch
 
-from drwlc.errors import InputError
+from drwlc.core.errors import InputError
 from drwlc.training.checkpoint import read_checkpoint
 
 CHECKPOINT_FORMAT = "drwlc-detr-dr/1"

@@ -3,7 +3,7 @@
 The defaults are params.yaml's (tests/test_config.py holds them to it), sized for the 2-core
 CPU (DESIGN.md): a 64 px input (the 128 px renders are resampled once, with the
 augmentation) to an 8 x 8 feature map (3 stages, stride 8), no dropout, a camera's look
-(`drwlc.effects`) on the clean renders, 4 queries (one object an image: fewer queries,
+(`drwlc.sim.effects`) on the clean renders, 4 queries (one object an image: fewer queries,
 fewer duplicates), pose weighted 5 so the shared features learn the viewpoint alongside the
 box instead of after it, and one thread: on a shared 2-core machine two threads a process
 oversubscribe the cores and run several times slower.
@@ -15,7 +15,7 @@ import math
 from dataclasses import dataclass, replace
 from typing import ClassVar
 
-from drwlc.config import knob
+from drwlc.core.config import knob
 from drwlc.detr.augment import AugmentConfig
 from drwlc.detr.criterion import LOSS_TERMS
 from drwlc.training.dist import DEVICES

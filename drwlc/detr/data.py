@@ -28,11 +28,11 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset, DistributedSampler
 
-from drwlc.coco import read_labels
-from drwlc.config import from_params
+from drwlc.core.config import from_params
+from drwlc.core.errors import InputError
+from drwlc.core.io import read_rgb
 from drwlc.detr.augment import AugmentConfig, augment_layers, layers_of, letterbox_transform, warp
-from drwlc.errors import InputError
-from drwlc.io import read_rgb
+from drwlc.formats.coco import read_labels
 
 
 def category_index(labels: dict) -> list[int]:
@@ -253,7 +253,7 @@ def render_meta(labels: dict, root: str | Path) -> dict:
     root, else from the labels' ``info.fov_deg``; inference needs it to read gamma for
     another camera, so its absence is an error. The render size is the images' longer side.
     """
-    from drwlc.watch import META_FILE, read_watch_meta
+    from drwlc.watch.folder import META_FILE, read_watch_meta
 
     where = Path(root) / META_FILE
     watch = read_watch_meta(root) if where.is_file() else {}

@@ -24,11 +24,11 @@ from typing import Sequence
 import numpy as np
 import torch
 
+from drwlc.core.errors import InputError
 from drwlc.detr.box_ops import box_cxcywh_to_xyxy
+from drwlc.detr.checkpoint import load_weights, read_model_checkpoint
 from drwlc.detr.data import letterbox
 from drwlc.detr.model import DETRDR
-from drwlc.detr.checkpoint import load_weights, read_model_checkpoint
-from drwlc.errors import InputError
 
 # One object to find: the best query of each image (evaluate, detect and check all keep this).
 DEFAULT_TOP_K = 1
@@ -67,7 +67,7 @@ def predict(model: DETRDR, images: Sequence[np.ndarray], score_threshold: float 
 
     Per image the queries whose best object-class probability is at least
     ``score_threshold`` are kept, the ``top_k`` highest first (None: all).
-    ``image_ids`` default to 1..N, the ids `drwlc.coco.CocoBuilder` gives images in
+    ``image_ids`` default to 1..N, the ids `drwlc.formats.coco.CocoBuilder` gives images in
     order. Boxes are clipped to the image.
     """
     if image_ids is None:
@@ -132,11 +132,11 @@ def predict_coco_set(model: DETRDR, labels: dict, root: str | Path, score_thresh
                      top_k: int | None = DEFAULT_TOP_K, batch_size: int = 32) -> list[dict]:
     """COCO results for every image of a COCO labels dict, its file names relative to root.
 
-    The results carry the labels' image ids, so `drwlc.metrics.score(labels, results)`
+    The results carry the labels' image ids, so `drwlc.evaluation.metrics.score(labels, results)`
     scores them directly. Images are read batch by batch, so a large set never sits in
     memory at once.
     """
-    from drwlc.io import read_rgb
+    from drwlc.core.io import read_rgb
 
     root = Path(root)
     results: list[dict] = []

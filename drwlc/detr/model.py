@@ -13,13 +13,14 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from drwlc.config import from_params, to_dict
+from drwlc.core.config import from_params, to_dict
+from drwlc.core.errors import InputError
 from drwlc.detr import pose as pose_code
-from drwlc.detr.config import ModelConfig
 from drwlc.detr.backbone import Backbone
+from drwlc.detr.config import ModelConfig
 from drwlc.detr.position_encoding import PositionEmbeddingSine
 from drwlc.detr.transformer import Transformer
-from drwlc.errors import InputError
+
 
 class MLP(nn.Module):
     """`num_layers` linear layers with ReLU between them."""

@@ -1,6 +1,6 @@
 """The viewpoint encoding that DETR-DR's pose head regresses.
 
-A viewpoint (theta, phi, gamma) in degrees and scene units (`drwlc.poses`) is
+A viewpoint (theta, phi, gamma) in degrees and scene units (`drwlc.geometry`) is
 encoded as a 4-vector, the pose code:
 
 * (sin theta, cos theta): azimuth on the unit circle, so 359.5 and 0.5 degrees are
@@ -32,9 +32,7 @@ from __future__ import annotations
 
 import torch
 
-from drwlc.poses import wrap_theta
-
-PHI_MAX = 90.0
+from drwlc.geometry.viewpoint import PHI_MAX, wrap_theta
 
 
 def encode(pose: torch.Tensor, gamma_ref: float) -> torch.Tensor:

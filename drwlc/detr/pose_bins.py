@@ -27,8 +27,7 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-from drwlc.detr.pose import PHI_MAX
-from drwlc.poses import wrap_theta
+from drwlc.geometry.viewpoint import PHI_MAX, wrap_theta
 
 THETA_RANGE = 360.0
 

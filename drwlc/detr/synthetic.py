@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from drwlc.boxes import mask_to_box
-from drwlc.coco import CocoBuilder
-from drwlc.io import write_png
+from drwlc.core.io import write_png
+from drwlc.formats.coco import CocoBuilder
+from drwlc.geometry.boxes import mask_to_box
 
 
 def synthetic_render(theta: float, phi: float, gamma: float, size: int, rng: np.random.Generator,

@@ -43,8 +43,9 @@ import numpy as np
 import torch
 from torch.nn.parallel import DistributedDataParallel
 
-from drwlc.coco import read_labels
-from drwlc.config import from_params, to_dict
+from drwlc.core.config import from_params, to_dict
+from drwlc.core.errors import InputError
+from drwlc.core.io import write_json
 from drwlc.detr.checkpoint import CHECKPOINT_FORMAT, checkpoint_state, read_model_checkpoint, restore_rng
 from drwlc.detr.config import LearnConfig
 from drwlc.detr.criterion import LOSS_TERMS, SetCriterion
@@ -53,10 +54,15 @@ from drwlc.detr.engine import train_steps
 from drwlc.detr.matcher import HungarianMatcher
 from drwlc.detr.model import DETRDR
 from drwlc.detr.pose import pose_head
-from drwlc.errors import InputError
-from drwlc.io import write_json
-from drwlc.training.checkpoint import (clear_resume, discard_finished, json_fingerprint, resume_state, save_checkpoint,
-                                       weights_fingerprint)
+from drwlc.formats.coco import read_labels
+from drwlc.training.checkpoint import (
+    clear_resume,
+    discard_finished,
+    json_fingerprint,
+    resume_state,
+    save_checkpoint,
+    weights_fingerprint,
+)
 from drwlc.training.dist import Context, to_device
 from drwlc.training.log import Logger
 from drwlc.training.prefetch import prefetch
@@ -144,7 +150,8 @@ def train(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir=
                                           find_unused_parameters=unused)
         criterion = build_criterion(cfg, num_classes).to(ctx.device)
         batches = Batches(dataset, cfg.batch_size, ctx, cfg.seed, cfg.num_workers)
-        data = prefetch(((images, [to_device(t, ctx.device) for t in targets]) for images, targets in batches.from_step(step)),
+        data = prefetch(((images, [to_device(t, ctx.device) for t in targets])
+                         for images, targets in batches.from_step(step)),
                         step, enabled=cfg.prefetch)
         logger = Logger(LOG_KEYS, live_dir, start=step, total=stop, progress=progress, desc="learn", main=ctx.main,
                         resumed=step > 0)

@@ -28,7 +28,7 @@ import math
 
 import numpy as np
 
-from drwlc.nerf.march import use_cache_dir
+from drwlc.nerf.numba_cache import use_cache_dir
 
 use_cache_dir()  # before the first @njit(cache=True), even when this module is imported directly
 

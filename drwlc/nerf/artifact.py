@@ -20,8 +20,8 @@ from pathlib import Path
 
 import torch
 
-from drwlc.errors import InputError
-from drwlc.io import atomic_write_bytes, read_json, write_json
+from drwlc.core.errors import InputError
+from drwlc.core.io import atomic_write_bytes, read_json, write_json
 from drwlc.nerf.field import GridField
 from drwlc.nerf.occupancy import OccupancyGrid
 from drwlc.nerf.render import Renderer, SamplingConfig

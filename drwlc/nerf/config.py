@@ -8,20 +8,22 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
-from drwlc.config import knob
+from drwlc.core.config import knob
 
 
 @dataclass(frozen=True)
 class NerfFitConfig:
     seed: int = knob(0, 0, 2**31 - 1)
     device: str = knob("cpu", choices=("auto", "cpu", "cuda"))  # this build fits on the CPU
-    threads: int = knob(1, 1, 256)    # torch CPU threads (2: 1.23-1.31x a step on quiet cores, no shorter make run; 3.5-6x slower on shared ones)
+    threads: int = knob(1, 1, 256)    # torch CPU threads (2: 1.23-1.31x a step on quiet cores, no shorter make run;
+                                      # 3.5-6x slower on shared ones)
     # capture checks
     min_frames: int = knob(8, 1, 100000)
     centre_tolerance: float = knob(0.1, 0.0, 10.0)  # optical axes may miss the common centre by this x distance
     # scene box and silhouette prior
     aabb: object = knob("auto")       # "auto" (visual hull) or [[xmin, ymin, zmin], [xmax, ymax, zmax]]
-    aabb_margin: float = knob(0.02, 0.0, 100.0)  # added around the hull's box (reference-rig units, `train.scene_scale`)
+    aabb_margin: float = knob(0.02, 0.0, 100.0)  # added around the hull's box (reference-rig units,
+                                                 # `train.scene_scale`)
     hull: bool = knob(True)           # restrict occupancy to the silhouettes' visual hull
     hull_threshold: float = knob(0.08, 0.0, 1.0)  # colour distance from the backdrop that is foreground
     hull_dilate_px: int = knob(2, 0, 64)          # grow silhouettes by this many pixels

@@ -14,10 +14,11 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from drwlc.errors import InputError
-from drwlc.io import read_mask, read_rgb
+from drwlc.core.errors import InputError
+from drwlc.core.io import read_mask, read_rgb
+from drwlc.formats.transforms_json import read_transforms, rig_geometry
+from drwlc.geometry.viewpoint import common_centre
 from drwlc.nerf.rays import Intrinsics
-from drwlc.poses import common_centre, read_transforms, rig_geometry
 
 
 @dataclass
@@ -29,7 +30,7 @@ class Capture:
     intrinsics: Intrinsics
     files: list[str]
     centre: np.ndarray         # the common point the cameras look at
-    radius: float              # the rig radius (`drwlc.poses.rig_geometry`), scene units
+    radius: float              # the rig radius (`drwlc.formats.transforms_json.rig_geometry`), scene units
     masks: torch.Tensor | None = None   # (N, H, W) bool, ground truth (held-out sets only)
     extra: dict = field(default_factory=dict)
 

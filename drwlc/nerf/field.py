@@ -48,7 +48,7 @@ def density_normals(field, x: torch.Tensor, step: float = 0.0, eps: float = 1e-8
     the gradient over that scale; 0: the exact gradient by autograd in `x` (the tree's
     trilinear interpolation and the network's grids are differentiable there), which inside
     a NerfTree is piecewise constant per fine voxel and noisy. Measured on the demo tree
-    (benchmarks/relight.py, relit vs simulator under a low light from the other side): exact
+    (relit vs simulator under a low light from the other side, docs/experiments.md): exact
     25.8 dB, step = 1 fine voxel 26.3, 3 fine voxels (one coarse voxel) 26.6, 6 fine 26.5.
     """
     x = x.detach()

@@ -45,6 +45,8 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
+from drwlc.nerf.numba_cache import use_cache_dir
+
 TERMINATE_TRANSMITTANCE = 1e-4  # a ray stops once less than this much light gets through
 # The Jacobian kernel marches further: past a surface T is tiny but d T / d pose is not (it
 # scales with the density gradient), and 1e-4 left errors of ~1e-3 of J's scale.
@@ -124,23 +126,6 @@ def vertex_records(sigma: np.ndarray, codes: np.ndarray) -> np.ndarray:
     return out
 
 
-# ---- availability -----------------------------------------------------------------------
-def _cache_dir() -> str:
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return os.path.join(base, "drwlc", "numba")
-
-
-def use_cache_dir() -> None:
-    """Point numba's on-disk cache outside the source tree (NUMBA_CACHE_DIR, default
-    ~/.cache/drwlc/numba) before any kernel is decorated. DVC hashes drwlc/ as a stage
-    dependency: numba's default cache (__pycache__ beside the source) must never be used."""
-    os.environ.setdefault("NUMBA_CACHE_DIR", _cache_dir())
-    import numba
-
-    if not numba.config.CACHE_DIR:  # numba was imported before the variable was set
-        numba.config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]
-
-
 def _load_kernels():
     """Import numba and the kernels (cache outside the source tree), run them once on a toy tree."""
     use_cache_dir()
@@ -189,8 +174,9 @@ def _smoke_test(k) -> None:
     z3 = np.zeros(3)
     one = np.ones(3, dtype=np.int64)
     tr = tuple(TreeArrays(np.ones(1, np.bool_), one, z3, np.ones(3), np.zeros(1, np.int32), one, z3, np.ones(3),
-                          np.zeros((8, 8), np.float32), np.zeros((8, RECORD_BYTES), np.uint8), np.ones(27), z3.repeat(9), 1,
-                          np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]]), np.zeros(8 * RECORD_BYTES, np.uint8)))
+                          np.zeros((8, 8), np.float32), np.zeros((8, RECORD_BYTES), np.uint8), np.ones(27),
+                          z3.repeat(9), 1, np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]]),
+                          np.zeros(8 * RECORD_BYTES, np.uint8)))
     sp = (0.5, 0.0, 1e-3, 2.0, 1.0, 3.0, TERMINATE_TRANSMITTANCE)
     work = work_arrays(8, 3)
     o, d = np.array([[0.5, 0.5, -1.0]]), np.array([[0.0, 0.0, 1.0]])

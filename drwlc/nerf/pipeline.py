@@ -14,9 +14,9 @@ from pathlib import Path
 
 import torch
 
-from drwlc.config import to_dict
-from drwlc.errors import InputError
-from drwlc.io import atomic_dir, write_json
+from drwlc.core.config import to_dict
+from drwlc.core.errors import InputError
+from drwlc.core.io import atomic_dir, write_json
 from drwlc.nerf.artifact import write_artifact
 from drwlc.nerf.config import NerfFitConfig
 from drwlc.nerf.data import load_capture

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import torch
 
-from drwlc.poses import Intrinsics  # noqa: F401  (the camera model lives with the poses)
+from drwlc.geometry.intrinsics import Intrinsics  # noqa: F401  (the camera model lives with the poses)
 
 
 def camera_directions(intr: Intrinsics, dtype=torch.float32, device=None) -> torch.Tensor:

@@ -1,7 +1,7 @@
 """Relighting a NerfTree render: divide the capture rig's light out of the baked colour, shade anew.
 
 The tree's colour is what the rig saw, so the rig's light is baked in. The simulated rig is
-pybullet's TinyRenderer under one directional light (`drwlc.sim.Lighting`): a surface of
+pybullet's TinyRenderer under one directional light (`drwlc.sim.simulator.Lighting`): a surface of
 albedo a with unit normal n shows, per channel,
 
     c = a * (ambient + diffuse * max(0, n . l) * colour)       (l: unit vector toward the light)
@@ -35,12 +35,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from drwlc.errors import InputError
-from drwlc.io import read_json, save_figure
+from drwlc.core.errors import InputError
+from drwlc.core.io import read_json, save_figure
 
 WHITE = (1.0, 1.0, 1.0)
 MIN_ALPHA = 1e-3  # below this a pixel holds no surface to take an albedo from
-# The albedo ceiling: 1 is physical, and measured on the demo tree (benchmarks/relight.py) no
+# The albedo ceiling: 1 is physical, and measured on the demo tree (docs/experiments.md) no
 # worse than none: a low light from the other side 26.62 dB against the simulator (1.67, i.e.
 # no ceiling under the rig's ambient 0.6: 26.49), overhead 27.38 (27.50); the rig's own light
 # then reproduces the baked object pixels at 33.8 dB instead of exactly.
@@ -65,7 +65,8 @@ class Light:
         d = _vector(self.direction, f"{where}.direction")
         n = float(np.linalg.norm(d))
         if not n > 1e-9:
-            raise InputError(f"{where}.direction={list(self.direction)!r} must be a non-zero 3-vector (toward the light)")
+            raise InputError(f"{where}.direction={list(self.direction)!r} must be a non-zero 3-vector "
+                             "(toward the light)")
         for name in ("ambient", "diffuse"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v <= 10.0:
@@ -79,7 +80,7 @@ class Light:
                      tuple(ambient_colour.tolist()))
 
 
-# The simulated rig's light (`drwlc.sim.Lighting` defaults, capture.light_direction of params.yaml).
+# The simulated rig's light (`drwlc.sim.simulator.Lighting` defaults, capture.light_direction of params.yaml).
 RIG_DEFAULT = Light()
 # A real capture's assumed light: uniform, so the baked colour is the albedo (module docstring).
 UNIFORM = Light(direction=(0.0, 0.0, 1.0), ambient=1.0, diffuse=0.0)

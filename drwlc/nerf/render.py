@@ -5,7 +5,7 @@
 `render_viewpoints` render whole views and are what every later stage calls:
 
 * inputs are camera-to-world matrices (N, 4, 4) or viewpoints (N, 3) of (theta, phi, gamma)
-  in the `drwlc.poses` convention, numpy or torch;
+  in the `drwlc.geometry` convention, numpy or torch;
 * outputs are a `RenderResult` with ``rgb`` (N, H, W, 3) in [0, 1], ``alpha`` (N, H, W) the
   accumulated opacity, and ``depth`` (N, H, W) the expected z-depth (distance along the
   camera's viewing axis, as the simulator's depth) of what the ray meets, 0 where alpha is 0;
@@ -13,8 +13,9 @@
   normalised density gradient, `drwlc.nerf.field.density_normals`) composited with the render
   weights, so their length is at most alpha (normalise before shading; `drwlc.nerf.relight`
   does). The gradient is taken by central differences one coarse occupancy voxel apart
-  (`Renderer.normal_step`; the best of the steps measured on the demo tree). Normal maps always take the torch path (the compiled marcher has no normals) and
-  carry no gradient; renders without them are unchanged;
+  (`Renderer.normal_step`; the best of the steps measured on the demo tree). Normal maps always
+  take the torch path (the compiled marcher has no normals) and carry no gradient; renders
+  without them are unchanged;
 * autograd is on exactly when the pose input is a tensor that requires grad (or when
   ``grad=True``): then the images are differentiable with respect to the pose. Otherwise the
   fast path runs: for a NerfTree the compiled ray marcher (`drwlc.nerf.march`, falling back
@@ -31,13 +32,13 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 
+from drwlc.geometry.viewpoint import viewpoint_to_c2w
 from drwlc.nerf import march
 from drwlc.nerf.field import density_normals
 from drwlc.nerf.rays import Intrinsics, camera_rays
 from drwlc.nerf.sampling import packed_weights, pivotal_samples, ray_bounds, ray_sum, valid_samples
 from drwlc.nerf.sh import sh_basis, sh_to_rgb
 from drwlc.nerf.tree import NerfTree
-from drwlc.poses import viewpoint_to_c2w
 
 
 @dataclass
@@ -220,7 +221,8 @@ class Renderer:
                           normals: bool = False) -> RenderResult:
         """Render viewpoints (N, 3) of (theta, phi, gamma) in degrees / scene units (`normals`:
         as `render_c2w`)."""
-        vp = viewpoints if isinstance(viewpoints, torch.Tensor) else torch.as_tensor(np.asarray(viewpoints, dtype=np.float64))
+        vp = (viewpoints if isinstance(viewpoints, torch.Tensor)
+              else torch.as_tensor(np.asarray(viewpoints, dtype=np.float64)))
         vp = vp.reshape(-1, 3)
         if grad is None:
             grad = vp.requires_grad

@@ -14,7 +14,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from drwlc.io import save_figure
+from drwlc.core.io import save_figure
 from drwlc.nerf.data import Capture, load_capture
 
 

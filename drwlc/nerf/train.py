@@ -13,15 +13,17 @@ import hashlib
 import math
 import shutil
 import time
-from dataclasses import dataclass, field as dc_field
+from dataclasses import dataclass
+from dataclasses import field as dc_field
 from pathlib import Path
 
 import torch
 import torch.nn.functional as F
 from tqdm import tqdm
 
-from drwlc.config import to_dict
-from drwlc.errors import InputError
+from drwlc.core.config import to_dict
+from drwlc.core.errors import InputError
+from drwlc.geometry.viewpoint import REFERENCE_RADIUS
 from drwlc.nerf.config import NerfFitConfig
 from drwlc.nerf.data import Capture, carve, estimate_aabb, foreground_masks
 from drwlc.nerf.field import INIT_DENSITY, GridField
@@ -30,7 +32,6 @@ from drwlc.nerf.rays import camera_rays
 from drwlc.nerf.render import Renderer, SamplingConfig
 from drwlc.nerf.sampling import packed_weights, ray_bounds, valid_samples
 from drwlc.nerf.tree import NerfTree
-from drwlc.poses import REFERENCE_RADIUS
 from drwlc.training.checkpoint import resume_state, save_checkpoint
 from drwlc.training.schedule import Schedule
 from drwlc.training.step import optimiser_step
@@ -129,7 +130,8 @@ def fit(capture: Capture, cfg: NerfFitConfig, resume_dir: Path | None = None, pr
     pixels = capture.images.reshape(-1, 3)
     cand = candidate_rays(occ, origins, d_img, step_len, sampling.near)
     if cand.numel() == 0:
-        raise InputError(f"{capture.root}: no camera ray meets the scene box {aabb.tolist()} (check poses / nerf_fit.aabb)")
+        raise InputError(f"{capture.root}: no camera ray meets the scene box {aabb.tolist()} "
+                         "(check poses / nerf_fit.aabb)")
 
     log_gain = torch.zeros(n, 3, requires_grad=True)
     groups = [{"params": field.grid_parameters(), "lr": cfg.lr_grid, "eps": 1e-15},

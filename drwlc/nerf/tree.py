@@ -19,7 +19,7 @@ from pathlib import Path
 import torch
 import torch.nn.functional as F
 
-from drwlc.errors import InputError
+from drwlc.core.errors import InputError
 from drwlc.nerf.field import density_activation
 from drwlc.nerf.occupancy import OccupancyGrid
 from drwlc.nerf.sh import SH_CHANNELS
@@ -199,7 +199,8 @@ class NerfTree:
         except Exception as e:  # noqa: BLE001 - any unreadable file is bad input here
             raise InputError(f"{path}: not a readable NerfTree ({type(e).__name__})") from None
         if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-            raise InputError(f"{path}: not a NerfTree file (format {doc.get('format') if isinstance(doc, dict) else None!r})")
+            raise InputError(f"{path}: not a NerfTree file "
+                             f"(format {doc.get('format') if isinstance(doc, dict) else None!r})")
         try:
             occ = OccupancyGrid.from_state(doc["occupancy"])
             if doc.get("version", 1) == 1:

@@ -1,6 +1,6 @@
 """Render-and-compare refinement of detections' 6-DoF poses through the NerfTree (see `refiner`)."""
 
-from drwlc.errors import InputError
+from drwlc.core.errors import InputError
 from drwlc.refine.config import RefineConfig
 from drwlc.refine.refiner import Refined, Refiner
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from drwlc.config import knob
+from drwlc.core.config import knob
 
 
 @dataclass(frozen=True)
@@ -19,9 +19,12 @@ class RefineConfig:
     blur: list = knob([1.5, 1.0, 0.5], items=(0.0, 20.0))
     iterations: list = knob([6, 5, 2], items=(0, 200))
     alternative_iterations: int = knob(4, 0, 200)  # first-level steps of the starts other than the detection's
-    finalist_margin: float = knob(0.02, 0.0, 1.0)  # the best other starts go on if their score is within this of the detection's or above
-    finalists: int = knob(1, 0, 16)                # other starts (best first-level score) that go on to the finer levels
-    switch_margin: float = knob(0.02, 0.0, 1.0)    # at the end another start wins only if its score beats the detection's by this
+    finalist_margin: float = knob(0.02, 0.0, 1.0)  # the best other starts go on if their score is within this of the
+                                                   # detection's or above
+    finalists: int = knob(1, 0, 16)                # other starts (best first-level score) that go on to the finer
+                                                   # levels
+    switch_margin: float = knob(0.02, 0.0, 1.0)    # at the end another start wins only if its score beats the
+                                                   # detection's by this
     margin: float = knob(0.25, 0.0, 2.0)      # the crop: the box grown by this share of its size on each side
     damping: float = knob(1e-2, 0.0, 1e6)    # Levenberg-Marquardt's initial damping (its step size)
     # Starts where the regression may be wrong: the detector's pose, theta + 180 (front / back
@@ -61,7 +64,8 @@ class RefineConfig:
     score: str = knob("robust", choices=("ncc", "robust"))
     score_edge_share: float = knob(0.5, 0.0, 1.0)
     min_gain: float = knob(0.0, -1.0, 1.0)    # keep the refined pose only if its score beats the start by this
-    refit_box: bool = knob(True)              # a kept refined pose's box is its silhouette's (the detector's: detector_bbox)
+    refit_box: bool = knob(True)              # a kept refined pose's box is its silhouette's (the detector's:
+                                              # detector_bbox)
     subset: int = knob(0, 0, 10**7)           # evaluate: refine only the first this many images a set (0: all)
     # evaluate: processes refining a set's images side by side (the stage is otherwise one core;
     # the results are the same at any count, `drwlc.refine.parallel`).

@@ -1,7 +1,7 @@
 """The pixels refinement compares: a crop around the detection box, at one resolution a level,
 and the rays through them for a 6-DoF pose, with their derivatives.
 
-Pixels are in the project's continuous convention (`drwlc.poses.Intrinsics`): pixel (i, j)
+Pixels are in the project's continuous convention (`drwlc.geometry.intrinsics.Intrinsics`): pixel (i, j)
 spans [i, i + 1) x [j, j + 1), its centre is (i + 0.5, j + 0.5).
 """
 
@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drwlc.poses import Intrinsics, pixel_ray, skew, so3_exp
+from drwlc.geometry.intrinsics import Intrinsics
+from drwlc.geometry.pose6d import pixel_ray, skew, so3_exp
 
 
 @dataclass

@@ -17,12 +17,13 @@ Each term's residuals go through a Huber M-estimator at the scale ``huber``.
 Image and model are compared blurred (a Gaussian of `blur` grid cells, coarse to fine over the
 levels): a render's silhouette is sharp, so unblurred its Jacobian is a few huge values at the
 edges and Gauss-Newton takes tiny steps; blurred, the basin widens and the steps are the ones
-the loss needs. Residuals are M-estimator-weighted (iteratively reweighted least squares) and each
-term is a mean over its residuals, so the weights of params.yaml mean the same at any crop size. The colour
-model is fitted at the current pose and held fixed while a step is judged, so costs compare like with like. The score (``score``) is the normalised
-cross-correlation of the crop with M (ncc: how well the render at this pose explains the
-image, 1 at a perfect match) or `drwlc.refine.robust.robust_score` (robust: region and edge
-agreement, which light, shadows and occluders move less).
+the loss needs. Residuals are M-estimator-weighted (iteratively reweighted least squares) and
+each term is a mean over its residuals, so the weights of params.yaml mean the same at any crop
+size. The colour model is fitted at the current pose and held fixed while a step is judged, so
+costs compare like with like. The score (``score``) is the normalised cross-correlation of the
+crop with M (ncc: how well the render at this pose explains the image, 1 at a perfect match) or
+`drwlc.refine.robust.robust_score` (robust: region and edge agreement, which light, shadows and
+occluders move less).
 """
 
 from __future__ import annotations
@@ -81,7 +82,8 @@ def fill_background(image: np.ndarray, free: np.ndarray, shape) -> np.ndarray:
         return np.ones_like(image)
     sigma = max(1.0, 0.12 * max(gh, gw))
     w = free.astype(np.float64).reshape(gh, gw)
-    num = cv2.GaussianBlur((image * w.reshape(-1, 1)).reshape(gh, gw, 3), (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
+    num = cv2.GaussianBlur((image * w.reshape(-1, 1)).reshape(gh, gw, 3), (0, 0), sigma,
+                           borderType=cv2.BORDER_REPLICATE)
     den = cv2.GaussianBlur(w, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
     mean = image[free].mean(0)
     fill = np.where((den > 1e-3)[..., None], num / np.maximum(den, 1e-3)[..., None], mean).reshape(-1, 3)
@@ -134,7 +136,8 @@ def terms(image, rgb, alpha, j_rgb, j_alpha, model: ColourModel, shape, sigma: f
     out = []
     j_colour = None
     if j_rgb is not None:
-        j_colour = -blur(np.broadcast_to(g, rgb.shape)[:, :, None] * j_rgb + (b - bg)[:, :, None] * j_alpha[:, None, :], shape, sigma)
+        j_colour = -blur(np.broadcast_to(g, rgb.shape)[:, :, None] * j_rgb + (b - bg)[:, :, None] * j_alpha[:, None, :],
+                         shape, sigma)
     if cfg.w_colour:
         # A pixel counts as far as the model can say what it shows: the object where the render
         # has it, the background near where background is seen (`trust`); elsewhere the fill

@@ -3,7 +3,7 @@
 From an image, a detection (box and the regression's theta, phi, gamma) and the camera's
 intrinsics:
 
-1. starts: the detection's pose (`drwlc.poses.pose_to_Rt`, at the box centre, roll 0), its
+1. starts: the detection's pose (`drwlc.geometry.pose6d.pose_to_Rt`, at the box centre, roll 0), its
    next hypotheses (the binned head's other modes, ``hypotheses`` of the result), the
    alternatives the head may have confused with it (theta + 180, the top view, the detector's
    next queries) and the viewpoints whose NerfTree renders best match the crop
@@ -34,15 +34,16 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from drwlc.boxes import mask_to_box
-from drwlc.camera import detection_Rt
-from drwlc.poses import (Intrinsics, Rt_to_pose, camera_position, pole_closeness, pose_to_Rt, roll_of,
-                         rotation_error_deg, wrap_theta)
+from drwlc.geometry.boxes import mask_to_box
+from drwlc.geometry.detection_pose import detection_Rt
+from drwlc.geometry.intrinsics import Intrinsics
+from drwlc.geometry.pose6d import Rt_to_pose, pole_closeness, pose_to_Rt, roll_of, rotation_error_deg
+from drwlc.geometry.viewpoint import camera_position, wrap_theta
 from drwlc.refine.config import RefineConfig
 from drwlc.refine.crop import Crop, anchor_at_box, crop_bounds, crop_level, object_rays, step
 from drwlc.refine.loss import Evaluation, blur, evaluate
+from drwlc.refine.render import BLACK
 
-BLACK = (0.0, 0.0, 0.0)  # renders on black are premultiplied: colour x opacity
 SAME_POSE_DEG = 3.0      # coarse-level poses this close in rotation are one finalist
 
 
@@ -66,7 +67,8 @@ class Refined:
     def as_result(self) -> dict:
         """The fields a COCO result gains (R row-major, t in scene units; the box with `refit_box`,
         the detector's kept as ``detector_bbox``)."""
-        return {**({"bbox": self.box} if self.box is not None else {}), "theta": float(self.pose["theta"]), "phi": float(self.pose["phi"]), "gamma": float(self.pose["gamma"]),
+        return {**({"bbox": self.box} if self.box is not None else {}), "theta": float(self.pose["theta"]),
+                "phi": float(self.pose["phi"]), "gamma": float(self.pose["gamma"]),
                 "roll": float(self.pose["roll"]), "R": self.r.reshape(-1).tolist(), "t": self.t.tolist(),
                 "refined": bool(self.refined), "refine_score": float(self.score),
                 "refine_start_score": float(self.start_score), "refine_start": self.start,
@@ -76,7 +78,7 @@ class Refined:
 
 def detection_pose(det: dict, intr: Intrinsics, box=None) -> tuple[np.ndarray, np.ndarray]:
     """(R, t) of a detection's (theta, phi, gamma) seen at the centre of its box (or `box`),
-    no roll (`drwlc.camera.detection_Rt`)."""
+    no roll (`drwlc.geometry.detection_pose.detection_Rt`)."""
     return detection_Rt(det if box is None else {**det, "bbox": box}, intr)
 
 
@@ -318,13 +320,3 @@ class Refiner:
                      "refine_error": "the box leaves no crop in the image"}]
         extra = {"detector_bbox": best["bbox"]} if out.box is not None else {}
         return [{**best, **out.as_result(), **extra}]
-
-
-def render_pose(renderer, r: np.ndarray, t: np.ndarray, intr: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
-    """The whole image (H, W) as the renderer sees the object at pose (R, t): premultiplied
-    rgb (H, W, 3) and alpha (H, W), float, for figures and overlays."""
-    uu, vv = np.meshgrid(np.arange(intr.width) + 0.5, np.arange(intr.height) + 0.5)
-    o, d, _, _ = object_rays(r, t, Crop(uu, vv, None, np.zeros(uu.shape, bool)), intr)
-    out = renderer.render_rays(torch.from_numpy(o).float(), torch.from_numpy(d).float(), BLACK)
-    return (out["rgb"].numpy().reshape(intr.height, intr.width, 3),
-            out["alpha"].numpy().reshape(intr.height, intr.width))

@@ -27,7 +27,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from drwlc.poses import Intrinsics, camera_position, pose_to_Rt
+from drwlc.geometry.intrinsics import Intrinsics
+from drwlc.geometry.pose6d import pose_to_Rt
+from drwlc.geometry.viewpoint import camera_position
 
 TEMPLATE_RENDER_PX = 64   # the renders' size before the crop: the templates are smaller still
 TEMPLATE_FOV_DEG = 30.0
@@ -88,7 +90,7 @@ class TemplateBank:
     @classmethod
     def render(cls, renderer, theta_step: float, phi_step: float, size: int) -> "TemplateBank":
         """The templates of a `drwlc.nerf.render.Renderer`'s object over the viewpoint grid."""
-        from drwlc.refine.refiner import render_pose
+        from drwlc.refine.render import render_pose
 
         lo, hi = renderer.occupancy.aabb.numpy().astype(np.float64)
         # The views look at the origin: the sphere about it that holds the box's corners.

@@ -31,8 +31,8 @@ from pathlib import Path
 
 import torch
 
-from drwlc.errors import InputError
-from drwlc.io import atomic_write_bytes
+from drwlc.core.errors import InputError
+from drwlc.core.io import atomic_write_bytes
 
 
 class _UnsharedPickler(pickle.Pickler):

@@ -8,7 +8,7 @@ import numpy as np
 import torch
 from torch import distributed as dist
 
-from drwlc.errors import InputError
+from drwlc.core.errors import InputError
 
 DEVICES = ("auto", "cpu", "cuda")
 

@@ -6,7 +6,7 @@ import math
 
 import torch
 
-from drwlc.errors import InputError
+from drwlc.core.errors import InputError
 
 
 class NonFiniteLossError(InputError):

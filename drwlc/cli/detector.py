@@ -1,0 +1,164 @@
+"""`drwlc.Detector`: a trained model, its camera and optionally a NerfTree, as one object to call.
+
+    from drwlc import Detector
+
+    detector = Detector("data/check/model.pt", fov_deg=60.0)      # or camera="camera.json"
+    for det in detector.detect("photo.jpg"):                        # a path or an RGB uint8 array
+        print(det.box, det.score, det.viewpoint, det.R, det.t)
+
+With ``nerf="data/nerf", refine=True`` each image's best detection is refined by
+render-and-compare through the NerfTree (`drwlc.refine`). `drwlc detect` is this class over
+files; a `Detection`'s `result` is the COCO result entry it writes.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from drwlc.core.errors import InputError
+from drwlc.detr.inference import DEFAULT_TOP_K
+from drwlc.geometry.intrinsics import Intrinsics
+
+DEFAULT_MODEL = "data/check/model.pt"
+
+
+@dataclass
+class Detection:
+    """One detection: its box [x, y, w, h] in the image's pixels, score, viewpoint (theta, phi in
+    degrees, gamma in scene units), and the object-to-camera pose R (3, 3) and t (3,) in the OpenCV
+    camera (None when the camera is unknown); `result` is the COCO result entry."""
+
+    box: list[float]
+    score: float
+    theta: float
+    phi: float
+    gamma: float
+    R: np.ndarray | None
+    t: np.ndarray | None
+    refined: bool | None
+    result: dict
+
+    @property
+    def viewpoint(self) -> tuple[float, float, float]:
+        return self.theta, self.phi, self.gamma
+
+    @classmethod
+    def from_result(cls, result: dict) -> "Detection":
+        return cls([float(v) for v in result["bbox"]], float(result["score"]), float(result["theta"]),
+                   float(result["phi"]), float(result["gamma"]),
+                   np.reshape(result["R"], (3, 3)) if "R" in result else None,
+                   np.asarray(result["t"], dtype=np.float64) if "t" in result else None,
+                   result.get("refined"), result)
+
+
+def load_model(model: str | os.PathLike | None = None, onnx: str | os.PathLike | None = None):
+    """The torch model of a checkpoint (default data/check/model.pt) or the onnxruntime one of an
+    exported file (`drwlc export`); InputError when the file is missing."""
+    if onnx is not None:
+        from drwlc.detr.onnx import load_onnx
+
+        return load_onnx(onnx)
+    from drwlc.detr.inference import load_model as load_checkpoint
+
+    path = model or DEFAULT_MODEL
+    if not Path(path).is_file():
+        raise InputError(f"{path}: model checkpoint not found")
+    return load_checkpoint(path)
+
+
+class Detector:
+    """A model that finds the object and its pose in images of any size (module docstring).
+
+    The camera of an image is `camera` (a camera file, `drwlc.formats.camera_file`, or an
+    `Intrinsics`; it must fit the image), a horizontal field of view `fov_deg`, or else the
+    model's training camera across the image's longer side. `nerf` (the nerf_fit folder) is needed
+    for `refine` and for `inset`."""
+
+    def __init__(self, model: str | os.PathLike | None = None, *, onnx: str | os.PathLike | None = None,
+                 camera: str | os.PathLike | Intrinsics | None = None, fov_deg: float | None = None,
+                 nerf: str | os.PathLike | None = None, refine: bool = False, score_threshold: float = 0.5,
+                 top_k: int = DEFAULT_TOP_K):
+        if camera is not None and fov_deg is not None:
+            raise InputError("Detector: camera and fov_deg both give the camera: use one")
+        if refine and nerf is None:
+            raise InputError("Detector: refine needs nerf, the fitted NeRF folder the model was trained from")
+        if isinstance(camera, (str, os.PathLike)):
+            from drwlc.formats.camera_file import read_camera
+
+            camera = read_camera(camera)
+        self.camera, self.fov_deg, self.camera_file = camera, fov_deg, None
+        self.model = load_model(model, onnx)
+        self.score_threshold, self.top_k = score_threshold, top_k
+        self.renderer = self.refiner = None
+        if nerf is not None:
+            from drwlc.nerf import load_renderer
+
+            self.renderer = load_renderer(nerf)
+        if refine:
+            from drwlc.refine import RefineConfig, Refiner, check_nerf
+
+            check_nerf(self.model, nerf)
+            self.refiner = Refiner(self.renderer, RefineConfig())
+
+    @property
+    def knows_camera(self) -> bool:
+        """Whether every image gets a camera (given, or the model's training camera)."""
+        return self.camera is not None or self.fov_deg is not None or getattr(self.model, "fov_deg", None) is not None
+
+    def camera_for(self, width: int, height: int, where: str = "camera") -> Intrinsics | None:
+        """The intrinsics of a `width` x `height` image (class docstring), None when unknown."""
+        from drwlc.geometry.detection_pose import model_camera
+
+        if self.camera is not None:
+            self.camera.check_image(width, height, where)
+            return self.camera
+        if self.fov_deg is not None:
+            return Intrinsics.from_fov((width, height), self.fov_deg)
+        return model_camera(self.model, width, height)
+
+    def results(self, rgb: np.ndarray, image_id: int = 1, where: str = "camera") -> list[dict]:
+        """COCO results of one RGB uint8 image (H, W, 3), best first: box, score, viewpoint with gamma
+        in this image's camera, its top-K ``hypotheses``, R and t when the camera is known, and the
+        refined pose of the best one with `refine`."""
+        from drwlc.detr.inference import predict
+        from drwlc.geometry.detection_pose import add_Rt, gamma_scale
+
+        intr = self.camera_for(rgb.shape[1], rgb.shape[0], where)
+        top_k = max(self.top_k, 1 + self.refiner.cfg.query_starts) if self.refiner is not None else self.top_k
+        dets = predict(self.model, [rgb], score_threshold=self.score_threshold, top_k=top_k, image_ids=[image_id])
+        scale = gamma_scale(self.model, intr)
+        for d in dets:
+            d["gamma"] *= scale
+            for h in d.get("hypotheses", []):
+                h["gamma"] *= scale
+            if intr is not None:
+                add_Rt(d, intr)
+        if self.refiner is not None and dets:
+            if intr is None:
+                raise InputError("refine: the model does not know its training camera; give a camera or fov_deg")
+            dets = self.refiner.refine_image_results(rgb, dets, intr) + dets[1:]
+        return dets[:self.top_k]
+
+    def detect(self, image: str | os.PathLike | np.ndarray) -> list[Detection]:
+        """The detections of one image (a file, or an RGB uint8 array (H, W, 3)), best first."""
+        if isinstance(image, (str, os.PathLike)):
+            from drwlc.core.io import read_rgb
+
+            image = read_rgb(image)
+        return [Detection.from_result(r) for r in self.results(np.asarray(image))]
+
+    def inset(self, result: dict, width: int, height: int) -> np.ndarray | None:
+        """The NerfTree's render at a result's viewpoint, seen by the model's own camera (its gamma
+        before this image's camera scaled it), uint8 RGB, for overlays; None without `nerf`."""
+        if self.renderer is None:
+            return None
+        from drwlc.evaluation.overlay import pose_inset
+        from drwlc.geometry.detection_pose import gamma_scale
+
+        scale = gamma_scale(self.model, self.camera_for(width, height))
+        own = {**result, "gamma": float(result["gamma"]) / scale}
+        return pose_inset(self.renderer, own, getattr(self.model, "fov_deg", None) or 40.0)

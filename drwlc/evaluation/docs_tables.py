@@ -1,0 +1,143 @@
+"""The results tables of README.md and docs/results.md, generated from reports/evaluate/metrics.json.
+
+A table lives between two marker comments, ``<!-- table:NAME -->`` and ``<!-- /table:NAME -->``;
+everything between them is replaced, nothing else is touched. After a pipeline run:
+
+    python -m drwlc.evaluation.docs_tables            # rewrite the tables of README.md and docs/results.md
+    python -m drwlc.evaluation.docs_tables --check    # exit 1 if a committed table differs (tests/test_docs.py)
+
+Sets are shown as the metrics hold them (paper, clean, scenes, shadows first, then any other set
+evaluate scored, e.g. photos or rooms_heldout), so a new test set appears without an edit here.
+The paper's Table 2 numbers (`drwlc.evaluation.paper`) stand beside ours on the `paper` rows only: it
+evaluated on its own protocol alone.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from pathlib import Path
+
+from drwlc.core.errors import InputError
+from drwlc.core.io import atomic_write_text, load_params, read_json
+from drwlc.evaluation import paper
+from drwlc.evaluation.config import SETS
+from drwlc.evaluation.tables import PAPER_STAGE
+
+DOCUMENTS = ("README.md", "docs/results.md")
+METRICS = "reports/evaluate/metrics.json"
+
+# (header, metric, decimals, the paper's column when it has one)
+AT_A_GLANCE = (("mAP", "map", 3, True), ("AP50", "ap50", 3, False), ("theta median", "theta_median_deg", 2, False),
+               ("phi median", "phi_median_deg", 2, False), ("theta mean", "theta_mean_deg", 2, True),
+               ("phi mean", "phi_mean_deg", 2, True))
+DETECTION_POSE = (("mAP", "map", 3, True), ("AP50", "ap50", 3, False), ("theta mean", "theta_mean_deg", 3, True),
+                  ("theta median", "theta_median_deg", 3, False), ("phi mean", "phi_mean_deg", 3, True),
+                  ("phi median", "phi_median_deg", 3, False), ("gamma abs", "gamma_abs_err", 3, True),
+                  ("gamma rel", "gamma_rel_err", 3, False), ("found", "found_share", 3, False),
+                  ("img/s", "images_per_s", 0, False))
+SIX_DOF = (("rotation mean", "rot_err_mean_deg", 3, False), ("rotation median", "rot_err_median_deg", 3, False),
+           ("translation mean", "trans_err_mean", 3, False),
+           ("translation / diameter", "trans_err_rel_diameter", 3, False),
+           ("ADD-0.1d", "add_recall", 3, False), ("5 deg 5 cm", "acc_5deg_5cm", 3, False))
+SYMMETRY = (("theta mean", "theta_mean_deg", 3, False), ("theta median", "theta_median_deg", 3, False),
+            ("theta sym mean", "theta_sym_mean_deg", 3, False), ("theta sym median", "theta_sym_median_deg", 3, False),
+            ("rotation sym median", "rot_sym_err_median_deg", 3, False))
+REFINEMENT = (("ms a detection", "refine_ms_per_detection", 0, False), ("share kept", "refined_share", 3, False),
+              ("images", "n_refined_images", 0, False))
+
+
+def ordered_sets(metrics: dict) -> list[str]:
+    """Every set of the metrics: evaluate's own order first, then the others as they come."""
+    seen = [s for sets in metrics.values() for s in sets]
+    return [s for s in SETS if s in seen] + list(dict.fromkeys(s for s in seen if s not in SETS))
+
+
+def table(metrics: dict, columns, models=None, strategy: str | None = None, needs: str | None = None) -> str:
+    """A markdown table, a row a (model, set): `columns` of that set's metrics, the paper's Table 2
+    number in parentheses on the `paper` rows; rows without the metric `needs` are left out."""
+    lines = ["| model | set | " + " | ".join(c[0] for c in columns) + " |", "|---" * (len(columns) + 2) + "|"]
+    for model in models or list(metrics):
+        ref = paper.TABLE2.get((PAPER_STAGE.get(model), strategy))
+        for set_name in ordered_sets(metrics):
+            m = metrics.get(model, {}).get(set_name)
+            if not m or (needs is not None and m.get(needs) is None):
+                continue
+            cells = [paper.beside(m.get(key), paper.paper_value(ref, key) if theirs and set_name == "paper" else None,
+                                  digits) for _, key, digits, theirs in columns]
+            lines.append(f"| {model} | {set_name} | " + " | ".join(cells) + " |")
+    if len(lines) == 2:
+        return "(no model and set of these metrics has these numbers)"
+    return "\n".join(lines)
+
+
+def tables(metrics: dict, strategy: str | None) -> dict[str, str]:
+    """{marker name: markdown} for every generated table."""
+    return {
+        "at-a-glance": table(metrics, AT_A_GLANCE, [m for m in ("check", "refined") if m in metrics], strategy),
+        "detection-pose": table(metrics, DETECTION_POSE, strategy=strategy),
+        "six-dof": table(metrics, SIX_DOF, needs="rot_err_mean_deg"),
+        "symmetry": table(metrics, SYMMETRY, needs="theta_sym_median_deg"),
+        "refinement": table(metrics, REFINEMENT, ["refined"] if "refined" in metrics else [],
+                            needs="refine_ms_per_detection"),
+    }
+
+
+MARKER = re.compile(r"(<!-- table:(?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- /table:(?P=name) -->)", re.S)
+
+
+def fill(text: str, generated: dict[str, str], where: str = "document") -> str:
+    """`text` with the body between each pair of markers replaced by its generated table."""
+    def replace(match: re.Match) -> str:
+        name = match.group("name")
+        if name not in generated:
+            raise InputError(f"{where}: unknown table marker {name!r} (known: {', '.join(generated)})")
+        return f"{match.group(1)}{generated[name]}\n{match.group(4)}"
+
+    return MARKER.sub(replace, text)
+
+
+def watch_strategy(params: str | Path = "params.yaml") -> str | None:
+    """The watch strategy of params.yaml: which of the paper's Table 2 rows stands beside ours."""
+    return (load_params(params).get("watch") or {}).get("strategy")
+
+
+def regenerate(root: Path, metrics_path: Path, check: bool = False) -> list[str]:
+    """Fill the tables of DOCUMENTS under `root`; returns those that differ (check: nothing is written)."""
+    metrics = read_json(metrics_path, "metrics file", "run `dvc repro` first")
+    generated = tables(metrics, watch_strategy(root / "params.yaml"))
+    stale = []
+    for name in DOCUMENTS:
+        path = root / name
+        if not path.is_file():
+            raise InputError(f"{path}: document with generated tables not found")
+        text = path.read_text()
+        new = fill(text, generated, str(path))
+        if new != text:
+            stale.append(name)
+            if not check:
+                atomic_write_text(path, new)
+    return stale
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m drwlc.evaluation.docs_tables",
+                                     description=__doc__.split("\n\n")[0])
+    parser.add_argument("--metrics", default=METRICS, help=f"evaluate's metrics (default {METRICS})")
+    parser.add_argument("--root", default=".", help="the repository (default: here)")
+    parser.add_argument("--check", action="store_true", help="only report stale tables (exit 1)")
+    args = parser.parse_args(argv)
+    root = Path(args.root)
+    try:
+        stale = regenerate(root, root / args.metrics, check=args.check)
+    except InputError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    verb = "differ(s) from" if args.check else "rewritten from"
+    print(f"{', '.join(stale) or 'no document'} {verb} {args.metrics}", file=sys.stderr)
+    return 1 if args.check and stale else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,143 @@
+"""Scoring a model on a set: its results, COCO metrics, pose and 6-DoF errors, and its refined poses.
+
+Metrics are named as `drwlc.evaluation.metrics.score` names them, plus ``images_per_s``; with a
+declared symmetry of the object (``capture.symmetry``) also the theta and rotation errors modulo
+it (``theta_sym_*``, ``rot_sym_err_*``) beside the plain ones, and ADD-S for ADD.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from drwlc.evaluation.config import EvaluateConfig
+from drwlc.evaluation.metrics import accumulated_cocoeval, match_poses, score, topk_recall
+from drwlc.evaluation.sets import EvalSet, set_intrinsics
+from drwlc.geometry.symmetry import symmetric_theta_error, symmetry_period
+from drwlc.geometry.viewpoint import angle_error
+
+
+def evaluate_model(model, eval_set: EvalSet, batch_size: int, score_threshold: float, top_k: int,
+                   obj: "ObjectModel | None" = None, fov_deg: float = 40.0, symmetry=None) -> tuple[dict, list[dict]]:
+    """(metrics, results) of one model on one set (6-DoF metrics too with the object's model
+    `obj`; errors modulo a declared `symmetry` too); throughput is measured on the set."""
+    from drwlc.detr.inference import predict
+
+    ids = [int(im["id"]) for im in eval_set.labels["images"]]
+    start = time.perf_counter()
+    results = predict(model, eval_set.images, score_threshold=score_threshold, top_k=top_k,
+                      batch_size=batch_size, image_ids=ids)
+    elapsed = time.perf_counter() - start
+    metrics = {**scored(eval_set, results, model, obj, fov_deg, symmetry),
+               **topk_recall(eval_set.labels, results, symmetry)}
+    metrics["images_per_s"] = len(eval_set.images) / elapsed if elapsed > 0 else None
+    return metrics, results
+
+
+def precision_recall(labels: dict, results: list[dict], iou: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """COCO's interpolated precision at 101 recall points for one IoU threshold."""
+    recall = np.linspace(0, 1, 101)
+    if not results or not labels["annotations"]:
+        return recall, np.zeros_like(recall)
+    ev = accumulated_cocoeval(labels, results)
+    t = int(np.argmin(np.abs(ev.params.iouThrs - iou)))
+    precision = ev.eval["precision"][t, :, :, 0, -1]  # (recall, category), all areas, 100 dets
+    precision = np.where(precision < 0, np.nan, precision)
+    with np.errstate(invalid="ignore"):
+        precision = np.nan_to_num(np.nanmean(precision, axis=1), nan=0.0)
+    return recall, precision
+
+
+def pose_error_rows(model_name: str, eval_set: EvalSet, results: list[dict], symmetry=None) -> list[dict]:
+    """One row a found object: its true pose and the pose errors (for plots); with a declared
+    `symmetry` also the theta error modulo it (``theta_sym_err``)."""
+    rows = []
+    for ann, det in match_poses(eval_set.labels, results):
+        if det is None:
+            continue
+        row = {"model": model_name, "set": eval_set.name, "theta": ann["theta"], "phi": ann["phi"],
+               "gamma": ann["gamma"],
+               "theta_err": float(angle_error(det["theta"], ann["theta"])),
+               "phi_err": abs(det["phi"] - ann["phi"]),
+               "gamma_rel_err": abs(det["gamma"] - ann["gamma"]) / ann["gamma"]}
+        if symmetry_period(symmetry) is not None:
+            row["theta_sym_err"] = float(symmetric_theta_error(det["theta"], ann["theta"], symmetry))
+        rows.append(row)
+    return rows
+
+
+@dataclass
+class ObjectModel:
+    """The object's model points (P, 3) and diameter, scene units, for the 6-DoF metrics."""
+
+    points: np.ndarray
+    diameter: float
+    symmetric: bool = False
+
+
+def load_object_model(test: Path, symmetric: bool = False) -> ObjectModel | None:
+    """The mesh the testsets stage wrote in BOP layout (`models/`, millimetres), or None when
+    there is none (a real capture: no exact model, no 6-DoF metrics); `symmetric`: score
+    ADD-S (a declared symmetry)."""
+    from drwlc.formats.bop import DEFAULT_OBJ_ID, MM_PER_UNIT, obj_name, read_models_info
+    from drwlc.formats.ply import read_ply
+
+    models = Path(test) / "models"
+    if not (models / "models_info.json").is_file():
+        return None
+    info = read_models_info(models / "models_info.json")[DEFAULT_OBJ_ID]
+    mesh = read_ply(models / f"{obj_name(DEFAULT_OBJ_ID)}.ply").scaled(1.0 / MM_PER_UNIT)
+    return ObjectModel(np.unique(mesh.vertices, axis=0), float(info["diameter"]) / MM_PER_UNIT, symmetric)
+
+
+def scored(eval_set: EvalSet, results: list[dict], model, obj: ObjectModel | None, fov_deg: float,
+           symmetry=None) -> dict:
+    """`drwlc.evaluation.metrics.score` of results, with the 6-DoF metrics where the set has exact R, t
+    (results without their own R, t get the detection's: `drwlc.geometry.detection_pose.with_Rt`), and the
+    errors modulo a declared `symmetry`."""
+    from drwlc.evaluation.metrics import has_Rt
+    from drwlc.geometry.detection_pose import with_Rt
+
+    if obj is None or not has_Rt(eval_set.labels["annotations"]):
+        return score(eval_set.labels, results, symmetry=symmetry)
+    cams = dict(zip((int(im["id"]) for im in eval_set.labels["images"]), set_intrinsics(eval_set, fov_deg)))
+    if not has_Rt(results):
+        results = with_Rt(results, cams, model)
+    return score(eval_set.labels, results, obj.points, obj.diameter, obj.symmetric, symmetry)
+
+
+def refined_results(refiner, model, eval_set: EvalSet, cfg: EvaluateConfig,
+                    fov_deg: float) -> tuple[EvalSet, list, dict]:
+    """The model's best detection of each image refined (`drwlc.refine`); its next queries
+    serve as extra starts. Returns the set refined (the first `refine.subset` images when
+    set), the refined results and the refinement's stats (time a detection, share kept)."""
+    from drwlc.detr.inference import predict
+    from drwlc.refine.parallel import refine_images
+
+    n = refiner.cfg.subset or len(eval_set.images)
+    labels = eval_set.labels
+    if n < len(eval_set.images):
+        keep = {int(im["id"]) for im in labels["images"][:n]}
+        labels = {**labels, "images": labels["images"][:n],
+                  "annotations": [a for a in labels["annotations"] if int(a["image_id"]) in keep]}
+    subset = EvalSet(eval_set.name, eval_set.images[:n], labels)
+    ids = [int(im["id"]) for im in labels["images"]]
+    raw = predict(model, subset.images, score_threshold=cfg.score_threshold, top_k=1 + refiner.cfg.query_starts,
+                  batch_size=cfg.batch_size, image_ids=ids)
+    by_image: dict[int, list] = {}
+    for r in raw:
+        by_image.setdefault(int(r["image_id"]), []).append(r)
+    items = [(image, by_image.get(image_id, []), intr)
+             for image, image_id, intr in zip(subset.images, ids, set_intrinsics(subset, fov_deg))]
+    results, seconds = [], []
+    for (_, dets, _), (refined, took) in zip(items, refine_images(refiner, items, refiner.cfg.workers)):
+        results += refined
+        if dets:
+            seconds.append(took)
+    kept = [r.get("refined", False) for r in results]
+    stats = {"refine_ms_per_detection": 1000.0 * float(np.mean(seconds)) if seconds else None,
+             "refined_share": float(np.mean(kept)) if kept else None, "n_refined_images": len(subset.images)}
+    return subset, results, stats

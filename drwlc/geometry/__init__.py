@@ -1,0 +1,1 @@
+"""Geometry: the viewpoint convention (theta, phi, gamma), 6-DoF poses, cameras, symmetry, boxes."""

@@ -1,0 +1,65 @@
+"""The `watch` section of params.yaml: the strategy, its steps and the render camera."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from drwlc.core.config import knob
+from drwlc.core.errors import InputError
+from drwlc.watch.strategies import (
+    DEFAULT_WHERE,
+    RANDOM_DISTRIBUTIONS,
+    STRATEGIES,
+    _is_number,
+    view_counts,
+    watch_viewpoints,
+)
+
+
+@dataclass(frozen=True)
+class WatchConfig:
+    """The `watch` section of params.yaml. `gamma` / `fov_deg` None: the capture rig's."""
+
+    strategy: str = knob("loop", choices=STRATEGIES)
+    # Degrees between views in azimuth / loops in elevation; `view_counts` checks they divide 360 / 90.
+    theta_step: object = knob(2.0)
+    phi_step: object = knob(5.0)
+    gamma: float | None = knob(None, 1e-6, 1e6)   # camera distance; null: the rig radius
+    fov_deg: float | None = knob(None, 1e-3, 179.999)  # null: the rig's field of view
+    size: int = knob(128, 8, 4096)
+    batch_size: int = knob(8, 1, None)            # views a renderer call (the NeRF's camera batch)
+    random_distribution: str = knob("angles", choices=RANDOM_DISTRIBUTIONS)
+    seed: int = knob(0, 0, 2**31 - 1)
+    threads: int = knob(1, 1, 256)                # torch threads while rendering
+
+    def validate(self, where) -> None:
+        view_counts(self.theta_step, self.phi_step, str(where))
+
+    def resolve(self, rig_radius: float | None, rig_fov_deg: float | None,
+                where: str = DEFAULT_WHERE) -> "WatchConfig":
+        """A copy with gamma and fov_deg filled from the rig where they are null."""
+        gamma = self.gamma if self.gamma is not None else rig_radius
+        fov = self.fov_deg if self.fov_deg is not None else rig_fov_deg
+        if gamma is None:
+            raise InputError(f"{where}.gamma is null and no rig radius is known: set watch.gamma")
+        if fov is None:
+            raise InputError(f"{where}.fov_deg is null and no rig field of view is known: set watch.fov_deg")
+        check_render_args(self.size, fov, self.batch_size, where)
+        return replace(self, gamma=float(gamma), fov_deg=float(fov))
+
+    def viewpoints(self) -> np.ndarray:
+        if self.gamma is None:
+            raise InputError("watch.gamma is unresolved: call WatchConfig.resolve first")
+        return watch_viewpoints(self.strategy, self.theta_step, self.phi_step, self.gamma,
+                                seed=self.seed, random_distribution=self.random_distribution)
+
+
+def check_render_args(size, fov_deg, batch_size, where: str = DEFAULT_WHERE) -> None:
+    if isinstance(size, bool) or not isinstance(size, int) or not 8 <= size <= 4096:
+        raise InputError(f"{where}.size={size!r} must be an integer number of pixels in [8, 4096]")
+    if not _is_number(fov_deg) or not 0 < fov_deg < 180:
+        raise InputError(f"{where}.fov_deg={fov_deg!r} must be degrees in (0, 180)")
+    if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
+        raise InputError(f"{where}.batch_size={batch_size!r} must be a positive integer")
