@@ -8,7 +8,7 @@ from pathlib import Path
 from drwlc.core.errors import InputError
 from drwlc.core.io import atomic_write_text
 from drwlc.evaluation.config import EvaluateConfig
-from drwlc.evaluation.figures import error_histograms, pr_figure, refine_figure, scenes_figure
+from drwlc.evaluation.figures import error_curves, pr_figure, refine_figure, scenes_figure
 from drwlc.evaluation.metrics import topk_recall
 from drwlc.evaluation.scoring import (
     evaluate_model,
@@ -95,7 +95,8 @@ def run_evaluate(cfg: EvaluateConfig, label_cfg, refine_cfg, models: dict, nerf,
     write_csv(out / "theta_error_hist.csv", histogram_table(rows, "theta_err", 20.0, 40))
     write_csv(out / "phi_error_hist.csv", histogram_table(rows, "phi_err", 10.0, 40))
     pr_figure(curves, out / "pr.png")
-    error_histograms(rows, out / "errors.png")
+    error_curves(rows, out / "errors.png",
+                 totals={(m, s): v["n_gt"] for m, sets in metrics.items() for s, v in sets.items() if v.get("n_gt")})
     last = list(models)[-1]
     # The figure shows `scenes` (clutter); without that set, the last set evaluated.
     by_set = scene_results.get(last, {})
