@@ -126,7 +126,7 @@ def scenes_figure(model, renderer, eval_set: EvalSet, results: list[dict], path:
             best[r["image_id"]] = r
     images = eval_set.labels["images"][:count]
     rows = -(-len(images) // columns)
-    fig, axes = plt.subplots(rows, columns, figsize=(columns * 2.6, rows * 2.8))
+    fig, axes = plt.subplots(rows, columns, figsize=(columns * 2.6, rows * 2.9), layout="constrained")
     for ax in np.atleast_1d(axes).flat:
         ax.axis("off")
     truth = {a["image_id"]: a for a in eval_set.labels["annotations"]}
@@ -140,11 +140,10 @@ def scenes_figure(model, renderer, eval_set: EvalSet, results: list[dict], path:
         title = f"true {t['theta']:.0f}, {t['phi']:.0f}" if t else "no object"
         if det:
             title += f"\npred {det['theta']:.0f}, {det['phi']:.0f}" + (_off(det, t) if t else "") + \
-                f" (score {det['score']:.2f})"
+                f"; score {det['score']:.2f}"
         ax.set_title(title, fontsize=7)
     fig.suptitle(f"{eval_set.name}: the predicted box and (theta, phi, gamma); inset: the NerfTree at the predicted "
                  "pose; titles: true and predicted (theta, phi) in degrees", fontsize=8)
-    fig.tight_layout(rect=(0, 0, 1, _below_title(fig)))
     save_figure(fig, path)
 
 
@@ -152,10 +151,10 @@ def _off(det: dict, truth: dict) -> str:
     """How far a detection's (theta, phi) is from the truth, for a title."""
     from drwlc.geometry.viewpoint import angle_error
 
-    return f" (off {float(angle_error(det['theta'], truth['theta'])):.0f}, {abs(det['phi'] - truth['phi']):.0f})"
+    return f", off {float(angle_error(det['theta'], truth['theta'])):.0f}, {abs(det['phi'] - truth['phi']):.0f}"
 
 
-def _below_title(fig, inches: float = 0.35) -> float:
+def _below_title(fig, inches: float = 0.4) -> float:
     """The top of the panels' area, leaving `inches` for the suptitle whatever the figure's height."""
     return 1.0 - inches / fig.get_figheight()
 
@@ -177,8 +176,8 @@ def refine_figure(renderer, eval_set: EvalSet, unrefined: list[dict], refined: l
     shown_ids = done if refined is not None else first
     picks = [i for i, im in enumerate(eval_set.labels["images"]) if int(im["id"]) in shown_ids][:count]
     columns = 3 if refined is not None else 2
-    fig, axes = plt.subplots(max(1, len(picks)), columns, figsize=(2.5 * columns, 2.6 * max(1, len(picks))),
-                             squeeze=False)
+    fig, axes = plt.subplots(max(1, len(picks)), columns, figsize=(2.5 * columns, 2.7 * max(1, len(picks))),
+                             squeeze=False, layout="constrained")
     for ax in axes.ravel():
         ax.axis("off")
     for row, i in zip(axes, picks):
@@ -199,5 +198,4 @@ def refine_figure(renderer, eval_set: EvalSet, unrefined: list[dict], refined: l
              f"the NerfTree at the {model_name} model's pose (refinement off: evaluate.refine_model null)")
     fig.suptitle(f"{eval_set.name}: {title}, over the image (dimmed)\n(theta, phi) in degrees, and how far off "
                  "the truth", fontsize=8)
-    fig.tight_layout(rect=(0, 0, 1, _below_title(fig, 0.5)))
     save_figure(fig, path)
