@@ -2,14 +2,15 @@
 
 import json
 import math
+import re
 
 import numpy as np
 import pytest
 
 from drwlc.core.errors import InputError
-from drwlc.formats.camera_file import camera_dict, read_camera
+from drwlc.formats.camera_file import camera_dict, read_camera, read_frame_camera
 from drwlc.geometry.detection_pose import add_Rt, detection_Rt, gamma_scale, model_camera
-from drwlc.geometry.intrinsics import Intrinsics, intrinsics_from_opencv
+from drwlc.geometry.intrinsics import FrameCamera, Intrinsics, intrinsics_from_opencv
 from drwlc.geometry.pose6d import Rt_to_pose, project
 from drwlc.geometry.viewpoint import angle_error
 
@@ -54,6 +55,41 @@ def test_missing_or_unparsable_camera_file(tmp_path):
     (tmp_path / "bad.json").write_text("{fx: 1")
     with pytest.raises(InputError, match="does not parse"):
         read_camera(tmp_path / "bad.json")
+
+
+PINHOLE = {"fx": 500.0, "fy": 510.0, "cx": 319.5, "cy": 239.5, "width": 640, "height": 480}
+
+
+def test_opencv_distortion_as_keys_or_as_one_list(tmp_path):
+    keys = read_frame_camera(_write(tmp_path, {**PINHOLE, "k1": -0.2, "k2": 0.05, "p1": 0.001}))
+    assert keys.intrinsics == Intrinsics(640, 480, 500.0, 510.0, 320.0, 240.0)
+    assert keys.distortion == (-0.2, 0.05, 0.001, 0.0, 0.0)  # OpenCV's order k1, k2, p1, p2, k3
+    # cv2.calibrateCamera's dist_coeffs, ROS camera_info's D: 4 or 5 numbers in the same order.
+    assert read_frame_camera(_write(tmp_path, {**PINHOLE, "D": [-0.2, 0.05, 0.001, 0.0, 0.0],
+                                               "distortion_model": "plumb_bob"})) == keys
+    assert read_frame_camera(_write(tmp_path, {**PINHOLE, "dist_coeffs": [-0.2, 0.05, 0.001, 0.0]})) == keys
+    assert read_frame_camera(_write(tmp_path, {**PINHOLE, "k1": 0.0, "D": None})).distortion is None
+    assert read_frame_camera(_write(tmp_path, camera_dict(keys))) == keys  # written back with its distortion
+    assert read_frame_camera(_write(tmp_path, camera_dict(keys.intrinsics))) == FrameCamera(keys.intrinsics)
+    # The pinhole reader does not drop a lens's distortion silently: it refuses the file.
+    with pytest.raises(InputError, match="has lens distortion"):
+        read_camera(_write(tmp_path, {**PINHOLE, "k1": -0.2}))
+
+
+@pytest.mark.parametrize("extra, message", [
+    ({"camera_model": "OPENCV_FISHEYE", "k1": 0.1}, "camera_model OPENCV_FISHEYE is not supported"),
+    ({"distortion_model": "equidistant", "D": [0.1, 0, 0, 0]}, "distortion_model equidistant is not supported"),
+    ({"k1": 0.1, "k4": 0.01}, "k4 (a fisheye or rational lens model) is not supported"),
+    ({"D": [0.1, 0.0, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0]}, "D must be a list of 4 or 5 numbers"),
+    ({"dist_coeffs": 0.1}, "dist_coeffs must be a list of 4 or 5 numbers"),
+    ({"D": [0.1, 0.0, 0.0, 0.0], "k1": 0.1}, "distortion given twice"),
+    ({"k2": "0.1"}, "k2='0.1' must be a finite number"),
+])
+def test_a_lens_model_that_is_not_opencvs_is_refused_in_one_line(tmp_path, extra, message):
+    path = _write(tmp_path, {**PINHOLE, **extra})
+    with pytest.raises(InputError, match=re.escape(message)) as e:
+        read_frame_camera(path)
+    assert str(path) in str(e.value) and "\n" not in str(e.value)
 
 
 class Model:

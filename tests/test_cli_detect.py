@@ -130,10 +130,12 @@ def test_camera_gives_every_detection_R_t_and_a_bop_csv(model_path, same_size, t
     (["--camera", "BADCAM"], "lacks fy"),
     (["--camera", "SMALLCAM"], "intrinsics are for a 32x48 image, the image is 64x48"),
     (["--camera", "OUTSIDE"], "outside the 64x48 image"),
+    (["--camera", "FISHEYE"], "camera_model OPENCV_FISHEYE is not supported"),
 ])
 def test_bad_camera_or_bop_options_exit_2_and_write_nothing(model_path, same_size, tmp_path, capsys, extra, message):
     cams = {"CAM": _camera(tmp_path)}
-    for key, changes in (("BADCAM", {"fy": None}), ("SMALLCAM", {"width": 32, "cx": 15.5}), ("OUTSIDE", {"cx": 80.0})):
+    for key, changes in (("BADCAM", {"fy": None}), ("SMALLCAM", {"width": 32, "cx": 15.5}), ("OUTSIDE", {"cx": 80.0}),
+                         ("FISHEYE", {"camera_model": "OPENCV_FISHEYE", "k1": 0.1})):
         doc = {"fx": 70.0, "fy": 72.0, "cx": 30.5, "cy": 24.0, "width": 64, "height": 48, **changes}
         doc = {k: v for k, v in doc.items() if v is not None}
         (tmp_path / f"{key}.json").write_text(json.dumps(doc))
@@ -197,3 +199,32 @@ def test_the_detector_gives_boxes_viewpoints_and_poses_in_the_images_camera(mode
         Detector(model_path, fov_deg=50.0, camera=intr)
     with pytest.raises(InputError, match="model checkpoint not found"):
         Detector(tmp_path / "missing.pt")
+
+
+def test_a_camera_with_distortion_is_undistorted_before_detection(model_path, same_size, tmp_path):
+    from drwlc import Detector
+    from drwlc.core.io import read_rgb
+    from drwlc.formats.camera_file import read_frame_camera
+    from drwlc.geometry.intrinsics import remap_to_camera
+
+    cam = _camera(tmp_path, k1=0.35, k2=0.1, p1=0.002)
+    lens = read_frame_camera(cam)
+    image = read_rgb(sorted(same_size.iterdir())[0])
+    detector = Detector(model_path, camera=cam, score_threshold=0.0, top_k=2)
+    seen = detector.undistort(image)
+    # The capture importer's resampling into the pinhole camera of the same fx, fy, cx, cy.
+    want = remap_to_camera(image.astype(np.float32), lens, lens.intrinsics, border=255.0)
+    assert np.array_equal(seen, np.clip(np.round(want), 0, 255).astype(np.uint8))
+    assert (seen[0, 0] == 255).all() and not np.array_equal(seen, image)  # past a pincushion lens's view: white
+    pinhole = Detector(model_path, camera=lens.intrinsics, score_threshold=0.0, top_k=2)
+    found = detector.detect(image)
+    assert [d.result for d in found] == [{**r, "undistorted": True} for r in pinhole.results(seen)]
+    raw = pinhole.detect(image)  # the distortion is not ignored: the raw image gives other answers
+    assert any(not np.allclose(a.box, b.box) or a.theta != b.theta for a, b in zip(found, raw))
+
+    out = tmp_path / "pred.json"
+    assert cli.main(["detect", str(same_size), "--model", str(model_path), "--out", str(out), "--camera", str(cam),
+                     "--score-threshold", "0", "--overlay", str(tmp_path / "overlay")]) == 0
+    results = json.loads(out.read_text())
+    assert len(results) == 2 and all(r["undistorted"] for r in results)
+    assert results[0]["bbox"] == found[0].box

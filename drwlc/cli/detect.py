@@ -12,9 +12,11 @@ numbers, row by row) and t (3, scene units) in the OpenCV camera of the images: 
 CSV. With `--refine`, each image's best detection is refined by render-and-compare through
 the NerfTree of `--nerf` (`drwlc.refine`): its pose, R and t become the refined ones, with a
 score, and `refined` says whether the refined pose was kept. Images of any size are resized
-as the model needs. An unreadable file is reported on
-stderr, naming it, and skipped; the rest of the folder is still processed and the exit status
-is 1. Bad options or a camera that does not fit an image: one line, exit 2, nothing written.
+as the model needs; the images of a `--camera` with lens distortion are undistorted first
+(`drwlc.cli.detector`), and boxes, R, t and overlays are those of the undistorted image. An
+unreadable file is reported on stderr, naming it, and skipped; the rest of the folder is still
+processed and the exit status is 1. Bad options or a camera that does not fit an image: one
+line, exit 2, nothing written.
 """
 
 from __future__ import annotations
@@ -120,7 +122,8 @@ def detect(args) -> int:
                 bar.update(1)
                 continue
             start = time.perf_counter()
-            dets = detector.results(rgb, image_id, where=str(args.camera))
+            rgb = detector.undistort(rgb, where=str(args.camera))  # a lens's distortion removed (overlays show it)
+            dets = detector.results(rgb, image_id, where=str(args.camera), undistorted=True)
             times[image_id] = time.perf_counter() - start  # BOP: the image's time, reading excluded
             for d in dets:
                 d["file_name"] = str(path)
@@ -155,5 +158,7 @@ Writes COCO results, one entry a detection: image_id, file_name, category_id,
 bbox (pixels of the original image), score, theta, phi, gamma, and the
 object-to-camera pose R (9 numbers, row by row) and t (scene units) in the
 OpenCV camera of --camera, --fov-deg or else the model's training camera.
+A --camera with OpenCV distortion (k1, k2, p1, p2, k3) has each image
+undistorted first; boxes and poses are then the undistorted image's.
 An unreadable image is reported and skipped (exit 1); bad options get one
 line, exit 2, and nothing is written. Camera files: docs/conventions.md."""

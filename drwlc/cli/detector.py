@@ -9,6 +9,11 @@
 With ``nerf="data/nerf", refine=True`` each image's best detection is refined by
 render-and-compare through the NerfTree (`drwlc.refine`). `drwlc detect` is this class over
 files; a `Detection`'s `result` is the COCO result entry it writes.
+
+A camera with lens distortion (OpenCV's k1, k2, p1, p2, k3 in the camera file) has each image
+undistorted first, into the pinhole camera of the same fx, fy, cx, cy
+(`drwlc.geometry.intrinsics.remap_to_camera`, as the capture importer does): boxes, R and t are
+then in that undistorted image (`undistort` gives it), and each result says ``undistorted``.
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ import numpy as np
 
 from drwlc.core.errors import InputError
 from drwlc.detr.inference import DEFAULT_TOP_K
-from drwlc.geometry.intrinsics import Intrinsics
+from drwlc.geometry.intrinsics import FrameCamera, Intrinsics
 
 DEFAULT_MODEL = "data/check/model.pt"
 
@@ -73,10 +78,10 @@ def load_model(model: str | os.PathLike | None = None, onnx: str | os.PathLike |
 class Detector:
     """A model that finds the object and its pose in images of any size (module docstring).
 
-    The camera of an image is `camera` (a camera file, `drwlc.formats.camera_file`, or an
-    `Intrinsics`; it must fit the image), a horizontal field of view `fov_deg`, or else the
-    model's training camera across the image's longer side. `nerf` (the nerf_fit folder) is needed
-    for `refine` and for `inset`."""
+    The camera of an image is `camera` (a camera file, `drwlc.formats.camera_file`, an
+    `Intrinsics` or a `FrameCamera` with distortion; it must fit the image), a horizontal field of
+    view `fov_deg`, or else the model's training camera across the image's longer side. `nerf`
+    (the nerf_fit folder) is needed for `refine` and for `inset`."""
 
     def __init__(self, model: str | os.PathLike | None = None, *, onnx: str | os.PathLike | None = None,
                  camera: str | os.PathLike | Intrinsics | None = None, fov_deg: float | None = None,
@@ -87,10 +92,13 @@ class Detector:
         if refine and nerf is None:
             raise InputError("Detector: refine needs nerf, the fitted NeRF folder the model was trained from")
         if isinstance(camera, (str, os.PathLike)):
-            from drwlc.formats.camera_file import read_camera
+            from drwlc.formats.camera_file import read_frame_camera
 
-            camera = read_camera(camera)
-        self.camera, self.fov_deg, self.camera_file = camera, fov_deg, None
+            camera = read_frame_camera(camera)
+        # The lens, when it distorts: images are undistorted into `camera`, its pinhole intrinsics.
+        self.lens = camera if isinstance(camera, FrameCamera) and camera.distortion is not None else None
+        self.camera = camera.intrinsics if isinstance(camera, FrameCamera) else camera
+        self.fov_deg = fov_deg
         self.model = load_model(model, onnx)
         self.score_threshold, self.top_k = score_threshold, top_k
         self.renderer = self.refiner = None
@@ -120,14 +128,29 @@ class Detector:
             return Intrinsics.from_fov((width, height), self.fov_deg)
         return model_camera(self.model, width, height)
 
-    def results(self, rgb: np.ndarray, image_id: int = 1, where: str = "camera") -> list[dict]:
+    def undistort(self, rgb: np.ndarray, where: str = "camera") -> np.ndarray:
+        """The image (RGB uint8 (H, W, 3)) as the detector sees it: undistorted into the pinhole
+        camera when the camera has lens distortion (white where the lens saw nothing), else as given."""
+        if self.lens is None:
+            return rgb
+        from drwlc.geometry.intrinsics import remap_to_camera
+
+        self.camera.check_image(rgb.shape[1], rgb.shape[0], where)
+        out = remap_to_camera(np.asarray(rgb, dtype=np.float32), self.lens, self.camera, border=255.0)
+        return np.clip(np.round(out), 0, 255).astype(np.uint8)
+
+    def results(self, rgb: np.ndarray, image_id: int = 1, where: str = "camera", undistorted: bool = False
+                ) -> list[dict]:
         """COCO results of one RGB uint8 image (H, W, 3), best first: box, score, viewpoint with gamma
         in this image's camera, its top-K ``hypotheses``, R and t when the camera is known, and the
-        refined pose of the best one with `refine`."""
+        refined pose of the best one with `refine`. An image of a camera with distortion is
+        undistorted first (`undistort`; `undistorted`: the caller did it already)."""
         from drwlc.detr.inference import predict
         from drwlc.geometry.detection_pose import add_Rt, gamma_scale
 
         intr = self.camera_for(rgb.shape[1], rgb.shape[0], where)
+        if self.lens is not None and not undistorted:
+            rgb = self.undistort(rgb, where)
         top_k = max(self.top_k, 1 + self.refiner.cfg.query_starts) if self.refiner is not None else self.top_k
         dets = predict(self.model, [rgb], score_threshold=self.score_threshold, top_k=top_k, image_ids=[image_id])
         scale = gamma_scale(self.model, intr)
@@ -137,6 +160,8 @@ class Detector:
                 h["gamma"] *= scale
             if intr is not None:
                 add_Rt(d, intr)
+            if self.lens is not None:
+                d["undistorted"] = True
         if self.refiner is not None and dets:
             if intr is None:
                 raise InputError("refine: the model does not know its training camera; give a camera or fov_deg")
