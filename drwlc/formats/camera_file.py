@@ -11,13 +11,14 @@ Two spellings of the intrinsics, each with its own tools' pixel convention:
 Both become a `drwlc.geometry.intrinsics.Intrinsics` (the NeRF convention), so a principal
 point is read as the file's tools mean it.
 
-Distortion (`read_distortion`, which a capture's transforms.json shares) is OpenCV's radial and
-tangential model, the first five coefficients of ``cv2.calibrateCamera`` (ROS ``plumb_bob``,
-COLMAP's and nerfstudio's ``OPENCV``): keys ``k1, k2, p1, p2, k3`` (a missing one is 0) or one
-list ``distortion`` / ``dist_coeffs`` / ``D`` of 4 or 5 numbers in that order. Fisheye models
-(a ``camera_model`` or ``distortion_model`` naming one, a ``k4``) and OpenCV's longer models (8
-or more coefficients) are refused: undistorting them as the five-coefficient model would be
-wrong everywhere but near the centre.
+Distortion (`read_distortion`; the model a capture's transforms.json may carry too,
+`drwlc.formats.transforms_json.frame_camera`) is OpenCV's radial and tangential model, the
+first five coefficients of ``cv2.calibrateCamera`` (ROS ``plumb_bob``, COLMAP's and nerfstudio's
+``OPENCV``): keys ``k1, k2, p1, p2, k3`` (a missing one is 0) or one list ``distortion`` /
+``dist_coeffs`` / ``D`` of 4 or 5 numbers in that order. Fisheye models (a ``camera_model`` or
+``distortion_model`` naming one, a ``k4``) and OpenCV's longer models (8 or more coefficients)
+are refused: undistorting them as the five-coefficient model would be wrong everywhere but near
+the centre.
 
 `read_frame_camera` gives a `FrameCamera` (intrinsics and distortion, None without); `read_camera`
 the `Intrinsics` of a file without distortion and refuses one with it, so no caller drops a lens's
