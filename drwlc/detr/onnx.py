@@ -12,8 +12,9 @@ category ids, the training camera's ``fov_deg``, steps) rides in the file's meta
 `DETRDR` in eval mode, so `drwlc.detr.inference.predict` and `drwlc detect --onnx` use it as
 they use the torch model.
 
-(It lives beside `drwlc.detr`, not in it: learn and check depend on that whole folder in
-dvc.yaml, so a module there would re-run both stages whenever it changes.)
+No stage imports this module, so it is no stage's dependency in dvc.yaml: changing it re-runs
+nothing. Using the file without drwlc (onnxruntime alone: the input, the outputs, the pose
+code): the README's "ONNX outside drwlc".
 """
 
 from __future__ import annotations
