@@ -16,10 +16,20 @@ from drwlc.training.checkpoint import save_checkpoint
 
 
 def write_learn_checkpoint(path, model_config: dict, step: int = 10, seed: int = 0, meta: dict | None = None,
-                           categories=({"id": 1, "name": "object"},)):
-    """An untrained DETR-DR of `model_config` saved as a learn checkpoint; returns the model."""
+                           categories=({"id": 1, "name": "object"},), confident: bool = False):
+    """An untrained DETR-DR of `model_config` saved as a learn checkpoint; returns the model.
+
+    `confident`: its heads biased so every query scores about 0.98 (still a little apart) and its
+    boxes sit near the input's centre, a quarter of its side wide: detections that pass the default
+    score threshold and lie inside a letterboxed image, for examples that read the first one."""
     torch.manual_seed(seed)
     model = DETRDR.from_config(model_config)
+    if confident:
+        with torch.no_grad():
+            model.class_head.bias.copy_(torch.tensor([4.0] * (model.num_classes) + [0.0]))
+            last = model.box_head.layers[-1]
+            last.weight.mul_(0.1)
+            last.bias.copy_(torch.tensor([0.0, 0.0, -1.0, -1.0]))
     cfg = dataclasses.replace(LearnConfig(), model=dataclasses.replace(LearnConfig().model, **model_config))
     save_checkpoint(path, checkpoint_state(model, torch.optim.AdamW(model.parameters()), step,
                                            list(categories), [c["id"] for c in categories], to_dict(cfg), "toy",

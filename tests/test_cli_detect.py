@@ -9,6 +9,7 @@ import sys
 import numpy as np
 import pytest
 from detr_toys import write_learn_checkpoint
+from doc_blocks import section_block
 
 from drwlc.cli import parser as cli
 from drwlc.core.errors import InputError
@@ -161,25 +162,33 @@ def test_missing_camera_key_from_the_command_line_is_one_line(model_path, same_s
     assert not (tmp_path / "p.json").exists()
 
 
-def readme_python_example() -> str:
-    """The README's "From Python" code block, as written."""
-    from pathlib import Path
+def test_the_readme_python_example_runs_as_written(tmp_path, monkeypatch, capsys):
+    """The README's example on a toy project: a detector confident enough to answer, test_refine's
+    block as the NerfTree, and the block's render at a known pose as the scenes image."""
+    from test_refine import TRUTH, picture
+    from test_refine_benchmark import toy_nerf
 
-    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    section = text[text.index("## From Python"):]
-    return section[section.index("```python\n") + len("```python\n"):section.index("\n```")]
+    from drwlc.geometry.pose6d import project
+    from drwlc.geometry.viewpoint import angle_error
 
-
-def test_the_readme_python_example_runs_as_written(model_path, tmp_path, monkeypatch, capsys):
-    import shutil
-
-    (tmp_path / "data" / "check").mkdir(parents=True)
-    shutil.copyfile(model_path, tmp_path / "data" / "check" / "model.pt")
-    write_png(tmp_path / "data/test/scenes/images/00000.png",
-              np.random.default_rng(1).integers(0, 255, (48, 64, 3), dtype=np.uint8))
+    model = {**TINY_MODEL, "input_size": 64}
+    write_learn_checkpoint(tmp_path / "data/check/model.pt", model, step=1, confident=True,
+                           meta={"fov_deg": 40.0, "render_size": 64})  # the toy picture's camera
+    image, _ = picture(toy_nerf(tmp_path / "data" / "nerf"))
+    write_png(tmp_path / "data/test/scenes/images/00000.png", image)
     monkeypatch.chdir(tmp_path)
-    exec(compile(readme_python_example(), "README.md", "exec"), {})
-    capsys.readouterr()
+    namespace = {}
+    exec(compile(section_block("README.md", "From Python"), "README.md", "exec"), namespace)
+    printed = capsys.readouterr().out
+    assert printed.startswith("box ") and "theta" in printed
+    det, R, t = namespace["det"], namespace["R"], namespace["t"]
+    assert det.score > 0.5 and np.allclose(R @ R.T, np.eye(3), atol=1e-9)
+    x, y, w, h = namespace["x"], namespace["y"], namespace["w"], namespace["h"]
+    assert np.allclose(project(t, Intrinsics.from_fov(64, 40.0)), [x + w / 2, y + h / 2])  # the box's centre
+    best = namespace["best"]  # refined from an untrained detector's pose to the toy's true one
+    theta, phi, gamma = best.viewpoint
+    assert best.refined and angle_error(theta, TRUTH["theta"]) < 2.0 and abs(phi - TRUTH["phi"]) < 2.0
+    assert gamma == pytest.approx(TRUTH["gamma"], rel=0.03)
 
 
 def test_the_detector_gives_boxes_viewpoints_and_poses_in_the_images_camera(model_path, tmp_path):

@@ -1,9 +1,13 @@
 """The README and docs/: generated tables match the committed metrics, links resolve, the README
-stays short and its commands are ones the help shows, `dvc metrics show` fits a wide terminal."""
+stays short, every `drwlc ...` and `python ...` line names a real command and its options, every
+module a page names exists, the README's examples run as written (tests/test_cli_detect.py runs
+its Python one), `dvc metrics show` fits a wide terminal."""
 
 from __future__ import annotations
 
 import argparse
+import ast
+import functools
 import re
 import shlex
 import shutil
@@ -11,6 +15,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -86,9 +91,11 @@ LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)\)")
 
 
 def _anchors(path: Path) -> set[str]:
-    """GitHub's anchors of a markdown file's headings."""
-    heads = re.findall(r"^#+ (.+)$", path.read_text(), re.M)
-    return {re.sub(r"[^\w\- ]", "", h.strip().lower()).replace(" ", "-") for h in heads}
+    """GitHub's anchors of a markdown file's headings, and its explicit ones (`<a id="name"></a>`)."""
+    text = path.read_text()
+    heads = re.findall(r"^#+ (.+)$", text, re.M)
+    return {re.sub(r"[^\w\- ]", "", h.strip().lower()).replace(" ", "-") for h in heads} | \
+        set(re.findall(r'<a id="([\w-]+)"></a>', text))
 
 
 @pytest.mark.parametrize("doc", DOCUMENTS, ids=lambda p: p.relative_to(ROOT).as_posix())
@@ -197,3 +204,261 @@ def test_write_headline_replaces_the_folder_whole(tmp_path):
     write_headline(folder, _metrics(["clean"]))  # a set no longer evaluated leaves no stale file
     assert [p.name for p in folder.iterdir()] == ["clean.json"]
     assert read_json(folder / "clean.json")["refined"] == {"mAP": 0.5, "theta": 3.0, "phi": 4.0, "gamma": 0.02}
+
+
+# ---- every command and module path a document names -------------------------------------------
+
+from doc_blocks import FENCE  # noqa: E402
+
+# docs/experiments.md is the record of what was measured, with the commands and modules of its
+# day (some since removed, as it says): it is left out of the command and module checks.
+CURRENT_DOCS = [d for d in DOCUMENTS if d.name != "experiments.md"]
+SHELL_BLOCKS = ("", "bash", "sh", "console")
+PLACEHOLDERS = ("...", "[", "|", "<")
+INLINE = re.compile(r"`([^`]+)`")
+
+
+def _commands(doc: Path) -> list[tuple[str, bool]]:
+    """(command line, concrete) of every `drwlc ...` and `python ...` line of `doc`: each line of a
+    shell block (continuations joined, comments dropped; concrete unless it holds a placeholder),
+    and each inline code span that starts with one (never concrete: prose names parts of commands)."""
+    text = doc.read_text()
+    found = []
+    for block in FENCE.finditer(text):
+        if block.group("lang") not in SHELL_BLOCKS:
+            continue
+        for line in block.group("body").replace("\\\n", " ").splitlines():
+            line = " ".join(re.sub(r"(^|\s)#.*$", "", line).split())  # a comment: # after a space
+            if line == "drwlc" or line.startswith(("drwlc ", "python ")):
+                found.append((line, not any(p in line for p in PLACEHOLDERS)))
+    for span in INLINE.findall(FENCE.sub("", text)):
+        span = " ".join(span.split())
+        if "\n\n" not in span and (span == "drwlc" or span.startswith(("drwlc ", "python "))):
+            found.append((span, False))
+    return found
+
+
+def _words(line: str) -> list[list[str]]:
+    """The commands of a line (split at && and ;), placeholders' brackets and bars dropped."""
+    try:
+        tokens = shlex.split(line)
+    except ValueError:
+        tokens = line.split()
+    commands, current = [], []
+    for token in tokens:
+        if token in ("&&", ";"):
+            commands.append(current)
+            current = []
+            continue
+        token = token.strip("[]")
+        if token and token not in ("|", "..."):
+            current.append(token)
+    return [c for c in commands + [current] if c]
+
+
+def _check_drwlc(args: list[str], concrete: bool, where: str) -> None:
+    parser = cli.build_parser()
+    commands = _subparsers(parser)
+    if not args or args[0] in ("-h", "--help"):
+        return
+    assert args[0] in commands, f"{where}: `drwlc {args[0]}` is not a command ({', '.join(commands)})"
+    options = {o for action in commands[args[0]]._actions for o in action.option_strings}
+    for word in args[1:]:
+        if word.startswith("-"):
+            assert word.split("=")[0] in options, f"{where}: drwlc {args[0]} has no option {word}"
+    if concrete and "--help" not in args:
+        try:
+            parser.parse_args(args)
+        except SystemExit:
+            pytest.fail(f"{where}: `drwlc {' '.join(args)}` does not parse")
+
+
+def _module_file(name: str) -> Path | None:
+    base = ROOT / Path(*name.split("."))
+    for candidate in (base.with_suffix(".py"), base / "__init__.py", base / "__main__.py"):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+@functools.lru_cache(maxsize=None)
+def _help(runner: tuple[str, ...]) -> subprocess.CompletedProcess:
+    """A script's (or `python -m` module's) answer to `runner` + --help, run from the repository."""
+    return subprocess.run([sys.executable, *runner, "--help"], cwd=ROOT, capture_output=True, text=True,
+                          timeout=120)
+
+
+def _check_python(args: list[str], concrete: bool, where: str) -> None:
+    if args[0] == "-m":
+        assert _module_file(args[1]), f"{where}: python -m {args[1]}: no such module"
+        runner, rest = ("-m", args[1]), args[2:]
+    else:
+        assert (ROOT / args[0]).is_file(), f"{where}: python {args[0]}: no such file"
+        runner, rest = (args[0],), args[1:]
+    if not rest:
+        return
+    if concrete:  # the script's own parser takes every option and value before --help
+        done = _help((*runner, *rest))
+        assert done.returncode == 0, f"{where}: `python {' '.join(args)}`: {done.stderr.strip()[-300:]}"
+        return
+    top = _help(runner)
+    assert top.returncode == 0, f"{where}: python {' '.join(runner)} --help fails"
+    text = top.stdout
+    subcommands = re.search(r"\{([\w,-]+)\}", text)
+    if subcommands and not rest[0].startswith("-"):
+        assert rest[0] in subcommands.group(1).split(","), f"{where}: {' '.join(runner)} has no command {rest[0]}"
+        text = _help((*runner, rest[0])).stdout
+    for word in rest:
+        if word.startswith("-") and not re.fullmatch(r"-\d[\d.]*", word):
+            option = word.split("=")[0]
+            assert re.search(rf"(?<![\w-]){re.escape(option)}(?![\w-])", text), \
+                f"{where}: python {' '.join(runner)} has no option {option}"
+
+
+@pytest.mark.parametrize("doc", CURRENT_DOCS, ids=lambda p: p.relative_to(ROOT).as_posix())
+def test_every_drwlc_and_python_line_names_a_real_command_and_options(doc):
+    lines = _commands(doc)
+    assert lines or doc.name not in ("README.md", "detect.md")
+    for line, concrete in lines:
+        for words in _words(line):
+            where = f"{doc.name}: `{line}`"
+            if words[0] == "drwlc":
+                _check_drwlc(words[1:], concrete, where)
+            elif words[:3] == ["python", "-m", "drwlc"]:
+                _check_drwlc(words[3:], concrete, where)
+            elif words[0] == "python":
+                _check_python(words[1:], concrete, where)
+
+
+MODULE_PATH = re.compile(r"(?<![\w/.-])((?:drwlc|stages|benchmarks|tests)/[\w/.-]*)")
+DOTTED = re.compile(r"(?<![\w.])(drwlc(?:\.[A-Za-z_]\w*)+)")
+
+
+def _top_level_names(path: Path) -> dict[str, ast.AST]:
+    """The names a module defines at its top level (functions, classes, assignments, imports, __all__)."""
+    tree = ast.parse(path.read_text())
+    names: dict[str, ast.AST] = {}
+    for node in tree.body:
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            names[node.name] = node
+        elif isinstance(node, (ast.Assign, ast.AnnAssign)):
+            for target in node.targets if isinstance(node, ast.Assign) else [node.target]:
+                for name in ast.walk(target):
+                    if isinstance(name, ast.Name):
+                        names[name.id] = node
+                        if name.id == "__all__":
+                            names.update({c.value: node for c in ast.walk(node.value) if isinstance(c, ast.Constant)})
+        elif isinstance(node, (ast.Import, ast.ImportFrom)):
+            names.update({(a.asname or a.name).split(".")[0]: node for a in node.names})
+    return names
+
+
+def dotted_name_exists(name: str) -> bool:
+    """Whether `drwlc.a.b[.attr[.member]]` is a module of the package, or a name defined in one
+    (a class's member one level down)."""
+    parts = name.split(".")
+    for i in range(len(parts), 0, -1):
+        path = _module_file(".".join(parts[:i]))
+        if path is None:
+            continue
+        rest = parts[i:]
+        if not rest:
+            return True
+        names = _top_level_names(path)
+        if rest[0] not in names:
+            return False
+        node = names[rest[0]]
+        if len(rest) > 1 and isinstance(node, ast.ClassDef):
+            return rest[1] in {getattr(n, "name", None) for n in node.body} | {
+                t.id for n in node.body if isinstance(n, (ast.Assign, ast.AnnAssign))
+                for t in ast.walk(n.targets[0] if isinstance(n, ast.Assign) else n.target) if isinstance(t, ast.Name)}
+        return True
+    return False
+
+
+@pytest.mark.parametrize("doc", CURRENT_DOCS, ids=lambda p: p.relative_to(ROOT).as_posix())
+def test_every_module_path_a_document_names_exists(doc):
+    text = doc.read_text()
+    for path in MODULE_PATH.findall(text):
+        path = path.rstrip(".,:;")
+        assert (ROOT / path).exists(), f"{doc.name}: {path} does not exist"
+    for name in DOTTED.findall(text):
+        assert dotted_name_exists(name.rstrip(".")), f"{doc.name}: {name} is no module or name of the package"
+
+
+def test_the_checks_catch_what_they_are_for():
+    assert dotted_name_exists("drwlc.Detector") and dotted_name_exists("drwlc.detr.onnx.OnnxDETR.run")
+    assert dotted_name_exists("drwlc.geometry.detection_pose.gamma_scale") and dotted_name_exists("drwlc.refine")
+    assert not dotted_name_exists("drwlc.demo_capture") and not dotted_name_exists("drwlc.detr.onnx.load_onxx")
+    with pytest.raises(AssertionError, match="no option --fov"):
+        _check_drwlc(["detect", "x", "--fov", "40"], False, "doc")
+    with pytest.raises(AssertionError, match="not a command"):
+        _check_drwlc(["detekt", "x"], False, "doc")
+    with pytest.raises(BaseException, match="does not parse"):
+        _check_drwlc(["export"], True, "doc")  # --onnx is required
+    assert _words("drwlc detect photos/ [--camera c.json | --fov-deg 60] && dvc status") == \
+        [["drwlc", "detect", "photos/", "--camera", "c.json", "--fov-deg", "60"], ["dvc", "status"]]
+
+
+# ---- the README's "ONNX outside drwlc" and detect.md's binned decoding, run as written ---------
+
+from doc_blocks import section_block  # noqa: E402
+
+TINY_ONNX = {"input_size": 64, "channels": [8, 8, 16, 16], "d_model": 16, "nhead": 2, "ffn_dim": 32,
+             "num_queries": 3, "enc_layers": 1, "dec_layers": 1, "gamma_ref": 1.3}
+
+
+@pytest.fixture(scope="module")
+def onnx_file(tmp_path_factory):
+    from detr_toys import write_learn_checkpoint
+
+    from drwlc.detr.onnx import export_checkpoint
+
+    root = tmp_path_factory.mktemp("onnx_example")
+    write_learn_checkpoint(root / "model.pt", TINY_ONNX, step=1, confident=True,
+                           meta={"fov_deg": 40.0, "render_size": 64})
+    return export_checkpoint(root / "model.pt", root / "model.onnx")
+
+
+# A 64 x 48 photo letterboxes into the 64 px input without resampling, so the example's Pillow
+# letterbox and drwlc's are the same pixels; at 128 x 96 they differ in the photo's edge pixels
+# (drwlc's area filter blends them with the white border), which moves the answer a little.
+@pytest.mark.parametrize("size, box_px, deg", [((64, 48), 1e-3, 1e-3), ((128, 96), 0.05, 0.2)])
+def test_the_readme_onnx_example_decodes_what_detect_does(onnx_file, tmp_path, monkeypatch, size, box_px, deg):
+    import shutil
+
+    from drwlc import Detector
+    from drwlc.core.io import write_png
+    from drwlc.geometry.viewpoint import angle_error
+
+    width, height = size
+    y, x = np.mgrid[0:height, 0:width] / max(size)
+    photo = (255 * np.stack([x, y, 0.5 + 0.5 * np.sin(9 * x * y)], -1)).astype(np.uint8)  # smooth, no two alike
+    write_png(tmp_path / "photo.png", photo)
+    shutil.copyfile(onnx_file, tmp_path / "model.onnx")
+    monkeypatch.chdir(tmp_path)
+    ns = {}
+    exec(compile(section_block("README.md", "ONNX outside drwlc"), "README.md", "exec"), ns)
+    want = Detector(onnx="model.onnx", score_threshold=0.0).detect(photo)[0]
+    assert ns["images"].shape == (1, 3, 64, 64) and ns["images"].dtype == np.float32
+    assert ns["p"][ns["q"], 0] == pytest.approx(want.score, abs=1e-3)
+    assert np.allclose(ns["box"], want.box, atol=box_px), (ns["box"], want.box)
+    assert angle_error(ns["theta"], want.theta) < deg and abs(ns["phi"] - want.phi) < deg
+    assert ns["gamma"] == pytest.approx(want.gamma, rel=max(1e-4, 0.05 * deg))
+
+
+def test_detect_md_decodes_the_binned_pose_code_as_the_model_does():
+    import torch
+
+    from drwlc.detr.pose_bins import BinnedPose
+
+    config = {"theta_bins": 36, "phi_bins": 9, "gamma_ref": 1.3, "bin_logit_scale": 10.0}
+    head = BinnedPose(36, 9, 1.0, 1.3, 10.0)
+    block = section_block("docs/detect.md", "The ONNX file")
+    for seed in range(20):
+        raw = np.random.default_rng(seed).normal(0.0, 1.0, head.dim).astype(np.float32)  # offsets beyond +-0.5 too
+        ns = {"np": np, "config": config, "raw": raw}
+        exec(compile(block, "docs/detect.md", "exec"), ns)
+        theta, phi, gamma = head.decode(torch.from_numpy(raw)).tolist()
+        assert ns["theta"] == pytest.approx(theta, abs=1e-3) and ns["phi"] == pytest.approx(phi, abs=1e-3)
+        assert ns["gamma"] == pytest.approx(gamma, rel=1e-5)

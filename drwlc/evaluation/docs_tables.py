@@ -72,9 +72,66 @@ def table(metrics: dict, columns, models=None, strategy: str | None = None, need
     return "\n".join(lines)
 
 
-def tables(metrics: dict, strategy: str | None) -> dict[str, str]:
-    """{marker name: markdown} for every generated table."""
+# The README's "how good" lines: a group of sets each, as the metrics hold them.
+HOW_GOOD = ((("clean",), "On the white backdrop (`clean`)"),
+            (("scenes", "shadows"), "In cluttered rooms and harsh light (`scenes`, `shadows`)"),
+            (("photos", "rooms_heldout"), "On the held-out sets (`photos`, `rooms_heldout`: no source shared with "
+                                          "any training input)"))
+
+
+def span(values, digits: int) -> str | None:
+    """'a' or 'a-b' (the smallest and largest of the known `values`), None when none is known."""
+    known = sorted(float(v) for v in values if v is not None)
+    if not known:
+        return None
+    lo, hi = f"{known[0]:.{digits}f}", f"{known[-1]:.{digits}f}"
+    return lo if lo == hi else f"{lo}-{hi}"
+
+
+def subject(params: str | Path = "params.yaml") -> str:
+    """What the test sets show, for the README's sentence: the simulated object's renders, or a
+    folder capture's own held-out frames."""
+    capture = load_params(params).get("capture") or {}
+    if capture.get("source") == "folder":
+        return "the capture's own held-out frames (and its object pasted on photographs)"
+    return (f"renders of the simulated {Path(str(capture.get('object') or 'object')).stem} (every set: none is a "
+            "photograph of a real object)")
+
+
+def how_good(metrics: dict, what: str = "the test sets") -> str:
+    """The README's summary of the numbers: a sentence on what they are (`what`: what the sets
+    show, `subject`), then a line a group of sets (`HOW_GOOD`) with the check model's AP50, mAP
+    and share found and the refined pose's medians and means."""
+    check, refined = metrics.get("check", {}), metrics.get("refined", {})
+    sets = [s for s in ordered_sets(metrics) if s != "paper" and s in check]
+    if not sets:
+        return "(no set with exact ground truth has been scored)"
+    pose = refined if any(refined.get(s, {}).get("theta_median_deg") is not None for s in sets) else check
+    name = "refined" if pose is refined else "check"
+    lines = [f"In one sentence: on {what}, the check model's boxes score AP50 "
+             f"{span([check[s].get('ap50') for s in sets], 2)} and the {name} pose's median azimuth error is "
+             f"{span([pose.get(s, {}).get('theta_median_deg') for s in sets], 1)} degrees, from the easiest set to "
+             "the hardest.", ""]
+    for group, where in HOW_GOOD:
+        present = [s for s in group if s in check]
+        if not present:
+            continue
+        cell = lambda model, key, digits: span([model.get(s, {}).get(key) for s in present], digits)  # noqa: E731
+        found = span([100 * check[s]["found_share"] for s in present if check[s].get("found_share") is not None], 0)
+        line = (f"- {where}: the check model's AP50 {cell(check, 'ap50', 3)}, mAP {cell(check, 'map', 3)}, "
+                f"{found}% of the objects found")
+        if cell(pose, "theta_median_deg", 2) is not None:
+            line += (f"; the {name} pose's theta / phi median {cell(pose, 'theta_median_deg', 2)} / "
+                     f"{cell(pose, 'phi_median_deg', 2)} degrees, mean {cell(pose, 'theta_mean_deg', 2)} / "
+                     f"{cell(pose, 'phi_mean_deg', 2)}")
+        lines.append(line + ".")
+    return "\n".join(lines)
+
+
+def tables(metrics: dict, strategy: str | None, what: str = "the test sets") -> dict[str, str]:
+    """{marker name: markdown} for every generated table (and the README's summary lines)."""
     return {
+        "how-good": how_good(metrics, what),
         "at-a-glance": table(metrics, AT_A_GLANCE, [m for m in ("check", "refined") if m in metrics], strategy),
         "detection-pose": table(metrics, DETECTION_POSE, strategy=strategy),
         "six-dof": table(metrics, SIX_DOF, needs="rot_err_mean_deg"),
@@ -106,7 +163,7 @@ def watch_strategy(params: str | Path = "params.yaml") -> str | None:
 def regenerate(root: Path, metrics_path: Path, check: bool = False) -> list[str]:
     """Fill the tables of DOCUMENTS under `root`; returns those that differ (check: nothing is written)."""
     metrics = read_json(metrics_path, "metrics file", "run `dvc repro` first")
-    generated = tables(metrics, watch_strategy(root / "params.yaml"))
+    generated = tables(metrics, watch_strategy(root / "params.yaml"), subject(root / "params.yaml"))
     stale = []
     for name in DOCUMENTS:
         path = root / name
