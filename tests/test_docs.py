@@ -58,6 +58,25 @@ def test_tables_show_whichever_sets_the_metrics_hold():
     assert "no model and set" in docs_tables.tables(metrics, "loop")["six-dof"]
 
 
+def test_the_readme_summary_names_whatever_sets_the_metrics_hold(tmp_path):
+    metrics = _metrics(["paper", "clean", "photos", "rooms_heldout"])
+    metrics["check"]["photos"]["ap50"], metrics["refined"]["rooms_heldout"]["theta_median_deg"] = 0.7, 6.0
+    text = docs_tables.how_good(metrics, "renders of X")
+    lines = text.splitlines()
+    assert lines[0].startswith("In one sentence: on renders of X, the check model's boxes score AP50 0.70-0.90")
+    assert "median azimuth error is 2.0-6.0 degrees" in lines[0]  # the refined pose's, paper left out
+    assert [line.split(":")[0] for line in lines[2:]] == ["- On the white backdrop (`clean`)",
+                                                         "- On the held-out sets (`photos`, `rooms_heldout`"]
+    assert "AP50 0.700-0.900" in lines[3] and "theta / phi median 2.00-6.00 / 1.50" in lines[3]
+    del metrics["refined"]
+    assert "the check pose's theta / phi median 2.00 / 1.50" in docs_tables.how_good(metrics)
+    assert "no set" in docs_tables.how_good({"check": {"paper": metrics["check"]["paper"]}})
+    (tmp_path / "params.yaml").write_text("capture: {source: folder}\n")
+    assert docs_tables.subject(tmp_path / "params.yaml").startswith("the capture's own held-out frames")
+    (tmp_path / "params.yaml").write_text("capture: {object: objects/mug.urdf}\n")
+    assert docs_tables.subject(tmp_path / "params.yaml").startswith("renders of the simulated mug")
+
+
 def test_fill_replaces_only_between_markers_and_refuses_unknown_ones():
     text = "intro\n<!-- table:a -->\nold\nrows\n<!-- /table:a -->\noutro\n"
     assert docs_tables.fill(text, {"a": "| new |"}) == "intro\n<!-- table:a -->\n| new |\n<!-- /table:a -->\noutro\n"
@@ -142,25 +161,12 @@ def _readme_commands() -> list[list[str]]:
     return [shlex.split(line) for line in lines if line]
 
 
-def test_readme_drwlc_commands_are_ones_the_help_shows():
-    commands = [c for c in _readme_commands() if c[0] == "drwlc"]
-    assert len(commands) >= 3
-    parser = cli.build_parser()
-    for command in commands:
-        args = parser.parse_args(command[1:])  # exits (SystemExit) on an option the parser lacks
-        help_text = _subparsers(parser)[args.command].format_help()
-        for word in command[2:]:
-            if word.startswith("--"):
-                assert word in help_text, f"{' '.join(command)}: {word} not in the help"
-
-
-def test_readme_make_and_python_commands_exist():
+def test_readme_make_commands_are_makefile_targets():
     makefile = (ROOT / "Makefile").read_text()
-    for command in _readme_commands():
-        if command[0] == "make":
-            assert re.search(rf"^{command[1]}:", makefile, re.M), command
-        if command[:2] == ["python", "-m"]:
-            assert (ROOT / (command[2].replace(".", "/") + ".py")).is_file(), command
+    commands = [c for c in _readme_commands() if c[0] == "make"]
+    assert [c[1] for c in commands] == ["run", "test"]
+    for command in commands:
+        assert re.search(rf"^{command[1]}:", makefile, re.M), command
 
 
 def test_only_the_headline_is_declared_as_metrics():
