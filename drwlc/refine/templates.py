@@ -17,7 +17,7 @@ score, not the match, decides among them.
 A detector's box in clutter is often loose or off-centre (box IoU 0.5-0.85 for four objects in
 ten on the clutter sets), and a crop about it no longer lines up with any template: the match
 is also tried about boxes scaled and shifted from the detection's (`jittered_boxes`), each
-template keeping its best (benchmarks/templates.py --model, docs/experiments.md).
+template keeping its best (measured in docs/experiments.md, "The template match about loose boxes").
 """
 
 from __future__ import annotations
