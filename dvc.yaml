@@ -134,6 +134,9 @@ stages:
       - testsets.shadows_count
       - testsets.photos_count
       - testsets.rooms_heldout_count
+      - testsets.photos_scales_count
+      - testsets.scales_gamma_range
+      - testsets.scales_fov_range
       - testsets.simulated
       - testsets.size
       - testsets.gamma_range
@@ -532,6 +535,7 @@ stages:
       - check.composite.T_single
       - check.composite.close_kernel
       - check.composite.objects
+      - check.composite.empty
       - check.composite.scale
       - check.composite.min_visible
       - check.composite.min_pixels
@@ -590,6 +594,7 @@ stages:
       - drwlc/detr/inference.py
       - drwlc/detr/matcher.py
       - drwlc/detr/model.py
+      - drwlc/detr/multiscale.py
       - drwlc/detr/pose.py
       - drwlc/detr/pose_bins.py
       - drwlc/detr/position_encoding.py
@@ -650,12 +655,22 @@ stages:
       - evaluate.paper_seed
       - evaluate.sets
       - evaluate.extra_sets
-      - evaluate.batch_size
       - evaluate.score_threshold
       - evaluate.top_k
       - evaluate.figure_count
       - evaluate.threads
       - evaluate.refine_model
+      - evaluate.detection.tiles
+      - evaluate.detection.min_object_px
+      - evaluate.detection.input_object_px
+      - evaluate.detection.overlap
+      - evaluate.detection.max_tiles
+      - evaluate.detection.edge_px
+      - evaluate.detection.nms_iou
+      - evaluate.detection.redetect
+      - evaluate.detection.redetect_fill
+      - evaluate.detection.redetect_iou
+      - evaluate.detection.batch_size
       - refine.rays
       - refine.blur
       - refine.iterations
@@ -732,19 +747,19 @@ plots:
       template: linear
       x: recall
       y:
-        reports/evaluate/pr_curve.csv: [learn_paper, learn_clean, learn_scenes, learn_shadows, learn_photos, learn_rooms_heldout, check_paper, check_clean, check_scenes, check_shadows, check_photos, check_rooms_heldout]
+        reports/evaluate/pr_curve.csv: [learn_paper, learn_clean, learn_scenes, learn_shadows, learn_photos, learn_rooms_heldout, learn_photos_scales, check_paper, check_clean, check_scenes, check_shadows, check_photos, check_rooms_heldout, check_photos_scales]
       title: precision-recall at IoU 0.5
   - theta_error_histogram:
       template: linear
       x: error_deg
       y:
-        reports/evaluate/theta_error_hist.csv: [learn_paper, learn_clean, learn_scenes, learn_shadows, learn_photos, learn_rooms_heldout, check_paper, check_clean, check_scenes, check_shadows, check_photos, check_rooms_heldout, refined_paper, refined_clean, refined_scenes, refined_shadows, refined_photos, refined_rooms_heldout]
+        reports/evaluate/theta_error_hist.csv: [learn_paper, learn_clean, learn_scenes, learn_shadows, learn_photos, learn_rooms_heldout, learn_photos_scales, check_paper, check_clean, check_scenes, check_shadows, check_photos, check_rooms_heldout, check_photos_scales, refined_paper, refined_clean, refined_scenes, refined_shadows, refined_photos, refined_rooms_heldout, refined_photos_scales]
       title: theta error histogram (deg, clipped at 20)
   - phi_error_histogram:
       template: linear
       x: error_deg
       y:
-        reports/evaluate/phi_error_hist.csv: [learn_paper, learn_clean, learn_scenes, learn_shadows, learn_photos, learn_rooms_heldout, check_paper, check_clean, check_scenes, check_shadows, check_photos, check_rooms_heldout, refined_paper, refined_clean, refined_scenes, refined_shadows, refined_photos, refined_rooms_heldout]
+        reports/evaluate/phi_error_hist.csv: [learn_paper, learn_clean, learn_scenes, learn_shadows, learn_photos, learn_rooms_heldout, learn_photos_scales, check_paper, check_clean, check_scenes, check_shadows, check_photos, check_rooms_heldout, check_photos_scales, refined_paper, refined_clean, refined_scenes, refined_shadows, refined_photos, refined_rooms_heldout, refined_photos_scales]
       title: phi error histogram (deg, clipped at 10)
   - theta_error_vs_theta:
       template: scatter

@@ -41,6 +41,9 @@ testsets:
   shadows_count: 200         # harsh light, patterned floors, the object anywhere (0: none)
   photos_count: 200          # the object on scikit-image's photographs, evaluation only (0: none)
   rooms_heldout_count: 200   # rooms of the evaluation assets (0: none)
+  photos_scales_count: 200   # the object at any distance and place in 640x480 / 320x240 photographs (0: none)
+  scales_gamma_range: [0.7, 5.0]   # photos_scales: camera distance, share of the rig radius (log-uniform)
+  scales_fov_range: [50.0, 75.0]   # photos_scales: the cameras' horizontal fields of view, degrees
   simulated: auto            # auto: simulated sets for a simulated capture only; true: capture.object is the object
   size: 128                  # px, square [16, 2048]
   gamma_range: [0.85, 1.15]  # camera distance as a share of the rig radius
@@ -223,7 +226,8 @@ check:
     T_single: 0.9
     close_kernel: 3          # px, odd
     objects: [1, 3]          # pasted objects a composite [min, max]
-    scale: [0.6, 1.4]        # pasted size, share of the render
+    empty: 0.2               # chance a composite has no object: a negative [0, 1]
+    scale: [0.4, 1.8]        # pasted size, share of the render (log-uniform)
     min_visible: 0.3         # least visible share of a pasted object to keep its label [0, 1]
     min_pixels: 12           # least visible pixels of a pasted object to keep its label
     background_scale_min: 0.4  # background crop side, share of the photo's short side (0, 1]
@@ -254,14 +258,25 @@ check:
 evaluate:
   paper_count: 300           # NerfTree views of the paper protocol (the paper: 1800 and 5400)
   paper_seed: 5000
-  sets: [paper, clean, scenes, shadows, photos, rooms_heldout, capture_heldout, capture_composite]  # those made
-  batch_size: 32
+  sets: [paper, clean, scenes, shadows, photos, rooms_heldout, photos_scales, capture_heldout, capture_composite]
   score_threshold: 0.05      # detections scored below this are dropped [0, 1]
   top_k: 1                   # detections kept an image: one object to find
   figure_count: 12
   threads: 1
   extra_sets: all            # your own test images: all, or folder names under data/extra_sets (COCO or BOP)
   refine_model: check        # the model refined by render-and-compare into `refined` (null: none)
+  detection:                 # an image of any size: the whole of it, then tiles, merged (drwlc/detr/multiscale.py)
+    tiles: true              # the tiled levels (false: the whole image only)
+    min_object_px: 24.0      # the smallest object to find: its box's longer side, px
+    input_object_px: 12.0    # ... and the least it must span at the network input, px
+    overlap: 0.5             # tiles of one level overlap by this share of their side [0, 0.9]
+    max_tiles: 256           # at most this many tiles an image (coarse levels first)
+    edge_px: 1.0             # a box this near a tile's inner side was cut by it: dropped, px
+    nms_iou: 0.5             # detections overlapping a better one this much are dropped
+    redetect: true           # each kept detection detected again in a crop that frames it
+    redetect_fill: 0.45      # the object's share of that crop's side
+    redetect_iou: 0.3        # the crop's detection must overlap the first box this much
+    batch_size: 64           # windows a forward pass
 
 refine:
   # Render-and-compare refinement of a detection's 6-DoF pose through the NerfTree, coarse to fine:

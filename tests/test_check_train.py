@@ -257,3 +257,18 @@ def test_check_trains_a_bins_head_model(tree_renderer, tmp_path):
     trained, initial = load_model(out), load_model(learn)
     assert trained.config["pose_head"] == "bins"
     assert not torch.equal(trained.pose_head.layers[-1].weight, initial.pose_head.layers[-1].weight)
+
+
+def test_a_share_of_the_composites_are_negatives_with_nothing_to_find(tree_renderer):
+    from drwlc.check.train import composite_items
+
+    pool = RenderPool(tree_renderer, SIZE, FOV, (RADIUS, RADIUS), pool_size=4, render_batch=4, seed=0)
+    pool.fill()
+    pool.rects[:] = pool.boxes  # Rect: the renders' own boxes (no model needed)
+    cfg = small_config(composite={"empty": 0.5, "objects": [1, 1]})
+    _, targets = composite_items(pool, backgrounds(), 40, np.random.default_rng(0), cfg, 32)
+    counts = [len(t["labels"]) for t in targets]
+    assert 8 <= counts.count(0) <= 32 and max(counts) == 1  # about half, the others one object each
+    none = small_config(composite={"empty": 0.0, "objects": [1, 1]})
+    _, targets = composite_items(pool, backgrounds(), 20, np.random.default_rng(0), none, 32)
+    assert sum(len(t["labels"]) == 0 for t in targets) <= 2  # only objects hidden by the border

@@ -43,7 +43,7 @@ def test_folder_with_a_corrupt_file(model_path, folder, tmp_path, capsys):
                        "--score-threshold", "0", "--top-k", "2", "--overlay", str(tmp_path / "overlay")])
     assert status == 1
     err = capsys.readouterr().err
-    assert "c_corrupt.png" in err and err.count("error:") == 1
+    assert "c_corrupt.png" in err and err.count("warning:") == 1 and "error:" not in err
     results = json.loads(out.read_text())
     files = {r["file_name"].rsplit("/", 1)[-1] for r in results}
     assert files == {"a_wide.png", "b_tall.png"}
@@ -105,7 +105,7 @@ def test_camera_gives_every_detection_R_t_and_a_bop_csv(model_path, same_size, t
     assert status == 0
     results = json.loads(out.read_text())
     intr = read_camera(cam)
-    assert len(results) == 4
+    assert 2 <= len(results) <= 4  # at most 2 an image: overlapping ones are merged (drwlc.detr.multiscale)
     for r in results:
         rot, t = np.reshape(r["R"], (3, 3)), np.asarray(r["t"])
         x, y, w, h = r["bbox"]
@@ -186,7 +186,7 @@ def test_the_detector_gives_boxes_viewpoints_and_poses_in_the_images_camera(mode
 
     image = np.random.default_rng(2).integers(0, 255, (48, 64, 3), dtype=np.uint8)
     found = Detector(model_path, fov_deg=50.0, score_threshold=0.0, top_k=2).detect(image)
-    assert len(found) == 2 and found[0].score >= found[1].score
+    assert 1 <= len(found) <= 2 and all(a.score >= b.score for a, b in zip(found, found[1:]))
     intr = Intrinsics.from_fov((64, 48), 50.0)
     for det in found:
         x, y, w, h = det.box
@@ -197,3 +197,34 @@ def test_the_detector_gives_boxes_viewpoints_and_poses_in_the_images_camera(mode
         Detector(model_path, fov_deg=50.0, camera=intr)
     with pytest.raises(InputError, match="model checkpoint not found"):
         Detector(tmp_path / "missing.pt")
+
+
+@pytest.mark.parametrize("case, message", [
+    ("tiny", "image is 1x1 px, too small to search"),
+    ("huge", "20000x20000"),
+    ("empty_file", "not a readable image"),
+    ("empty_folder", "has no images"),
+])
+def test_an_image_detection_cannot_search_is_one_line_exit_2_nothing_written(model_path, tmp_path, capsys, case,
+                                                                              message):
+    import struct
+    import zlib
+
+    target = tmp_path / "in"
+    target.mkdir()
+    if case == "tiny":
+        write_png(target / "a.png", np.zeros((1, 1, 3), np.uint8))
+    elif case == "huge":  # a PNG header of 20000 x 20000 px: refused before anything is decoded
+        def chunk(kind, data):
+            return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+        header = struct.pack(">IIBBBBB", 20000, 20000, 8, 2, 0, 0, 0)
+        (target / "a.png").write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(b"\0"))
+                                       + chunk(b"IEND", b""))
+    elif case == "empty_file":
+        (target / "a.png").write_bytes(b"")
+    out = tmp_path / "pred.json"
+    status = cli.main(["detect", str(target), "--model", str(model_path), "--out", str(out),
+                       "--overlay", str(tmp_path / "overlay")])
+    err = capsys.readouterr().err.strip()
+    assert status == 2 and message in err and err.count("\n") == 0, err
+    assert not out.exists() and not (tmp_path / "overlay").exists()

@@ -113,3 +113,19 @@ def test_topk_recall_counts_a_hypothesis_within_15_degrees():
     got = topk_recall(labels, [flipped, templated], key="template_hypotheses", prefix="template_")
     assert got == {"template_top1_recall_15deg": 0.0, "template_top3_recall_15deg": 0.5,
                    "template_top5_recall_15deg": 0.5}  # flipped has none: its own pose, 180 deg off
+
+
+def test_ap50_by_size_scores_each_size_alone_as_coco_sizes_objects():
+    from drwlc.evaluation.metrics import ap50_by_size
+
+    # One small (20 x 20), one medium (50 x 50), one large (120 x 120) object, an image each.
+    labels = _labels([[[10, 10, 20, 20]], [[10, 10, 50, 50]], [[5, 5, 120, 120]]])
+    found = [_result(2, [10, 10, 50, 50]), _result(3, [5, 5, 120, 120])]  # the small one missed
+    m = ap50_by_size(labels, found)
+    assert (m["n_gt_small"], m["n_gt_medium"], m["n_gt_large"], m["n_gt_ge24"]) == (1, 1, 1, 2)
+    assert m["ap50_small"] == 0.0 and m["ap50_medium"] == pytest.approx(1.0) and m["ap50_large"] == pytest.approx(1.0)
+    assert m["ap50_ge24"] == pytest.approx(1.0)  # of the objects of 24^2 px and more, every one found
+    none_small = ap50_by_size(_labels([[[10, 10, 50, 50]]]), [_result(1, [10, 10, 50, 50])])
+    assert none_small["ap50_small"] is None and none_small["n_gt_small"] == 0
+    assert ap50_by_size(labels, [])["ap50_large"] == 0.0
+    assert {f"ap50_{k}" for k in ("small", "medium", "large", "ge24")} <= set(score(labels, found))

@@ -326,7 +326,7 @@ def compose(background: np.ndarray, cutouts: list[Cutout], rng: np.random.Genera
         add_distractors(canvas, cutouts, photos, rng)
     masks = []
     for cut in cutouts:
-        scale = rng.uniform(cfg.scale[0], cfg.scale[1])
+        scale = float(np.exp(rng.uniform(np.log(cfg.scale[0]), np.log(cfg.scale[1]))))
         h, w = (max(1, int(round(s * scale))) for s in cut.mask.shape)
         # Anywhere with at most `border` of the object outside the canvas: border crops happen.
         out_w, out_h = int(round(cfg.border * w)), int(round(cfg.border * h))

@@ -24,7 +24,10 @@ class CompositeConfig:
     T_single: float = knob(0.9, 1e-6, 1.0)  # morphology: object = closed gray below T_single x max(gray)
     close_kernel: int = knob(3, 1, 99)      # odd
     objects: list = knob([1, 3], length=2, items=(1, 100))   # pasted objects a composite, [min, max]
-    scale: list = knob([0.6, 1.4], length=2, items=(1e-3, 100.0))  # pasted size relative to the render
+    empty: float = knob(0.2, 0.0, 1.0)      # chance a composite has no object (a negative: nothing to find)
+    # pasted size relative to the render, drawn log-uniformly: from the smallest the tiles of detection
+    # hand the network (`evaluate.detection.input_object_px`) to larger than the render
+    scale: list = knob([0.4, 1.8], length=2, items=(1e-3, 100.0))
     min_visible: float = knob(0.3, 0.0, 1.0)  # least share of a pasted object left visible to keep its label
     min_pixels: int = knob(12, 0, None)
     background_scale_min: float = knob(0.4, 1e-3, 1.0)  # background crop side relative to the photo's short side

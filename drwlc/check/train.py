@@ -115,6 +115,8 @@ def composite_items(pool: RenderPool, backgrounds: list[np.ndarray], n: int, rng
     cc = cfg.composite
     for _ in range(n):
         k = int(rng.integers(cc.objects[0], cc.objects[1] + 1))
+        if cc.empty and rng.random() < cc.empty:  # a negative: the background alone
+            k = 0
         cutouts: list[Cutout] = []
         views: list[np.ndarray] = []
         for i in rng.choice(sources, size=k, replace=len(sources) < k):

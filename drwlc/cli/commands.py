@@ -39,17 +39,24 @@ def summary(args) -> int:
     return 0
 
 
-SCORE_KEYS = ("map", "ap50", "theta_mean_deg", "theta_median_deg", "phi_mean_deg", "phi_median_deg",
+SCORE_KEYS = ("map", "ap50", "ap50_small", "ap50_medium", "ap50_large", "theta_mean_deg", "theta_median_deg",
+              "phi_mean_deg", "phi_median_deg", "ms_per_image",
               "top1_recall_15deg", "top3_recall_15deg", "top5_recall_15deg")
 
 
 def score(args) -> int:
-    """Score one checkpoint on test sets as evaluate scores a model (no refinement): a line a set,
-    and with --out every metric as JSON ({set: {metric: value}})."""
-    from drwlc.core.io import write_json
+    """Score one checkpoint on test sets as evaluate scores a model (no refinement; params.yaml's
+    `evaluate` section, or its defaults without the file): a line a set, and with --out every
+    metric as JSON ({set: {metric: value}})."""
+    from drwlc.core.config import from_params
+    from drwlc.core.io import load_params, write_json
     from drwlc.detr.inference import load_model
+    from drwlc.evaluation.config import EvaluateConfig
     from drwlc.evaluation.scoring import evaluate_model
     from drwlc.evaluation.sets import load_coco_set
+
+    section = load_params(args.params).get("evaluate") if Path(args.params).is_file() else None
+    cfg = from_params(EvaluateConfig, section, "evaluate", file=str(args.params))
 
     if not Path(args.model).is_file():
         raise InputError(f"{args.model}: model checkpoint not found")
@@ -60,8 +67,8 @@ def score(args) -> int:
     model = load_model(args.model)
     out = {}
     for name in args.sets:
-        metrics, _ = evaluate_model(model, load_coco_set(name, test / name), args.batch_size, args.score_threshold,
-                                    args.top_k)
+        metrics, _ = evaluate_model(model, load_coco_set(name, test / name), cfg.score_threshold, cfg.top_k,
+                                    detection=cfg.detection)
         out[name] = metrics
         shown = ", ".join(f"{k} {metrics[k]:.3f}" for k in SCORE_KEYS if metrics.get(k) is not None)
         print(f"{args.model} {name}: {shown}")

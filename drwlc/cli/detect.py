@@ -93,8 +93,8 @@ def _cleared_on_error(bar):
 def detect(args) -> int:
     from tqdm import tqdm
 
-    from drwlc.cli.detector import Detector
-    from drwlc.core.io import read_rgb, write_json
+    from drwlc.cli.detector import Detector, read_image
+    from drwlc.core.io import write_json
 
     _check_detect_options(args)
     detector = Detector(args.model, onnx=args.onnx, camera=args.camera, fov_deg=args.fov_deg, nerf=args.nerf,
@@ -107,16 +107,18 @@ def detect(args) -> int:
         from drwlc.formats.bop import bop_image_ids
 
         bop_ids = dict(enumerate(bop_image_ids(files), start=1))
-    results, times, failed = [], {}, 0
+    results, times, failed = [], {}, []
     bar = tqdm(total=len(files), desc="detect", unit="image", disable=len(files) < 2)
     with (staged_files(args.overlay) if args.overlay else contextlib.nullcontext()) as overlay_dir, \
             _cleared_on_error(bar):
         for image_id, path in enumerate(files, start=1):
             try:
-                rgb = read_rgb(path)
+                rgb = read_image(path)
             except InputError as e:
-                print(f"error: {e}", file=sys.stderr)
-                failed += 1
+                failed.append(str(e))
+                if len(failed) == len(files):  # nothing to detect in: one line, nothing written
+                    raise InputError(failed[0] if len(files) == 1 else f"no image could be read ({failed[0]})")
+                bar.write(f"warning: {e}", file=sys.stderr)
                 bar.update(1)
                 continue
             start = time.perf_counter()
@@ -135,8 +137,9 @@ def detect(args) -> int:
         if args.bop is not None:
             _write_bop(args, results, bop_ids, times)
         write_json(args.out, results)
-    print(f"{len(results)} detections in {len(files) - failed} images -> {args.out}"
-          + (f", {args.bop}" if args.bop else "") + (f"; {failed} unreadable" if failed else ""), file=sys.stderr)
+    print(f"{len(results)} detections in {len(files) - len(failed)} images -> {args.out}"
+          + (f", {args.bop}" if args.bop else "") + (f"; {len(failed)} unreadable" if failed else ""),
+          file=sys.stderr)
     return 1 if failed else 0
 
 

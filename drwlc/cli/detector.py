@@ -21,9 +21,44 @@ import numpy as np
 
 from drwlc.core.errors import InputError
 from drwlc.detr.inference import DEFAULT_TOP_K
+from drwlc.detr.multiscale import MultiScaleConfig
 from drwlc.geometry.intrinsics import Intrinsics
 
 DEFAULT_MODEL = "data/check/model.pt"
+MIN_IMAGE_SIDE = 16          # px: a smaller image holds no object to find
+MAX_IMAGE_PIXELS = 64 * 10**6  # a larger one is refused before it is decoded (a 20000 x 20000 PNG is 1.2 GB)
+
+
+def check_image_size(width: int, height: int, where: str) -> None:
+    """InputError naming `where` unless a width x height image is one detection can search."""
+    if min(width, height) < MIN_IMAGE_SIDE:
+        raise InputError(f"{where}: image is {width}x{height} px, too small to search (at least {MIN_IMAGE_SIDE} px "
+                         "a side)")
+    if width * height > MAX_IMAGE_PIXELS:
+        raise InputError(f"{where}: image is {width}x{height} px ({width * height / 1e6:.0f} MP), more than the "
+                         f"{MAX_IMAGE_PIXELS // 10**6} MP detection reads; downscale it")
+
+
+def read_image(path: str | os.PathLike) -> np.ndarray:
+    """An image file as RGB uint8, its size checked from its header before it is decoded
+    (`check_image_size`); InputError naming the file when it is missing, unreadable or refused."""
+    from PIL import Image, UnidentifiedImageError
+
+    from drwlc.core.io import read_rgb
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: image not found")
+    limit, Image.MAX_IMAGE_PIXELS = Image.MAX_IMAGE_PIXELS, None  # the header only: our own limit below
+    try:
+        with Image.open(path) as im:
+            width, height = im.size
+    except (UnidentifiedImageError, OSError, ValueError):
+        raise InputError(f"{path}: not a readable image") from None
+    finally:
+        Image.MAX_IMAGE_PIXELS = limit
+    check_image_size(width, height, str(path))
+    return read_rgb(path)
 
 
 @dataclass
@@ -76,12 +111,13 @@ class Detector:
     The camera of an image is `camera` (a camera file, `drwlc.formats.camera_file`, or an
     `Intrinsics`; it must fit the image), a horizontal field of view `fov_deg`, or else the
     model's training camera across the image's longer side. `nerf` (the nerf_fit folder) is needed
-    for `refine` and for `inset`."""
+    for `refine` and for `inset`. `detection` says how an image of any size is searched (the whole
+    image and finer tiles, `drwlc.detr.multiscale`)."""
 
     def __init__(self, model: str | os.PathLike | None = None, *, onnx: str | os.PathLike | None = None,
                  camera: str | os.PathLike | Intrinsics | None = None, fov_deg: float | None = None,
                  nerf: str | os.PathLike | None = None, refine: bool = False, score_threshold: float = 0.5,
-                 top_k: int = DEFAULT_TOP_K):
+                 top_k: int = DEFAULT_TOP_K, detection: MultiScaleConfig = MultiScaleConfig()):
         if camera is not None and fov_deg is not None:
             raise InputError("Detector: camera and fov_deg both give the camera: use one")
         if refine and nerf is None:
@@ -92,7 +128,7 @@ class Detector:
             camera = read_camera(camera)
         self.camera, self.fov_deg, self.camera_file = camera, fov_deg, None
         self.model = load_model(model, onnx)
-        self.score_threshold, self.top_k = score_threshold, top_k
+        self.score_threshold, self.top_k, self.detection = score_threshold, top_k, detection
         self.renderer = self.refiner = None
         if nerf is not None:
             from drwlc.nerf import load_renderer
@@ -124,12 +160,13 @@ class Detector:
         """COCO results of one RGB uint8 image (H, W, 3), best first: box, score, viewpoint with gamma
         in this image's camera, its top-K ``hypotheses``, R and t when the camera is known, and the
         refined pose of the best one with `refine`."""
-        from drwlc.detr.inference import predict
+        from drwlc.detr.multiscale import detect
         from drwlc.geometry.detection_pose import add_Rt, gamma_scale
 
+        check_image_size(rgb.shape[1], rgb.shape[0], "image")
         intr = self.camera_for(rgb.shape[1], rgb.shape[0], where)
         top_k = max(self.top_k, 1 + self.refiner.cfg.query_starts) if self.refiner is not None else self.top_k
-        dets = predict(self.model, [rgb], score_threshold=self.score_threshold, top_k=top_k, image_ids=[image_id])
+        dets = detect(self.model, rgb, self.detection, self.score_threshold, top_k, image_id)
         scale = gamma_scale(self.model, intr)
         for d in dets:
             d["gamma"] *= scale
@@ -146,9 +183,7 @@ class Detector:
     def detect(self, image: str | os.PathLike | np.ndarray) -> list[Detection]:
         """The detections of one image (a file, or an RGB uint8 array (H, W, 3)), best first."""
         if isinstance(image, (str, os.PathLike)):
-            from drwlc.core.io import read_rgb
-
-            image = read_rgb(image)
+            image = read_image(image)
         return [Detection.from_result(r) for r in self.results(np.asarray(image))]
 
     def inset(self, result: dict, width: int, height: int) -> np.ndarray | None:

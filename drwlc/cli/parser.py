@@ -60,11 +60,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="test sets (default clean scenes)")
     c.add_argument("--test", default="data/test", metavar="DIR", help="the testsets stage's folder (default data/test)")
     c.add_argument("--out", default=None, metavar="JSON", help="also write every metric a set as JSON")
-    c.add_argument("--batch-size", type=int, default=32, metavar="N", help="images a forward pass (default 32)")
-    c.add_argument("--score-threshold", type=float, default=0.05, metavar="S",
-                   help="evaluate.score_threshold (default 0.05)")
-    c.add_argument("--top-k", type=int, default=DEFAULT_TOP_K, metavar="K",
-                   help=f"detections kept an image (default {DEFAULT_TOP_K}, as evaluate)")
+    c.add_argument("--params", default="params.yaml", metavar="YAML",
+                   help="its evaluate section says how to detect (default params.yaml)")
     c.set_defaults(func=score)
     s = sub.add_parser("summary", help="print the headline numbers of evaluate",
                        description="The headline numbers of the last evaluate run.")

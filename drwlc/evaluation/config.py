@@ -7,8 +7,10 @@ from typing import Any
 
 from drwlc.core.config import knob
 from drwlc.detr.inference import DEFAULT_TOP_K
+from drwlc.detr.multiscale import MultiScaleConfig
 
-SETS = ("paper", "clean", "scenes", "shadows", "photos", "rooms_heldout", "capture_heldout", "capture_composite")
+SETS = ("paper", "clean", "scenes", "shadows", "photos", "rooms_heldout", "photos_scales", "capture_heldout",
+        "capture_composite")
 
 
 @dataclass(frozen=True)
@@ -18,7 +20,6 @@ class EvaluateConfig:
     paper_count: int = knob(300, 0, 10**6)   # NerfTree views of the paper protocol (the paper: 1800 and 5400)
     paper_seed: int = knob(5000, 0, 2**31 - 1)
     sets: list = knob(list(SETS))            # which of SETS, those the testsets stage made
-    batch_size: int = knob(32, 1, 4096)
     score_threshold: float = knob(0.05, 0.0, 1.0)
     top_k: int = knob(DEFAULT_TOP_K, 1, 1000)  # one object to find: the best query an image (as `drwlc detect`)
     figure_count: int = knob(12, 1, 200)
@@ -26,6 +27,7 @@ class EvaluateConfig:
     refine_model: str | None = knob("check")  # the model refined by render-and-compare (`refined`); null: none
     # your own test images: all, or a list of the folders under data/extra_sets (COCO or BOP, drwlc.formats.user_sets)
     extra_sets: Any = knob("all")
+    detection: MultiScaleConfig = knob(MultiScaleConfig())  # detection at the image's own resolution
 
     def validate(self, where) -> None:
         if not self.sets or any(s not in SETS for s in self.sets):

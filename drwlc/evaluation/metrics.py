@@ -59,7 +59,13 @@ from drwlc.geometry.symmetry import symmetric_rotation_error_deg, symmetric_thet
 from drwlc.geometry.viewpoint import angle_error, viewpoint_to_c2w
 
 MATCH_IOU = 0.5
-METRIC_NAMES = ("map", "ap50", "ap75", "theta_mean_deg", "theta_median_deg", "phi_mean_deg", "phi_median_deg",
+# COCO's object sizes by box area (px^2): small < 32^2 <= medium < 96^2 <= large; and the objects of
+# at least 24^2, the smallest a person's photo should be searched for (evaluate.detection.min_object_px).
+SIZE_RANGES = {"small": (0.0, 32.0 ** 2), "medium": (32.0 ** 2, 96.0 ** 2), "large": (96.0 ** 2, 1e10),
+               "ge24": (24.0 ** 2, 1e10)}
+SIZE_METRIC_NAMES = tuple(f"ap50_{name}" for name in SIZE_RANGES) + tuple(f"n_gt_{name}" for name in SIZE_RANGES)
+METRIC_NAMES = ("map", "ap50", "ap75", *SIZE_METRIC_NAMES, "theta_mean_deg", "theta_median_deg", "phi_mean_deg",
+                "phi_median_deg",
                 "gamma_abs_err", "gamma_rel_err", "gamma_abs_err_median", "gamma_rel_err_median",
                 "found_share", "n_gt", "n_found")
 SYMMETRY_METRIC_NAMES = ("theta_sym_mean_deg", "theta_sym_median_deg")  # with a declared symmetry only
@@ -89,6 +95,38 @@ def accumulated_cocoeval(labels: dict, results: list[dict]):
         ev.evaluate()
         ev.accumulate()
     return ev
+
+
+def ap50_by_size(labels: dict, results: list[dict]) -> dict:
+    """AP at IoU 0.5 of the objects of each size (`SIZE_RANGES`, by box area as COCO sizes them:
+    detections and ground truth of other sizes are ignored), and the number of those objects;
+    None where a set has no object of a size."""
+    counts = {name: sum(lo <= a["bbox"][2] * a["bbox"][3] < hi for a in labels["annotations"])
+              for name, (lo, hi) in SIZE_RANGES.items()}
+    out = {f"n_gt_{name}": int(n) for name, n in counts.items()}
+    if not labels["annotations"]:
+        return {**{f"ap50_{name}": None for name in SIZE_RANGES}, **out}
+    if not results:
+        return {**{f"ap50_{name}": (0.0 if counts[name] else None) for name in SIZE_RANGES}, **out}
+    from pycocotools.coco import COCO
+    from pycocotools.cocoeval import COCOeval
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        gt = COCO()
+        gt.dataset = cocoeval_ground_truth(labels)
+        gt.createIndex()
+        dt = gt.loadRes([{k: r[k] for k in ("image_id", "category_id", "bbox", "score")} for r in results])
+        ev = COCOeval(gt, dt, iouType="bbox")
+        ev.params.areaRng = [list(r) for r in SIZE_RANGES.values()]
+        ev.params.areaRngLbl = list(SIZE_RANGES)
+        ev.params.iouThrs = np.array([MATCH_IOU])
+        ev.evaluate()
+        ev.accumulate()
+    for a, name in enumerate(SIZE_RANGES):
+        p = ev.eval["precision"][0, :, :, a, -1]  # (recall, category) at 100 detections an image
+        p = p[p > -1]
+        out[f"ap50_{name}"] = float(p.mean()) if counts[name] and p.size else None
+    return out
 
 
 def coco_ap(labels: dict, results: list[dict]) -> dict:
@@ -266,7 +304,7 @@ def score(labels: dict, results: list[dict], points=None, diameter: float | None
     """All metrics as one flat dict, keys in METRIC_NAMES order (then SYMMETRY_METRIC_NAMES with
     a declared `symmetry`); with the object's model `points` and `diameter` also the
     POSE_METRIC_NAMES of `pose_metrics` (None each when the annotations or results carry no R, t)."""
-    merged = {**coco_ap(labels, results), **pose_errors(labels, results, symmetry)}
+    merged = {**coco_ap(labels, results), **ap50_by_size(labels, results), **pose_errors(labels, results, symmetry)}
     names = METRIC_NAMES + (SYMMETRY_METRIC_NAMES if symmetry_period(symmetry) is not None else ())
     out = {k: merged[k] for k in names}
     if points is not None:

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drwlc.detr.multiscale import MultiScaleConfig, detect_images
 from drwlc.evaluation.config import EvaluateConfig
 from drwlc.evaluation.metrics import accumulated_cocoeval, match_poses, score, topk_recall
 from drwlc.evaluation.sets import EvalSet, set_intrinsics
@@ -20,20 +21,20 @@ from drwlc.geometry.symmetry import symmetric_theta_error, symmetry_period
 from drwlc.geometry.viewpoint import angle_error
 
 
-def evaluate_model(model, eval_set: EvalSet, batch_size: int, score_threshold: float, top_k: int,
-                   obj: "ObjectModel | None" = None, fov_deg: float = 40.0, symmetry=None) -> tuple[dict, list[dict]]:
-    """(metrics, results) of one model on one set (6-DoF metrics too with the object's model
-    `obj`; errors modulo a declared `symmetry` too); throughput is measured on the set."""
-    from drwlc.detr.inference import predict
-
+def evaluate_model(model, eval_set: EvalSet, score_threshold: float, top_k: int, obj: "ObjectModel | None" = None,
+                   fov_deg: float = 40.0, symmetry=None, detection: MultiScaleConfig = MultiScaleConfig()
+                   ) -> tuple[dict, list[dict]]:
+    """(metrics, results) of one model on one set, detected at each image's own resolution
+    (`detection`; 6-DoF metrics too with the object's model `obj`; errors modulo a declared
+    `symmetry` too); throughput is measured on the set (``ms_per_image``)."""
     ids = [int(im["id"]) for im in eval_set.labels["images"]]
     start = time.perf_counter()
-    results = predict(model, eval_set.images, score_threshold=score_threshold, top_k=top_k,
-                      batch_size=batch_size, image_ids=ids)
+    results = detect_images(model, eval_set.images, detection, score_threshold, top_k, ids)
     elapsed = time.perf_counter() - start
     metrics = {**scored(eval_set, results, model, obj, fov_deg, symmetry),
                **topk_recall(eval_set.labels, results, symmetry)}
     metrics["images_per_s"] = len(eval_set.images) / elapsed if elapsed > 0 else None
+    metrics["ms_per_image"] = 1000.0 * elapsed / len(eval_set.images) if eval_set.images else None
     return metrics, results
 
 
@@ -114,7 +115,6 @@ def refined_results(refiner, model, eval_set: EvalSet, cfg: EvaluateConfig,
     """The model's best detection of each image refined (`drwlc.refine`); its next queries
     serve as extra starts. Returns the set refined (the first `refine.subset` images when
     set), the refined results and the refinement's stats (time a detection, share kept)."""
-    from drwlc.detr.inference import predict
     from drwlc.refine.parallel import refine_images
 
     n = refiner.cfg.subset or len(eval_set.images)
@@ -125,8 +125,7 @@ def refined_results(refiner, model, eval_set: EvalSet, cfg: EvaluateConfig,
                   "annotations": [a for a in labels["annotations"] if int(a["image_id"]) in keep]}
     subset = EvalSet(eval_set.name, eval_set.images[:n], labels)
     ids = [int(im["id"]) for im in labels["images"]]
-    raw = predict(model, subset.images, score_threshold=cfg.score_threshold, top_k=1 + refiner.cfg.query_starts,
-                  batch_size=cfg.batch_size, image_ids=ids)
+    raw = detect_images(model, subset.images, cfg.detection, cfg.score_threshold, 1 + refiner.cfg.query_starts, ids)
     by_image: dict[int, list] = {}
     for r in raw:
         by_image.setdefault(int(r["image_id"]), []).append(r)

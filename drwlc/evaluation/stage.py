@@ -66,8 +66,8 @@ def run_evaluate(cfg: EvaluateConfig, label_cfg, refine_cfg, models: dict, nerf,
     for model_name, path in models.items():
         model = loaded[model_name] = load_model(path)
         for es in eval_sets:
-            m, results = evaluate_model(model, es, cfg.batch_size, cfg.score_threshold, cfg.top_k, obj,
-                                        meta["fov_deg"], symmetry)
+            m, results = evaluate_model(model, es, cfg.score_threshold, cfg.top_k, obj, meta["fov_deg"], symmetry,
+                                        cfg.detection)
             metrics.setdefault(model_name, {})[es.name] = m
             rows += pose_error_rows(model_name, es, results, symmetry)
             curves[f"{model_name}/{es.name}"] = precision_recall(es.labels, results)

@@ -20,6 +20,10 @@ class TestsetsConfig:
     shadows_count: int = knob(200, 0, 100000)  # the harsh-light set (0: none)
     photos_count: int = knob(200, 0, 100000)   # held-out: the object on scikit-image's photographs (0: none)
     rooms_heldout_count: int = knob(200, 0, 100000)  # held-out: rooms of the evaluation assets (0: none)
+    # held-out: the object at any distance and place in 640x480 / 320x240 photographs (0: none)
+    photos_scales_count: int = knob(200, 0, 100000)
+    scales_gamma_range: list = knob([0.7, 5.0], length=2, items=(0.1, 100.0))  # its distances / the rig radius
+    scales_fov_range: list = knob([50.0, 75.0], length=2, items=(5.0, 120.0))  # its cameras' fields of view
     # auto: the simulated sets for a simulated capture only; true: a folder capture of capture.object
     simulated: Any = knob("auto")
     size: int = knob(128, 16, 2048)
@@ -32,7 +36,8 @@ class TestsetsConfig:
                                                 blur_sigma=0.5))
 
     def validate(self, where) -> None:
-        if self.gamma_range[0] > self.gamma_range[1]:
-            raise where.error(f".gamma_range={self.gamma_range!r} has min > max")
+        for name in ("gamma_range", "scales_gamma_range", "scales_fov_range"):
+            if getattr(self, name)[0] > getattr(self, name)[1]:
+                raise where.error(f".{name}={getattr(self, name)!r} has min > max")
         if self.simulated not in ("auto", True, False):
             raise where.error(f".simulated={self.simulated!r} must be auto, true or false")

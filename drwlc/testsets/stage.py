@@ -3,8 +3,9 @@ sets in BOP layout and the object's model (`drwlc.formats.bop`).
 
 * From the simulator's object (`drwlc.sim.rooms`, `drwlc.testsets.photos`): ``clean``, the in-house clutter
   sets ``scenes`` and ``shadows`` (drawn from the training part of the assets split), and the
-  held-out sets no training input shares: ``photos`` (the object on scikit-image's photographs)
-  and ``rooms_heldout`` (rooms from the evaluation part of the split). Rendered only when the
+  held-out sets no training input shares: ``photos`` (the object on scikit-image's photographs),
+  ``rooms_heldout`` (rooms from the evaluation part of the split) and ``photos_scales`` (the object at
+  any distance and place in 640 x 480 and 320 x 240 photographs, `drwlc.testsets.scales`). Rendered only when the
   simulator has the user's object (`simulated`): a simulated capture, or a folder capture whose
   ``capture.object`` the user declares the same object (``testsets.simulated: true``).
 * From a real capture's held-out frames (`drwlc.testsets.capture`): ``capture_heldout`` and
@@ -35,7 +36,7 @@ from drwlc.testsets.clean import make_clean_test
 from drwlc.testsets.config import TestsetsConfig
 from drwlc.testsets.rooms import make_rooms_heldout_test, make_scenes_test, make_shadows_test
 
-SIMULATED_SETS = ("clean", "scenes", "shadows", "photos", "rooms_heldout")
+SIMULATED_SETS = ("clean", "scenes", "shadows", "photos", "rooms_heldout", "photos_scales")
 SETS = SIMULATED_SETS + CAPTURE_SETS
 
 
@@ -82,6 +83,7 @@ def run_testsets(cfg: TestsetsConfig, capture, rig, out, heldout=None) -> list[s
     the rig radius the capture recorded in its transforms.json `rig` (`drwlc.formats.transforms_json.rig_geometry`),
     in rooms sized to it; the capture sets from `heldout`. Returns the names of the sets written."""
     from drwlc.testsets.photos import make_photos_test
+    from drwlc.testsets.scales import ScalesConfig, make_photos_scales_test
 
     geometry = SceneSetConfig(size=cfg.size, fov_deg=capture.fov_deg, radius=rig_geometry(rig)[0],
                               gamma_range=tuple(cfg.gamma_range), seed=cfg.seed)
@@ -89,7 +91,13 @@ def run_testsets(cfg: TestsetsConfig, capture, rig, out, heldout=None) -> list[s
     with atomic_dir(Path(out)) as tmp:
         if simulated(cfg, capture):
             # The biggest sets first, so that two processes finish together.
-            jobs = [(make_clean_test, (geometry, cfg.clean_count, tmp / "clean", capture.object)),
+            jobs = []
+            if cfg.photos_scales_count:
+                scales = ScalesConfig(radius=geometry.radius, gamma_range=tuple(cfg.scales_gamma_range),
+                                      fov_range=tuple(cfg.scales_fov_range), seed=cfg.seed)
+                jobs.append((make_photos_scales_test, (scales, cfg.photos_scales_count, tmp / "photos_scales",
+                                                       capture.object, cfg.min_visible)))
+            jobs += [(make_clean_test, (geometry, cfg.clean_count, tmp / "clean", capture.object)),
                     (make_scenes_test, (geometry, cfg.scenes_count, tmp / "scenes", capture.object, cfg.effects,
                                         cfg.min_visible))]
             if cfg.shadows_count:
