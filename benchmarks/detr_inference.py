@@ -1,7 +1,7 @@
 """DETR-DR inference throughput, torch against onnxruntime, side by side in one run.
 
     python benchmarks/detr_inference.py [--size 64] [--batch 1 32] [--seconds 3] [--threads 1]
-                                        [--model data/check/model.pt] [--end-to-end]
+                                        [--model data/check/model.pt] [--end-to-end] [--image 640 480]
 
 Builds the default model (`drwlc.detr.config.ModelConfig`, random weights: speed does not
 depend on them) at the requested input size, or loads `--model`, exports it to a temporary
@@ -13,7 +13,11 @@ per runtime and batch ({"benchmark", "runtime", "input_size", "batch", "params",
 "images_per_s", "ms_per_batch"}) and one per batch with the ratio
 {"benchmark": "detr_inference_ratio", "batch", "torch_images_per_s", "onnxruntime_images_per_s",
 "onnxruntime_over_torch"}. `--end-to-end` times `drwlc.detr.inference.predict` on uint8 images
-instead (letterbox resize and result decoding included).
+instead (letterbox resize and result decoding included). `--image W H` times detection of one
+W x H image at its own resolution (`drwlc.detr.multiscale.detect` with evaluate's default
+`detection`: the whole image, its tiles, the crop re-detection) with both runtimes, and prints
+{"benchmark": "detect_image", "runtime", "width", "height", "windows", "ms_per_image"} (the budget:
+a 640 x 480 image within 500 ms on one core).
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ import torch
 from drwlc.detr.config import ModelConfig
 from drwlc.detr.inference import load_model, predict
 from drwlc.detr.model import DETRDR, count_parameters
+from drwlc.detr.multiscale import MultiScaleConfig, detect, tiles
 from drwlc.detr.onnx import export_onnx, load_onnx
 
 
@@ -55,6 +60,8 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--model", default=None, help="a DETR-DR checkpoint instead of the random default model")
     ap.add_argument("--end-to-end", action="store_true")
+    ap.add_argument("--image", type=int, nargs=2, default=None, metavar=("W", "H"),
+                    help="time detection of one W x H image at its own resolution instead")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
@@ -66,6 +73,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         runner = load_onnx(export_onnx(model, Path(tmp) / "model.onnx"), threads=args.threads)
         rng = np.random.default_rng(0)
+        if args.image:
+            detect_image(model, runner, *args.image, args.seconds, rng)
+            return
         name = "detr_inference" + ("_end_to_end" if args.end_to_end else "")
         for batch in args.batch:
             if args.end_to_end:
@@ -91,6 +101,18 @@ def main() -> None:
                               "onnxruntime_images_per_s": round(batch / per_call["onnxruntime"], 1),
                               "onnxruntime_over_torch": round(per_call["torch"] / per_call["onnxruntime"], 2)}),
                   flush=True)
+
+
+def detect_image(model, runner, width: int, height: int, seconds: float, rng) -> None:
+    """One line a runtime: the median time to detect in a width x height image at its own resolution."""
+    image = (rng.uniform(size=(height, width, 3)) * 255).astype(np.uint8)
+    cfg = MultiScaleConfig()
+    n = 1 + len(tiles(image, int(model.config["input_size"]), cfg)[1])
+    calls = {r: (lambda m=m: detect(m, image, cfg, score_threshold=0.05)) for r, m in (("torch", model),
+                                                                                         ("onnxruntime", runner))}
+    for runtime, took in alternate(calls, seconds).items():
+        print(json.dumps({"benchmark": "detect_image", "runtime": runtime, "width": width, "height": height,
+                          "windows": n, "ms_per_image": round(took * 1000, 1)}), flush=True)
 
 
 if __name__ == "__main__":

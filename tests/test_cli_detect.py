@@ -218,8 +218,8 @@ def test_an_image_detection_cannot_search_is_one_line_exit_2_nothing_written(mod
         def chunk(kind, data):
             return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
         header = struct.pack(">IIBBBBB", 20000, 20000, 8, 2, 0, 0, 0)
-        (target / "a.png").write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(b"\0"))
-                                       + chunk(b"IEND", b""))
+        png = b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(b"\0"))
+        (target / "a.png").write_bytes(png + chunk(b"IEND", b""))
     elif case == "empty_file":
         (target / "a.png").write_bytes(b"")
     out = tmp_path / "pred.json"

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from drwlc.detr.multiscale import MultiScaleConfig, crop_window, detect, positions, suppress, tile_sides, windows
+from drwlc.detr.multiscale import MultiScaleConfig, crop_window, detect, positions, suppress, tile_sides, tiles
 
 INPUT = 64
 K = 100.0  # the oracle's gamma: K / (the square's side at the network input, px)
@@ -73,24 +73,24 @@ def picture(width=640, height=480, box=(400, 300, 20, 20)) -> np.ndarray:
     return image
 
 
-def test_windows_cover_the_image_at_every_level_and_mark_their_inner_sides():
+def test_tiles_cover_the_image_at_every_level_and_mark_their_inner_sides():
     cfg = MultiScaleConfig()
     assert tile_sides(640, 480, INPUT, cfg) == [128, 256, 512]  # 24 px x 64 / 12 px, doubling
     assert tile_sides(128, 128, INPUT, cfg) == []                # the test sets' images: the whole image only
     starts = positions(640, 128, 0.5)
     assert starts[0] == 0 and starts[-1] == 512 and max(np.diff(starts)) <= 64
-    wins = windows(640, 480, INPUT, cfg)
-    assert wins[0].inner == (False, False, False, False) and (wins[0].x1, wins[0].y1) == (640, 480)
-    for side in (128, 256):
-        level = [w for w in wins if w.longer == side]
+    crops, wins = tiles(picture(), INPUT, cfg)
+    assert len(crops) == len(wins) == 2 + 12 + 63 and all(c.shape[0] <= INPUT and c.shape[1] <= INPUT for c in crops)
+    for side in (128.0, 256.0):
+        level = [w for w in wins if w.scale == INPUT / side]
         covered = np.zeros((480, 640), bool)
         for w in level:
-            covered[w.y0:w.y1, w.x0:w.x1] = True
-            assert w.inner == (w.x0 > 0, w.y0 > 0, w.x1 < 640, w.y1 < 480)
+            x0, y0 = int(round(w.x0)), int(round(w.y0))
+            covered[y0:y0 + int(round(w.ch / w.scale)), x0:x0 + int(round(w.cw / w.scale))] = True
+            assert w.inner[:2] == (w.x0 > 0, w.y0 > 0)
         assert covered.all()
-    assert len(windows(640, 480, INPUT, MultiScaleConfig(tiles=False))) == 1
-    capped = windows(640, 480, INPUT, MultiScaleConfig(max_tiles=20))
-    assert len(capped) <= 21 and {w.longer for w in capped[1:]} == {512, 256}  # the finest level goes first
+    capped = tiles(picture(), INPUT, MultiScaleConfig(max_tiles=20))[1]
+    assert len(capped) <= 20 and {round(w.longer) for w in capped} == {512, 256}  # the finest level goes first
 
 
 def test_a_small_object_is_found_by_the_tiles_not_by_the_whole_image():
@@ -129,4 +129,4 @@ def test_the_crop_redetection_frames_the_object_and_keeps_the_first_score():
 def test_a_640x480_image_takes_a_bounded_number_of_network_inputs():
     model = OracleModel()
     detect(model, picture(), MultiScaleConfig(), 0.5)
-    assert model.calls <= 1 + 2 + 12 + 63 + 1  # whole, 512, 256, 128 px tiles and one re-detection
+    assert model.calls == 1 + 2 + 12 + 63 + 1  # whole, 512, 256, 128 px tiles and one re-detection

@@ -52,18 +52,22 @@ class MultiScaleConfig:
 
 @dataclass(frozen=True)
 class Window:
-    """A rectangle of the image (x0, y0, x1, y1), whole pixels; `inner` marks its sides that lie
-    inside the image (left, top, right, bottom), where a box touching them was cut."""
+    """What one network input shows: a crop of the image resized by `scale` (crop pixels a pixel
+    of the image), its top-left corner at (x0, y0) in image pixels, cw x ch crop pixels; `inner`
+    marks its sides that lie inside the image (left, top, right, bottom), where a box touching
+    them was cut."""
 
-    x0: int
-    y0: int
-    x1: int
-    y1: int
+    x0: float
+    y0: float
+    cw: int
+    ch: int
+    scale: float = 1.0
     inner: tuple[bool, bool, bool, bool] = (False, False, False, False)
 
     @property
-    def longer(self) -> int:
-        return max(self.x1 - self.x0, self.y1 - self.y0)
+    def longer(self) -> float:
+        """The longer side of what the crop shows, in image pixels."""
+        return max(self.cw, self.ch) / self.scale
 
 
 def positions(length: int, side: int, overlap: float) -> list[int]:
@@ -74,53 +78,56 @@ def positions(length: int, side: int, overlap: float) -> list[int]:
     return sorted({int(round(k * (length - side) / (n - 1))) for k in range(n)})
 
 
-def tile_sides(width: int, height: int, input_size: int, cfg: MultiScaleConfig) -> list[int]:
-    """The tile sides of an image, finest first: T_min = min_object_px x input / input_object_px,
-    doubling while a tile is smaller than the image's longer side."""
+def tile_sides(width: int, height: int, input_size: int, cfg: MultiScaleConfig) -> list[float]:
+    """The tile sides of an image in its pixels, finest first: T_min = min_object_px x input /
+    input_object_px, doubling while a tile is smaller than the image's longer side."""
     longer = max(width, height)
     side = cfg.min_object_px * input_size / cfg.input_object_px
     sides = []
     while side < longer:
-        sides.append(max(1, int(round(side))))
+        sides.append(side)
         side *= 2.0
     return sides
 
 
-def windows(width: int, height: int, input_size: int, cfg: MultiScaleConfig) -> list[Window]:
-    """The whole image, then the tiles of every level (coarse to fine), at most `max_tiles` of them."""
-    out = [Window(0, 0, width, height)]
-    if not cfg.tiles:
-        return out
-    levels = []
-    for side in tile_sides(width, height, input_size, cfg):
-        level = []
-        for y in positions(height, side, cfg.overlap):
-            for x in positions(width, side, cfg.overlap):
-                x1, y1 = min(x + side, width), min(y + side, height)
-                level.append(Window(x, y, x1, y1, (x > 0, y > 0, x1 < width, y1 < height)))
-        levels.append(level)
-    for level in reversed(levels):  # coarse first; a cap keeps the coarse levels whole
-        if len(out) + len(level) > cfg.max_tiles + 1:
+def tiles(image: np.ndarray, input_size: int, cfg: MultiScaleConfig) -> tuple[list[np.ndarray], list[Window]]:
+    """The tiles of every level, coarse to fine, at most `max_tiles`: each level is the image resized
+    once (a tile of side T becomes the network's input side), cut into input-sized crops."""
+    from drwlc.detr.augment import warp
+
+    h, w = image.shape[:2]
+    crops, wins = [], []
+    for side in reversed(tile_sides(w, h, input_size, cfg)):
+        s = input_size / side
+        wr, hr = max(1, round(w * s)), max(1, round(h * s))
+        xs, ys = positions(wr, input_size, cfg.overlap), positions(hr, input_size, cfg.overlap)
+        if len(wins) + len(xs) * len(ys) > cfg.max_tiles:
             break
-        out += level
-    return out
+        small = warp(image.astype(np.float32) / 255.0, (hr, wr), (wr / w, hr / h), (0.0, 0.0))
+        small = np.clip(np.round(small * 255.0), 0, 255).astype(np.uint8)
+        for yr in ys:
+            for xr in xs:
+                crop = np.ascontiguousarray(small[yr:yr + input_size, xr:xr + input_size])
+                ch, cw = crop.shape[:2]
+                crops.append(crop)
+                wins.append(Window(xr / s, yr / s, cw, ch, s, (xr > 0, yr > 0, xr + cw < wr, yr + ch < hr)))
+    return crops, wins
 
 
 def _cut_by(box, window: Window, edge: float) -> bool:
-    """Whether a box [x, y, w, h] (window pixels) touches a side of `window` that is inside the image."""
+    """Whether a box [x, y, w, h] (crop pixels) touches a side of the window inside the image."""
     x, y, w, h = box
     left, top, right, bottom = window.inner
-    ww, wh = window.x1 - window.x0, window.y1 - window.y0
-    return (left and x <= edge) or (top and y <= edge) or (right and x + w >= ww - edge) or \
-        (bottom and y + h >= wh - edge)
+    return (left and x <= edge) or (top and y <= edge) or (right and x + w >= window.cw - edge) or \
+        (bottom and y + h >= window.ch - edge)
 
 
 def _in_image(det: dict, window: Window, longer: int) -> dict:
     """A window's detection in image pixels, gamma (and its hypotheses') relative to the image's
     longer side (module docstring)."""
     x, y, w, h = det["bbox"]
-    k = longer / window.longer
-    out = {**det, "bbox": [x + window.x0, y + window.y0, w, h], "gamma": det["gamma"] * k}
+    s, k = window.scale, longer / window.longer
+    out = {**det, "bbox": [x / s + window.x0, y / s + window.y0, w / s, h / s], "gamma": det["gamma"] * k}
     if "hypotheses" in det:
         out["hypotheses"] = [{**hyp, "gamma": hyp["gamma"] * k} for hyp in det["hypotheses"]]
     return out
@@ -129,10 +136,17 @@ def _in_image(det: dict, window: Window, longer: int) -> dict:
 def suppress(dets: list[dict], iou: float) -> list[dict]:
     """Non-maximum suppression: best score first, a detection overlapping a kept one by more than
     `iou` dropped."""
-    kept: list[dict] = []
-    for det in sorted(dets, key=lambda d: -d["score"]):
-        if all(float(box_iou(det["bbox"], k["bbox"])) <= iou for k in kept):
-            kept.append(det)
+    order = sorted(dets, key=lambda d: -d["score"])
+    if not order:
+        return []
+    boxes = np.asarray([d["bbox"] for d in order], dtype=np.float64)
+    overlap = box_iou(boxes[:, None], boxes[None])  # (n, n), computed once
+    alive = np.ones(len(order), bool)
+    kept = []
+    for i in range(len(order)):
+        if alive[i]:
+            kept.append(order[i])
+            alive &= overlap[i] <= iou
     return kept
 
 
@@ -143,11 +157,12 @@ def crop_window(box, width: int, height: int, fill: float) -> Window:
     cx, cy = x + w / 2.0, y + h / 2.0
     x0, y0 = max(0, int(math.floor(cx - side / 2))), max(0, int(math.floor(cy - side / 2)))
     x1, y1 = min(width, int(math.ceil(cx + side / 2))), min(height, int(math.ceil(cy + side / 2)))
-    return Window(x0, y0, max(x1, x0 + 1), max(y1, y0 + 1))
+    return Window(x0, y0, max(x1 - x0, 1), max(y1 - y0, 1))
 
 
-def _crops(image: np.ndarray, wins: list[Window]) -> list[np.ndarray]:
-    return [np.ascontiguousarray(image[w.y0:w.y1, w.x0:w.x1]) for w in wins]
+def _crop(image: np.ndarray, win: Window) -> np.ndarray:
+    x0, y0 = int(win.x0), int(win.y0)
+    return np.ascontiguousarray(image[y0:y0 + win.ch, x0:x0 + win.cw])
 
 
 def redetect(model, image: np.ndarray, dets: list[dict], cfg: MultiScaleConfig) -> list[dict]:
@@ -155,7 +170,8 @@ def redetect(model, image: np.ndarray, dets: list[dict], cfg: MultiScaleConfig) 
     that finds nothing overlapping the box leaves the detection as it was."""
     h, w = image.shape[:2]
     wins = [crop_window(d["bbox"], w, h, cfg.redetect_fill) for d in dets]
-    found = predict(model, _crops(image, wins), score_threshold=0.0, top_k=None, batch_size=cfg.batch_size)
+    found = predict(model, [_crop(image, win) for win in wins], score_threshold=0.0, top_k=None,
+                    batch_size=cfg.batch_size)
     by_crop: dict[int, list[dict]] = {}
     for r in found:
         by_crop.setdefault(int(r["image_id"]) - 1, []).append(r)
@@ -175,9 +191,11 @@ def detect(model, image: np.ndarray, cfg: MultiScaleConfig, score_threshold: flo
            top_k: int | None = DEFAULT_TOP_K, image_id: int = 1) -> list[dict]:
     """COCO results of one RGB uint8 image (H, W, 3) at its own resolution (module docstring), best first."""
     h, w = image.shape[:2]
-    wins = windows(w, h, int(model.config["input_size"]), cfg)
-    raw = predict(model, _crops(image, wins), score_threshold=score_threshold, top_k=None,
-                  batch_size=cfg.batch_size)
+    crops, wins = [image], [Window(0.0, 0.0, w, h)]
+    if cfg.tiles:
+        more = tiles(image, int(model.config["input_size"]), cfg)
+        crops, wins = crops + more[0], wins + more[1]
+    raw = predict(model, crops, score_threshold=score_threshold, top_k=None, batch_size=cfg.batch_size)
     dets = []
     for r in raw:
         win = wins[int(r["image_id"]) - 1]
