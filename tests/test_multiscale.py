@@ -117,7 +117,7 @@ def test_a_box_cut_by_a_tile_side_is_dropped_and_duplicates_are_merged():
 def test_the_crop_redetection_frames_the_object_and_keeps_the_first_score():
     image = picture(box=(100, 100, 40, 40))
     win = crop_window([100, 100, 40, 40], 640, 480, 0.45)
-    assert win.longer == pytest.approx(40 / 0.45, abs=2) and (win.x0 + win.x1) / 2 == pytest.approx(120, abs=1)
+    assert win.longer == pytest.approx(40 / 0.45, abs=2) and win.x0 + win.cw / 2 == pytest.approx(120, abs=1)
     model = OracleModel(least=15)  # the whole image (40 px -> 4 px) and the coarse tiles miss it
     first = detect(model, image, MultiScaleConfig(redetect=False), 0.5)
     again = detect(model, image, MultiScaleConfig(redetect=True), 0.5)
