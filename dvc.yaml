@@ -536,6 +536,7 @@ stages:
       - check.composite.close_kernel
       - check.composite.objects
       - check.composite.empty
+      - check.composite.aspect
       - check.composite.scale
       - check.composite.min_visible
       - check.composite.min_pixels

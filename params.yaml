@@ -227,6 +227,7 @@ check:
     close_kernel: 3          # px, odd
     objects: [1, 3]          # pasted objects a composite [min, max]
     empty: 0.2               # chance a composite has no object: a negative [0, 1]
+    aspect: 0.3              # chance a composite is cut to an aspect in [1/2, 2] and letterboxed on white [0, 1]
     scale: [0.4, 1.8]        # pasted size, share of the render (log-uniform)
     min_visible: 0.3         # least visible share of a pasted object to keep its label [0, 1]
     min_pixels: 12           # least visible pixels of a pasted object to keep its label

@@ -272,3 +272,21 @@ def test_a_share_of_the_composites_are_negatives_with_nothing_to_find(tree_rende
     none = small_config(composite={"empty": 0.0, "objects": [1, 1]})
     _, targets = composite_items(pool, backgrounds(), 20, np.random.default_rng(0), none, 32)
     assert sum(len(t["labels"]) == 0 for t in targets) <= 2  # only objects hidden by the border
+
+
+def test_a_letterboxed_composite_keeps_the_boxes_of_what_stays_visible():
+    from drwlc.check.train import letterboxed
+    from drwlc.geometry.boxes import mask_to_box
+
+    canvas = np.full((40, 40, 3), 90, np.uint8)
+    masks = [np.zeros((40, 40), bool) for _ in range(2)]
+    masks[0][5:15, 5:30], masks[1][30:38, 2:6] = True, True
+    for seed in range(20):
+        out, boxes, kept = letterboxed(canvas, masks, ["a", "b"], np.random.default_rng(seed), 4)
+        assert out.shape == canvas.shape and len(boxes) == len(kept) and set(kept) <= {"a", "b"}
+        grey = (out == 90).all(-1)
+        assert grey.any() and ((out == 255).all(-1) | grey).all()  # the crop, and white bars
+        for box in boxes:
+            x, y, w, h = (int(v) for v in box)
+            assert grey[y:y + h, x:x + w].all()  # inside the crop, on the image
+        assert mask_to_box(grey) is not None

@@ -25,6 +25,7 @@ class CompositeConfig:
     close_kernel: int = knob(3, 1, 99)      # odd
     objects: list = knob([1, 3], length=2, items=(1, 100))   # pasted objects a composite, [min, max]
     empty: float = knob(0.2, 0.0, 1.0)      # chance a composite has no object (a negative: nothing to find)
+    aspect: float = knob(0.3, 0.0, 1.0)     # chance a composite is cut to another shape and letterboxed on white
     # pasted size relative to the render, drawn log-uniformly: from the smallest the tiles of detection
     # hand the network (`evaluate.detection.input_object_px`) to larger than the render
     scale: list = knob([0.4, 1.8], length=2, items=(1e-3, 100.0))

@@ -51,6 +51,7 @@ from drwlc.detr.inference import predict
 from drwlc.detr.matcher import HungarianMatcher
 from drwlc.detr.model import DETRDR
 from drwlc.detr.pose import pose_head
+from drwlc.geometry.boxes import mask_to_box
 from drwlc.sim.effects import CameraEffects
 from drwlc.training.checkpoint import clear_resume, json_fingerprint, resume_state, save_checkpoint, weights_fingerprint
 from drwlc.training.dist import Context, to_device
@@ -98,6 +99,29 @@ def pose_items(pool: RenderPool, idx: np.ndarray, rng: np.random.Generator, aug:
     return images, targets
 
 
+def letterboxed(canvas: np.ndarray, visible: list, placed: list, rng: np.random.Generator, min_pixels: int):
+    """A composite (S, S, 3) as a photograph of another shape arrives at the network: cropped to a
+    random aspect ratio in [1/2, 2] and letterboxed back into the square on white (as
+    `drwlc.detr.data.letterbox` does with an image, or a tile at an image's edge); the boxes of what
+    stays visible (`visible`: each box's mask), those with at least `min_pixels` kept with their
+    `placed` entries."""
+    size = canvas.shape[0]
+    aspect = float(np.exp(rng.uniform(np.log(0.5), np.log(2.0))))
+    w, h = (size, max(1, round(size / aspect))) if aspect >= 1 else (max(1, round(size * aspect)), size)
+    x0, y0 = int(rng.integers(0, size - w + 1)), int(rng.integers(0, size - h + 1))
+    ox, oy = (size - w) // 2, (size - h) // 2
+    out = np.full_like(canvas, 255)
+    out[oy:oy + h, ox:ox + w] = canvas[y0:y0 + h, x0:x0 + w]
+    boxes, kept = [], []
+    for mask, entry in zip(visible, placed):
+        seen = mask[y0:y0 + h, x0:x0 + w]
+        if seen.sum() >= max(1, min_pixels):
+            bx, by, bw, bh = mask_to_box(seen)
+            boxes.append([bx + ox, by + oy, bw, bh])
+            kept.append(entry)
+    return out, boxes, kept
+
+
 def composite_items(pool: RenderPool, backgrounds: list[np.ndarray], n: int, rng: np.random.Generator,
                     cfg: CheckConfig, input_size: int, effects: CameraEffects | None = None
                     ) -> tuple[list[torch.Tensor], list[dict]]:
@@ -125,8 +149,10 @@ def composite_items(pool: RenderPool, backgrounds: list[np.ndarray], n: int, rng
                 cutouts.append(cut)
                 views.append(pool.viewpoints[i])
         bg = draw_background(backgrounds, pool.size, rng, cc)
-        placed: list = []
-        canvas, boxes = compose(bg, cutouts, rng, cc, placed, photos=backgrounds)
+        placed, visible = [], []
+        canvas, boxes = compose(bg, cutouts, rng, cc, placed, photos=backgrounds, visible=visible)
+        if cc.aspect and rng.random() < cc.aspect:
+            canvas, boxes, placed = letterboxed(canvas, visible, placed, rng, cc.min_pixels)
         pose = np.array([[views[j][0], views[j][1], views[j][2] / s] for j, s in placed]).reshape(-1, 3)
         img, r = resize_square(canvas, input_size)
         if effects is not None and effects.active:

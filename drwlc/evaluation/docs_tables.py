@@ -44,6 +44,9 @@ SIX_DOF = (("rotation mean", "rot_err_mean_deg", 3, False), ("rotation median", 
 SYMMETRY = (("theta mean", "theta_mean_deg", 3, False), ("theta median", "theta_median_deg", 3, False),
             ("theta sym mean", "theta_sym_mean_deg", 3, False), ("theta sym median", "theta_sym_median_deg", 3, False),
             ("rotation sym median", "rot_sym_err_median_deg", 3, False))
+BY_SIZE = (("AP50", "ap50", 3, False), ("small", "ap50_small", 3, False), ("medium", "ap50_medium", 3, False),
+           ("large", "ap50_large", 3, False), (">= 24 px", "ap50_ge24", 3, False), ("objects", "n_gt", 0, False),
+           ("small objects", "n_gt_small", 0, False), ("ms an image", "ms_per_image", 0, False))
 REFINEMENT = (("ms a detection", "refine_ms_per_detection", 0, False), ("share kept", "refined_share", 3, False),
               ("images", "n_refined_images", 0, False))
 
@@ -79,6 +82,7 @@ def tables(metrics: dict, strategy: str | None) -> dict[str, str]:
         "detection-pose": table(metrics, DETECTION_POSE, strategy=strategy),
         "six-dof": table(metrics, SIX_DOF, needs="rot_err_mean_deg"),
         "symmetry": table(metrics, SYMMETRY, needs="theta_sym_median_deg"),
+        "by-size": table(metrics, BY_SIZE, [m for m in ("learn", "check") if m in metrics]),
         "refinement": table(metrics, REFINEMENT, ["refined"] if "refined" in metrics else [],
                             needs="refine_ms_per_detection"),
     }
