@@ -671,6 +671,7 @@ stages:
       - evaluate.detection.redetect
       - evaluate.detection.redetect_fill
       - evaluate.detection.redetect_iou
+      - evaluate.detection.redetect_zoom
       - evaluate.detection.batch_size
       - refine.rays
       - refine.blur

@@ -277,6 +277,7 @@ evaluate:
     redetect: true           # each kept detection detected again in a crop that frames it
     redetect_fill: 0.45      # the object's share of that crop's side
     redetect_iou: 0.3        # the crop's detection must overlap the first box this much
+    redetect_zoom: 2.0       # ... and only where that crop magnifies the object at least this much
     batch_size: 64           # windows a forward pass
 
 refine:

@@ -124,6 +124,11 @@ def test_the_crop_redetection_frames_the_object_and_keeps_the_first_score():
     assert len(first) == len(again) == 1 and again[0]["score"] == first[0]["score"]
     assert np.allclose(again[0]["bbox"], [100, 100, 40, 40], atol=1.5)
     assert again[0]["gamma"] == pytest.approx(first[0]["gamma"], rel=0.1)  # the same distance from either window
+    # An object the whole image already frames (a render-sized image): no second look.
+    small = picture(128, 128, box=(40, 40, 50, 50))
+    calls = model.calls
+    plain = detect(model, small, MultiScaleConfig(redetect=False), 0.5)
+    assert detect(model, small, MultiScaleConfig(redetect=True), 0.5) == plain and model.calls == calls + 2
 
 
 def test_a_640x480_image_takes_a_bounded_number_of_network_inputs():

@@ -16,9 +16,12 @@ image of longer side L shows the object L / t times larger than the whole image 
 looks nearer), so a tile's gamma is multiplied by L / t. The detections of all levels are merged by
 non-maximum suppression (IoU `nms_iou`), best score first.
 
-With `redetect`, each kept detection is detected again in a square crop about its box that frames
-the object as training renders do (the object `redetect_fill` of the crop's side): its box and
-viewpoint come from that crop, at the scale the model knows best; its score stays the first pass's.
+With `redetect`, each kept detection that is small in the image is detected again in a square crop
+about its box that frames the object as training renders do (the object `redetect_fill` of the
+crop's side, the crop at least `redetect_zoom` times smaller than the image's longer side): its box
+and viewpoint come from that crop, at the scale the model knows best; its score stays the first
+pass's. An object already framed so by the whole image (a render-sized test image) is left alone:
+there the crop is the image again, and a second look only moved boxes at random.
 """
 
 from __future__ import annotations
@@ -47,6 +50,7 @@ class MultiScaleConfig:
     redetect: bool = knob(True)                   # re-detect each kept detection in a crop framing it
     redetect_fill: float = knob(0.45, 0.05, 1.0)  # the object's share of that crop's side
     redetect_iou: float = knob(0.3, 0.0, 1.0)     # the crop's detection must overlap the first box this much
+    redetect_zoom: float = knob(2.0, 1.0, 100.0)  # ... only where the crop magnifies the object this much at least
     batch_size: int = knob(64, 1, 4096)           # tiles a forward pass
 
 
@@ -170,13 +174,20 @@ def redetect(model, image: np.ndarray, dets: list[dict], cfg: MultiScaleConfig) 
     that finds nothing overlapping the box leaves the detection as it was."""
     h, w = image.shape[:2]
     wins = [crop_window(d["bbox"], w, h, cfg.redetect_fill) for d in dets]
-    found = predict(model, [_crop(image, win) for win in wins], score_threshold=0.0, top_k=None,
+    zoomed = [win.longer * cfg.redetect_zoom <= max(w, h) for win in wins]
+    todo = [k for k, z in enumerate(zoomed) if z]
+    if not todo:
+        return dets
+    found = predict(model, [_crop(image, wins[k]) for k in todo], score_threshold=0.0, top_k=None,
                     batch_size=cfg.batch_size)
     by_crop: dict[int, list[dict]] = {}
     for r in found:
-        by_crop.setdefault(int(r["image_id"]) - 1, []).append(r)
+        by_crop.setdefault(todo[int(r["image_id"]) - 1], []).append(r)
     out = []
     for k, (det, win) in enumerate(zip(dets, wins)):
+        if not zoomed[k]:
+            out.append(det)
+            continue
         candidates = [_in_image(r, win, max(w, h)) for r in by_crop.get(k, [])]
         candidates = [c for c in candidates if float(box_iou(c["bbox"], det["bbox"])) >= cfg.redetect_iou]
         if not candidates:
