@@ -1,4 +1,5 @@
-"""The `capture` section of params.yaml: the simulated rig or a user's folder, and the rig's radius."""
+"""The `capture` section of params.yaml: the simulated rig, a user's folder or photos, and the rig's radius;
+with photos, structure from motion (`SfmConfig`) and the masks cut from the capture's geometry (`SegmentConfig`)."""
 
 from __future__ import annotations
 
@@ -15,6 +16,36 @@ from drwlc.sim.effects import CameraEffects
 # The demo object (DESIGN.md): pybullet_data's racecar, loaded at the origin.
 DEFAULT_OBJECT = "racecar/racecar.urdf"
 AUTO = "auto"  # capture.radius: sized to the object (`rig_radius`)
+CAMERA_MODELS = ("SIMPLE_PINHOLE", "PINHOLE", "SIMPLE_RADIAL", "RADIAL", "OPENCV")  # COLMAP's, without fisheye
+
+
+@dataclass(frozen=True)
+class SfmConfig:
+    """`capture.sfm`: structure from motion of a folder of photos (pycolmap, `drwlc.capture.sfm`)."""
+
+    camera_model: str = knob("SIMPLE_RADIAL", choices=CAMERA_MODELS)  # one camera for every photo
+    max_image_size: int = knob(1600, 100, 20000)   # features found at this longest side, px
+    max_features: int = knob(8192, 100, 100000)    # SIFT features a photo
+    min_registered: int = knob(20, 3, 100000)      # fewer photos registered is an error
+    threads: int = knob(2, 1, 64)
+    seed: int = knob(0, 0, 2**31 - 1)
+
+
+@dataclass(frozen=True)
+class SegmentConfig:
+    """`capture.segment`: the object's masks from the capture's own geometry (`drwlc.capture.masks`).
+    Lengths are shares of the median camera distance, so they hold at any scale."""
+
+    table_tolerance: float = knob(0.005, 1e-4, 0.2)  # sparse points this near the table plane are the table
+    min_height: float = knob(0.008, 0.0, 0.5)        # object points stand at least this above the table
+    object_radius: float = knob(0.5, 0.05, 2.0)      # object points lie within this of the cameras' look-at axis
+    hull_margin: float = knob(0.02, 0.0, 0.5)        # the object points' hull grown by this
+    region_px: int = knob(6, 0, 200)                 # its projection grown by this, px at work_size
+    table_views: int = knob(6, 1, 64)                # photos the table plane is checked against
+    table_min_angle: float = knob(20.0, 0.0, 90.0)   # those photos' least angle to the one masked, degrees
+    table_threshold: float = knob(0.05, 0.0, 1.0)    # colour difference under which a pixel is the table [0, 1]
+    grabcut_iterations: int = knob(5, 1, 50)
+    work_size: int = knob(640, 64, 8192)             # masks cut at this longest side, px, then resized
 
 
 @dataclass(frozen=True)
@@ -22,7 +53,8 @@ class CaptureConfig:
     """The `capture` section of params.yaml (defaults: params.yaml's)."""
 
     # simulate: render the demo object with pybullet's CPU renderer; folder: import a real capture
-    source: str = knob("simulate", choices=("simulate", "folder"))
+    # (transforms.json); photos: images alone, poses by structure from motion
+    source: str = knob("simulate", choices=("simulate", "folder", "photos"))
     folder: str = knob("data/capture_in")
     object: str = knob(DEFAULT_OBJECT)       # a URDF inside pybullet_data, or a path
     size: int = knob(128, 16, 2048)          # image width = height in pixels
@@ -40,6 +72,16 @@ class CaptureConfig:
     heldout_share: float = knob(0.15, 0.0, 0.5)
     seed: int = knob(0, 0, 2**31 - 1)
     effects: CameraEffects = knob(CameraEffects())  # per-camera imperfections of a real capture
+    # folder / photos: auto: up, azimuth, centre and scale from the cameras (`drwlc.capture.orient`);
+    # given: the capture's own axes and units, only the centre moved to where the cameras look
+    orient: str = knob("auto", choices=("auto", "given"))
+    # orient auto: null (the median camera distance becomes the rig radius) or metres a unit of the capture
+    scale: Any = knob(None)
+    # auto: masks/ or the alpha channel, else photos: geometry, folder: white; white: the backdrop is
+    # white already; geometry: cut from the capture's sparse points (photos only)
+    masks: str = knob("auto", choices=("auto", "white", "geometry"))
+    sfm: SfmConfig = knob(SfmConfig())
+    segment: SegmentConfig = knob(SegmentConfig())
 
     def validate(self, where) -> None:
         if not np.linalg.norm(self.light_direction) > 0:
@@ -48,6 +90,22 @@ class CaptureConfig:
         if r != AUTO and (isinstance(r, bool) or not isinstance(r, (int, float)) or not 0.1 <= r <= 100.0):
             raise where.error(f".radius={r!r} must be a number in [0.1, 100] (scene units) or {AUTO}")
         check_symmetry(self.symmetry, f"{where}.symmetry")
+        k = self.scale
+        if k is not None and (isinstance(k, bool) or not isinstance(k, (int, float)) or not math.isfinite(k)
+                              or not k > 0):
+            raise where.error(f".scale={k!r} must be a positive number (metres a unit of the capture's poses, e.g. "
+                              "your object's longest side in metres / its length in the capture) or null")
+        if self.source == "photos" and self.orient == "given":
+            raise where.error(".orient=given needs poses in the object's axes; capture.source: photos has none "
+                              "(structure from motion's world is arbitrary): set capture.orient: auto")
+        if self.source != "photos" and self.masks == "geometry":
+            raise where.error(f".masks=geometry cuts masks from structure from motion's points: set "
+                              f"capture.source: photos (capture.source is {self.source})")
+
+    @property
+    def norm_radius(self) -> float:
+        """The rig radius a folder capture's cameras are scaled to (`scale: null`)."""
+        return float(self.radius) if self.radius != AUTO else 1.3
 
     def lighting(self):
         from drwlc.sim.simulator import Lighting

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from drwlc.capture.orient import Similarity, orientation
 from drwlc.core.errors import InputError
 from drwlc.core.io import atomic_dir, read_rgba, write_png
 from drwlc.formats.transforms_json import Frame, Transforms, read_capture_transforms, write_transforms
@@ -75,6 +76,7 @@ def resampled_frame(rgb: np.ndarray, alpha: np.ndarray | None, source, target, w
 
 
 MIN_FRAMES_TO_HOLD_OUT = 20  # fewer frames than this and none can be spared for evaluation
+POSE_DECIMALS = 10           # oriented poses are written rounded: a capture rotated and scaled gives the same bytes
 WHITE_DISTANCE = 0.08        # a mask-less capture: colour distance from white that counts as the object
 
 
@@ -105,17 +107,31 @@ def to_uint8(image: np.ndarray) -> np.ndarray:
     return np.clip(np.round(image), 0, 255).astype(np.uint8)
 
 
+def capture_similarity(c2ws: np.ndarray, orient: str, scale, radius: float, where: str) -> tuple[Similarity, dict]:
+    """The similarity into the rig frame of a capture's cameras: `drwlc.capture.orient.orientation`
+    (orient "auto"), or (orient "given") the capture's own axes and units, the origin moved to the
+    point the cameras look at."""
+    if orient == "auto":
+        return orientation(c2ws, scale, radius, where)
+    centre, _ = common_centre(c2ws)
+    return Similarity(np.eye(3), centre, 1.0), {"up_from": "given"}
+
+
 def import_capture(folder: Path, rig_dir: Path, size: int = 128, fov_deg: float = 40.0,
-                   heldout_dir: Path | None = None, heldout_share: float = 0.0) -> Transforms:
+                   heldout_dir: Path | None = None, heldout_share: float = 0.0, orient: str = "auto",
+                   scale: float | None = None, radius: float = 1.3, name: str | None = None) -> Transforms:
     """A user's capture (nerfstudio / instant-ngp transforms.json and images of any size and
     camera, see `drwlc.formats.transforms_json.frame_camera`; the object's mask in each image's alpha channel or
     in ``masks/``, any backdrop) in the rig layout: every frame resampled into the rig's square
     `size` camera of `fov_deg`, the masked object on the white backdrop, and the poses moved so
     that the point every camera looks at is the origin (the rig centre). Without masks the
-    images' backdrop must be white already. `heldout_share` of the frames (`heldout_frames`) go
+    images' backdrop must be white already. The poses are oriented, centred and scaled by
+    `capture_similarity` (`orient`, `scale`, `radius`: capture.orient, capture.scale and the rig
+    radius). `heldout_share` of the frames (`heldout_frames`) go
     to `heldout_dir` instead of the rig, with their masks and the frames as photographed
     (``photos/``): the ground truth of nerf_fit's held-out report and of the `capture_heldout`
-    test sets. Nothing is written unless every frame imports."""
+    test sets; `name` is the capture's name the rig records (default `folder`). Nothing is
+    written unless every frame imports."""
     from drwlc.formats.transforms_json import frame_camera
 
     folder = Path(folder)
@@ -127,9 +143,12 @@ def import_capture(folder: Path, rig_dir: Path, size: int = 128, fov_deg: float 
         raise InputError(f"{tf_path}: {len(frames_in)} frames, too few to hold any out for evaluation (at least "
                          f"{MIN_FRAMES_TO_HOLD_OUT}); add frames or set capture.heldout_share: 0")
     target = Intrinsics.from_fov(size, fov_deg)
-    centre, _ = common_centre(np.stack([f.c2w for f in frames_in]))
-    held = set(heldout_frames(np.stack([f.c2w for f in frames_in]) - _translation(centre), heldout_share)
-               if heldout_dir is not None else [])
+    similarity, oriented = capture_similarity(np.stack([f.c2w for f in frames_in]), orient, scale, radius,
+                                              str(tf_path))
+    c2ws = similarity.c2w(np.stack([f.c2w for f in frames_in]))
+    if orient == "auto":
+        c2ws = np.round(c2ws, POSE_DECIMALS) + 0.0  # + 0.0: no negative zeros
+    held = set(heldout_frames(c2ws, heldout_share) if heldout_dir is not None else [])
     frames, held_frames, sources = [], [], set()
     held_out = atomic_dir(heldout_dir) if heldout_dir is not None else tempfile.TemporaryDirectory()
     with atomic_dir(rig_dir) as tmp, held_out as held_tmp:
@@ -150,8 +169,7 @@ def import_capture(folder: Path, rig_dir: Path, size: int = 128, fov_deg: float 
                                  f"give every frame a mask the same way (alpha channel or masks/) or none")
             camera = frame_camera(doc, frame_doc, rgb.shape[1], rgb.shape[0], where)
             white, a, photographed = resampled_frame(rgb, alpha, camera, target, where)
-            c2w = np.array(frame.c2w, dtype=np.float64)
-            c2w[:3, 3] -= centre
+            c2w = c2ws[i]
             if i in held:
                 name = f"images/{len(held_frames):03d}.png"
                 if a is None:  # the backdrop is white: the object is what is not
@@ -165,11 +183,12 @@ def import_capture(folder: Path, rig_dir: Path, size: int = 128, fov_deg: float 
             name = f"images/{len(frames):03d}.png"
             write_png(tmp / name, white)
             frames.append(Frame(file_path=name, c2w=c2w))
-        radius = float(np.median([f.viewpoint[2] for f in frames]))
+        rig_radius = float(np.median([f.viewpoint[2] for f in frames]))
         out = Transforms(math.radians(fov_deg), frames)
         write_transforms(tmp / "transforms.json", out,
-                         extra={"rig_radius": radius, "source": str(folder), "masks": sorted(sources)[0],
-                                "centre_offset": [float(v) for v in centre], "heldout_frames": sorted(held)})
+                         extra={"rig_radius": rig_radius, "source": name or str(folder), "masks": sorted(sources)[0],
+                                "centre_offset": [float(v) for v in similarity.centre],
+                                "orientation": {**similarity.to_dict(), **oriented}, "heldout_frames": sorted(held)})
         if heldout_dir is not None and held_frames:
             write_transforms(held_tmp / "transforms.json", Transforms(math.radians(fov_deg), held_frames),
                              extra={"ground_truth": True, "masks": "masks", "source": "capture",
@@ -178,13 +197,6 @@ def import_capture(folder: Path, rig_dir: Path, size: int = 128, fov_deg: float 
             (held_tmp / "NO_GROUND_TRUTH").write_text(f"real capture from {folder}: no frames held out "
                                                       "(capture.heldout_share: 0)\n")
     return out
-
-
-def _translation(offset: np.ndarray) -> np.ndarray:
-    """A (4, 4) that subtracted from a c2w moves its camera by -offset and nothing else."""
-    t = np.zeros((4, 4))
-    t[:3, 3] = offset
-    return t
 
 
 def write_no_ground_truth(out_dir: Path, reason: str) -> None:

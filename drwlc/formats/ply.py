@@ -115,3 +115,19 @@ def read_ply(path) -> ObjectMesh:
     if not isinstance(m, trimesh.Trimesh) or len(m.faces) == 0:
         raise InputError(f"{path}: mesh has no triangles")
     return ObjectMesh(np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64))
+
+
+def write_point_cloud(path, points: np.ndarray, colours: np.ndarray | None = None) -> None:
+    """A coloured point cloud (N, 3) as ASCII PLY (vertices only: any viewer, COLMAP, MeshLab
+    or Blender opens it), written atomically."""
+    from drwlc.core.io import atomic_write_text
+
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    header = ["ply", "format ascii 1.0", f"element vertex {len(points)}", "property float x", "property float y",
+              "property float z"]
+    if colours is not None:
+        header += ["property uchar red", "property uchar green", "property uchar blue"]
+    rows = [" ".join(f"{v:.6f}" for v in p) for p in points]
+    if colours is not None:
+        rows = [f"{r} {c[0]} {c[1]} {c[2]}" for r, c in zip(rows, np.asarray(colours, dtype=np.uint8).reshape(-1, 3))]
+    atomic_write_text(path, "\n".join(header + ["end_header"] + rows) + "\n")
