@@ -9,18 +9,24 @@
 stages:
   capture:
     cmd: >-
-      python stages/capture.py --rig data/rig --rig-gt data/rig_gt --heldout data/heldout --sheet reports/capture/contact_sheet.png
+      python stages/capture.py --rig data/rig --rig-gt data/rig_gt --heldout data/heldout --sheet reports/capture/contact_sheet.png --sfm data/sfm --report reports/capture
     deps:
       - stages/capture.py
       - drwlc/__init__.py
       - drwlc/capture/__init__.py
       - drwlc/capture/config.py
+      - drwlc/capture/figures.py
       - drwlc/capture/folder.py
+      - drwlc/capture/masks.py
+      - drwlc/capture/orient.py
+      - drwlc/capture/photos.py
+      - drwlc/capture/sfm.py
       - drwlc/capture/simulate.py
       - drwlc/capture/stage.py
       - drwlc/core
       - drwlc/formats/__init__.py
       - drwlc/formats/coco.py
+      - drwlc/formats/ply.py
       - drwlc/formats/transforms_json.py
       - drwlc/geometry/__init__.py
       - drwlc/geometry/boxes.py
@@ -50,12 +56,35 @@ stages:
       - capture.effects.white_balance_jitter
       - capture.effects.noise_std
       - capture.effects.blur_sigma
+      - capture.orient
+      - capture.scale
+      - capture.masks
+      - capture.sfm.camera_model
+      - capture.sfm.max_image_size
+      - capture.sfm.max_features
+      - capture.sfm.min_registered
+      - capture.sfm.threads
+      - capture.sfm.seed
+      - capture.segment.table_tolerance
+      - capture.segment.min_height
+      - capture.segment.object_radius
+      - capture.segment.hull_margin
+      - capture.segment.region_px
+      - capture.segment.grabcut_iterations
+      - capture.segment.work_size
     outs:
     - data/rig
     - data/rig_gt
     - data/heldout
+    - data/sfm
+    - reports/capture/sfm.json:
+        cache: false
     plots:
     - reports/capture/contact_sheet.png:
+        cache: false
+    - reports/capture/cameras.png:
+        cache: false
+    - reports/capture/masks.png:
         cache: false
 
   backgrounds:

@@ -4,7 +4,9 @@
 
 capture:
   # simulate: the demo object rendered by pybullet's CPU renderer; folder: a real capture in `folder`
-  # (transforms.json, images of any size and camera, masks in the alpha channel or masks/), docs/your-object.md
+  # (transforms.json, images of any size and camera, masks in the alpha channel or masks/); photos: images
+  # alone in `folder` (or its images/), poses by structure from motion, masks cut from the geometry
+  # (docs/your-object.md)
   source: simulate
   folder: data/capture_in
   object: racecar/racecar.urdf   # a URDF inside pybullet_data, or a path
@@ -23,6 +25,26 @@ capture:
     white_balance_jitter: 0.03 # per-channel gain in 1 +- this [0, 0.5]
     noise_std: 0.012           # sensor noise std, share of full scale [0, 0.5]
     blur_sigma: 0.5            # Gaussian blur, px [0, 5]
+  # folder / photos: auto: up (the cameras' plane; photos: the table's normal), theta 0 toward the first frame,
+  # origin where the cameras look; given: the capture's own axes and units, only the origin moved (folder only)
+  orient: auto
+  scale: null          # null: median camera distance -> the rig radius; > 0: metres a unit of the capture's poses
+  masks: auto          # auto: masks/ or alpha, else photos: geometry, folder: white; white; geometry (photos)
+  sfm:                 # photos: structure from motion (pycolmap), one camera for all
+    camera_model: SIMPLE_RADIAL  # SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL (f, cx, cy, k1), RADIAL or OPENCV
+    max_image_size: 1600         # features found at this longest side, px [100, 20000]
+    max_features: 8192           # SIFT features a photo [100, 100000]
+    min_registered: 20           # fewer photos registered is an error [3, 100000]
+    threads: 2                   # CPU threads [1, 64]
+    seed: 0
+  segment:             # masks from geometry; lengths are shares of the median camera distance
+    table_tolerance: 0.005       # sparse points this near the table plane are the table [1e-4, 0.2]
+    min_height: 0.008            # the object's points stand at least this above the table [0, 0.5]
+    object_radius: 0.5           # and lie within this of the cameras' look-at axis [0.05, 2]
+    hull_margin: 0.02            # their convex hull grown by this [0, 0.5]
+    region_px: 6                 # its projection in a photo grown by this, px at work_size [0, 200]
+    grabcut_iterations: 5        # GrabCut iterations a photo [1, 50]
+    work_size: 640               # masks cut at this longest side, px, then resized [64, 8192]
 
 backgrounds:
   source: simulate     # simulate: random pybullet rooms without the object; folder: your photos (any size)

@@ -106,6 +106,10 @@ def test_import_real_capture(tmp_path):
     assert len(tr.frames) == 3
     back = read_transforms(tmp_path / "rig" / "transforms.json")
     assert np.allclose(back.c2w(), tr.c2w())
+    # Oriented and scaled (capture.scale: null): the median camera distance becomes the rig radius;
+    # with capture.orient: given the capture keeps its own units.
+    assert json.loads((tmp_path / "rig" / "transforms.json").read_text())["rig_radius"] == pytest.approx(1.3)
+    import_capture(tmp_path / "in", tmp_path / "rig", orient="given")
     assert json.loads((tmp_path / "rig" / "transforms.json").read_text())["rig_radius"] == pytest.approx(2.0)
 
 
@@ -133,7 +137,8 @@ def test_capture_stage_bad_param_one_line_exit_2_and_keeps_outputs(tmp_path):
     (tmp_path / "data" / "rig").mkdir(parents=True)
     (tmp_path / "data" / "rig" / "keep.txt").write_text("earlier output")
     proc = subprocess.run([sys.executable, "stages/capture.py", "--rig", "data/rig", "--rig-gt", "data/rig_gt",
-                           "--heldout", "data/heldout", "--sheet", "sheet.png"],
+                           "--heldout", "data/heldout", "--sheet", "sheet.png", "--sfm", "data/sfm",
+                           "--report", "reports"],
                           cwd=tmp_path, capture_output=True, text=True)
     assert proc.returncode == 2
     lines = [ln for ln in proc.stderr.splitlines() if "pybullet build time" not in ln]

@@ -1,21 +1,27 @@
-"""End to end on a capture folder made the way a person's looks: `dvc repro` through evaluate.
+"""End to end on photos alone, taken the way a person takes them: `dvc repro` through evaluate.
 
-Cameras on a rough hemisphere at varying distances with jitter and a little roll, a 96 x 72
-OPENCV camera, RGBA frames on a textured backdrop: not the rig's layout. The pipeline must hold
-frames out, score `capture_heldout` and `capture_composite`, and render no racecar test set.
+A person-style capture (`drwlc.capture.demo.make_person_capture`, the tiny profile: 36 photos of
+200 x 150): the object on a textured table in a room, a hand-held camera (distance, height, roll
+and aim jittered), no poses and no masks. Structure from motion, orientation, masks from the
+geometry, nerf_fit, watch, label_boxes, learn, check and evaluate on its held-out frames
+(`capture_heldout`, `capture_composite`); no racecar test set is rendered. The renderer's truth
+stays outside the repository: the pipeline never sees it.
 """
 
 from __future__ import annotations
 
 import json
 
+import cv2
 import numpy as np
 import pytest
 from test_pipeline import _dvc, tiny_repo  # the tiny configuration and its helpers
 
-from drwlc.capture.demo import make_demo_capture
+from drwlc.capture.demo import make_demo_capture, make_person_capture
 from drwlc.capture.folder import heldout_frames
 from drwlc.geometry.viewpoint import look_at_c2w
+
+PHOTOS = 36
 
 
 def test_heldout_frames_spread_over_the_sphere_and_depend_on_the_poses_only():
@@ -32,18 +38,37 @@ def test_heldout_frames_spread_over_the_sphere_and_depend_on_the_poses_only():
 
 
 @pytest.fixture(scope="module")
-def repo(tmp_path_factory):
-    capture = lambda dst: make_demo_capture(dst / "data" / "capture_in", count=30, width=96, height=72)  # noqa: E731
-    return tiny_repo(tmp_path_factory.mktemp("folder_repo"),
-                     {"capture": {"source": "folder", "folder": "data/capture_in"}}, prepare=capture)
+def truth(tmp_path_factory):
+    return tmp_path_factory.mktemp("truth")
 
 
-def test_a_person_s_capture_runs_through_and_is_scored_on_its_own_heldout_frames(repo):
+@pytest.fixture(scope="module")
+def repo(tmp_path_factory, truth):
+    def capture(dst):
+        make_person_capture(dst / "data" / "capture_in", truth, count=PHOTOS, width=200, height=150)
+
+    return tiny_repo(tmp_path_factory.mktemp("photos_repo"),
+                     {"capture": {"source": "photos", "folder": "data/capture_in"}}, prepare=capture)
+
+
+def test_photos_alone_run_through_and_are_scored_on_their_own_heldout_frames(repo, truth):
+    sfm = json.loads((repo / "reports/capture/sfm.json").read_text())
+    assert sfm["source"] == "photos" and sfm["photos"] == PHOTOS and sfm["registered_share"] >= 0.9
+    assert sfm["orientation"]["up_from"] == "table plane" and sfm["masks"]["from"] == "geometry"
+    for figure in ("cameras.png", "masks.png", "contact_sheet.png"):
+        assert (repo / "reports/capture" / figure).stat().st_size > 10000, figure
+    # The masks cut from the geometry against the renderer's (which the pipeline never saw).
+    ious = []
+    for mask_path in sorted((repo / "data/sfm/masks").glob("*.png")):
+        cut = cv2.imread(str(mask_path), cv2.IMREAD_GRAYSCALE) >= 128
+        true = cv2.imread(str(truth / "masks" / mask_path.name), cv2.IMREAD_GRAYSCALE) > 127
+        ious.append((cut & true).sum() / (cut | true).sum())
+    assert len(ious) == sfm["registered"] and np.mean(ious) > 0.75, np.mean(ious)
     rig = json.loads((repo / "data/rig/transforms.json").read_text())
     held = json.loads((repo / "data/heldout/transforms.json").read_text())
-    n_held = int(round(0.15 * 30))  # capture.heldout_share of the 30 frames
-    assert len(rig["frames"]) == 30 - n_held and len(held["frames"]) == n_held and held["source"] == "capture"
-    assert set(rig["heldout_frames"]) == set(held["capture_frames"])
+    n_held = int(round(0.15 * sfm["registered"]))  # capture.heldout_share of the registered photos
+    assert len(rig["frames"]) == sfm["registered"] - n_held and len(held["frames"]) == n_held
+    assert held["source"] == "capture" and set(rig["heldout_frames"]) == set(held["capture_frames"])
     nerf = json.loads((repo / "reports/nerf_fit/metrics.json").read_text())
     assert nerf["heldout_views"] == n_held and nerf["tree"]["psnr"] > 10.0
     sets = json.loads((repo / "data/test/sets.json").read_text())
@@ -53,8 +78,6 @@ def test_a_person_s_capture_runs_through_and_is_scored_on_its_own_heldout_frames
     for model in ("learn", "check", "refined"):
         assert {"capture_heldout", "capture_composite"} <= set(metrics[model]), model
         assert not {"clean", "scenes", "shadows", "photos", "rooms_heldout"} & set(metrics[model]), model
-    assert metrics["check"]["capture_heldout"]["theta_mean_deg"] is not None or \
-        metrics["check"]["capture_heldout"]["found_share"] == 0
     assert "up to date" in _dvc(repo, "status")
 
 

@@ -211,7 +211,8 @@ def test_capture_stage_reports_bad_input_in_one_line(small):
     (small / "stages" / "capture.py").write_text((ROOT / "stages" / "capture.py").read_text())
     (small / "params.yaml").write_text(f"capture:\n  source: folder\n  folder: in\n  size: {RIG_SIZE}\n")
     proc = subprocess.run([sys.executable, "stages/capture.py", "--rig", "rig", "--rig-gt", "rig_gt",
-                           "--heldout", "heldout", "--sheet", "sheet.png"], cwd=small, capture_output=True, text=True)
+                           "--heldout", "heldout", "--sheet", "sheet.png", "--sfm", "sfm", "--report", "reports"],
+                          cwd=small, capture_output=True, text=True)
     lines = [ln for ln in proc.stderr.splitlines() if "pybullet build time" not in ln and "import capture" not in ln]
     assert proc.returncode == 2
     assert len(lines) == 1 and "frames[1]: image in/images/frame_00001.png not found" in lines[0], proc.stderr

@@ -41,9 +41,6 @@ class SegmentConfig:
     object_radius: float = knob(0.5, 0.05, 2.0)      # object points lie within this of the cameras' look-at axis
     hull_margin: float = knob(0.02, 0.0, 0.5)        # the object points' hull grown by this
     region_px: int = knob(6, 0, 200)                 # its projection grown by this, px at work_size
-    table_views: int = knob(6, 1, 64)                # photos the table plane is checked against
-    table_min_angle: float = knob(20.0, 0.0, 90.0)   # those photos' least angle to the one masked, degrees
-    table_threshold: float = knob(0.05, 0.0, 1.0)    # colour difference under which a pixel is the table [0, 1]
     grabcut_iterations: int = knob(5, 1, 50)
     work_size: int = knob(640, 64, 8192)             # masks cut at this longest side, px, then resized
 
@@ -95,6 +92,9 @@ class CaptureConfig:
                               or not k > 0):
             raise where.error(f".scale={k!r} must be a positive number (metres a unit of the capture's poses, e.g. "
                               "your object's longest side in metres / its length in the capture) or null")
+        if self.orient == "given" and k is not None:
+            raise where.error(f".scale={k!r} scales an oriented capture; capture.orient: given keeps the capture's "
+                              "own units: set capture.scale: null or capture.orient: auto")
         if self.source == "photos" and self.orient == "given":
             raise where.error(".orient=given needs poses in the object's axes; capture.source: photos has none "
                               "(structure from motion's world is arbitrary): set capture.orient: auto")

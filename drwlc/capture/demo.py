@@ -155,8 +155,11 @@ def build_table_room(sim, rng: np.random.Generator, texture_size: int = 512) -> 
         _quad(client, [[ax, ay, -h], [bx, by, -h], [bx, by, top - h], [ax, ay, top - h]], tex[3 + side])
 
 
+PERSON_LOOPS = ((22.0, 0.4), (45.0, 0.4), (68.0, 0.2))  # (elevation in degrees, share of the photos)
+
+
 def person_cameras(rng: np.random.Generator, count: int, distance=(1.05, 1.6),
-                   loops=((22.0, 0.4), (45.0, 0.4), (68.0, 0.2)), elevation_jitter: float = 5.0,
+                   loops=PERSON_LOOPS, elevation_jitter: float = 5.0,
                    aim_std: float = 0.04, roll_std: float = 6.0) -> np.ndarray:
     """(count, 4, 4) rig-frame c2w of a person walking around the table: loops at the given
     (elevation, share of the frames), azimuth advancing with a random stride, distance, height
@@ -179,9 +182,10 @@ def person_cameras(rng: np.random.Generator, count: int, distance=(1.05, 1.6),
 
 def make_person_capture(folder, truth=None, object_urdf: str = "racecar/racecar.urdf", count: int = 60,
                         width: int = 320, height: int = 240, fov_deg: float = 60.0, seed: int = 0,
-                        noise_std: float = 0.01, supersample: int = 2) -> None:
+                        noise_std: float = 0.01, supersample: int = 2, loops=PERSON_LOOPS) -> None:
     """Photos alone, as a person takes them: `count` RGB frames ``images/IMG_0000.png``... of the
-    object standing on a textured table in a room, hand-held around it (`person_cameras`), one
+    object standing on a textured table in a room, hand-held around it (`person_cameras` on
+    `loops`), one
     camera (`width` x `height`, `fov_deg` horizontal, principal point centred), rendered at
     `supersample` times the size and area-averaged down (a lens and a sensor's pixels integrate
     over their area; TinyRenderer samples one point a pixel and would alias the textures) with
@@ -198,7 +202,7 @@ def make_person_capture(folder, truth=None, object_urdf: str = "racecar/racecar.
     square_fov = float(np.degrees(2 * np.arctan(side / (2 * f))))
     rows = slice(k * ((side - height) // 2), k * ((side - height) // 2 + height))
     cols = slice(k * ((side - width) // 2), k * ((side - width) // 2 + width))
-    c2ws = person_cameras(rng, count)
+    c2ws = person_cameras(rng, count, loops=loops)
     records = []
     with Simulator(object_urdf) as sim:
         build_table_room(sim, rng)

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from drwlc.capture.orient import Similarity, orientation
+from drwlc.capture.orient import Similarity, aimed, orientation
 from drwlc.core.errors import InputError
 from drwlc.core.io import atomic_dir, read_rgba, write_png
 from drwlc.formats.transforms_json import Frame, Transforms, read_capture_transforms, write_transforms
@@ -57,21 +57,24 @@ def on_white(rgb: np.ndarray, alpha: np.ndarray | None, source, target, where: s
     return resampled_frame(rgb, alpha, source, target, where)[0]
 
 
-def resampled_frame(rgb: np.ndarray, alpha: np.ndarray | None, source, target, where: str):
-    """A frame as the rig's `target` camera sees it: (on white uint8, alpha float32 (H, W) or
-    None, as photographed uint8). On white: premultiplied, so no backdrop colour bleeds into the
-    edge; where the target sees past the image the backdrop is white, true only when the object
-    lies wholly inside the image, so a mask touching the border there is refused."""
+def resampled_frame(rgb: np.ndarray, alpha: np.ndarray | None, source, target, where: str, rotation=None):
+    """A frame as the rig's `target` camera sees it (turned by `rotation`, source to target camera
+    axes, when the rig camera is aimed elsewhere: `drwlc.capture.orient.aimed`): (on white uint8,
+    alpha float32 (H, W) or None, as photographed uint8). On white: premultiplied, so no backdrop
+    colour bleeds into the edge; where the target sees past the image the backdrop is white, true
+    only when the object lies wholly inside the image, so a mask touching the border there is refused."""
     from drwlc.geometry.intrinsics import reaches_outside, remap_to_camera
 
-    photographed = to_uint8(remap_to_camera(rgb.astype(np.float32), source, target, border=255.0))
+    photographed = to_uint8(remap_to_camera(rgb.astype(np.float32), source, target, border=255.0, rotation=rotation))
     if alpha is None:  # no mask: the capture's backdrop is white already
         return photographed, None, photographed
-    if reaches_outside(source, target) and _touches_border(alpha):
-        raise InputError(f"{where}: the object touches the image border and the rig's view reaches past it; "
-                         f"lower capture.fov_deg to at most {source.widest_square_fov():.1f}")
-    a = remap_to_camera(alpha, source, target, border=0.0)
-    premultiplied = remap_to_camera(rgb.astype(np.float32) * alpha[..., None], source, target, border=0.0)
+    if reaches_outside(source, target, rotation) and _touches_border(alpha):
+        hint = (f"lower capture.fov_deg to at most {source.widest_square_fov():.1f}" if rotation is None else
+                "lower capture.fov_deg (the rig's view, aimed at the point the cameras look at, reaches past it)")
+        raise InputError(f"{where}: the object touches the image border and the rig's view reaches past it; {hint}")
+    a = remap_to_camera(alpha, source, target, border=0.0, rotation=rotation)
+    premultiplied = remap_to_camera(rgb.astype(np.float32) * alpha[..., None], source, target, border=0.0,
+                                    rotation=rotation)
     return to_uint8(premultiplied + 255.0 * (1.0 - a[..., None])), a, photographed
 
 
@@ -119,7 +122,8 @@ def capture_similarity(c2ws: np.ndarray, orient: str, scale, radius: float, wher
 
 def import_capture(folder: Path, rig_dir: Path, size: int = 128, fov_deg: float = 40.0,
                    heldout_dir: Path | None = None, heldout_share: float = 0.0, orient: str = "auto",
-                   scale: float | None = None, radius: float = 1.3, name: str | None = None) -> Transforms:
+                   scale: float | None = None, radius: float = 1.3, name: str | None = None,
+                   aim: bool | None = None) -> Transforms:
     """A user's capture (nerfstudio / instant-ngp transforms.json and images of any size and
     camera, see `drwlc.formats.transforms_json.frame_camera`; the object's mask in each image's alpha channel or
     in ``masks/``, any backdrop) in the rig layout: every frame resampled into the rig's square
@@ -127,7 +131,8 @@ def import_capture(folder: Path, rig_dir: Path, size: int = 128, fov_deg: float 
     that the point every camera looks at is the origin (the rig centre). Without masks the
     images' backdrop must be white already. The poses are oriented, centred and scaled by
     `capture_similarity` (`orient`, `scale`, `radius`: capture.orient, capture.scale and the rig
-    radius). `heldout_share` of the frames (`heldout_frames`) go
+    radius); with `aim` (default: when oriented) each rig camera is turned to look at the origin
+    (`drwlc.capture.orient.aimed`). `heldout_share` of the frames (`heldout_frames`) go
     to `heldout_dir` instead of the rig, with their masks and the frames as photographed
     (``photos/``): the ground truth of nerf_fit's held-out report and of the `capture_heldout`
     test sets; `name` is the capture's name the rig records (default `folder`). Nothing is
@@ -168,8 +173,10 @@ def import_capture(folder: Path, rig_dir: Path, size: int = 128, fov_deg: float 
                                  f"{sorted(sources - {source})[0]}; "
                                  f"give every frame a mask the same way (alpha channel or masks/) or none")
             camera = frame_camera(doc, frame_doc, rgb.shape[1], rgb.shape[0], where)
-            white, a, photographed = resampled_frame(rgb, alpha, camera, target, where)
-            c2w = c2ws[i]
+            c2w, turn = aimed(c2ws[i]) if (orient == "auto" if aim is None else aim) else (c2ws[i], None)
+            if turn is not None:
+                c2w = np.round(c2w, POSE_DECIMALS) + 0.0
+            white, a, photographed = resampled_frame(rgb, alpha, camera, target, where, turn)
             if i in held:
                 name = f"images/{len(held_frames):03d}.png"
                 if a is None:  # the backdrop is white: the object is what is not

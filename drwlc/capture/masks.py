@@ -10,16 +10,13 @@ frame (`drwlc.capture.orient`: z up, the origin where the cameras look):
    is their convex hull together with its foot on the table, grown by a margin (`object_volume`);
 3. each photo is cut by GrabCut (OpenCV) inside that volume's projection: the object's own
    keypoints in the photo are certain foreground, the other points' keypoints and everything
-   outside the projection certain background, and so is every pixel the table plane explains:
-   the table seen from `table_views` other photos and warped into this one through the plane's
-   homography has the same colour there (the object, standing above the plane, does not), unless
-   the pixel's table point lies under the object, where the object hides the table alike from
-   every side (`table_consistency`).
+   outside the projection certain background (`cut`); specks a straggling point leaves are dropped.
 
 Measured on the person-style capture (`drwlc.capture.demo.make_person_capture`, docs/experiments.md):
-GrabCut from the keypoints alone reached mask IoU 0.921 against the renderer's masks, with the
-table plane's check 0.927; carving a visual hull from the cut masks and cutting again lost the
-wheels a few photos missed in every view (0.83 to 0.91).
+mask IoU 0.942 mean against the renderer's masks. Also certain background wherever the table
+plane explains a pixel (other photos warped through the plane's homography agree on its colour):
+0.940, no better, removed (commit 7f4d84e has it); carving a visual hull from the cut masks and
+cutting again lost the wheels a few photos missed in every view (0.83 to 0.91).
 """
 
 from __future__ import annotations
@@ -133,79 +130,11 @@ def project(points: np.ndarray, c2w: np.ndarray, k: np.ndarray) -> tuple[np.ndar
     return uv * [k[0, 0], k[1, 1]] + [k[0, 2], k[1, 2]], z
 
 
-def plane_homography(plane: Plane, c2w_ref: np.ndarray, c2w_other: np.ndarray, k: np.ndarray) -> np.ndarray:
-    """H with x_other ~ H x_ref for the points of `plane` (pixels in the OpenCV convention, K `k`)."""
-    r_ref, t_ref = opencv_pose(c2w_ref)
-    r_oth, t_oth = opencv_pose(c2w_other)
-    r = r_oth @ r_ref.T
-    t = t_oth - r @ t_ref
-    m = r_ref @ plane.normal
-    d = plane.offset + plane.normal @ (r_ref.T @ t_ref)
-    return k @ (r + np.outer(t, m) / d) @ np.linalg.inv(k)
-
-
-def spread_views(c2ws: np.ndarray, i: int, count: int, min_angle_deg: float) -> list[int]:
-    """`count` other cameras at least `min_angle_deg` from camera `i` as seen from the origin,
-    spread out (farthest-point sampling from the nearest of them)."""
-    dirs = c2ws[:, :3, 3] / np.linalg.norm(c2ws[:, :3, 3], axis=1, keepdims=True).clip(min=1e-12)
-    angle = np.degrees(np.arccos(np.clip(dirs @ dirs[i], -1.0, 1.0)))
-    pool = [j for j in np.argsort(angle) if j != i and angle[j] >= min_angle_deg]
-    if not pool:
-        return []
-    chosen = [pool[0]]
-    while len(chosen) < min(count, len(pool)):
-        gap = np.min([np.arccos(np.clip(dirs[pool] @ dirs[c], -1.0, 1.0)) for c in chosen], axis=0)
-        chosen.append(pool[int(np.argmax(gap))])
-    return [int(j) for j in chosen]
-
-
-def table_consistency(i: int, images: list, c2ws: np.ndarray, k: np.ndarray, plane: Plane, views: int,
-                      min_angle: float) -> np.ndarray | None:
-    """(H, W) float: per pixel of photo `i`, the median over `views` other photos of their colour
-    difference (share of full scale, a 3 x 3 mean) once warped into it through the table plane."""
-    others = spread_views(c2ws, i, views, min_angle)
-    if not others:
-        return None
-    ref = images[i].astype(np.float32) / 255.0
-    h, w = ref.shape[:2]
-    diffs = []
-    for j in others:
-        hom = plane_homography(plane, c2ws[i], c2ws[j], k)
-        warped = cv2.warpPerspective(images[j].astype(np.float32) / 255.0, hom, (w, h),
-                                     flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_CONSTANT,
-                                     borderValue=(4.0, 4.0, 4.0))  # outside the other photo: never consistent
-        diffs.append(cv2.blur(np.abs(warped - ref).mean(-1), (3, 3)))
-    return np.median(np.stack(diffs), 0)
-
-
-def under_object(plane: Plane, volume: np.ndarray, c2w: np.ndarray, k: np.ndarray, shape) -> np.ndarray:
-    """(H, W) bool: the pixels whose ray meets the table inside the object volume's footprint."""
-    from scipy.spatial import Delaunay
-
-    e1 = np.cross(plane.normal, [1.0, 0.0, 0.0] if abs(plane.normal[0]) < 0.9 else [0.0, 1.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(plane.normal, e1)
-    foot = plane.foot(volume)
-    footprint = Delaunay(np.stack([foot @ e1, foot @ e2], 1))
-    h, w = shape
-    yy, xx = np.mgrid[:h, :w].astype(np.float64)
-    r, _ = opencv_pose(c2w)
-    rays = np.stack([(xx - k[0, 2]) / k[0, 0], (yy - k[1, 2]) / k[1, 1], np.ones_like(xx)], -1) @ r
-    origin = c2w[:3, 3]
-    along = -plane.height(origin) / np.where(np.abs(rays @ plane.normal) < 1e-12, -1e-12, rays @ plane.normal)
-    hit = origin + along[..., None] * rays
-    inside = footprint.find_simplex(np.stack([hit @ e1, hit @ e2], -1).reshape(-1, 2)).reshape(h, w) >= 0
-    return inside | (along <= 0)
-
-
-def cut(image: np.ndarray, region: np.ndarray, fg_xy: np.ndarray, bg_xy: np.ndarray, table: np.ndarray | None,
-        iterations: int) -> np.ndarray:
-    """GrabCut of `image` (uint8 RGB) inside `region` (module docstring, step 3): `fg_xy`, `bg_xy`
-    keypoints (OpenCV pixels) and `table` (bool, certain background) as seeds; a bool mask."""
+def cut(image: np.ndarray, region: np.ndarray, fg_xy: np.ndarray, bg_xy: np.ndarray, iterations: int) -> np.ndarray:
+    """GrabCut of `image` (uint8 RGB) inside `region` (module docstring, step 3) with the `fg_xy`
+    and `bg_xy` keypoints (OpenCV pixels) as seeds; a bool mask."""
     h, w = region.shape
     labels = np.where(region, cv2.GC_PR_FGD, cv2.GC_BGD).astype(np.uint8)
-    if table is not None:
-        labels[table & region] = cv2.GC_BGD
     for xy, value, r in ((bg_xy, cv2.GC_BGD, 1), (fg_xy, cv2.GC_FGD, 2)):
         for x, y in np.round(xy).astype(int):
             if 0 <= x < w and 0 <= y < h and (value == cv2.GC_FGD or region[y, x]):
@@ -264,7 +193,7 @@ def geometry_masks(images: list, camera: FrameCamera, c2ws: np.ndarray, points: 
     k_full = camera.intrinsics.opencv_matrix()
     small = []
     for img in images:
-        if dist is not None:  # the plane's homography holds between pinhole images: undistort first
+        if dist is not None:  # the volume projects by the pinhole model: undistort first
             img = cv2.undistort(img, k_full, dist)
         small.append(img if s == 1.0 else cv2.resize(img, (work.width, work.height), interpolation=cv2.INTER_AREA))
     masks, areas = [], []
@@ -282,11 +211,7 @@ def geometry_masks(images: list, camera: FrameCamera, c2ws: np.ndarray, points: 
         if dist is not None and len(xy):
             xy = cv2.undistortPoints(xy.reshape(-1, 1, 2), k_full, dist, P=k_full).reshape(-1, 2)
         xy = xy * s + 0.5 * (s - 1.0)  # OpenCV pixel centres, at the working size
-        table = table_consistency(i, small, c2ws, k, plane, cfg.table_views, cfg.table_min_angle)
-        certain_bg = None
-        if table is not None:
-            certain_bg = (table < cfg.table_threshold) & ~under_object(plane, volume, c2ws[i], k, region.shape)
-        mask = cut(small[i], region, xy[is_obj[idx]], xy[~is_obj[idx]], certain_bg, cfg.grabcut_iterations)
+        mask = cut(small[i], region, xy[is_obj[idx]], xy[~is_obj[idx]], cfg.grabcut_iterations)
         masks.append(_full_size(mask, camera, work, s, dist))
         areas.append(float(mask.mean()))
     median_area = float(np.median(areas))

@@ -121,3 +121,21 @@ def orientation(c2ws: np.ndarray, scale: float | None = None, radius: float = 1.
               "scale": k, "median_distance": median * k,
               "axis_miss_median": float(np.median(miss[np.isfinite(miss)]) * k) if np.isfinite(miss).any() else None}
     return Similarity(rot, centre, k), report
+
+
+def aimed(c2w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The camera at `c2w`'s centre turned to look at the origin, its roll kept (its up the old up
+    made perpendicular to the new axis): (its c2w, the rotation taking the old camera's axes to
+    the new one's in OpenCV's convention, for `drwlc.geometry.intrinsics.remap_to_camera`). A
+    hand-held photo aims near, not at, the object; the rig's cameras look at its centre."""
+    c2w = np.asarray(c2w, dtype=np.float64)
+    position = c2w[:3, 3]
+    back = position / np.linalg.norm(position)
+    up = c2w[:3, 1] - (c2w[:3, 1] @ back) * back
+    if np.linalg.norm(up) < 1e-9:  # the old camera looked across the new axis: keep its right instead
+        up = np.cross(back, c2w[:3, 0])
+    up /= np.linalg.norm(up)
+    out = np.eye(4)
+    out[:3, 0], out[:3, 1], out[:3, 2], out[:3, 3] = np.cross(up, back), up, back, position
+    flip = np.diag([1.0, -1.0, -1.0])
+    return out, flip @ out[:3, :3].T @ c2w[:3, :3] @ flip

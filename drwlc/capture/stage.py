@@ -39,7 +39,7 @@ def _import(cfg: CaptureConfig, folder: Path, rig_dir: Path, heldout_dir: Path, 
             oriented: bool = False):
     return import_capture(folder, rig_dir, cfg.size, cfg.fov_deg, heldout_dir, cfg.heldout_share,
                           orient="given" if oriented else cfg.orient, scale=None if oriented else cfg.scale,
-                          radius=cfg.norm_radius, name=name)
+                          radius=cfg.norm_radius, name=name, aim=True if oriented else None)
 
 
 def run_capture(cfg: CaptureConfig, rig, rig_gt, heldout, sheet, sfm=None, report=None, progress: bool = True) -> dict:

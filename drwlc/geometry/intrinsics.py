@@ -103,18 +103,22 @@ class FrameCamera:
         return math.degrees(2.0 * min(half_x, half_y))
 
 
-def _source_map(source: FrameCamera, target: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
-    """For each target pixel, the source pixel (OpenCV coordinates) the same ray meets."""
+def _source_map(source: FrameCamera, target: Intrinsics, rotation=None) -> tuple[np.ndarray, np.ndarray]:
+    """For each target pixel, the source pixel (OpenCV coordinates) the same ray meets; `rotation`
+    (3, 3) takes source camera coordinates to the target's (OpenCV axes), None: the same axes."""
     import cv2
 
     dist = np.asarray(source.distortion or (0.0,) * len(DISTORTION_KEYS), dtype=np.float64)
-    return cv2.initUndistortRectifyMap(source.intrinsics.opencv_matrix(), dist, None, target.opencv_matrix(),
+    r = None if rotation is None else np.asarray(rotation, dtype=np.float64)
+    return cv2.initUndistortRectifyMap(source.intrinsics.opencv_matrix(), dist, r, target.opencv_matrix(),
                                        (target.width, target.height), cv2.CV_32FC1)
 
 
-def remap_to_camera(image: np.ndarray, source: FrameCamera, target: Intrinsics, border: float = 0.0) -> np.ndarray:
+def remap_to_camera(image: np.ndarray, source: FrameCamera, target: Intrinsics, border: float = 0.0,
+                    rotation=None) -> np.ndarray:
     """`image` (H, W[, C], float32) of the `source` camera as the `target` pinhole camera (same
-    centre and orientation) would see it: undistorted, area-averaged first where the target
+    centre; the same orientation, or turned by `rotation`, source to target camera axes in
+    OpenCV's convention) would see it: undistorted, area-averaged first where the target
     is coarser (no aliasing), bilinear after; what the source does not show is `border`."""
     import cv2
 
@@ -124,14 +128,15 @@ def remap_to_camera(image: np.ndarray, source: FrameCamera, target: Intrinsics, 
         size = (max(1, int(round(src.width * scale_x))), max(1, int(round(src.height * scale_y))))
         image = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
         source = FrameCamera(src.scaled(size[0] / src.width, size[1] / src.height), source.distortion)
-    map_x, map_y = _source_map(source, target)
+    map_x, map_y = _source_map(source, target, rotation)
     return cv2.remap(image, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
                      borderValue=(float(border),) * 4)
 
 
-def reaches_outside(source: FrameCamera, target: Intrinsics) -> bool:
-    """True when part of the `target` camera's view lies outside the `source` image."""
-    map_x, map_y = _source_map(source, target)
+def reaches_outside(source: FrameCamera, target: Intrinsics, rotation=None) -> bool:
+    """True when part of the `target` camera's view (turned by `rotation`, `remap_to_camera`) lies
+    outside the `source` image."""
+    map_x, map_y = _source_map(source, target, rotation)
     w, h = source.intrinsics.width, source.intrinsics.height
     return bool((map_x < -0.5).any() or (map_x > w - 0.5).any() or (map_y < -0.5).any() or (map_y > h - 0.5).any())
 

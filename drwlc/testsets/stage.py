@@ -27,6 +27,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from drwlc.core.errors import InputError
 from drwlc.core.io import atomic_dir, write_json
 from drwlc.formats.transforms_json import rig_geometry
 from drwlc.sim.rooms import SceneSetConfig
@@ -56,6 +57,10 @@ def simulated(cfg: TestsetsConfig, capture) -> bool:
     capture only when the user says ``capture.object`` is that object (``testsets.simulated: true``)."""
     if cfg.simulated == "auto":
         return capture.source == "simulate"
+    if cfg.simulated and capture.source != "simulate" and capture.orient != "given":
+        raise InputError("params.yaml: testsets.simulated=true renders capture.object in its own axes, but the "
+                         f"{capture.source} capture is oriented from its cameras (capture.orient: auto): set "
+                         "capture.orient: given for a folder capture in the object's own frame")
     return bool(cfg.simulated)
 
 
