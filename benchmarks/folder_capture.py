@@ -158,14 +158,19 @@ def main(argv=None) -> None:
     ap.add_argument("--rotated", type=Path, help="a finished run's work folder: its data/sfm moved and scaled")
     ap.add_argument("--scale", type=float, default=3.7, help="--rotated: the poses scaled by this")
     ap.add_argument("--params", default="", help="extra params as section.key=value,... (e.g. learn.seed=1)")
+    ap.add_argument("--score-only", action="store_true", help="score a finished run in --work again")
     args = ap.parse_args(argv)
+    started = time.perf_counter()
+    if args.score_only:
+        seconds = json.loads((args.work / "benchmark.json").read_text())["seconds"] if (
+            args.work / "benchmark.json").is_file() else {}
+        return score(args, yaml.safe_load((args.work / "params.yaml").read_text()), seconds, started)
     if args.work.exists():
         sys.exit(f"{args.work}: exists; remove it or give another --work")
     args.work.mkdir(parents=True)
     copy_repo(args.work)
     params = yaml.safe_load((args.work / "params.yaml").read_text())
     capture_in = args.work / "data" / "capture_in"
-    started = time.perf_counter()
     if args.rotated is None:
         truth = args.work / "truth"
         width, height = (int(v) for v in args.size.split("x"))
@@ -196,6 +201,13 @@ def main(argv=None) -> None:
     (args.work / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
     seconds = run([sys.executable, "-m", "dvc", "repro"], args.work, env)
+    score(args, params, seconds, started)
+
+
+def score(args, params: dict, seconds: dict, started: float) -> None:
+    """Score the finished run in `args.work` (module docstring) into benchmark.json."""
+    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
+    truth = args.work / "truth" if args.rotated is None else args.rotated / "truth"
     sfm_dir = args.work / "data" / ("sfm" if args.rotated is None else "capture_in")
     up, alignment = rig_alignment(args.work, truth)
     result = {"variant": "photos" if args.rotated is None else f"rotated and scaled x{args.scale} (folder)",
@@ -214,7 +226,7 @@ def main(argv=None) -> None:
     metrics = json.loads((args.work / "reports/evaluate/metrics.json").read_text())
     result["evaluate"] = {f"{model}/{name}": {k: m.get(k) for k in KEYS} for model, sets in metrics.items()
                           for name, m in sets.items()}
-    result["seconds"] = {**seconds, "total": time.perf_counter() - started}
+    result["seconds"] = {**seconds, "total": seconds.get("total", 0.0) + time.perf_counter() - started}
     (args.work / "benchmark.json").write_text(json.dumps(result, indent=1))
     print(json.dumps(result, indent=1))
 

@@ -122,7 +122,7 @@ def capture_similarity(c2ws: np.ndarray, orient: str, scale, radius: float, wher
 
 def import_capture(folder: Path, rig_dir: Path, size: int = 128, fov_deg: float = 40.0,
                    heldout_dir: Path | None = None, heldout_share: float = 0.0, orient: str = "auto",
-                   scale: float | None = None, radius: float = 1.3, name: str | None = None,
+                   scale: float | None = None, radius: float = 1.3, source_name: str | None = None,
                    aim: bool | None = None) -> Transforms:
     """A user's capture (nerfstudio / instant-ngp transforms.json and images of any size and
     camera, see `drwlc.formats.transforms_json.frame_camera`; the object's mask in each image's alpha channel or
@@ -135,7 +135,7 @@ def import_capture(folder: Path, rig_dir: Path, size: int = 128, fov_deg: float 
     (`drwlc.capture.orient.aimed`). `heldout_share` of the frames (`heldout_frames`) go
     to `heldout_dir` instead of the rig, with their masks and the frames as photographed
     (``photos/``): the ground truth of nerf_fit's held-out report and of the `capture_heldout`
-    test sets; `name` is the capture's name the rig records (default `folder`). Nothing is
+    test sets; `source_name` is the capture's name the rig records (default `folder`). Nothing is
     written unless every frame imports."""
     from drwlc.formats.transforms_json import frame_camera
 
@@ -193,7 +193,8 @@ def import_capture(folder: Path, rig_dir: Path, size: int = 128, fov_deg: float 
         rig_radius = float(np.median([f.viewpoint[2] for f in frames]))
         out = Transforms(math.radians(fov_deg), frames)
         write_transforms(tmp / "transforms.json", out,
-                         extra={"rig_radius": rig_radius, "source": name or str(folder), "masks": sorted(sources)[0],
+                         extra={"rig_radius": rig_radius, "source": source_name or str(folder),
+                                "masks": sorted(sources)[0],
                                 "centre_offset": [float(v) for v in similarity.centre],
                                 "orientation": {**similarity.to_dict(), **oriented}, "heldout_frames": sorted(held)})
         if heldout_dir is not None and held_frames:

@@ -39,7 +39,7 @@ def _import(cfg: CaptureConfig, folder: Path, rig_dir: Path, heldout_dir: Path, 
             oriented: bool = False):
     return import_capture(folder, rig_dir, cfg.size, cfg.fov_deg, heldout_dir, cfg.heldout_share,
                           orient="given" if oriented else cfg.orient, scale=None if oriented else cfg.scale,
-                          radius=cfg.norm_radius, name=name, aim=True if oriented else None)
+                          radius=cfg.norm_radius, source_name=name, aim=True if oriented else None)
 
 
 def run_capture(cfg: CaptureConfig, rig, rig_gt, heldout, sheet, sfm=None, report=None, progress: bool = True) -> dict:
@@ -96,10 +96,12 @@ def write_report(report: Path, info: dict, rig_dir: Path, heldout_dir: Path, pre
     c2ws = rig if held is None else np.concatenate([rig, held])
     indices = list(range(len(rig), len(c2ws)))
     source = info["source"]
-    title = {"simulate": f"the simulated rig: {len(rig)} cameras, poses exact",
-             "folder": f"{len(c2ws)} cameras of {info.get('folder')}, oriented ({info['orientation']['up_from']})",
-             "photos": f"{info.get('registered')} of {info.get('photos')} photos registered, "
-                       f"{info.get('points')} sparse points"}[source]
+    if source == "simulate":
+        title = f"the simulated rig: {len(rig)} cameras, poses exact"
+    elif source == "folder":
+        title = f"{len(c2ws)} cameras of {info['folder']}, up from the {info['orientation']['up_from']}"
+    else:
+        title = f"{info['registered']} of {info['photos']} photos registered, {info['points']} sparse points"
     cameras_figure(c2ws, report / "cameras.png", None if prepared is None else prepared.points,
                    None if prepared is None else prepared.colours, title + " (orange: held out)", indices)
     if prepared is not None and sfm_dir is not None and (sfm_dir / "masks").is_dir():
