@@ -9,7 +9,8 @@ The map of the package, one folder a concern (each imports only the ones above i
     training/    what every training loop shares: process context, checkpoints, schedule, logs
     sim/         the pybullet simulator, the assets split (train / eval), rooms, light, camera
                  effects, procedural textures, the backgrounds stage
-    capture/     the capture stage: the simulated rig, a user's folder imported into its layout
+    capture/     the capture stage: the simulated rig, a user's folder imported into its layout, photos
+                 alone (structure from motion, orientation, masks from the geometry)
     testsets/    the test sets with exact ground truth and the testsets stage
     nerf/        E-NeRF: field, samplers, renderer, NerfTree, the compiled marcher; nerf_fit
     watch/       Watching: strategies and rendering the views (the watch stage)

@@ -75,11 +75,15 @@ def test_orientation_recovers_the_viewpoints_of_a_capture_in_any_world(distance,
     assert metric["median_distance"] == pytest.approx(np.median(views[:, 2]), rel=0.02)
 
 
-def test_cameras_on_a_line_are_refused_in_one_line():
-    eyes = np.stack([np.linspace(-1, 1, 12), np.full(12, -2.0), np.full(12, 0.5)], 1)
-    c2ws = np.stack([look_at_c2w(e, [0.0, 0.0, 0.0]) for e in eyes])
-    with pytest.raises(InputError, match=r"transforms.json: the cameras all lie on one line .* walk around"):
-        orientation(c2ws, where="in/transforms.json")
+def test_cameras_on_a_line_are_refused_in_one_line_and_nothing_is_written(tmp_path):
+    make_demo_capture(tmp_path / "in", count=12, width=48, height=36)
+    doc = json.loads((tmp_path / "in" / "transforms.json").read_text())
+    for frame, x in zip(doc["frames"], np.linspace(-1, 1, 12)):  # walked past the object, not around it
+        frame["transform_matrix"] = look_at_c2w([x, -2.0, 0.5], [0.0, 0.0, 0.0]).tolist()
+    (tmp_path / "in" / "transforms.json").write_text(json.dumps(doc))
+    with pytest.raises(InputError, match=r"in/transforms.json: the cameras all lie on one line .* walk around"):
+        import_capture(tmp_path / "in", tmp_path / "rig", 32, 40.0)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in"]
 
 
 def test_rotation_to_z_takes_up_to_z():

@@ -1,9 +1,14 @@
-"""A capture folder made the way a person's looks, from the simulator: for the folder-capture
-tests and benchmark, and for trying `capture.source: folder` without a camera.
+"""Captures made the way a person's look, from the simulator: for the capture tests and
+benchmarks, and for trying `capture.source: folder` or `photos` without a camera.
 
-Not the rig's layout: cameras on a rough hemisphere at varying distances, aimed near (not at)
-the object's centre, with a little roll; a non-square OPENCV camera; RGBA frames (the object's
-mask in the alpha channel) on a textured backdrop; nerfstudio's transforms.json.
+* `make_demo_capture`: a folder capture. Not the rig's layout: cameras on a rough hemisphere at
+  varying distances, aimed near (not at) the object's centre, with a little roll; a non-square
+  OPENCV camera; RGBA frames (the object's mask in the alpha channel) on a textured backdrop;
+  nerfstudio's transforms.json.
+* `make_person_capture`: photos alone. The object standing on a textured table in a room (a
+  static scene, so structure from motion finds features), a hand-held camera walked around it
+  (distance, height, roll and aim jittered), no poses and no masks in the folder: nothing the
+  simulator knows leaks into it (its truth goes to a separate folder, for scoring only).
 """
 
 from __future__ import annotations
@@ -185,8 +190,7 @@ def make_person_capture(folder, truth=None, object_urdf: str = "racecar/racecar.
                         noise_std: float = 0.01, supersample: int = 2, loops=PERSON_LOOPS) -> None:
     """Photos alone, as a person takes them: `count` RGB frames ``images/IMG_0000.png``... of the
     object standing on a textured table in a room, hand-held around it (`person_cameras` on
-    `loops`), one
-    camera (`width` x `height`, `fov_deg` horizontal, principal point centred), rendered at
+    `loops`), one camera (`width` x `height`, `fov_deg` horizontal, principal point centred), rendered at
     `supersample` times the size and area-averaged down (a lens and a sensor's pixels integrate
     over their area; TinyRenderer samples one point a pixel and would alias the textures) with
     sensor noise; no poses, no masks. `truth`, when given (a folder outside `folder`), gets what the

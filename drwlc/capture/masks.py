@@ -115,6 +115,15 @@ def object_volume(points: np.ndarray, plane: Plane, margin: float) -> np.ndarray
     return centre + out * (1.0 + margin / np.linalg.norm(out, axis=1, keepdims=True).clip(min=1e-12))
 
 
+def footprint_length(feet: np.ndarray) -> float:
+    """The longest side of the object's footprint on the table (its points' feet (P, 3)): their
+    extent along their principal axes, from the 2nd to the 98th percentile (a straggler or two
+    would lengthen the plain extent by half on the test capture: 0.69 against 0.46; truth 0.445)."""
+    centred = feet - feet.mean(0)
+    along = centred @ np.linalg.svd(centred, full_matrices=False)[2].T
+    return float((np.percentile(along, 98, axis=0) - np.percentile(along, 2, axis=0)).max())
+
+
 def opencv_pose(c2w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(R, t) with x_cam = R x + t in OpenCV's camera axes, of an OpenGL camera-to-world."""
     r = c2w[:3, :3] @ np.diag([1.0, -1.0, -1.0])
@@ -216,8 +225,8 @@ def geometry_masks(images: list, camera: FrameCamera, c2ws: np.ndarray, points: 
         areas.append(float(mask.mean()))
     median_area = float(np.median(areas))
     report = {"from": "geometry", "table_points": plane.inliers, "table_normal": plane.normal.tolist(),
-              "object_points": int(len(obj)), "object_height": float(plane.height(points[obj]).max()),
-              "object_size": float(np.ptp(plane.foot(points[obj]), axis=0).max()),
+              "object_points": int(len(obj)), "object_height": float(np.percentile(plane.height(points[obj]), 98)),
+              "object_size": footprint_length(plane.foot(points[obj])),
               "mask_area_share_median": median_area,
               "small_masks": [i for i, a in enumerate(areas) if a < 0.3 * median_area]}
     return masks, report

@@ -96,9 +96,11 @@ def prepare_photos(cfg, out_dir: Path, progress: bool = True) -> Prepared:
               "points": int(len(points)), "camera": result.camera, "seconds": result.seconds,
               "orientation": {**similarity.to_dict(), **oriented}}
     masks = None
+    if cfg.masks == "geometry":  # asked for: the user's masks and alpha are not used
+        user_masks, photos = None, [(rgb, None) for rgb, _ in photos]
     if user_masks is not None:
         report["masks"] = {"from": "masks/"}
-    elif has_alpha:
+    elif has_alpha and cfg.masks != "geometry":
         report["masks"] = {"from": "alpha"}
     elif cfg.masks == "white":
         report["masks"] = {"from": "white backdrop"}
