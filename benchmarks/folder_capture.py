@@ -178,7 +178,8 @@ def main(argv=None) -> None:
         params["capture"].update({"source": "photos", "folder": "data/capture_in"})
     else:
         truth = args.rotated / "truth"
-        shutil.copytree(args.rotated / "data" / "sfm", capture_in, ignore=shutil.ignore_patterns("points.ply"))
+        shutil.copytree(args.rotated / "data" / "sfm", capture_in, ignore=shutil.ignore_patterns("points.ply"),
+                        dirs_exist_ok=True)
         doc = json.loads((capture_in / "transforms.json").read_text())
         rng = np.random.default_rng(41)
         q = rng.normal(size=4)
@@ -196,8 +197,11 @@ def main(argv=None) -> None:
         params["capture"].update({"source": "folder", "folder": "data/capture_in"})
     for item in filter(None, args.params.split(",")):
         key, value = item.split("=")
-        section, name = key.split(".", 1)
-        params[section][name] = yaml.safe_load(value)
+        *path, name = key.split(".")
+        section = params
+        for part in path:
+            section = section.setdefault(part, {})
+        section[name] = yaml.safe_load(value)
     (args.work / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
     seconds = run([sys.executable, "-m", "dvc", "repro"], args.work, env)
