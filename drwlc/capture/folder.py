@@ -69,13 +69,26 @@ def resampled_frame(rgb: np.ndarray, alpha: np.ndarray | None, source, target, w
     if alpha is None:  # no mask: the capture's backdrop is white already
         return photographed, None, photographed
     if reaches_outside(source, target, rotation) and _touches_border(alpha):
-        hint = (f"lower capture.fov_deg to at most {source.widest_square_fov():.1f}" if rotation is None else
-                "lower capture.fov_deg (the rig's view, aimed at the point the cameras look at, reaches past it)")
-        raise InputError(f"{where}: the object touches the image border and the rig's view reaches past it; {hint}")
+        widest = source.widest_square_fov() if rotation is None else _widest_fov(source, target, rotation)
+        raise InputError(f"{where}: the object touches the image border and the rig's view reaches past it; "
+                         f"lower capture.fov_deg to at most {widest:.1f}")
     a = remap_to_camera(alpha, source, target, border=0.0, rotation=rotation)
     premultiplied = remap_to_camera(rgb.astype(np.float32) * alpha[..., None], source, target, border=0.0,
                                     rotation=rotation)
     return to_uint8(premultiplied + 255.0 * (1.0 - a[..., None])), a, photographed
+
+
+def _widest_fov(source, target, rotation) -> float:
+    """The widest field of view (degrees, to 0.1) of the rig's camera, turned by `rotation`, that
+    stays inside the `source` image (bisection on `reaches_outside`)."""
+    from drwlc.geometry.intrinsics import reaches_outside
+
+    lo, hi = 0.0, 2.0 * math.degrees(math.atan(target.width / (2.0 * target.fx)))
+    while hi - lo > 0.05:
+        mid = 0.5 * (lo + hi)
+        inside = not reaches_outside(source, Intrinsics.from_fov(target.width, mid), rotation)
+        lo, hi = (mid, hi) if inside else (lo, mid)
+    return lo
 
 
 MIN_FRAMES_TO_HOLD_OUT = 20  # fewer frames than this and none can be spared for evaluation
