@@ -149,6 +149,7 @@ def run_sfm(folder: Path, cfg, progress: bool = True) -> SfmResult:
         bar = tqdm(total=len(names), desc="sfm: register photos", unit="photo", disable=not progress)
         start = time.perf_counter()
         models = pycolmap.incremental_mapping(db, root, Path(tmp) / "sparse", options=options,
+                                              initial_image_pair_callback=lambda: bar.update(2),
                                               next_image_callback=lambda: bar.update(1))
         bar.close()
         seconds["mapping"] = time.perf_counter() - start
