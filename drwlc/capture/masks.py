@@ -29,6 +29,8 @@ from tqdm import tqdm
 
 from drwlc.core.errors import InputError
 from drwlc.geometry.intrinsics import FrameCamera, Intrinsics
+from drwlc.geometry.pose6d import c2w_to_Rt
+from drwlc.geometry.pose6d import project as pose_project
 
 MAX_TILT_DEG = 20.0      # the table's normal lies within this of the cameras' up
 TABLE_RADIUS = 0.6       # table points are looked for within this share of the camera distance of the axis
@@ -124,19 +126,14 @@ def footprint_length(feet: np.ndarray) -> float:
     return float((np.percentile(along, 98, axis=0) - np.percentile(along, 2, axis=0)).max())
 
 
-def opencv_pose(c2w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(R, t) with x_cam = R x + t in OpenCV's camera axes, of an OpenGL camera-to-world."""
-    r = c2w[:3, :3] @ np.diag([1.0, -1.0, -1.0])
-    return r.T, -r.T @ c2w[:3, 3]
-
-
-def project(points: np.ndarray, c2w: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Pixel positions (..., 2) with OpenCV's integer pixel centres (K `k` OpenCV's) and depths."""
-    r, t = opencv_pose(c2w)
-    x = points @ r.T + t
+def project(points: np.ndarray, c2w: np.ndarray, camera: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
+    """Pixel positions (..., 2) of rig-frame `points` in a camera at `c2w` (OpenCV's integer pixel
+    centres, for OpenCV's drawing) and their depths."""
+    r, t = c2w_to_Rt(c2w)
+    x = np.asarray(points, dtype=np.float64) @ r.T + t
     z = x[..., 2]
-    uv = x[..., :2] / np.where(np.abs(z) < 1e-12, 1e-12, z)[..., None]
-    return uv * [k[0, 0], k[1, 1]] + [k[0, 2], k[1, 2]], z
+    safe = np.where(np.abs(z) < 1e-12, 1e-12, z)
+    return pose_project(np.concatenate([x[..., :2], safe[..., None]], -1), camera) - 0.5, z
 
 
 def cut(image: np.ndarray, region: np.ndarray, fg_xy: np.ndarray, bg_xy: np.ndarray, iterations: int) -> np.ndarray:
@@ -197,7 +194,6 @@ def geometry_masks(images: list, camera: FrameCamera, c2ws: np.ndarray, points: 
     is_obj[obj] = True
     volume = object_volume(points[obj], plane, cfg.hull_margin * scale)
     work, s = _work_camera(camera, cfg.work_size)
-    k = work.opencv_matrix()
     dist = _distortion(camera)
     k_full = camera.intrinsics.opencv_matrix()
     small = []
@@ -208,7 +204,7 @@ def geometry_masks(images: list, camera: FrameCamera, c2ws: np.ndarray, points: 
     masks, areas = [], []
     grow = np.ones((2 * cfg.region_px + 1,) * 2, np.uint8)
     for i in tqdm(range(len(images)), desc="masks from geometry", unit="photo", disable=not progress):
-        uv, z = project(volume, c2ws[i], k)
+        uv, z = project(volume, c2ws[i], work)
         region = np.zeros((work.height, work.width), np.uint8)
         if (z > 0).all():
             cv2.fillConvexPoly(region, cv2.convexHull(np.round(uv).astype(np.int32)), 1)

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drwlc.core.errors import InputError
+from drwlc.geometry.pose6d import GL_TO_CV
 from drwlc.geometry.viewpoint import common_centre
 
 LINE_RATIO = 0.05   # second principal spread / first below this: the cameras lie on one line
@@ -137,5 +138,4 @@ def aimed(c2w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     up /= np.linalg.norm(up)
     out = np.eye(4)
     out[:3, 0], out[:3, 1], out[:3, 2], out[:3, 3] = np.cross(up, back), up, back, position
-    flip = np.diag([1.0, -1.0, -1.0])
-    return out, flip @ out[:3, :3].T @ c2w[:3, :3] @ flip
+    return out, GL_TO_CV @ out[:3, :3].T @ c2w[:3, :3] @ GL_TO_CV

@@ -23,10 +23,10 @@ from tqdm import tqdm
 
 from drwlc.core.errors import InputError
 from drwlc.core.io import IMAGE_SUFFIXES
+from drwlc.geometry.pose6d import GL_TO_CV
 
 MIN_PHOTOS = 5          # fewer and there is nothing to match
 MIN_GROUP = 10          # COLMAP keeps a separate model from this many registered photos (min_model_size)
-OPENGL_FROM_OPENCV = np.diag([1.0, -1.0, -1.0])  # camera axes: y up and looking down -z, not y down and +z
 
 
 @dataclass
@@ -108,7 +108,7 @@ def _c2w(image) -> np.ndarray:
     cam_from_world = image.cam_from_world()
     r, t = cam_from_world.rotation.matrix(), np.asarray(cam_from_world.translation)
     c2w = np.eye(4)
-    c2w[:3, :3] = r.T @ OPENGL_FROM_OPENCV
+    c2w[:3, :3] = r.T @ GL_TO_CV  # COLMAP's camera axes are OpenCV's
     c2w[:3, 3] = -r.T @ t
     return c2w
 
