@@ -2,6 +2,7 @@
 
     python benchmarks/folder_capture.py [--work DIR] [--frames 60] [--size 320x240] [--seed 0]
     python benchmarks/folder_capture.py --rotated FROM_WORK [--work DIR] [--scale 3.7]
+    python benchmarks/folder_capture.py ... --until capture   # `dvc repro capture` only, no scoring
 
 The first form copies the repository (its tracked files) into `--work`, renders a person-style
 capture there (`drwlc.capture.demo.make_person_capture`: the racecar on a textured table in a
@@ -20,7 +21,9 @@ capture (`capture.source: folder`): the same capture in another world. Then it s
   racecar's mesh moved into the capture's frame by that alignment (data/test/models) and running
   evaluate again, so capture_heldout has ADD-0.1d (the pipeline itself has no model of a real object).
 
-Writes `<work>/benchmark.json` and prints it. A run takes about as long as `make run`.
+Writes `<work>/benchmark.json` and prints it. A run takes about as long as `make run`. The stages
+import `drwlc` from the copy in `--work` (PYTHONPATH), not from this clone: an edit here while a
+run goes on does not reach it.
 """
 
 from __future__ import annotations
@@ -159,6 +162,7 @@ def main(argv=None) -> None:
     ap.add_argument("--scale", type=float, default=3.7, help="--rotated: the poses scaled by this")
     ap.add_argument("--params", default="", help="extra params as section.key=value,... (e.g. learn.seed=1)")
     ap.add_argument("--score-only", action="store_true", help="score a finished run in --work again")
+    ap.add_argument("--until", metavar="STAGE", help="`dvc repro STAGE` (and what it needs) only, not scored")
     args = ap.parse_args(argv)
     started = time.perf_counter()
     if args.score_only:
@@ -203,14 +207,22 @@ def main(argv=None) -> None:
             section = section.setdefault(part, {})
         section[name] = yaml.safe_load(value)
     (args.work / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
-    seconds = run([sys.executable, "-m", "dvc", "repro"], args.work, env)
-    score(args, params, seconds, started)
+    seconds = run([sys.executable, "-m", "dvc", "repro", *([args.until] if args.until else [])], args.work,
+                  stage_env(args.work))
+    if args.until is None:
+        score(args, params, seconds, started)
+
+
+def stage_env(work: Path) -> dict:
+    """The environment the stages run in: this interpreter's venv first on PATH, and the work copy's
+    `drwlc` before the editable install's (which points at this clone)."""
+    return dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
+                PYTHONPATH=os.pathsep.join([str(work.resolve()), *filter(None, [os.environ.get("PYTHONPATH")])]))
 
 
 def score(args, params: dict, seconds: dict, started: float) -> None:
     """Score the finished run in `args.work` (module docstring) into benchmark.json."""
-    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
+    env = stage_env(args.work)
     truth = args.work / "truth" if args.rotated is None else args.rotated / "truth"
     sfm_dir = args.work / "data" / ("sfm" if args.rotated is None else "capture_in")
     up, alignment = rig_alignment(args.work, truth)
