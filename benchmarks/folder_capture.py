@@ -3,6 +3,7 @@
     python benchmarks/folder_capture.py [--work DIR] [--frames 60] [--size 320x240] [--seed 0]
     python benchmarks/folder_capture.py --rotated FROM_WORK [--work DIR] [--scale 3.7]
     python benchmarks/folder_capture.py ... --until capture   # `dvc repro capture` only, no scoring
+    python benchmarks/folder_capture.py --work DIR --compare OTHER  # DIR's rig frames against OTHER's
 
 The first form copies the repository (its tracked files) into `--work`, renders a person-style
 capture there (`drwlc.capture.demo.make_person_capture`: the racecar on a textured table in a
@@ -152,6 +153,49 @@ def run(args, cwd: Path, env: dict) -> dict:
     return seconds
 
 
+def axis_angle_deg(r: np.ndarray) -> float:
+    """The angle of rotation `r`, degrees, accurate near zero too (atan2 of the skew part and the
+    trace, where arccos of the trace alone turns a 1e-10 rounding into 1e-3 degrees)."""
+    skew = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
+    return float(np.degrees(np.arctan2(np.linalg.norm(skew), np.trace(r) - 1.0)))
+
+
+def compare(work: Path, other: Path) -> dict:
+    """`work`'s rig and held-out frames (data/rig, data/heldout) against `other`'s: the images
+    byte for byte, and the poses: one rotation G about the origin (`work`'s = G `other`'s; its
+    up-axis part) and what is left after it. Everything after the capture stage reads only these."""
+    import hashlib
+
+    out = {}
+    for sub in ("rig", "heldout"):
+        docs = [json.loads((w / "data" / sub / "transforms.json").read_text()) for w in (other, work)]
+        names = [[f["file_path"] for f in d["frames"]] for d in docs]
+        if names[0] != names[1]:
+            out[sub] = {"frames": "differ", "only_here": sorted(set(names[1]) - set(names[0]))}
+            continue
+        files = sorted(p.relative_to(other / "data" / sub) for p in (other / "data" / sub).rglob("*")
+                       if p.is_file() and p.name != "transforms.json")
+        same = sum((other / "data" / sub / f).is_file() and (work / "data" / sub / f).is_file() and
+                   hashlib.sha256((other / "data" / sub / f).read_bytes()).digest() ==
+                   hashlib.sha256((work / "data" / sub / f).read_bytes()).digest() for f in files)
+        a, b = (np.stack([np.array(f["transform_matrix"]) for f in d["frames"]]) for d in docs)
+        u, _, vt = np.linalg.svd(sum(y[:3, :3] @ x[:3, :3].T for x, y in zip(a, b)))
+        g = u @ np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))]) @ vt
+        angles = [[f[k] for f in d["frames"]] for k in ("theta", "phi") for d in docs]
+        out[sub] = {"frames": len(a), "files": len(files), "files_identical": int(same),
+                    "transforms_identical": docs[0] == docs[1],
+                    "keys_differing": sorted(k for k in set(docs[0]) | set(docs[1])
+                                             if k != "frames" and docs[0].get(k) != docs[1].get(k)),
+                    "rotation_deg_max": max(axis_angle_deg(y[:3, :3] @ x[:3, :3].T) for x, y in zip(a, b)),
+                    "centre_shift_max": float(np.linalg.norm(a[:, :3, 3] - b[:, :3, 3], axis=1).max()),
+                    "G_deg": axis_angle_deg(g), "G_up_tilt_deg": float(np.degrees(np.arccos(np.clip(g[2, 2], -1, 1)))),
+                    "after_G_rotation_deg_max": max(axis_angle_deg(g @ x[:3, :3] @ y[:3, :3].T) for x, y in zip(a, b)),
+                    "after_G_centre_max": float(np.linalg.norm(a[:, :3, 3] @ g.T - b[:, :3, 3], axis=1).max()),
+                    "theta_change_deg_max": float(np.abs((np.subtract(angles[1], angles[0]) + 180) % 360 - 180).max()),
+                    "phi_change_deg_max": float(np.abs(np.subtract(angles[3], angles[2])).max())}
+    return out
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--work", type=Path, default=Path("/tmp/drwlc-folder-capture"))
@@ -163,7 +207,10 @@ def main(argv=None) -> None:
     ap.add_argument("--params", default="", help="extra params as section.key=value,... (e.g. learn.seed=1)")
     ap.add_argument("--score-only", action="store_true", help="score a finished run in --work again")
     ap.add_argument("--until", metavar="STAGE", help="`dvc repro STAGE` (and what it needs) only, not scored")
+    ap.add_argument("--compare", type=Path, metavar="OTHER", help="print --work's rig frames against OTHER's")
     args = ap.parse_args(argv)
+    if args.compare is not None:
+        return print(json.dumps(compare(args.work, args.compare), indent=1))
     started = time.perf_counter()
     if args.score_only:
         seconds = json.loads((args.work / "benchmark.json").read_text())["seconds"] if (
