@@ -9,6 +9,7 @@ import sys
 import numpy as np
 import pytest
 from detr_toys import write_learn_checkpoint
+from doc_blocks import section_block
 
 from drwlc.cli import parser as cli
 from drwlc.core.errors import InputError
@@ -130,10 +131,12 @@ def test_camera_gives_every_detection_R_t_and_a_bop_csv(model_path, same_size, t
     (["--camera", "BADCAM"], "lacks fy"),
     (["--camera", "SMALLCAM"], "intrinsics are for a 32x48 image, the image is 64x48"),
     (["--camera", "OUTSIDE"], "outside the 64x48 image"),
+    (["--camera", "FISHEYE"], "camera_model OPENCV_FISHEYE is not supported"),
 ])
 def test_bad_camera_or_bop_options_exit_2_and_write_nothing(model_path, same_size, tmp_path, capsys, extra, message):
     cams = {"CAM": _camera(tmp_path)}
-    for key, changes in (("BADCAM", {"fy": None}), ("SMALLCAM", {"width": 32, "cx": 15.5}), ("OUTSIDE", {"cx": 80.0})):
+    for key, changes in (("BADCAM", {"fy": None}), ("SMALLCAM", {"width": 32, "cx": 15.5}), ("OUTSIDE", {"cx": 80.0}),
+                         ("FISHEYE", {"camera_model": "OPENCV_FISHEYE", "k1": 0.1})):
         doc = {"fx": 70.0, "fy": 72.0, "cx": 30.5, "cy": 24.0, "width": 64, "height": 48, **changes}
         doc = {k: v for k, v in doc.items() if v is not None}
         (tmp_path / f"{key}.json").write_text(json.dumps(doc))
@@ -159,25 +162,33 @@ def test_missing_camera_key_from_the_command_line_is_one_line(model_path, same_s
     assert not (tmp_path / "p.json").exists()
 
 
-def readme_python_example() -> str:
-    """The README's "From Python" code block, as written."""
-    from pathlib import Path
+def test_the_readme_python_example_runs_as_written(tmp_path, monkeypatch, capsys):
+    """The README's example on a toy project: a detector confident enough to answer, test_refine's
+    block as the NerfTree, and the block's render at a known pose as the scenes image."""
+    from test_refine import TRUTH, picture
+    from test_refine_benchmark import toy_nerf
 
-    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    section = text[text.index("## From Python"):]
-    return section[section.index("```python\n") + len("```python\n"):section.index("\n```")]
+    from drwlc.geometry.pose6d import project
+    from drwlc.geometry.viewpoint import angle_error
 
-
-def test_the_readme_python_example_runs_as_written(model_path, tmp_path, monkeypatch, capsys):
-    import shutil
-
-    (tmp_path / "data" / "check").mkdir(parents=True)
-    shutil.copyfile(model_path, tmp_path / "data" / "check" / "model.pt")
-    write_png(tmp_path / "data/test/scenes/images/00000.png",
-              np.random.default_rng(1).integers(0, 255, (48, 64, 3), dtype=np.uint8))
+    model = {**TINY_MODEL, "input_size": 64}
+    write_learn_checkpoint(tmp_path / "data/check/model.pt", model, step=1, confident=True,
+                           meta={"fov_deg": 40.0, "render_size": 64})  # the toy picture's camera
+    image, _ = picture(toy_nerf(tmp_path / "data" / "nerf"))
+    write_png(tmp_path / "data/test/scenes/images/00000.png", image)
     monkeypatch.chdir(tmp_path)
-    exec(compile(readme_python_example(), "README.md", "exec"), {})
-    capsys.readouterr()
+    namespace = {}
+    exec(compile(section_block("README.md", "From Python"), "README.md", "exec"), namespace)
+    printed = capsys.readouterr().out
+    assert printed.startswith("box ") and "theta" in printed
+    det, R, t = namespace["det"], namespace["R"], namespace["t"]
+    assert det.score > 0.5 and np.allclose(R @ R.T, np.eye(3), atol=1e-9)
+    x, y, w, h = namespace["x"], namespace["y"], namespace["w"], namespace["h"]
+    assert np.allclose(project(t, Intrinsics.from_fov(64, 40.0)), [x + w / 2, y + h / 2])  # the box's centre
+    best = namespace["best"]  # refined from an untrained detector's pose to the toy's true one
+    theta, phi, gamma = best.viewpoint
+    assert best.refined and angle_error(theta, TRUTH["theta"]) < 2.0 and abs(phi - TRUTH["phi"]) < 2.0
+    assert gamma == pytest.approx(TRUTH["gamma"], rel=0.03)
 
 
 def test_the_detector_gives_boxes_viewpoints_and_poses_in_the_images_camera(model_path, tmp_path):
@@ -197,3 +208,32 @@ def test_the_detector_gives_boxes_viewpoints_and_poses_in_the_images_camera(mode
         Detector(model_path, fov_deg=50.0, camera=intr)
     with pytest.raises(InputError, match="model checkpoint not found"):
         Detector(tmp_path / "missing.pt")
+
+
+def test_a_camera_with_distortion_is_undistorted_before_detection(model_path, same_size, tmp_path):
+    from drwlc import Detector
+    from drwlc.core.io import read_rgb
+    from drwlc.formats.camera_file import read_frame_camera
+    from drwlc.geometry.intrinsics import remap_to_camera
+
+    cam = _camera(tmp_path, k1=0.35, k2=0.1, p1=0.002)
+    lens = read_frame_camera(cam)
+    image = read_rgb(sorted(same_size.iterdir())[0])
+    detector = Detector(model_path, camera=cam, score_threshold=0.0, top_k=2)
+    seen = detector.undistort(image)
+    # The capture importer's resampling into the pinhole camera of the same fx, fy, cx, cy.
+    want = remap_to_camera(image.astype(np.float32), lens, lens.intrinsics, border=255.0)
+    assert np.array_equal(seen, np.clip(np.round(want), 0, 255).astype(np.uint8))
+    assert (seen[0, 0] == 255).all() and not np.array_equal(seen, image)  # past a pincushion lens's view: white
+    pinhole = Detector(model_path, camera=lens.intrinsics, score_threshold=0.0, top_k=2)
+    found = detector.detect(image)
+    assert [d.result for d in found] == [{**r, "undistorted": True} for r in pinhole.results(seen)]
+    raw = pinhole.detect(image)  # the distortion is not ignored: the raw image gives other answers
+    assert any(not np.allclose(a.box, b.box) or a.theta != b.theta for a, b in zip(found, raw))
+
+    out = tmp_path / "pred.json"
+    assert cli.main(["detect", str(same_size), "--model", str(model_path), "--out", str(out), "--camera", str(cam),
+                     "--score-threshold", "0", "--overlay", str(tmp_path / "overlay")]) == 0
+    results = json.loads(out.read_text())
+    assert len(results) == 2 and all(r["undistorted"] for r in results)
+    assert results[0]["bbox"] == found[0].box
