@@ -4,13 +4,18 @@ Orientation: a capture in any world (rotated, moved, scaled) is put in the rig f
 cameras alone, so a capture rotated and scaled at random imports to the same rig as the upright
 one. Structure from motion: the refusals (too few photos, photos of two sizes, two
 disconnected groups, nothing that matches) are one line naming the folder, and nothing is
-written. The whole photos path through `dvc repro` is tests/test_folder_capture_pipeline.py's.
+written; the capture stage run as dvc runs it exits 2 with that one line on the bad inputs that
+need no structure from motion. The whole photos path through `dvc repro` is
+tests/test_folder_capture_pipeline.py's.
 """
 
 from __future__ import annotations
 
 import json
+import re
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +33,8 @@ from drwlc.formats.transforms_json import rig_geometry
 from drwlc.geometry.pose6d import so3_exp
 from drwlc.geometry.viewpoint import c2w_to_viewpoint, look_at_c2w
 from drwlc.watch.strategies import watch_viewpoints
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _hand_held(n: int, rng, distance=(1.3, 1.3)) -> tuple[np.ndarray, np.ndarray]:
@@ -183,4 +190,53 @@ def test_two_disconnected_groups_of_photos_are_refused(tmp_path):
     with pytest.raises(InputError, match=r"in: the photos register in 2 disconnected groups \(\d+ and \d+ photos, "
                                          r"e.g. [ab]_IMG_\d+.png, [ab]_IMG_\d+.png\).* overlaps its neighbours"):
         _stage(tmp_path, tmp_path / "in", sfm={"min_registered": 10})
+    _nothing_written(tmp_path)
+
+
+def _five_photos(folder: Path) -> dict:
+    _photos(folder, 5, size=(64, 48))
+    return {"source": "photos"}
+
+
+def _two_sizes(folder: Path) -> dict:
+    _photos(folder, 22, size=(64, 48))
+    write_png(folder / "images" / "IMG_0003.png", np.zeros((60, 80, 3), np.uint8))
+    return {"source": "photos"}
+
+
+def _scale_not_positive(folder: Path) -> dict:
+    make_demo_capture(folder, count=12, width=48, height=36)
+    return {"source": "folder", "scale": -1.5}
+
+
+def _cameras_on_a_line(folder: Path) -> dict:
+    make_demo_capture(folder, count=12, width=48, height=36)
+    doc = json.loads((folder / "transforms.json").read_text())
+    for frame, x in zip(doc["frames"], np.linspace(-1, 1, 12)):
+        frame["transform_matrix"] = look_at_c2w([x, -2.0, 0.5], [0.0, 0.0, 0.0]).tolist()
+    (folder / "transforms.json").write_text(json.dumps(doc))
+    return {"source": "folder", "heldout_share": 0}  # 12 frames: none to hold out
+
+
+@pytest.mark.parametrize("make, message", [
+    (_five_photos, r"^in/images: 5 photos; structure from motion needs at least 20 .* take 40 to 80 photos"),
+    (_two_sizes, r"^in/images: photos of 2 sizes .* one camera at one size"),
+    (_scale_not_positive, r"^params.yaml: capture.scale=-1.5 must be a positive number"),
+    (_cameras_on_a_line, r"^in/transforms.json: the cameras all lie on one line .* walk around the object"),
+], ids=["five photos", "two sizes", "scale not positive", "cameras on one line"])
+def test_the_capture_stage_refuses_bad_input_in_one_line_exit_2_nothing_written(tmp_path, make, message):
+    # The stage as dvc runs it: the message is one line on stderr naming the file, the exit status 2,
+    # and no output (the rig folder keeps what an earlier run wrote). Two disconnected groups and
+    # photos that match nothing take structure from motion: their InputError is tested above.
+    params = make(tmp_path / "in")
+    doc = {"capture": {"folder": "in", "size": 32, **params}}
+    (tmp_path / "params.yaml").write_text(json.dumps(doc))  # JSON is YAML
+    (tmp_path / "rig").mkdir()
+    (tmp_path / "rig" / "keep.txt").write_text("earlier output")
+    proc = subprocess.run([sys.executable, str(ROOT / "stages" / "capture.py"), "--rig", "rig", "--rig-gt", "rig_gt",
+                           "--heldout", "heldout", "--sheet", "sheet.png", "--sfm", "sfm", "--report", "reports",
+                           "--no-progress"], cwd=tmp_path, capture_output=True, text=True)
+    lines = [ln for ln in proc.stderr.splitlines() if "pybullet build time" not in ln]
+    assert proc.returncode == 2, proc.stderr
+    assert len(lines) == 1 and re.search(message, lines[0]), proc.stderr
     _nothing_written(tmp_path)
