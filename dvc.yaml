@@ -25,6 +25,7 @@ stages:
       - drwlc/capture/stage.py
       - drwlc/core
       - drwlc/formats/__init__.py
+      - drwlc/formats/camera_file.py
       - drwlc/formats/coco.py
       - drwlc/formats/ply.py
       - drwlc/formats/transforms_json.py
@@ -97,6 +98,7 @@ stages:
       - drwlc/capture/config.py
       - drwlc/core
       - drwlc/formats/__init__.py
+      - drwlc/formats/camera_file.py
       - drwlc/formats/transforms_json.py
       - drwlc/geometry/__init__.py
       - drwlc/geometry/intrinsics.py
@@ -138,6 +140,7 @@ stages:
       - drwlc/core
       - drwlc/formats/__init__.py
       - drwlc/formats/bop.py
+      - drwlc/formats/camera_file.py
       - drwlc/formats/coco.py
       - drwlc/formats/ply.py
       - drwlc/formats/transforms_json.py
@@ -195,6 +198,7 @@ stages:
       - drwlc/core/io.py
       - drwlc/core/stage.py
       - drwlc/formats/__init__.py
+      - drwlc/formats/camera_file.py
       - drwlc/formats/transforms_json.py
       - drwlc/geometry/__init__.py
       - drwlc/geometry/intrinsics.py
@@ -273,6 +277,7 @@ stages:
       - drwlc/core/io.py
       - drwlc/core/stage.py
       - drwlc/formats/__init__.py
+      - drwlc/formats/camera_file.py
       - drwlc/formats/transforms_json.py
       - drwlc/geometry/__init__.py
       - drwlc/geometry/intrinsics.py

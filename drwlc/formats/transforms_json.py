@@ -22,7 +22,8 @@ import numpy as np
 
 from drwlc.core.errors import InputError
 from drwlc.core.io import atomic_write_text, read_json
-from drwlc.geometry.intrinsics import DISTORTION_KEYS, FrameCamera, Intrinsics
+from drwlc.formats.camera_file import read_distortion
+from drwlc.geometry.intrinsics import FrameCamera, Intrinsics
 from drwlc.geometry.pose6d import check_rotation
 from drwlc.geometry.viewpoint import c2w_to_viewpoint
 
@@ -87,7 +88,7 @@ def read_transforms(path: str | os.PathLike, check_images: bool = True) -> Trans
 def read_capture_transforms(path: str | os.PathLike) -> tuple[dict, list[Frame]]:
     """A user's transforms.json (nerfstudio / instant-ngp): the parsed document and its
     frames, checked as `read_transforms` checks them, with no demand on the intrinsics'
-    fields (`drwlc.camera.frame_intrinsics` reads those, globally or per frame)."""
+    fields (`frame_camera` reads those, globally or per frame)."""
     path = Path(path)
     doc = read_json(path, "transforms.json")
     if not isinstance(doc, dict):
@@ -144,9 +145,6 @@ def _resolve_image(root: Path, file_path: str, where: str) -> str:
         if (root / c).is_file():
             return c
     raise InputError(f"{where}: image {root / file_path} not found")
-UNSUPPORTED_MODELS = ("OPENCV_FISHEYE", "EQUIRECTANGULAR", "FISHEYE", "FOV")
-
-
 def frame_camera(doc: dict, frame: dict, width: int, height: int, where: str) -> FrameCamera:
     """The camera of one frame of a nerfstudio / instant-ngp transforms.json (`doc`, the frame's
     entry `frame`) whose image is `width` x `height`; see the module docstring for the keys.
@@ -158,13 +156,7 @@ def frame_camera(doc: dict, frame: dict, width: int, height: int, where: str) ->
     def value(key):
         return frame.get(key, doc.get(key))
 
-    model = value("camera_model")
-    if isinstance(model, str) and model.upper() in UNSUPPORTED_MODELS:
-        raise InputError(f"{where}: camera_model {model} is not supported (pinhole, optionally with OpenCV "
-                         f"distortion {', '.join(DISTORTION_KEYS)})")
-    if value("k4"):
-        raise InputError(f"{where}: k4 (fisheye distortion) is not supported "
-                         f"(OpenCV {', '.join(DISTORTION_KEYS)} only)")
+    distortion = read_distortion(value, where)  # the lens model first: a fisheye is refused before its numbers
     w, h = value("w"), value("h")
     for name, v in (("w", w), ("h", h)):
         if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 1):
@@ -185,8 +177,7 @@ def frame_camera(doc: dict, frame: dict, width: int, height: int, where: str) ->
                              f"{width}x{height} (another shape)")
         intr = intr.scaled(width / intr.width, height / intr.height)
         intr = Intrinsics(width, height, intr.fx, intr.fy, intr.cx, intr.cy)
-    distortion = tuple(float(_number(value(k) or 0.0, k, where)) for k in DISTORTION_KEYS)
-    return FrameCamera(intr, distortion if any(distortion) else None)
+    return FrameCamera(intr, distortion)
 
 
 def _focals_from_angles(ax, ay, w: float, h: float, where: str) -> tuple[float | None, float | None]:
