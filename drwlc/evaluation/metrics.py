@@ -80,9 +80,11 @@ def cocoeval_ground_truth(labels: dict) -> dict:
     return gt
 
 
-def accumulated_cocoeval(labels: dict, results: list[dict]):
+def accumulated_cocoeval(labels: dict, results: list[dict], area_ranges: dict | None = None,
+                         iou: float | None = None):
     """pycocotools' COCOeval of the results against the labels, evaluated and accumulated
-    (box IoU, all areas), its console output kept quiet."""
+    (box IoU; COCO's areas and IoU thresholds unless `area_ranges` (name: (lo, hi) px^2) or one
+    `iou` are given), its console output kept quiet."""
     from pycocotools.coco import COCO
     from pycocotools.cocoeval import COCOeval
 
@@ -92,6 +94,11 @@ def accumulated_cocoeval(labels: dict, results: list[dict]):
         gt.createIndex()
         dt = gt.loadRes([{k: r[k] for k in ("image_id", "category_id", "bbox", "score")} for r in results])
         ev = COCOeval(gt, dt, iouType="bbox")
+        if area_ranges is not None:
+            ev.params.areaRng = [list(r) for r in area_ranges.values()]
+            ev.params.areaRngLbl = list(area_ranges)
+        if iou is not None:
+            ev.params.iouThrs = np.array([iou])
         ev.evaluate()
         ev.accumulate()
     return ev
@@ -108,20 +115,7 @@ def ap50_by_size(labels: dict, results: list[dict]) -> dict:
         return {**{f"ap50_{name}": None for name in SIZE_RANGES}, **out}
     if not results:
         return {**{f"ap50_{name}": (0.0 if counts[name] else None) for name in SIZE_RANGES}, **out}
-    from pycocotools.coco import COCO
-    from pycocotools.cocoeval import COCOeval
-
-    with contextlib.redirect_stdout(io.StringIO()):
-        gt = COCO()
-        gt.dataset = cocoeval_ground_truth(labels)
-        gt.createIndex()
-        dt = gt.loadRes([{k: r[k] for k in ("image_id", "category_id", "bbox", "score")} for r in results])
-        ev = COCOeval(gt, dt, iouType="bbox")
-        ev.params.areaRng = [list(r) for r in SIZE_RANGES.values()]
-        ev.params.areaRngLbl = list(SIZE_RANGES)
-        ev.params.iouThrs = np.array([MATCH_IOU])
-        ev.evaluate()
-        ev.accumulate()
+    ev = accumulated_cocoeval(labels, results, SIZE_RANGES, MATCH_IOU)
     for a, name in enumerate(SIZE_RANGES):
         p = ev.eval["precision"][0, :, :, a, -1]  # (recall, category) at 100 detections an image
         p = p[p > -1]
