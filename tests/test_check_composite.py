@@ -64,10 +64,13 @@ def test_compose_boxes_match_the_visible_pasted_pixels_exactly():
 def test_compose_drops_objects_hidden_by_later_ones():
     class FixedRng:
         def uniform(self, a, b):
-            return 1.0
+            return 0.0  # sizes are log-uniform: exp(0), scale 1
 
         def integers(self, a, b):
             return 10
+
+        def random(self):
+            return 1.0  # no chance taken: no empty composite, no other aspect
 
     cut = Cutout(rgb=np.full((8, 8, 3), 100, np.uint8), mask=np.ones((8, 8), bool))
     placed = []
