@@ -605,9 +605,102 @@ stages:
         cache: false
         x: step
 
+  crop_pose:
+    cmd: >-
+      python stages/crop_pose.py --nerf data/nerf --watch data/watch --backgrounds data/backgrounds --out data/crop_pose --reports reports
+    deps:
+      - stages/crop_pose.py
+      - drwlc/__init__.py
+      - drwlc/capture/__init__.py
+      - drwlc/capture/config.py
+      - drwlc/check/__init__.py
+      - drwlc/check/backgrounds.py
+      - drwlc/check/composite.py
+      - drwlc/check/config.py
+      - drwlc/core
+      - drwlc/croppose
+      - drwlc/detr/__init__.py
+      - drwlc/detr/backbone.py
+      - drwlc/geometry/__init__.py
+      - drwlc/geometry/boxes.py
+      - drwlc/geometry/intrinsics.py
+      - drwlc/geometry/pose6d.py
+      - drwlc/geometry/symmetry.py
+      - drwlc/geometry/viewpoint.py
+      - drwlc/labels/__init__.py
+      - drwlc/labels/morphology.py
+      - drwlc/nerf/__init__.py
+      - drwlc/nerf/_march_kernels.py
+      - drwlc/nerf/artifact.py
+      - drwlc/nerf/field.py
+      - drwlc/nerf/march.py
+      - drwlc/nerf/numba_cache.py
+      - drwlc/nerf/occupancy.py
+      - drwlc/nerf/rays.py
+      - drwlc/nerf/render.py
+      - drwlc/nerf/sampling.py
+      - drwlc/nerf/sh.py
+      - drwlc/nerf/tree.py
+      - drwlc/sim/__init__.py
+      - drwlc/sim/effects.py
+      - drwlc/sim/simulator.py
+      - drwlc/sim/textures.py
+      - drwlc/training/__init__.py
+      - drwlc/training/checkpoint.py
+      - drwlc/training/dist.py
+      - drwlc/training/log.py
+      - drwlc/training/schedule.py
+      - drwlc/watch/__init__.py
+      - drwlc/watch/folder.py
+      - data/nerf
+      - data/watch/watch.json
+      - data/backgrounds
+    params:
+      - crop_pose.seed
+      - crop_pose.threads
+      - crop_pose.size
+      - crop_pose.margin
+      - crop_pose.channels
+      - crop_pose.views
+      - crop_pose.render_batch
+      - crop_pose.gamma_range
+      - crop_pose.roll_deg
+      - crop_pose.fov_range
+      - crop_pose.box_shift
+      - crop_pose.box_scale
+      - crop_pose.procedural
+      - crop_pose.occluder
+      - crop_pose.light
+      - crop_pose.noise
+      - crop_pose.steps
+      - crop_pose.batch_size
+      - crop_pose.lr
+      - crop_pose.lr_min_ratio
+      - crop_pose.warmup_steps
+      - crop_pose.weight_decay
+      - crop_pose.w_mask
+      - crop_pose.w_coords
+      - crop_pose.heldout
+      - crop_pose.log_every
+      - crop_pose.min_confidence
+      - crop_pose.ransac_px
+      - crop_pose.ransac_iterations
+      - crop_pose.min_points
+      - capture.symmetry
+    outs:
+    - data/crop_pose
+    - reports/crop_pose/metrics.json:
+        cache: false
+    - reports/crop_pose/predictions.png:
+        cache: false
+    plots:
+    - reports/crop_pose/train/plots/metrics:
+        cache: false
+        x: step
+
   evaluate:
     cmd: >-
-      python stages/evaluate.py --models learn=data/learn/model.pt,check=data/check/model.pt --nerf data/nerf --watch data/watch --test data/test --extra data/extra_sets --reports reports
+      python stages/evaluate.py --models learn=data/learn/model.pt,check=data/check/model.pt --nerf data/nerf --watch data/watch --test data/test --extra data/extra_sets --reports reports --crop-pose data/crop_pose/model.pt
     deps:
       - stages/evaluate.py
       - drwlc/__init__.py
@@ -618,6 +711,11 @@ stages:
       - drwlc/core/errors.py
       - drwlc/core/io.py
       - drwlc/core/stage.py
+      - drwlc/croppose/__init__.py
+      - drwlc/croppose/config.py
+      - drwlc/croppose/model.py
+      - drwlc/croppose/pnp.py
+      - drwlc/croppose/views.py
       - drwlc/detr/__init__.py
       - drwlc/detr/augment.py
       - drwlc/detr/backbone.py
@@ -685,6 +783,7 @@ stages:
       - data/watch/watch.json
       - data/test
       - data/extra_sets
+      - data/crop_pose
     params:
       - evaluate.paper_count
       - evaluate.paper_seed
@@ -728,6 +827,7 @@ stages:
       - refine.template_box_scales
       - refine.template_box_shift
       - refine.template_box_start
+      - refine.crop_start
       - refine.w_colour
       - refine.w_gradient
       - refine.roll_prior

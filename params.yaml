@@ -278,6 +278,40 @@ check:
     shapes: 0.0              # chance of 1-4 procedural shapes as negatives [0, 1]
     min_background_px: 16    # a background photo's short side at least this, px [1, 4096]
 
+crop_pose:
+  # The crop pose model (drwlc.croppose): CoordNet from a detection's crop to the visible mask and dense
+  # object coordinates, trained on NerfTree renders; PnP-RANSAC on its output gives R, t with roll.
+  seed: 0
+  threads: 2                 # torch threads while training
+  size: 64                   # the crop's side, px (the output grid is half); a multiple of 2^len(channels)
+  margin: 0.15               # the crop: the box's larger side grown by this share on each side
+  channels: [16, 32, 64, 128]  # CoordNet's widths, a resolution halving each
+  views: 4000                # NerfTree crops rendered for training
+  render_batch: 200          # crops a renderer call
+  gamma_range: [0.7, 3.0]    # camera distance, share of the rig radius (log-uniform)
+  roll_deg: 45.0             # camera roll in +- this, degrees
+  fov_range: [40.0, 75.0]    # the image's horizontal field of view, degrees
+  box_shift: 0.05            # box centre error, share of its side (normal sigma)
+  box_scale: 0.08            # box side error (log-normal sigma)
+  procedural: 0.2            # chance a crop's background is a procedural texture (else a backgrounds photo)
+  occluder: 0.4              # chance of an occluder over the object
+  light: 0.3                 # the object's colour jitter strength [0, 1]
+  noise: 0.03                # camera noise std in [0, noise] of full scale
+  steps: 1500
+  batch_size: 32
+  lr: 0.002
+  lr_min_ratio: 0.05
+  warmup_steps: 50
+  weight_decay: 0.0001
+  w_mask: 1.0                # loss weight of the visible mask (BCE)
+  w_coords: 3.0              # loss weight of the object coordinates (L1, least over the symmetry's turns)
+  heldout: 200               # synthetic held-out crops the stage's metrics are measured on
+  log_every: 25
+  min_confidence: 0.5        # PnP on the cells whose visible probability exceeds this
+  ransac_px: 1.5             # RANSAC inlier threshold, output cells
+  ransac_iterations: 150
+  min_points: 12             # fewer confident cells: no crop pose
+
 evaluate:
   paper_count: 300           # NerfTree views of the paper protocol (the paper: 1800 and 5400)
   paper_seed: 5000
@@ -326,6 +360,7 @@ refine:
   template_box_scales: [0.87, 1.0, 1.15]  # the match also about the box scaled by each [0.5, 2]
   template_box_shift: 0.1    # ... and shifted by this share of its larger side each way [0, 0.5]
   template_box_start: true   # a template start placed on the box it matched best
+  crop_start: first          # the crop pose model's PnP pose as a start: first (the detection's role), extra or none
   w_colour: 1.0              # weight of the colour term (per-channel gain and offset fitted each step)
   w_gradient: 1.0            # weight of the image-gradient term (edges, texture)
   roll_prior: 0.1            # weight of the prior that the view is not rolled, per rad^2

@@ -2,7 +2,8 @@
 `--test` and your own test images under `--extra` (with the object's declared symmetry,
 capture.symmetry, also the errors modulo it).
 
-`--models` names each model and its checkpoint: learn=data/learn/model.pt,check=data/check/model.pt.
+`--models` names each model and its checkpoint: learn=data/learn/model.pt,check=data/check/model.pt;
+`--crop-pose` the crop_pose stage's model (refinement's PnP start and the `crop` row).
 """
 
 from drwlc.capture.config import CaptureConfig
@@ -15,7 +16,8 @@ from drwlc.refine.config import RefineConfig
 
 
 def main(argv=None) -> None:
-    args = stage_arguments(__doc__, "models", "nerf", "watch", "test", "extra", "reports", argv=argv)
+    args = stage_arguments(__doc__, "models", "nerf", "watch", "test", "extra", "reports", "crop_pose",
+                           argv=argv)
     try:
         models = dict(item.split("=", 1) for item in args.models.split(","))
     except ValueError:
@@ -23,7 +25,8 @@ def main(argv=None) -> None:
     run_evaluate(load_config(args.params, "evaluate", EvaluateConfig),
                  load_config(args.params, "label_boxes", LabelBoxesConfig),
                  load_config(args.params, "refine", RefineConfig), models, args.nerf, args.watch, args.test,
-                 args.reports, symmetry=load_config(args.params, "capture", CaptureConfig).symmetry, extra=args.extra)
+                 args.reports, symmetry=load_config(args.params, "capture", CaptureConfig).symmetry, extra=args.extra,
+                 crop_pose=args.crop_pose)
 
 
 if __name__ == "__main__":

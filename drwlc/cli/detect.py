@@ -100,7 +100,8 @@ def detect(args) -> int:
 
     _check_detect_options(args)
     detector = Detector(args.model, onnx=args.onnx, camera=args.camera, fov_deg=args.fov_deg, nerf=args.nerf,
-                        refine=args.refine, score_threshold=args.score_threshold, top_k=args.top_k)
+                        refine=args.refine, score_threshold=args.score_threshold, top_k=args.top_k,
+                        crop_pose=args.crop_pose)
     if args.bop is not None and not detector.knows_camera:
         raise InputError("--bop: the model does not know its training camera; give --camera or --fov-deg")
     files = collect_images(args.inputs)

@@ -116,13 +116,16 @@ class Detector:
     The camera of an image is `camera` (a camera file, `drwlc.formats.camera_file`, an
     `Intrinsics` or a `FrameCamera` with distortion; it must fit the image), a horizontal field of
     view `fov_deg`, or else the model's training camera across the image's longer side. `nerf`
-    (the nerf_fit folder) is needed for `refine` and for `inset`. `detection` says how an image of
-    any size is searched (the whole image and finer tiles, `drwlc.detr.multiscale`)."""
+    (the nerf_fit folder) is needed for `refine` and for `inset`; `crop_pose` (the crop_pose
+    stage's model.pt) adds each detection's PnP pose (``crop_R``, ``crop_t``), or with `refine`
+    starts from it. `detection` says how an image of any size is searched (the whole image and
+    finer tiles, `drwlc.detr.multiscale`)."""
 
     def __init__(self, model: str | os.PathLike | None = None, *, onnx: str | os.PathLike | None = None,
                  camera: str | os.PathLike | Intrinsics | None = None, fov_deg: float | None = None,
                  nerf: str | os.PathLike | None = None, refine: bool = False, score_threshold: float = 0.5,
-                 top_k: int = DEFAULT_TOP_K, detection: MultiScaleConfig = MultiScaleConfig()):
+                 top_k: int = DEFAULT_TOP_K, detection: MultiScaleConfig = MultiScaleConfig(),
+                 crop_pose: str | os.PathLike | None = None):
         if camera is not None and fov_deg is not None:
             raise InputError("Detector: camera and fov_deg both give the camera: use one")
         if refine and nerf is None:
@@ -137,7 +140,11 @@ class Detector:
         self.fov_deg = fov_deg
         self.model = load_model(model, onnx)
         self.score_threshold, self.top_k, self.detection = score_threshold, top_k, detection
-        self.renderer = self.refiner = None
+        self.renderer = self.refiner = self.crop_pose = None
+        if crop_pose is not None:
+            from drwlc.croppose.pnp import CropPoseEstimator
+
+            self.crop_pose = CropPoseEstimator.load(crop_pose)
         if nerf is not None:
             from drwlc.nerf import load_renderer
 
@@ -146,7 +153,7 @@ class Detector:
             from drwlc.refine import RefineConfig, Refiner, check_nerf
 
             check_nerf(self.model, nerf)
-            self.refiner = Refiner(self.renderer, RefineConfig())
+            self.refiner = Refiner(self.renderer, RefineConfig(), self.crop_pose)
 
     @property
     def knows_camera(self) -> bool:
@@ -203,6 +210,11 @@ class Detector:
             if intr is None:
                 raise InputError("refine: the model does not know its training camera; give a camera or fov_deg")
             dets = self.refiner.refine_image_results(rgb, dets, intr) + dets[1:]
+        elif self.crop_pose is not None and intr is not None:
+            for d in dets:
+                found = self.crop_pose.pose(rgb, d["bbox"], intr)
+                if found is not None:
+                    d.update(crop_R=found.r.reshape(-1).tolist(), crop_t=found.t.tolist(), crop_inliers=found.inliers)
         return dets[:self.top_k]
 
     def detect(self, image: str | os.PathLike | np.ndarray) -> list[Detection]:

@@ -38,6 +38,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--overlay", default=None, metavar="DIR", help="write the images with boxes and poses drawn")
     d.add_argument("--nerf", default=None, metavar="DIR", help="nerf_fit output (data/nerf): render inset")
     d.add_argument("--refine", action="store_true", help="refine the best detection through --nerf")
+    d.add_argument("--crop-pose", default=None, metavar="PT",
+                   help="crop pose model (data/crop_pose/model.pt): PnP pose")
     d.add_argument("--fov-deg", type=float, default=None, metavar="DEG",
                    help="horizontal field of view of the images' camera")
     d.add_argument("--camera", default=None, metavar="JSON", help="the images' intrinsics (OpenCV or NeRF keys)")

@@ -140,3 +140,27 @@ def refined_results(refiner, model, eval_set: EvalSet, cfg: EvaluateConfig,
     stats = {"refine_ms_per_detection": 1000.0 * float(np.mean(seconds)) if seconds else None,
              "refined_share": float(np.mean(kept)) if kept else None, "n_refined_images": len(subset.images)}
     return subset, results, stats
+
+
+def crop_results(eval_set: EvalSet, refined: list[dict], fov_deg: float) -> list[dict]:
+    """The refined results with the crop pose model's pose before refinement (``crop_R``,
+    ``crop_t``) as their pose, viewpoint included; where PnP found none, the detection's
+    (``refine_scores``' unrefined start) as refinement would have started from it."""
+    from drwlc.geometry.pose6d import Rt_to_pose
+
+    cams = dict(zip((int(im["id"]) for im in eval_set.labels["images"]), set_intrinsics(eval_set, fov_deg)))
+    out = []
+    for res in refined:
+        if "crop_R" in res:
+            r, t = np.reshape(res["crop_R"], (3, 3)), np.asarray(res["crop_t"], dtype=np.float64)
+        else:
+            start = res.get("refine_scores", {}).get("start")
+            if start is None:
+                out.append(res)
+                continue
+            r, t = np.reshape(start["R"], (3, 3)), np.asarray(start["t"], dtype=np.float64)
+        pose = Rt_to_pose(r, t, cams[int(res["image_id"])])
+        out.append({**res, "bbox": res.get("detector_bbox", res["bbox"]), "R": r.reshape(-1).tolist(),
+                    "t": t.tolist(), "theta": float(pose["theta"]), "phi": float(pose["phi"]),
+                    "gamma": float(pose["gamma"]), "roll": float(pose["roll"])})
+    return out

@@ -11,6 +11,7 @@ from drwlc.evaluation.config import EvaluateConfig
 from drwlc.evaluation.figures import error_curves, pr_figure, refine_figure, scenes_figure
 from drwlc.evaluation.metrics import topk_recall
 from drwlc.evaluation.scoring import (
+    crop_results,
     evaluate_model,
     load_object_model,
     pose_error_rows,
@@ -35,12 +36,14 @@ from drwlc.geometry.symmetry import symmetry_period
 
 
 def run_evaluate(cfg: EvaluateConfig, label_cfg, refine_cfg, models: dict, nerf, watch, test, reports,
-                 symmetry=None, extra=None) -> dict:
+                 symmetry=None, extra=None, crop_pose=None) -> dict:
     """The evaluate stage: each model of `models` ({name: checkpoint}) on each set, and
     `refined`, the model `cfg.refine_model` with render-and-compare refinement (`refine_cfg`,
     a `drwlc.refine.RefineConfig`); writes `reports`/evaluate/ (metrics.json, plot tables,
     figures) and `reports`/tables.md; returns the metrics {model: {set: {metric}}}. A declared
-    `symmetry` (``capture.symmetry``) adds the errors modulo it."""
+    `symmetry` (``capture.symmetry``) adds the errors modulo it. `crop_pose` (the crop_pose
+    stage's model.pt) gives refinement its PnP start and the metrics a `crop` row: that pose
+    before refinement, on the refined detections."""
     import torch
 
     from drwlc.detr.inference import load_model
@@ -77,9 +80,19 @@ def run_evaluate(cfg: EvaluateConfig, label_cfg, refine_cfg, models: dict, nerf,
     if cfg.refine_model is not None:
         from drwlc.refine import Refiner
 
-        refiner = Refiner(renderer, refine_cfg)
+        estimator = None
+        if crop_pose is not None:
+            from drwlc.croppose.pnp import CropPoseEstimator
+
+            estimator = CropPoseEstimator.load(crop_pose)
+        refiner = Refiner(renderer, refine_cfg, estimator)
         for es in eval_sets:
             subset, results, stats = refined_results(refiner, loaded[cfg.refine_model], es, cfg, meta["fov_deg"])
+            if estimator is not None:
+                crop = crop_results(subset, results, meta["fov_deg"])
+                metrics.setdefault("crop", {})[es.name] = scored(subset, crop, loaded[cfg.refine_model], obj,
+                                                                 meta["fov_deg"], symmetry)
+                rows += pose_error_rows("crop", subset, crop, symmetry)
             m = {**scored(subset, results, loaded[cfg.refine_model], obj, meta["fov_deg"], symmetry), **stats}
             if refine_cfg.template_starts:
                 m.update(topk_recall(subset.labels, results, symmetry, key="template_hypotheses", prefix="template_"))

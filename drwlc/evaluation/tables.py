@@ -50,7 +50,7 @@ def histogram_table(rows: list[dict], key: str, limit: float, bins: int) -> list
 
 # The paper's stage each of our models stands beside: `refined` is the check model with
 # render-and-compare refinement, which the paper does not have, so it faces the paper's Checking.
-PAPER_STAGE = {"learn": "learn", "check": "check", "refined": "check"}
+PAPER_STAGE = {"learn": "learn", "check": "check", "crop": "check", "refined": "check"}
 SET_NOTES = ("Sets: `paper` = NerfTree renders at random viewpoints boxed by label_boxes (the paper's "
              "protocol, labels from the NeRF); the others = exact ground truth (data/test): `clean`, "
              "`scenes` and `shadows` from the true object (the last two share their generator with "

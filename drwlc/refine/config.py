@@ -48,6 +48,10 @@ class RefineConfig:
     template_box_scales: list = knob([0.87, 1.0, 1.15], items=(0.5, 2.0))
     template_box_shift: float = knob(0.1, 0.0, 0.5)
     template_box_start: bool = knob(True)  # a template start placed on the box it matched best (else the detection's)
+    # The crop pose model's PnP pose (the crop_pose stage; drwlc.croppose) as a start: first (in the
+    # detection's role: its full first level, the others' switch margin to beat), extra (one more
+    # start) or none.
+    crop_start: str = knob("first", choices=("first", "extra", "none"))
     # Loss weights: colour (per-channel affine gain and offset fitted each step) and image
     # gradients (unchanged by the offset: edges and texture).
     w_colour: float = knob(1.0, 0.0, 1e6)

@@ -63,6 +63,7 @@ class Refined:
     scores: dict | None = None  # every score kind's at the start and the end: {"start": {...}, "end": {...}}
     templates: list | None = None  # the template match's viewpoints [{theta, phi, match}], best first
     box: list | None = None  # [x, y, w, h] of the refined pose's silhouette (`refit_box`), else None
+    crop: object | None = None  # the crop pose model's pose (`drwlc.croppose.pnp.CropPose`), before refinement
 
     def as_result(self) -> dict:
         """The fields a COCO result gains (R row-major, t in scene units; the box with `refit_box`,
@@ -73,7 +74,9 @@ class Refined:
                 "refined": bool(self.refined), "refine_score": float(self.score),
                 "refine_start_score": float(self.start_score), "refine_start": self.start,
                 "refine_seconds": float(self.seconds), **({"refine_scores": self.scores} if self.scores else {}),
-                **({"template_hypotheses": self.templates} if self.templates else {})}
+                **({"template_hypotheses": self.templates} if self.templates else {}),
+                **({"crop_R": self.crop.r.reshape(-1).tolist(), "crop_t": self.crop.t.tolist(),
+                    "crop_inliers": self.crop.inliers} if self.crop is not None else {})}
 
 
 def detection_pose(det: dict, intr: Intrinsics, box=None) -> tuple[np.ndarray, np.ndarray]:
@@ -127,8 +130,10 @@ def starts(det: dict, others: list[dict], intr: Intrinsics, cfg: RefineConfig,
 class Refiner:
     """Refines detections with one renderer (a `drwlc.nerf.render.Renderer` of the NerfTree)."""
 
-    def __init__(self, renderer, cfg: RefineConfig):
-        self.renderer, self.cfg = renderer, cfg
+    def __init__(self, renderer, cfg: RefineConfig, crop_pose=None):
+        """`crop_pose`: a crop pose model (`drwlc.croppose.pnp.CropPoseEstimator`), whose PnP pose
+        is a start (`refine.crop_start`), or None."""
+        self.renderer, self.cfg, self.crop_pose = renderer, cfg, crop_pose
         self.templates = None
         if cfg.template_starts:
             from drwlc.refine.templates import TemplateBank
@@ -253,6 +258,11 @@ class Refiner:
             first = [(name, *self.align_to_box(r, t, box, crops[0], intr)) for name, r, t, box in first]
         else:
             first = [(name, r, t) for name, r, t, _ in first]
+        crop = self.crop_start(image, det, intr)
+        if crop is not None:
+            # PnP's translation is its own (no box alignment); "first" gives it the detection's
+            # role: the full first level and the others' switch margin to beat.
+            first.insert(0 if cfg.crop_start == "first" else len(first), ("crop", crop.r, crop.t))
         coarse = [(name, *self.level(r, t, crops[0], intr, cfg.blur[0],
                                      cfg.iterations[0] if k == 0 else cfg.alternative_iterations))
                   for k, (name, r, t) in enumerate(first)]
@@ -281,7 +291,14 @@ class Refiner:
         return Refined(r, t, Rt_to_pose(r, t, intr), keep, end_score if keep else start_score, start_score,
                        name if keep else "detection", time.perf_counter() - started,
                        {"start": self.candidate("unrefined", r0, t0, start_ev, intr),
-                        "end": ev.scores, "candidates": candidates}, matched, box)
+                        "end": ev.scores, "candidates": candidates}, matched, box, crop)
+
+    def crop_start(self, image: np.ndarray, det: dict, intr: Intrinsics):
+        """The crop pose model's pose for a detection in a float image in [0, 1], or None (no
+        model, `crop_start` none, or PnP found none)."""
+        if self.crop_pose is None or self.cfg.crop_start == "none":
+            return None
+        return self.crop_pose.pose(np.round(image * 255.0).astype(np.uint8), det["bbox"], intr)
 
     def silhouette_box(self, r, t, intr: Intrinsics, box) -> list | None:
         """[x, y, w, h] (pixel edges) of the NerfTree's silhouette (alpha > 0.5) at pose (R, t),
