@@ -671,6 +671,8 @@ stages:
       - crop_pose.procedural
       - crop_pose.occluder
       - crop_pose.light
+      - crop_pose.shade
+      - crop_pose.shadow
       - crop_pose.noise
       - crop_pose.steps
       - crop_pose.batch_size

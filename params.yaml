@@ -296,6 +296,8 @@ crop_pose:
   procedural: 0.2            # chance a crop's background is a procedural texture (else a backgrounds photo)
   occluder: 0.4              # chance of an occluder over the object
   light: 0.3                 # the object's colour jitter strength [0, 1]
+  shade: 0.0                 # a light from one side: gain 1 +- shade across the object [0, 2]
+  shadow: 0.0                # chance of a soft shadow over part of the crop, object included [0, 1]
   noise: 0.03                # camera noise std in [0, noise] of full scale
   steps: 1500
   batch_size: 32

@@ -18,6 +18,8 @@ The map of the package, one folder a concern (each imports only the ones above i
     detr/        DETR-DR: backbone, transformer, matcher, criterion, pose codes, ONNX; learn
     check/       Checking: DETR-DR fine-tuned with the frozen NerfTree and backgrounds
     refine/      render-and-compare refinement of a detection's 6-DoF pose
+    croppose/    the crop pose model: a detection's crop to dense object coordinates (CoordNet), PnP;
+                 the crop_pose stage
     evaluation/  the sets, scoring, metrics, tables, figures, the paper's numbers (evaluate)
     cli/         the `drwlc` command line and `Detector`, the library face
 

@@ -12,6 +12,7 @@ from drwlc.capture.config import CaptureConfig
 from drwlc.check.config import CheckConfig
 from drwlc.core.config import from_params, knob, to_dict
 from drwlc.core.errors import InputError
+from drwlc.croppose.config import CropPoseConfig
 from drwlc.detr.config import LearnConfig
 from drwlc.evaluation.config import EvaluateConfig
 from drwlc.labels.config import LabelBoxesConfig
@@ -26,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PARAMS = yaml.safe_load((ROOT / "params.yaml").read_text())
 SECTIONS = {"capture": CaptureConfig, "backgrounds": BackgroundsConfig, "testsets": TestsetsConfig,
             "nerf_fit": NerfFitConfig, "watch": WatchConfig, "label_boxes": LabelBoxesConfig, "learn": LearnConfig,
-            "check": CheckConfig, "evaluate": EvaluateConfig, "refine": RefineConfig}
+            "check": CheckConfig, "crop_pose": CropPoseConfig, "evaluate": EvaluateConfig, "refine": RefineConfig}
 # Where a default differs from params.yaml on purpose: none today.
 DIFFERENT_ON_PURPOSE: dict[str, object] = {}
 

@@ -25,6 +25,8 @@ TINY = {
                         "num_queries": 3, "enc_layers": 1, "dec_layers": 1}},
     "check": {"steps": 2, "R": 8, "pool_size": 4, "render_batch": 4, "pose_batch": 2, "composite_batch": 2,
               "log_every": 1, "warmup_steps": 1},
+    "crop_pose": {"size": 16, "channels": [4, 8], "views": 8, "render_batch": 8, "steps": 2, "batch_size": 2,
+                  "heldout": 2, "log_every": 1, "warmup_steps": 1},
     "evaluate": {"paper_count": 4, "figure_count": 2, "detection": {"batch_size": 4}},
 }
 
@@ -85,14 +87,15 @@ def repo(tmp_path_factory):
 
 def test_repro_runs_every_stage_and_writes_the_metrics(repo):
     for out in ("data/nerf/tree.pt", "data/labels/labels.json", "data/learn/model.pt", "data/check/model.pt",
-                "reports/tables.md", "reports/evaluate/scenes.png"):
+                "data/crop_pose/model.pt", "reports/tables.md", "reports/evaluate/scenes.png"):
         assert (repo / out).is_file(), out
     headline = json.dumps(json.loads(_dvc(repo, "metrics", "show", "--json")))  # the declared metrics
     for name in ("headline/clean.json", "headline/paper.json", "check", "learn", "refined", "mAP", "theta", "gamma"):
         assert f'{name}"' in headline, name
     detail = json.dumps(json.loads(_dvc(repo, "metrics", "show", "--json", "reports/evaluate/metrics.json",
                                         "reports/nerf_fit/metrics.json", "reports/label_boxes/metrics.json")))
-    for name in ("check", "learn", "clean", "scenes", "paper", "ap50", "theta_mean_deg", "psnr", "box_iou_mean"):
+    for name in ("check", "learn", "crop", "clean", "scenes", "paper", "ap50", "theta_mean_deg", "psnr",
+                 "box_iou_mean"):
         assert f'"{name}"' in detail, name
 
 
@@ -136,11 +139,11 @@ def test_forced_rerun_of_each_trained_stage_trains_again_to_the_same_bytes(repo)
     # training, every declared output (curves included) is written, and the artifacts are
     # byte-identical, so nothing downstream is out of date.
     before = _artifact_hashes(repo)
-    for stage in ("nerf_fit", "learn", "check"):
+    for stage, curves in (("nerf_fit", "live"), ("learn", "live"), ("check", "live"), ("crop_pose", "train")):
         assert not (repo / ".cache" / stage).exists(), stage
         out = _dvc(repo, "repro", "-f", "-s", stage)
         assert f"Running stage '{stage}'" in out
-        assert (repo / "reports" / stage / "live" / "plots" / "metrics" / "train" / "loss.tsv").is_file()
+        assert (repo / "reports" / stage / curves / "plots" / "metrics" / "train" / "loss.tsv").is_file()
     assert _artifact_hashes(repo) == before
     assert "up to date" in _dvc(repo, "status")
 

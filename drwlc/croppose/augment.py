@@ -7,10 +7,12 @@ same background, occluder or light twice for one render.
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from drwlc.check.backgrounds import background_crop
-from drwlc.check.composite import blob_mask, camera_noise, patch_from
+from drwlc.check.composite import Cutout, blob_mask, camera_noise, patch_from, relight
+from drwlc.check.config import CompositeConfig
 from drwlc.croppose.config import CropPoseConfig
 from drwlc.sim.textures import colour_jitter, texture
 
@@ -32,6 +34,21 @@ def occluder_mask(size: int, alpha: np.ndarray, rng: np.random.Generator) -> np.
     return out
 
 
+def shadow_gain(size: int, rng: np.random.Generator) -> np.ndarray:
+    """(size, size) gain in (0, 1]: a blurred ellipse or half-plane darkened by 30-70%, a shadow
+    something else casts over the scene and the object alike (the object stays visible)."""
+    yy, xx = np.mgrid[0:size, 0:size] + 0.5
+    if rng.random() < 0.5:
+        cx, cy = rng.uniform(0, size, 2)
+        rx, ry = rng.uniform(0.2, 0.6, 2) * size
+        inside = ((xx - cx) / rx) ** 2 + ((yy - cy) / ry) ** 2 <= 1.0
+    else:
+        a = rng.uniform(0, 2 * np.pi)
+        inside = (xx - size / 2) * np.cos(a) + (yy - size / 2) * np.sin(a) > rng.uniform(-0.3, 0.3) * size
+    soft = cv2.GaussianBlur(inside.astype(np.float32), (0, 0), rng.uniform(0.5, 0.08 * size + 0.5))
+    return 1.0 - rng.uniform(0.3, 0.7) * soft
+
+
 def composite(rgb: np.ndarray, alpha: np.ndarray, photos: list, rng: np.random.Generator,
               cfg: CropPoseConfig) -> tuple[np.ndarray, np.ndarray]:
     """One crop: premultiplied render rgb (S, S, 3) float and alpha (S, S) -> the input (S, S, 3)
@@ -44,6 +61,8 @@ def composite(rgb: np.ndarray, alpha: np.ndarray, photos: list, rng: np.random.G
     obj = np.clip(np.round(rgb / np.maximum(alpha, 1e-3)[..., None] * 255), 0, 255).astype(np.uint8)
     if cfg.light:
         obj = colour_jitter(obj, rng, rng.uniform(0, cfg.light))
+    if cfg.shade:
+        obj = relight(Cutout(obj, alpha > 0.5), rng, CompositeConfig(light=cfg.shade)).rgb
     a = alpha[..., None]
     canvas = obj.astype(np.float32) * a + background.astype(np.float32) * (1 - a)
     visible = alpha.copy()
@@ -53,6 +72,8 @@ def composite(rgb: np.ndarray, alpha: np.ndarray, photos: list, rng: np.random.G
             patch_from(photos, size, size, size, rng, background)
         canvas[mask] = patch[mask]
         visible[mask] = 0.0
+    if cfg.shadow and rng.random() < cfg.shadow:
+        canvas *= shadow_gain(size, rng)[..., None]
     canvas = np.clip(np.round(canvas), 0, 255).astype(np.uint8)
     if cfg.noise:
         canvas = camera_noise(canvas, rng, cfg.noise)

@@ -19,7 +19,7 @@ from drwlc.croppose.config import CropPoseConfig
 from drwlc.croppose.model import CoordNet
 from drwlc.croppose.views import CropWindow, crop_window
 from drwlc.geometry.intrinsics import Intrinsics
-from drwlc.training.checkpoint import read_checkpoint
+from drwlc.training.checkpoint import read_checkpoint, save_checkpoint
 
 FORMAT = "drwlc-crop-pose-1"
 
@@ -57,6 +57,15 @@ class CropPose:
     t: np.ndarray
     inliers: int
     points: int
+
+
+def save_model(path, model: CoordNet, centre, scale, cfg: CropPoseConfig, symmetry=None) -> None:
+    """The crop_pose stage's model.pt: the weights, the coordinate normalisation and the config."""
+    from drwlc.core.config import to_dict
+
+    save_checkpoint(path, {"format": FORMAT, "config": to_dict(cfg), "model": model.state_dict(),
+                           "coord_centre": np.asarray(centre).tolist(), "coord_scale": np.asarray(scale).tolist(),
+                           "symmetry": symmetry})
 
 
 class CropPoseEstimator:

@@ -14,17 +14,15 @@ import numpy as np
 import torch
 
 from drwlc.check.backgrounds import load_backgrounds
-from drwlc.core.config import to_dict
 from drwlc.core.io import list_images, write_json
 from drwlc.core.seeds import rng_for
 from drwlc.croppose.augment import composite
 from drwlc.croppose.config import CropPoseConfig
 from drwlc.croppose.loss import canonical_points, coord_loss, grid_targets, symmetry_turns
 from drwlc.croppose.model import CoordNet
-from drwlc.croppose.pnp import FORMAT, CropPoseEstimator, solve_pnp
+from drwlc.croppose.pnp import CropPoseEstimator, save_model, solve_pnp
 from drwlc.croppose.views import CropWindow, PoseDistribution, render_crops
 from drwlc.geometry.symmetry import CONTINUOUS, symmetric_rotation_error_deg
-from drwlc.training.checkpoint import save_checkpoint
 from drwlc.training.schedule import Schedule
 
 KEYS = ("loss", "mask", "coords")
@@ -164,9 +162,7 @@ def run_crop_pose(cfg: CropPoseConfig, nerf, watch, backgrounds, out, reports, s
         metrics.update(heldout_metrics(estimator, held, photos, symmetry, cfg))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    save_checkpoint(out / "model.pt", {"format": FORMAT, "config": to_dict(cfg), "model": model.state_dict(),
-                                       "coord_centre": centre.tolist(), "coord_scale": scale.tolist(),
-                                       "symmetry": symmetry})
+    save_model(out / "model.pt", model, centre, scale, cfg, symmetry)
     report = Path(reports) / "crop_pose"
     report.mkdir(parents=True, exist_ok=True)
     write_json(report / "metrics.json", metrics)
