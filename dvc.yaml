@@ -157,7 +157,15 @@ stages:
       - drwlc/sim/mesh.py
       - drwlc/sim/rooms.py
       - drwlc/sim/simulator.py
-      - drwlc/testsets
+      - drwlc/testsets/__init__.py
+      - drwlc/testsets/capture.py
+      - drwlc/testsets/clean.py
+      - drwlc/testsets/config.py
+      - drwlc/testsets/framing.py
+      - drwlc/testsets/photos.py
+      - drwlc/testsets/rooms.py
+      - drwlc/testsets/scales.py
+      - drwlc/testsets/stage.py
       - data/rig/transforms.json
       - data/heldout
     params:
@@ -770,6 +778,8 @@ stages:
       - drwlc/sim/__init__.py
       - drwlc/sim/effects.py
       - drwlc/sim/simulator.py
+      - drwlc/testsets/__init__.py
+      - drwlc/testsets/rolled.py
       - drwlc/training/__init__.py
       - drwlc/training/checkpoint.py
       - drwlc/training/dist.py
@@ -790,6 +800,7 @@ stages:
       - evaluate.paper_count
       - evaluate.paper_seed
       - evaluate.sets
+      - evaluate.roll_deg
       - evaluate.extra_sets
       - evaluate.score_threshold
       - evaluate.top_k

@@ -317,7 +317,9 @@ crop_pose:
 evaluate:
   paper_count: 300           # NerfTree views of the paper protocol (the paper: 1800 and 5400)
   paper_seed: 5000
-  sets: [paper, clean, scenes, shadows, photos, rooms_heldout, photos_scales, capture_heldout, capture_composite]
+  sets: [paper, clean, scenes, shadows, photos, rooms_heldout, photos_rolled, rooms_heldout_rolled, photos_scales,
+         capture_heldout, capture_composite]
+  roll_deg: 45.0             # photos_rolled, rooms_heldout_rolled: those sets with the camera rolled in +- this, deg
   score_threshold: 0.05      # detections scored below this are dropped [0, 1]
   top_k: 1                   # detections kept an image: one object to find
   figure_count: 12

@@ -9,8 +9,10 @@ from drwlc.core.config import knob
 from drwlc.detr.inference import DEFAULT_TOP_K
 from drwlc.detr.multiscale import MultiScaleConfig
 
-SETS = ("paper", "clean", "scenes", "shadows", "photos", "rooms_heldout", "photos_scales", "capture_heldout",
-        "capture_composite")
+SETS = ("paper", "clean", "scenes", "shadows", "photos", "rooms_heldout", "photos_rolled", "rooms_heldout_rolled",
+        "photos_scales", "capture_heldout", "capture_composite")
+# The rolled variants evaluate derives from a test set (`drwlc.testsets.rolled`): {name: the set rolled}.
+ROLLED_SETS = {"photos_rolled": "photos", "rooms_heldout_rolled": "rooms_heldout"}
 
 
 @dataclass(frozen=True)
@@ -20,6 +22,7 @@ class EvaluateConfig:
     paper_count: int = knob(300, 0, 10**6)   # NerfTree views of the paper protocol (the paper: 1800 and 5400)
     paper_seed: int = knob(5000, 0, 2**31 - 1)
     sets: list = knob(list(SETS))            # which of SETS, those the testsets stage made
+    roll_deg: float = knob(45.0, 0.0, 180.0)  # the rolled sets: camera roll in U[-roll_deg, roll_deg]
     score_threshold: float = knob(0.05, 0.0, 1.0)
     top_k: int = knob(DEFAULT_TOP_K, 1, 1000)  # one object to find: the best query an image (as `drwlc detect`)
     figure_count: int = knob(12, 1, 200)

@@ -54,7 +54,7 @@ import numpy as np
 
 from drwlc.core.errors import InputError
 from drwlc.geometry.boxes import box_iou
-from drwlc.geometry.pose6d import c2w_to_Rt, rotation_error_deg
+from drwlc.geometry.pose6d import c2w_to_Rt, roll_of, rotation_error_deg
 from drwlc.geometry.symmetry import symmetric_rotation_error_deg, symmetric_theta_error, symmetry_period
 from drwlc.geometry.viewpoint import angle_error, viewpoint_to_c2w
 
@@ -192,8 +192,14 @@ def pose_errors(labels: dict, results: list[dict], symmetry=None) -> dict:
     return out
 
 
+# The rotation error median of the found objects by the camera's true roll (|roll|, degrees) and by
+# the object's visible share (an annotation's visible_fraction): (name, low, high) a bin.
+ROLL_BINS = (("0_15", 0.0, 15.0), ("15_30", 15.0, 30.0), ("30up", 30.0, 181.0))
+VISIBLE_BINS = (("90up", 0.9, 1.01), ("60_90", 0.6, 0.9), ("0_60", 0.0, 0.6))
+BIN_METRIC_NAMES = tuple(f"rot_err_median_roll_{b}_deg" for b, _, _ in ROLL_BINS) + \
+    tuple(f"rot_err_median_visible_{b}_deg" for b, _, _ in VISIBLE_BINS)
 POSE_METRIC_NAMES = ("rot_err_mean_deg", "rot_err_median_deg", "trans_err_mean", "trans_err_median",
-                     "trans_err_rel_diameter", "add_mean", "add_recall", "acc_5deg_5cm", "n_pose")
+                     "trans_err_rel_diameter", "add_mean", "add_recall", "acc_5deg_5cm", "n_pose") + BIN_METRIC_NAMES
 SYMMETRY_POSE_METRIC_NAMES = ("rot_sym_err_mean_deg", "rot_sym_err_median_deg")  # with a declared symmetry only
 ADD_FRACTION = 0.1  # ADD(-S) counts as correct below this x the object's diameter
 DEG_LIMIT, DIST_LIMIT = 5.0, 0.05  # 5 degrees, 5 cm in metres (scene units)
@@ -258,6 +264,19 @@ def deg_cm_accuracy(rot_err_deg, trans_err, n_total: int, deg: float = DEG_LIMIT
     return float(ok.sum() / n_total)
 
 
+def binned_medians(rot: np.ndarray, anns: list[dict], r_true: np.ndarray, t_true: np.ndarray) -> dict:
+    """The rotation errors' medians (BIN_METRIC_NAMES) by the true camera roll (`roll_of`) and by
+    the visible share; None for an empty bin."""
+    roll = np.abs(np.degrees([roll_of(r, t)[0] for r, t in zip(r_true, t_true)]))
+    visible = np.array([float(a.get("visible_fraction", 1.0)) for a in anns])
+    out = {}
+    for kind, value, bins in (("roll", roll, ROLL_BINS), ("visible", visible, VISIBLE_BINS)):
+        for name, lo, hi in bins:
+            inside = (value >= lo) & (value < hi)
+            out[f"rot_err_median_{kind}_{name}_deg"] = float(np.median(rot[inside])) if inside.any() else None
+    return out
+
+
 def pose_metrics(labels: dict, results: list[dict], points, diameter: float, symmetric: bool = False,
                  symmetry=None) -> dict:
     """The 6-DoF pose metrics (POSE_METRIC_NAMES, see the module docstring) of results against
@@ -282,6 +301,7 @@ def pose_metrics(labels: dict, results: list[dict], points, diameter: float, sym
         out.update({"rot_err_mean_deg": float(rot.mean()), "rot_err_median_deg": float(np.median(rot)),
                     "trans_err_mean": float(trans.mean()), "trans_err_median": float(np.median(trans)),
                     "trans_err_rel_diameter": float(trans.mean() / diameter), "add_mean": float(add.mean())})
+        out.update(binned_medians(rot, [a for a, _ in found], r_true, t_true))
         if declared:
             rot_sym = symmetric_rotation_error_deg(r_pred, r_true, symmetry)
             out.update({"rot_sym_err_mean_deg": float(rot_sym.mean()),

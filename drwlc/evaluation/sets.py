@@ -20,7 +20,7 @@ import numpy as np
 
 from drwlc.core.errors import InputError
 from drwlc.core.io import read_rgb
-from drwlc.evaluation.config import EvaluateConfig
+from drwlc.evaluation.config import ROLLED_SETS, EvaluateConfig
 from drwlc.formats.coco import read_labels
 
 
@@ -37,6 +37,17 @@ def load_coco_set(name: str, folder: Path, annotations: str = "annotations.json"
     """A COCO labels file and its images; file names are relative to `folder`."""
     labels = read_labels(folder / annotations)
     images = [read_rgb(folder / im["file_name"]) for im in labels["images"]]
+    return EvalSet(name, images, labels)
+
+
+def rolled_coco_set(name: str, folder: Path, max_deg: float, seed: int) -> EvalSet:
+    """The test set in `folder` with every image rolled (`drwlc.testsets.rolled`)."""
+    from drwlc.core.io import read_mask
+    from drwlc.testsets.rolled import rolled_set
+
+    base = load_coco_set(name, folder)
+    masks = {int(im["id"]): read_mask(folder / im["mask_file"]) for im in base.labels["images"]}
+    images, labels, _ = rolled_set(base.images, base.labels, masks, max_deg, seed)
     return EvalSet(name, images, labels)
 
 
@@ -82,6 +93,14 @@ def load_eval_sets(cfg: EvaluateConfig, label_cfg, renderer, watch_meta: dict, t
             if cfg.paper_count:
                 sets.append(paper_set(renderer, tmp / "paper", cfg.paper_count, cfg.paper_seed, watch_meta["size"],
                                       watch_meta["fov_deg"], watch_meta["gamma"], label_cfg))
+        elif name in ROLLED_SETS:
+            base = ROLLED_SETS[name]
+            if base in skipped:
+                print(f"evaluate: {name}: skipped, the testsets stage made no {base} ({skipped[base]})")
+            elif not (test / base / "annotations.json").is_file():
+                raise InputError(f"{test / base / 'annotations.json'}: test set not found (run the testsets stage)")
+            else:
+                sets.append(rolled_coco_set(name, test / base, cfg.roll_deg, cfg.paper_seed))
         elif (test / name / "annotations.json").is_file():
             sets.append(load_coco_set(name, test / name))
         else:
