@@ -844,6 +844,7 @@ stages:
       - refine.w_colour
       - refine.w_gradient
       - refine.roll_prior
+      - refine.roll_prior_with_crop
       - refine.roll_prior_last_power
       - refine.huber
       - refine.score
@@ -896,19 +897,19 @@ plots:
       template: linear
       x: recall
       y:
-        reports/evaluate/pr_curve.csv: [learn_paper, learn_clean, learn_scenes, learn_shadows, learn_photos, learn_rooms_heldout, learn_photos_scales, check_paper, check_clean, check_scenes, check_shadows, check_photos, check_rooms_heldout, check_photos_scales]
+        reports/evaluate/pr_curve.csv: [learn_paper, learn_clean, learn_scenes, learn_shadows, learn_photos, learn_rooms_heldout, learn_photos_rolled, learn_rooms_heldout_rolled, learn_photos_scales, check_paper, check_clean, check_scenes, check_shadows, check_photos, check_rooms_heldout, check_photos_rolled, check_rooms_heldout_rolled, check_photos_scales]
       title: precision-recall at IoU 0.5
   - theta_error_histogram:
       template: linear
       x: error_deg
       y:
-        reports/evaluate/theta_error_hist.csv: [learn_paper, learn_clean, learn_scenes, learn_shadows, learn_photos, learn_rooms_heldout, learn_photos_scales, check_paper, check_clean, check_scenes, check_shadows, check_photos, check_rooms_heldout, check_photos_scales, refined_paper, refined_clean, refined_scenes, refined_shadows, refined_photos, refined_rooms_heldout, refined_photos_scales]
+        reports/evaluate/theta_error_hist.csv: [learn_paper, learn_clean, learn_scenes, learn_shadows, learn_photos, learn_rooms_heldout, learn_photos_rolled, learn_rooms_heldout_rolled, learn_photos_scales, check_paper, check_clean, check_scenes, check_shadows, check_photos, check_rooms_heldout, check_photos_rolled, check_rooms_heldout_rolled, check_photos_scales, crop_clean, crop_scenes, crop_shadows, crop_photos, crop_rooms_heldout, crop_photos_rolled, crop_rooms_heldout_rolled, crop_photos_scales, refined_clean, refined_scenes, refined_shadows, refined_photos, refined_rooms_heldout, refined_photos_rolled, refined_rooms_heldout_rolled, refined_photos_scales]
       title: theta error histogram (deg, clipped at 20)
   - phi_error_histogram:
       template: linear
       x: error_deg
       y:
-        reports/evaluate/phi_error_hist.csv: [learn_paper, learn_clean, learn_scenes, learn_shadows, learn_photos, learn_rooms_heldout, learn_photos_scales, check_paper, check_clean, check_scenes, check_shadows, check_photos, check_rooms_heldout, check_photos_scales, refined_paper, refined_clean, refined_scenes, refined_shadows, refined_photos, refined_rooms_heldout, refined_photos_scales]
+        reports/evaluate/phi_error_hist.csv: [learn_paper, learn_clean, learn_scenes, learn_shadows, learn_photos, learn_rooms_heldout, learn_photos_rolled, learn_rooms_heldout_rolled, learn_photos_scales, check_paper, check_clean, check_scenes, check_shadows, check_photos, check_rooms_heldout, check_photos_rolled, check_rooms_heldout_rolled, check_photos_scales, crop_clean, crop_scenes, crop_shadows, crop_photos, crop_rooms_heldout, crop_photos_rolled, crop_rooms_heldout_rolled, crop_photos_scales, refined_clean, refined_scenes, refined_shadows, refined_photos, refined_rooms_heldout, refined_photos_rolled, refined_rooms_heldout_rolled, refined_photos_scales]
       title: phi error histogram (deg, clipped at 10)
   - theta_error_vs_theta:
       template: scatter

@@ -296,8 +296,8 @@ crop_pose:
   procedural: 0.2            # chance a crop's background is a procedural texture (else a backgrounds photo)
   occluder: 0.4              # chance of an occluder over the object
   light: 0.3                 # the object's colour jitter strength [0, 1]
-  shade: 0.0                 # a light from one side: gain 1 +- shade across the object [0, 2]
-  shadow: 0.0                # chance of a soft shadow over part of the crop, object included [0, 1]
+  shade: 0.5                 # a light from one side: gain 1 +- shade across the object [0, 2]
+  shadow: 0.4                # chance of a soft shadow over part of the crop, object included [0, 1]
   noise: 0.03                # camera noise std in [0, noise] of full scale
   steps: 1500
   batch_size: 32
@@ -368,6 +368,7 @@ refine:
   w_colour: 1.0              # weight of the colour term (per-channel gain and offset fitted each step)
   w_gradient: 1.0            # weight of the image-gradient term (edges, texture)
   roll_prior: 0.1            # weight of the prior that the view is not rolled, per rad^2
+  roll_prior_with_crop: 0.0  # ... when a crop pose (PnP measured the roll) is a start
   roll_prior_last_power: 8.0 # last level: the prior x (sin^2 phi) to this power, held near the top view (0: off)
   huber: 1.0                 # Huber scale: residuals beyond this count linearly [1e-6, 10]
   score: robust              # the score that picks starts and keeps a refinement: robust or ncc (raw colour)

@@ -32,8 +32,8 @@ class CropPoseConfig:
     procedural: float = knob(0.2, 0.0, 1.0)   # chance the background is a procedural texture
     occluder: float = knob(0.4, 0.0, 1.0)     # chance of an occluder over the object
     light: float = knob(0.3, 0.0, 1.0)        # the object's colour jitter strength (brightness ... hue)
-    shade: float = knob(0.0, 0.0, 2.0)        # a light from one side: gain 1 +- shade across the object
-    shadow: float = knob(0.0, 0.0, 1.0)       # chance of a soft shadow over part of the crop, object included
+    shade: float = knob(0.5, 0.0, 2.0)        # a light from one side: gain 1 +- shade across the object
+    shadow: float = knob(0.4, 0.0, 1.0)       # chance of a soft shadow over part of the crop, object included
     noise: float = knob(0.03, 0.0, 0.5)       # camera noise std in [0, noise] of full scale
     steps: int = knob(1500, 1, 10**7)
     batch_size: int = knob(32, 1, 4096)

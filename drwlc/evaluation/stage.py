@@ -93,6 +93,9 @@ def run_evaluate(cfg: EvaluateConfig, label_cfg, refine_cfg, models: dict, nerf,
                 metrics.setdefault("crop", {})[es.name] = scored(subset, crop, loaded[cfg.refine_model], obj,
                                                                  meta["fov_deg"], symmetry)
                 rows += pose_error_rows("crop", subset, crop, symmetry)
+                c = metrics["crop"][es.name]
+                print(f"evaluate: crop/{es.name}: rotation median {shown(c, 'rot_err_median_deg', 2)} deg, "
+                      f"ADD-0.1d {shown(c, 'add_recall', 3)}")
             m = {**scored(subset, results, loaded[cfg.refine_model], obj, meta["fov_deg"], symmetry), **stats}
             if refine_cfg.template_starts:
                 m.update(topk_recall(subset.labels, results, symmetry, key="template_hypotheses", prefix="template_"))

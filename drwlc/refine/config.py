@@ -57,6 +57,7 @@ class RefineConfig:
     w_colour: float = knob(1.0, 0.0, 1e6)
     w_gradient: float = knob(1.0, 0.0, 1e6)
     roll_prior: float = knob(0.1, 0.0, 1e6)  # weight of the prior that the view is not rolled (per rad^2)
+    roll_prior_with_crop: float = knob(0.0, 0.0, 1e6)  # ... when a crop pose (PnP, roll included) is a start
     # On the last level, the prior's weight also times the pose's pole closeness to this power
     # (0: as on the levels before): held near the top view only, where roll and theta look
     # alike; elsewhere a rolled camera's image says its roll (`Refiner.finer_levels`).

@@ -134,6 +134,7 @@ class Refiner:
         """`crop_pose`: a crop pose model (`drwlc.croppose.pnp.CropPoseEstimator`), whose PnP pose
         is a start (`refine.crop_start`), or None."""
         self.renderer, self.cfg, self.crop_pose = renderer, cfg, crop_pose
+        self.prior_weight = cfg.roll_prior  # the roll prior's weight (`roll_prior`)
         self.templates = None
         if cfg.template_starts:
             from drwlc.refine.templates import TemplateBank
@@ -163,8 +164,10 @@ class Refiner:
         """(cost, gradient (6,), Gauss-Newton matrix (6, 6)) of the prior that the image is not
         rolled about the ray to the object: the detector learnt upright views, and near the top
         view a roll and a turn of theta look alike, so the images alone leave them loose. Its
-        weight times `upright` (on the last level, `Refiner.finer_levels`)."""
-        w = self.cfg.roll_prior * float(upright)
+        weight times `upright` (on the last level, `Refiner.finer_levels`); with a crop pose it is
+        `roll_prior_with_crop` (set by `refine`): PnP measured the roll, and a hand-held camera is
+        rolled as often as not."""
+        w = self.prior_weight * float(upright)
         if not w:
             return 0.0, np.zeros(6), np.zeros((6, 6))
         roll, d_roll = roll_of(r, t)
@@ -259,6 +262,8 @@ class Refiner:
         else:
             first = [(name, r, t) for name, r, t, _ in first]
         crop = self.crop_start(image, det, intr)
+        # This refinement's roll prior (the refiner serves one detection at a time).
+        self.prior_weight = cfg.roll_prior if crop is None else cfg.roll_prior_with_crop
         if crop is not None:
             # PnP's translation is its own (no box alignment); "first" gives it the detection's
             # role: the full first level and the others' switch margin to beat.
