@@ -268,3 +268,36 @@ def test_an_image_detection_cannot_search_is_one_line_exit_2_nothing_written(mod
     err = capsys.readouterr().err.strip()
     assert status == 2 and message in err and err.count("\n") == 0, err
     assert not out.exists() and not (tmp_path / "overlay").exists()
+
+
+def test_detect_crop_pose_adds_each_detections_pnp_pose(model_path, tmp_path, monkeypatch):
+    from drwlc.croppose.config import CropPoseConfig
+    from drwlc.croppose.model import CoordNet
+    from drwlc.croppose.pnp import CropPose, CropPoseEstimator, save_model
+
+    crop_model = tmp_path / "crop.pt"
+    cfg = CropPoseConfig(size=16, channels=[4, 8])
+    save_model(crop_model, CoordNet(cfg.channels), np.zeros(3), np.ones(3), cfg)
+    seen = []
+
+    def pose(self, image, box, intr):  # an answer PnP could give, and what it was asked
+        seen.append((image.shape, list(box), intr.width))
+        return CropPose(np.eye(3), np.array([0.0, 0.0, 2.0]), 50, 60)
+
+    monkeypatch.setattr(CropPoseEstimator, "pose", pose)
+    image_dir = tmp_path / "images"
+    write_png(image_dir / "a.png", np.random.default_rng(3).integers(0, 255, (48, 64, 3), dtype=np.uint8))
+    out = tmp_path / "predictions.json"
+    assert cli.main(["detect", str(image_dir), "--model", str(model_path), "--fov-deg", "50",
+                     "--crop-pose", str(crop_model), "--score-threshold", "0", "--out", str(out)]) == 0
+    results = json.loads(out.read_text())
+    assert results and all(r["crop_R"] == np.eye(3).reshape(-1).tolist() and r["crop_t"] == [0.0, 0.0, 2.0]
+                           and r["crop_inliers"] == 50 for r in results)
+    assert [s[0] for s in seen] == [(48, 64, 3)] * len(results) and seen[0][2] == 64
+
+def test_detect_with_a_crop_pose_file_of_another_kind_is_one_line_exit_2(model_path, tmp_path, capsys):
+    out = tmp_path / "p.json"
+    assert cli.main(["detect", str(tmp_path), "--model", str(model_path), "--crop-pose", str(model_path),
+                     "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "not a crop pose model" in err and not out.exists()

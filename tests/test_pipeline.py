@@ -15,7 +15,8 @@ ROOT = Path(__file__).resolve().parents[1]
 TINY = {
     "capture": {"size": 32, "heldout_views": 2},
     "backgrounds": {"count": 4, "size": 32},
-    "testsets": {"clean_count": 4, "scenes_count": 3, "size": 32, "photos_scales_count": 3},  # 640x480 at any size
+    "testsets": {"clean_count": 4, "scenes_count": 3, "shadows_count": 3, "photos_count": 4, "rooms_heldout_count": 4,
+                 "size": 32, "photos_scales_count": 3},  # photos_scales: 640x480 at any size
     "nerf_fit": {"steps": 30, "batch_rays": 512, "grid_levels": [8, 16], "hidden": 16, "coarse_res": 16,
                  "checkpoint_every": 10, "occupancy_interval": 5, "report_batch": 2, "figure_count": 1},
     "watch": {"theta_step": 90, "phi_step": 90, "size": 32},

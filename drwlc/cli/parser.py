@@ -2,7 +2,8 @@
 
     drwlc detect IMAGES_OR_FOLDER... [--model data/check/model.pt | --onnx model.onnx]
                  [--out predictions.json] [--overlay DIR] [--camera camera.json | --fov-deg F]
-                 [--bop results.csv --obj-id N] [--refine --nerf data/nerf] [--score-threshold S] [--top-k K]
+                 [--bop results.csv --obj-id N] [--refine --nerf data/nerf] [--crop-pose PT] [--score-threshold S]
+                 [--top-k K]
     drwlc export --onnx model.onnx [--model data/check/model.pt]
     drwlc score MODEL [--sets clean scenes ...] [--test data/test] [--out metrics.json]
     drwlc summary [--metrics reports/evaluate/metrics.json] [--markdown] [--params params.yaml]

@@ -22,7 +22,7 @@ from pathlib import Path
 from drwlc.core.errors import InputError
 from drwlc.core.io import atomic_write_text, load_params, read_json
 from drwlc.evaluation import paper
-from drwlc.evaluation.config import SETS
+from drwlc.evaluation.config import ROLLED_SETS, SETS
 from drwlc.evaluation.tables import PAPER_STAGE
 
 DOCUMENTS = ("README.md", "docs/results.md")
@@ -47,6 +47,12 @@ SYMMETRY = (("theta mean", "theta_mean_deg", 3, False), ("theta median", "theta_
 BY_SIZE = (("AP50", "ap50", 3, False), ("small", "ap50_small", 3, False), ("medium", "ap50_medium", 3, False),
            ("large", "ap50_large", 3, False), (">= 24 px", "ap50_ge24", 3, False), ("objects", "n_gt", 0, False),
            ("small objects", "n_gt_small", 0, False), ("ms an image", "ms_per_image", 0, False))
+# Roll bins are of the roll's size (degrees either way).
+BY_ROLL = (("rotation median", "rot_err_median_deg", 2, False), ("roll < 15", "rot_err_median_roll_0_15_deg", 2, False),
+           ("15-30", "rot_err_median_roll_15_30_deg", 2, False), (">= 30", "rot_err_median_roll_30up_deg", 2, False),
+           ("visible >= 0.9", "rot_err_median_visible_90up_deg", 2, False),
+           ("0.6-0.9", "rot_err_median_visible_60_90_deg", 2, False),
+           ("< 0.6", "rot_err_median_visible_0_60_deg", 2, False), ("ADD-0.1d", "add_recall", 3, False))
 REFINEMENT = (("ms a detection", "refine_ms_per_detection", 0, False), ("share kept", "refined_share", 3, False),
               ("images", "n_refined_images", 0, False))
 
@@ -57,13 +63,15 @@ def ordered_sets(metrics: dict) -> list[str]:
     return [s for s in SETS if s in seen] + list(dict.fromkeys(s for s in seen if s not in SETS))
 
 
-def table(metrics: dict, columns, models=None, strategy: str | None = None, needs: str | None = None) -> str:
+def table(metrics: dict, columns, models=None, strategy: str | None = None, needs: str | None = None,
+          leave_out: tuple = ()) -> str:
     """A markdown table, a row a (model, set): `columns` of that set's metrics, the paper's Table 2
-    number in parentheses on the `paper` rows; rows without the metric `needs` are left out."""
+    number in parentheses on the `paper` rows; rows without the metric `needs`, and the sets of
+    `leave_out`, are left out."""
     lines = ["| model | set | " + " | ".join(c[0] for c in columns) + " |", "|---" * (len(columns) + 2) + "|"]
     for model in models or list(metrics):
         ref = paper.TABLE2.get((PAPER_STAGE.get(model), strategy))
-        for set_name in ordered_sets(metrics):
+        for set_name in (s for s in ordered_sets(metrics) if s not in leave_out):
             m = metrics.get(model, {}).get(set_name)
             if not m or (needs is not None and m.get(needs) is None):
                 continue
@@ -135,11 +143,15 @@ def tables(metrics: dict, strategy: str | None, what: str = "the test sets") -> 
     """{marker name: markdown} for every generated table (and the README's summary lines)."""
     return {
         "how-good": how_good(metrics, what),
-        "at-a-glance": table(metrics, AT_A_GLANCE, [m for m in ("check", "refined") if m in metrics], strategy),
+        # The rolled sets' rows are in docs/results.md ("by-roll"); the README's lines say their numbers.
+        "at-a-glance": table(metrics, AT_A_GLANCE, [m for m in ("check", "refined") if m in metrics], strategy,
+                             leave_out=tuple(ROLLED_SETS)),
         "detection-pose": table(metrics, DETECTION_POSE, strategy=strategy),
         "six-dof": table(metrics, SIX_DOF, needs="rot_err_mean_deg"),
         "symmetry": table(metrics, SYMMETRY, needs="theta_sym_median_deg"),
         "by-size": table(metrics, BY_SIZE, [m for m in ("learn", "check") if m in metrics]),
+        "by-roll": table(metrics, BY_ROLL, [m for m in ("check", "crop", "refined") if m in metrics],
+                         needs="rot_err_median_deg"),
         "refinement": table(metrics, REFINEMENT, ["refined"] if "refined" in metrics else [],
                             needs="refine_ms_per_detection"),
     }
