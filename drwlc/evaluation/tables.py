@@ -180,9 +180,12 @@ HEADLINE_KEYS = (("mAP", "map"), ("theta", "theta_mean_deg"), ("phi", "phi_mean_
 
 
 def headline(metrics: dict) -> dict:
-    """{set: {model: {mAP, theta, phi, gamma}}} from metrics.json's {model: {set: {metric}}}."""
+    """{set: {model: {mAP, theta, phi, gamma}}} from metrics.json's {model: {set: {metric}}}; the
+    `crop` row is left out (its boxes are the refined detections', its pose is in metrics.json)."""
     out: dict = {}
     for model, sets in metrics.items():
+        if model == "crop":
+            continue
         for set_name, values in sets.items():
             out.setdefault(set_name, {})[model] = {short: values.get(key) for short, key in HEADLINE_KEYS}
     return out

@@ -3,7 +3,9 @@
 From an image, a detection (box and the regression's theta, phi, gamma) and the camera's
 intrinsics:
 
-1. starts: the detection's pose (`drwlc.geometry.pose6d.pose_to_Rt`, at the box centre, roll 0), its
+1. starts: the crop pose model's (PnP on the crop's dense correspondences, roll included:
+   `drwlc.croppose`, when the refiner has one; first by default, `refine.crop_start`), the
+   detection's pose (`drwlc.geometry.pose6d.pose_to_Rt`, at the box centre, roll 0), its
    next hypotheses (the binned head's other modes, ``hypotheses`` of the result), the
    alternatives the head may have confused with it (theta + 180, the top view, the detector's
    next queries) and the viewpoints whose NerfTree renders best match the crop
