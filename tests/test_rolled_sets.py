@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from drwlc.evaluation.metrics import binned_medians
-from drwlc.geometry.pose6d import pose_to_Rt, roll_of
 from drwlc.geometry.intrinsics import Intrinsics
+from drwlc.geometry.pose6d import pose_to_Rt, roll_of
 from drwlc.testsets.rolled import rolled_set
 
 INTR = Intrinsics(96, 96, 110.0, 110.0, 48.0, 48.0)
