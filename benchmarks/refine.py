@@ -3,6 +3,7 @@
     python benchmarks/refine.py [--params params.yaml] [--model data/check/model.pt] [--nerf data/nerf]
                                 [--test data/test] [--sets clean,scenes] [--count 50]
                                 [--out reports/refine/benchmark.json] [-S refine.KEY=VALUE ...]
+                                [--crop-pose data/crop_pose/model.pt]
 
     python benchmarks/refine.py --count 100 -S refine.iterations=[6,5,3] --out reports/refine/iter653.json
 
@@ -12,7 +13,7 @@ NerfTree's compiled Jacobians; the first call compiles and is left out of the ti
 the errors). Each `-S refine.KEY=VALUE` (repeatable; VALUE read as YAML, as `dvc exp run -S`
 reads it: ``-S refine.iterations=[6,5,3] -S refine.flip_start=true``) overrides one key of that
 section for this run; a key the section does not have, or a value out of its range, is refused
-in one line.
+in one line. `--crop-pose` gives the refiner the crop pose model's PnP start (`refine.crop_start`).
 
 Accuracy is scored as the evaluate stage scores the `refined` model (`drwlc.evaluation.metrics.pose_errors`)
 against the set's annotations.json: each ground-truth object's detection is the best-scoring one
@@ -175,6 +176,7 @@ def main(argv=None) -> int:
     ap.add_argument("--sets", default="clean,scenes")
     ap.add_argument("--count", type=int, default=50)
     ap.add_argument("--out", default="reports/refine/benchmark.json")
+    ap.add_argument("--crop-pose", default=None, help="the crop_pose stage's model: refinement's PnP start")
     ap.add_argument("-S", dest="overrides", action="append", default=[], metavar="refine.KEY=VALUE",
                     help="override a key of params.yaml's refine section (repeatable; VALUE read as YAML)")
     args = ap.parse_args(argv)
@@ -185,10 +187,16 @@ def main(argv=None) -> int:
     symmetry = load_config(args.params, "capture", CaptureConfig).symmetry
     torch.set_num_threads(1)
     model = load_model(args.model)
-    refiner = Refiner(load_renderer(args.nerf), cfg)
+    crop_pose = None
+    if args.crop_pose is not None:
+        from drwlc.croppose.pnp import CropPoseEstimator
+
+        crop_pose = CropPoseEstimator.load(args.crop_pose)
+    refiner = Refiner(load_renderer(args.nerf), cfg, crop_pose)
     fov = float(read_meta(args.nerf)["fov_deg"])
     obj = load_object_model(Path(args.test))
-    out = {"threads": 1, "count": args.count, "target_ms": 250.0, "overrides": overrides, "refine": to_dict(cfg)}
+    out = {"threads": 1, "count": args.count, "target_ms": 250.0, "overrides": overrides, "refine": to_dict(cfg),
+           "crop_pose": args.crop_pose}
     for name in args.sets.split(","):
         folder = Path(args.test) / name
         labels = first_images(read_labels(folder / "annotations.json"), args.count)

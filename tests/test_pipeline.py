@@ -26,7 +26,7 @@ TINY = {
                         "num_queries": 3, "enc_layers": 1, "dec_layers": 1}},
     "check": {"steps": 2, "R": 8, "pool_size": 4, "render_batch": 4, "pose_batch": 2, "composite_batch": 2,
               "log_every": 1, "warmup_steps": 1},
-    "crop_pose": {"size": 16, "channels": [4, 8], "views": 8, "render_batch": 8, "steps": 2, "batch_size": 2,
+    "crop_pose": {"size": 16, "channels": [4, 8], "views": 16, "render_batch": 16, "steps": 2, "batch_size": 2,
                   "heldout": 2, "log_every": 1, "warmup_steps": 1},
     "evaluate": {"paper_count": 4, "figure_count": 2, "detection": {"batch_size": 4}},
 }
