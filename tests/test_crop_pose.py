@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 from test_refine import INTR as REFINE_INTR
-from test_refine import ToyBlock, config, detection, picture, truth_pose
+from test_refine import block_renderer, config, detection, picture, truth_pose
 
 from drwlc.core.config import from_params
 from drwlc.core.errors import InputError
@@ -25,9 +25,6 @@ from drwlc.croppose.views import CropWindow, PoseDistribution, crop_window, rend
 from drwlc.geometry.boxes import mask_to_box
 from drwlc.geometry.intrinsics import Intrinsics
 from drwlc.geometry.pose6d import Rt_to_pose, pose_to_Rt, rotation_about, rotation_error_deg
-from drwlc.nerf.occupancy import OccupancyGrid
-from drwlc.nerf.render import Renderer, SamplingConfig
-from drwlc.nerf.tree import NerfTree
 from drwlc.refine import Refiner
 
 IMAGE = Intrinsics(160, 120, 150.0, 150.0, 80.0, 60.0)
@@ -35,10 +32,7 @@ IMAGE = Intrinsics(160, 120, 150.0, 150.0, 80.0, 60.0)
 
 @pytest.fixture(scope="module")
 def renderer():
-    occ = OccupancyGrid(ToyBlock.aabb, 20)
-    occ.mask = (occ.centres().abs() < ToyBlock.half + occ.voxel).all(-1).reshape(occ.res)
-    tree = NerfTree.bake(ToyBlock(), occ, 3)
-    return Renderer(tree, tree.occupancy, SamplingConfig(step=float(occ.voxel.min()), max_pivots=2))
+    return block_renderer(background=None)
 
 
 def on_white(rgb, alpha):
@@ -169,11 +163,7 @@ class TruePose:
 
 @pytest.fixture(scope="module")
 def white_renderer():
-    occ = OccupancyGrid(ToyBlock.aabb, 20)
-    occ.mask = (occ.centres().abs() < ToyBlock.half + occ.voxel).all(-1).reshape(occ.res)
-    tree = NerfTree.bake(ToyBlock(), occ, 3)
-    return Renderer(tree, tree.occupancy, SamplingConfig(step=float(occ.voxel.min()), max_pivots=2),
-                    background=(1.0, 1.0, 1.0))
+    return block_renderer()
 
 
 def test_refinement_starts_from_the_crop_pose_when_the_detection_is_far_off(white_renderer):

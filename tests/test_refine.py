@@ -43,13 +43,18 @@ class ToyBlock:
         return self.density(x), rgb_to_sh_dc(colour.clamp(0.02, 0.98))
 
 
-@pytest.fixture(scope="module")
-def renderer():
+def block_renderer(background=(1.0, 1.0, 1.0)) -> Renderer:
+    """The toy block baked into a NerfTree, rendered on `background` (None: the renderer's default)."""
     occ = OccupancyGrid(ToyBlock.aabb, 20)
     occ.mask = (occ.centres().abs() < ToyBlock.half + occ.voxel).all(-1).reshape(occ.res)
     tree = NerfTree.bake(ToyBlock(), occ, 3)
     return Renderer(tree, tree.occupancy, SamplingConfig(step=float(occ.voxel.min()), max_pivots=2),
-                    background=(1.0, 1.0, 1.0))
+                    background=background)
+
+
+@pytest.fixture(scope="module")
+def renderer():
+    return block_renderer()
 
 
 def truth_pose():
