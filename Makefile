@@ -10,8 +10,16 @@ export PATH := $(abspath $(BIN)):$(PATH)
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 
+# uv installs the pinned requirements in a minute where pip took two (it unpacks and compiles the
+# bytecode on both cores); it is given pip's own wheel folders and indexes (the CPU torch wheel on
+# this disk), every index weighed as pip weighs them; pip does the install where uv cannot.
+UV_SOURCES = $(foreach f,$(sort $(PIP_FIND_LINKS) $(shell $(PYTHON) -m pip config get global.find-links 2>/dev/null)),--find-links $(f)) \
+             $(foreach i,$(shell $(PYTHON) -m pip config get global.extra-index-url 2>/dev/null),--extra-index-url $(i))
+
 $(VENV)/.installed: requirements.txt pyproject.toml | $(BIN)/python
-	$(BIN)/pip install --quiet -r requirements.txt
+	$(BIN)/pip install --quiet uv==0.9.0
+	$(BIN)/uv pip install --quiet --compile-bytecode --index-strategy unsafe-best-match --python $(BIN)/python $(UV_SOURCES) -r requirements.txt \
+	  || $(BIN)/pip install --quiet -r requirements.txt
 	$(BIN)/pip install --quiet --no-deps -e .
 	touch $@
 

@@ -743,6 +743,7 @@ stages:
       - drwlc/detr/position_encoding.py
       - drwlc/detr/transformer.py
       - drwlc/evaluation/__init__.py
+      - drwlc/evaluation/bootstrap.py
       - drwlc/evaluation/config.py
       - drwlc/evaluation/figures.py
       - drwlc/evaluation/metrics.py
@@ -805,6 +806,7 @@ stages:
       - evaluate.score_threshold
       - evaluate.top_k
       - evaluate.figure_count
+      - evaluate.bootstrap
       - evaluate.threads
       - evaluate.refine_model
       - evaluate.detection.tiles

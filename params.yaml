@@ -150,7 +150,7 @@ learn:
   # DETR-DR trained on the labelled watch renders; drwlc/detr/config.py has every range.
   seed: 0
   device: auto               # auto | cpu | cuda
-  nproc: 1                   # processes (torchrun)
+  nproc: 2                   # processes (torchrun): both cores, 1.27x a step (docs/experiments.md)
   threads: 1                 # torch threads a process
   model:
     input_size: 64           # network input, px (a multiple of the stride); images are letterboxed to it
@@ -323,6 +323,7 @@ evaluate:
   score_threshold: 0.05      # detections scored below this are dropped [0, 1]
   top_k: 1                   # detections kept an image: one object to find
   figure_count: 12
+  bootstrap: 1000            # resamples of a set's images: each headline number's 95% interval (0: none)
   threads: 1
   extra_sets: all            # your own test images: all, or folder names under data/extra_sets (COCO or BOP)
   refine_model: check        # the model refined by render-and-compare into `refined` (null: none)
@@ -375,5 +376,5 @@ refine:
   score_edge_share: 0.5      # robust score: the edge agreement's share (the rest: region agreement) [0, 1]
   min_gain: 0.0              # keep the refined pose only if its score beats the start's by this [-1, 1]
   refit_box: true            # a kept refined pose's box is its NerfTree silhouette's (the detector's: detector_bbox)
-  subset: 0                  # refine only the first this many images a set (0: all)
+  subset: 100                # refine only the first this many images a set (0: all); the intervals say its cost
   workers: 2                 # processes refining a set's images (the same results at any count) [1, 64]

@@ -21,7 +21,7 @@ TINY = {
                  "checkpoint_every": 10, "occupancy_interval": 5, "report_batch": 2, "figure_count": 1},
     "watch": {"theta_step": 90, "phi_step": 90, "size": 32},
     "label_boxes": {"figure_count": 2},
-    "learn": {"steps": 3, "batch_size": 4, "checkpoint_every": 2, "log_every": 1, "warmup_steps": 1,
+    "learn": {"steps": 3, "batch_size": 4, "checkpoint_every": 2, "log_every": 1, "warmup_steps": 1, "nproc": 1,
               "model": {"input_size": 32, "channels": [8, 8, 16, 16], "d_model": 16, "nhead": 2, "ffn_dim": 32,
                         "num_queries": 3, "enc_layers": 1, "dec_layers": 1}},
     "check": {"steps": 2, "R": 8, "pool_size": 4, "render_batch": 4, "pose_batch": 2, "composite_batch": 2,

@@ -125,7 +125,7 @@ class MatcherConfig:
 class LearnConfig:
     seed: int = knob(0, 0, 2**31 - 1)
     device: str = knob("auto", choices=DEVICES)
-    nproc: int = knob(1, 1, 256)            # processes (torchrun) for distributed training
+    nproc: int = knob(2, 1, 256)            # processes (torchrun) for distributed training
     threads: int = knob(1, 0, 1024)         # CPU threads a process; 0: cores / processes
     model: ModelConfig = knob(ModelConfig())
     steps: int = knob(1500, 1, None)        # optimizer steps when `epochs` is null

@@ -26,6 +26,7 @@ class EvaluateConfig:
     score_threshold: float = knob(0.05, 0.0, 1.0)
     top_k: int = knob(DEFAULT_TOP_K, 1, 1000)  # one object to find: the best query an image (as `drwlc detect`)
     figure_count: int = knob(12, 1, 200)
+    bootstrap: int = knob(1000, 0, 10**6)    # resamples of a set's images for the 95% intervals (0: none)
     threads: int = knob(1, 1, 256)           # torch threads: a second one spins when the cores are shared
     refine_model: str | None = knob("check")  # the model refined by render-and-compare (`refined`); null: none
     # your own test images: all, or a list of the folders under data/extra_sets (COCO or BOP, drwlc.formats.user_sets)

@@ -22,16 +22,17 @@ from drwlc.geometry.viewpoint import angle_error
 
 
 def evaluate_model(model, eval_set: EvalSet, score_threshold: float, top_k: int, obj: "ObjectModel | None" = None,
-                   fov_deg: float = 40.0, symmetry=None, detection: MultiScaleConfig = MultiScaleConfig()
-                   ) -> tuple[dict, list[dict]]:
+                   fov_deg: float = 40.0, symmetry=None, detection: MultiScaleConfig = MultiScaleConfig(),
+                   resamples: int = 0) -> tuple[dict, list[dict]]:
     """(metrics, results) of one model on one set, detected at each image's own resolution
     (`detection`; 6-DoF metrics too with the object's model `obj`; errors modulo a declared
-    `symmetry` too); throughput is measured on the set (``ms_per_image``)."""
+    `symmetry` too; `resamples` > 0: the bootstrap's intervals, `scored`); throughput is
+    measured on the set (``ms_per_image``)."""
     ids = [int(im["id"]) for im in eval_set.labels["images"]]
     start = time.perf_counter()
     results = detect_images(model, eval_set.images, detection, score_threshold, top_k, ids)
     elapsed = time.perf_counter() - start
-    metrics = {**scored(eval_set, results, model, obj, fov_deg, symmetry),
+    metrics = {**scored(eval_set, results, model, obj, fov_deg, symmetry, resamples),
                **topk_recall(eval_set.labels, results, symmetry)}
     metrics["images_per_s"] = len(eval_set.images) / elapsed if elapsed > 0 else None
     metrics["ms_per_image"] = 1000.0 * elapsed / len(eval_set.images) if eval_set.images else None
@@ -95,19 +96,23 @@ def load_object_model(test: Path, symmetric: bool = False) -> ObjectModel | None
 
 
 def scored(eval_set: EvalSet, results: list[dict], model, obj: ObjectModel | None, fov_deg: float,
-           symmetry=None) -> dict:
+           symmetry=None, resamples: int = 0) -> dict:
     """`drwlc.evaluation.metrics.score` of results, with the 6-DoF metrics where the set has exact R, t
     (results without their own R, t get the detection's: `drwlc.geometry.detection_pose.with_Rt`), and the
-    errors modulo a declared `symmetry`."""
+    errors modulo a declared `symmetry`; with `resamples` > 0 the 95% intervals of the headline numbers
+    (``<metric>_ci_low`` / ``_ci_high``, `drwlc.evaluation.bootstrap`, the bootstrap over the images)."""
+    from drwlc.evaluation.bootstrap import confidence_intervals
     from drwlc.evaluation.metrics import has_Rt
     from drwlc.geometry.detection_pose import with_Rt
 
     if obj is None or not has_Rt(eval_set.labels["annotations"]):
-        return score(eval_set.labels, results, symmetry=symmetry)
+        return {**score(eval_set.labels, results, symmetry=symmetry),
+                **confidence_intervals(eval_set.labels, results, None, resamples)}
     cams = dict(zip((int(im["id"]) for im in eval_set.labels["images"]), set_intrinsics(eval_set, fov_deg)))
     if not has_Rt(results):
         results = with_Rt(results, cams, model)
-    return score(eval_set.labels, results, obj.points, obj.diameter, obj.symmetric, symmetry)
+    return {**score(eval_set.labels, results, obj.points, obj.diameter, obj.symmetric, symmetry),
+            **confidence_intervals(eval_set.labels, results, obj, resamples)}
 
 
 def refined_results(refiner, model, eval_set: EvalSet, cfg: EvaluateConfig,

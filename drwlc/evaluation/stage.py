@@ -70,7 +70,7 @@ def run_evaluate(cfg: EvaluateConfig, label_cfg, refine_cfg, models: dict, nerf,
         model = loaded[model_name] = load_model(path)
         for es in eval_sets:
             m, results = evaluate_model(model, es, cfg.score_threshold, cfg.top_k, obj, meta["fov_deg"], symmetry,
-                                        cfg.detection)
+                                        cfg.detection, cfg.bootstrap)
             metrics.setdefault(model_name, {})[es.name] = m
             rows += pose_error_rows(model_name, es, results, symmetry)
             curves[f"{model_name}/{es.name}"] = precision_recall(es.labels, results)
@@ -91,12 +91,13 @@ def run_evaluate(cfg: EvaluateConfig, label_cfg, refine_cfg, models: dict, nerf,
             if estimator is not None:
                 crop = crop_results(subset, results, meta["fov_deg"])
                 metrics.setdefault("crop", {})[es.name] = scored(subset, crop, loaded[cfg.refine_model], obj,
-                                                                 meta["fov_deg"], symmetry)
+                                                                 meta["fov_deg"], symmetry, cfg.bootstrap)
                 rows += pose_error_rows("crop", subset, crop, symmetry)
                 c = metrics["crop"][es.name]
                 print(f"evaluate: crop/{es.name}: rotation median {shown(c, 'rot_err_median_deg', 2)} deg, "
                       f"ADD-0.1d {shown(c, 'add_recall', 3)}")
-            m = {**scored(subset, results, loaded[cfg.refine_model], obj, meta["fov_deg"], symmetry), **stats}
+            m = {**scored(subset, results, loaded[cfg.refine_model], obj, meta["fov_deg"], symmetry, cfg.bootstrap),
+                 **stats}
             if refine_cfg.template_starts:
                 m.update(topk_recall(subset.labels, results, symmetry, key="template_hypotheses", prefix="template_"))
             metrics.setdefault("refined", {})[es.name] = m
