@@ -54,3 +54,16 @@ def test_two_process_run_keeps_ranks_identical(tmp_path):
     assert weights_fingerprint(load_model(tmp_path / "m.pt")) == ranks[0]["weights_sha256"]
     assert (tmp_path / "live" / "metrics.json").is_file()
     assert torch.isfinite(torch.tensor(ranks[0]["loss"]))
+
+
+def test_launch_on_two_processes_returns_the_first_processes_summary(tmp_path, monkeypatch):
+    # The learn stage's path (learn.nproc 2): its metrics.json takes the loss terms from this summary.
+    from drwlc.detr.train import launch
+    from drwlc.training.checkpoint import weights_fingerprint
+
+    labels = write_synthetic_renders(tmp_path / "renders", 8, size=32, seed=2)
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    summary = launch({**CONFIG, "nproc": 2}, labels, tmp_path / "renders", tmp_path / "m.pt", progress=False)
+    assert summary["step"] == 4 and torch.isfinite(torch.tensor(summary["loss"])) and "giou" in summary
+    from drwlc.detr.inference import load_model
+    assert summary["weights_sha256"] == weights_fingerprint(load_model(tmp_path / "m.pt"))

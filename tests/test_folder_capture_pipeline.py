@@ -15,7 +15,7 @@ import json
 import cv2
 import numpy as np
 import pytest
-from test_pipeline import _dvc, tiny_repo  # the tiny configuration and its helpers
+from tiny_pipeline import dvc, tiny_repo  # the tiny configuration and its helpers
 
 from drwlc.capture.demo import make_demo_capture, make_person_capture
 from drwlc.capture.folder import heldout_frames
@@ -78,7 +78,7 @@ def test_photos_alone_run_through_and_are_scored_on_their_own_heldout_frames(rep
     for model in ("learn", "check", "refined"):
         assert {"capture_heldout", "capture_composite"} <= set(metrics[model]), model
         assert not {"clean", "scenes", "shadows", "photos", "rooms_heldout"} & set(metrics[model]), model
-    assert "up to date" in _dvc(repo, "status")
+    assert "up to date" in dvc(repo, "status")
 
 
 def test_a_capture_too_small_to_hold_frames_out_is_one_line_and_writes_nothing(tmp_path):

@@ -196,11 +196,8 @@ def train(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir=
 
 def launch(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir=None, resume: bool = True,
            progress: bool = True, meta: dict | None = None) -> dict | None:
-    """`train` in this process when ``nproc`` is 1, else under torchrun with nproc processes.
-
-    With several processes the summary is not returned (None); the checkpoint and the
-    dvclive folder are the results.
-    """
+    """`train` in this process when ``nproc`` is 1, else under torchrun with nproc processes
+    (the first process's summary comes back through a file)."""
     cfg = learn_config(config)
     if cfg.nproc == 1 or int(os.environ.get("WORLD_SIZE", "1")) > 1:
         return train(cfg, labels, root, checkpoint, live_dir, resume=resume, progress=progress, meta=meta)
@@ -214,11 +211,12 @@ def launch(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir
         cmd += ["--meta", json.dumps(meta)] if meta else []
         cmd += [] if resume else ["--no-resume"]
         cmd += [] if progress else ["--no-progress"]
-        rc = subprocess.run(cmd).returncode
-    if rc != 0:
-        raise InputError(f"learn: training under torchrun with {cfg.nproc} processes failed "
-                         f"(exit code {rc}); see the messages above")
-    return None
+        summary_path = Path(tmp) / "summary.json"
+        rc = subprocess.run(cmd + ["--summary", str(summary_path)]).returncode
+        if rc != 0:
+            raise InputError(f"learn: training under torchrun with {cfg.nproc} processes failed "
+                             f"(exit code {rc}); see the messages above")
+        return json.loads(summary_path.read_text())
 
 
 def run_learn(cfg: LearnConfig, labels, watch, out, resume_dir, reports, progress: bool = True) -> dict:
@@ -232,10 +230,6 @@ def run_learn(cfg: LearnConfig, labels, watch, out, resume_dir, reports, progres
     started = time.time()
     summary = launch(cfg, labels, watch, resume, live_dir=Path(reports) / "live", progress=progress, meta=meta)
     seconds = time.time() - started
-    # Under torchrun (nproc > 1) the processes return nothing here: read the checkpoint.
-    if summary is None:
-        saved = read_model_checkpoint(resume)
-        summary = {"step": int(saved["step"]), "pose_gate_opened_at": saved.get("pose_gate_opened_at")}
     model_path = Path(out) / "model.pt"
     model_path.parent.mkdir(parents=True, exist_ok=True)
     tmp = model_path.with_name(".model.pt.tmp")
@@ -298,11 +292,14 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--meta", help="JSON object stored in the checkpoint (e.g. {\"fov_deg\": 40})")
     ap.add_argument("--no-resume", action="store_true", help="ignore an existing checkpoint")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument("--summary", help="the first process writes the run's summary here (JSON)")
     args = ap.parse_args(argv)
     try:
         config = _read_config(args.config, args.section) if args.config else {}
-        train(config, args.labels, args.root, args.checkpoint, args.live_dir, resume=not args.no_resume,
-              stop_at=args.stop_at, progress=not args.no_progress, meta=_read_meta(args.meta))
+        summary = train(config, args.labels, args.root, args.checkpoint, args.live_dir, resume=not args.no_resume,
+                        stop_at=args.stop_at, progress=not args.no_progress, meta=_read_meta(args.meta))
+        if args.summary and int(os.environ.get("RANK", "0")) == 0:
+            Path(args.summary).write_text(json.dumps(summary))
     except InputError as e:
         if int(os.environ.get("RANK", "0")) == 0:
             print(f"error: {e}", file=sys.stderr)

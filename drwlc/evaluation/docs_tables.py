@@ -55,6 +55,22 @@ BY_ROLL = (("rotation median", "rot_err_median_deg", 2, False), ("roll < 15", "r
            ("< 0.6", "rot_err_median_visible_0_60_deg", 2, False), ("ADD-0.1d", "add_recall", 3, False))
 REFINEMENT = (("ms a detection", "refine_ms_per_detection", 0, False), ("share kept", "refined_share", 3, False),
               ("images", "n_refined_images", 0, False))
+# A metric's 95% interval (the bootstrap over the set's images, `drwlc.evaluation.bootstrap`) in
+# brackets after it: a column whose metric is in INTERVAL_COLUMNS.
+INTERVALS = (("AP50", "ap50", 3, False), ("mAP", "map", 3, False), ("theta median", "theta_median_deg", 2, False),
+             ("rotation median", "rot_err_median_deg", 2, False), ("ADD-0.1d", "add_recall", 3, False),
+             ("objects", "n_gt", 0, False))
+INTERVAL_COLUMNS = ("ap50", "map", "theta_median_deg", "rot_err_median_deg", "add_recall")
+
+
+def cell(m: dict, key: str, digits: int, theirs: float | None = None, interval: bool = False) -> str:
+    """The metric (and the paper's number beside it); with `interval`, its 95% interval in brackets
+    where the metrics hold one: ``0.953 [0.93, 0.98]``."""
+    text = paper.beside(m.get(key), theirs, digits)
+    lo, hi = m.get(f"{key}_ci_low"), m.get(f"{key}_ci_high")
+    if interval and lo is not None and hi is not None:
+        text += f" [{lo:.{max(digits - 1, 0)}f}, {hi:.{max(digits - 1, 0)}f}]"
+    return text
 
 
 def ordered_sets(metrics: dict) -> list[str]:
@@ -64,10 +80,10 @@ def ordered_sets(metrics: dict) -> list[str]:
 
 
 def table(metrics: dict, columns, models=None, strategy: str | None = None, needs: str | None = None,
-          leave_out: tuple = ()) -> str:
+          leave_out: tuple = (), intervals: tuple = ()) -> str:
     """A markdown table, a row a (model, set): `columns` of that set's metrics, the paper's Table 2
-    number in parentheses on the `paper` rows; rows without the metric `needs`, and the sets of
-    `leave_out`, are left out."""
+    number in parentheses on the `paper` rows, the 95% interval after the metrics of `intervals`;
+    rows without the metric `needs`, and the sets of `leave_out`, are left out."""
     lines = ["| model | set | " + " | ".join(c[0] for c in columns) + " |", "|---" * (len(columns) + 2) + "|"]
     for model in models or list(metrics):
         ref = paper.TABLE2.get((PAPER_STAGE.get(model), strategy))
@@ -75,8 +91,8 @@ def table(metrics: dict, columns, models=None, strategy: str | None = None, need
             m = metrics.get(model, {}).get(set_name)
             if not m or (needs is not None and m.get(needs) is None):
                 continue
-            cells = [paper.beside(m.get(key), paper.paper_value(ref, key) if theirs and set_name == "paper" else None,
-                                  digits) for _, key, digits, theirs in columns]
+            cells = [cell(m, key, digits, paper.paper_value(ref, key) if theirs and set_name == "paper" else None,
+                          key in intervals) for _, key, digits, theirs in columns]
             lines.append(f"| {model} | {set_name} | " + " | ".join(cells) + " |")
     if len(lines) == 2:
         return "(no model and set of these metrics has these numbers)"
@@ -127,14 +143,14 @@ def how_good(metrics: dict, what: str = "the test sets") -> str:
         present = [s for s in group if s in check]
         if not present:
             continue
-        cell = lambda model, key, digits: span([model.get(s, {}).get(key) for s in present], digits)  # noqa: E731
+        spans = lambda model, key, digits: span([model.get(s, {}).get(key) for s in present], digits)  # noqa: E731
         found = span([100 * check[s]["found_share"] for s in present if check[s].get("found_share") is not None], 0)
-        line = (f"- {where}: the check model's AP50 {cell(check, 'ap50', 3)}, mAP {cell(check, 'map', 3)}, "
+        line = (f"- {where}: the check model's AP50 {spans(check, 'ap50', 3)}, mAP {spans(check, 'map', 3)}, "
                 f"{found}% of the objects found")
-        if cell(pose, "theta_median_deg", 2) is not None:
-            line += (f"; the {name} pose's theta / phi median {cell(pose, 'theta_median_deg', 2)} / "
-                     f"{cell(pose, 'phi_median_deg', 2)} degrees, mean {cell(pose, 'theta_mean_deg', 2)} / "
-                     f"{cell(pose, 'phi_mean_deg', 2)}")
+        if spans(pose, "theta_median_deg", 2) is not None:
+            line += (f"; the {name} pose's theta / phi median {spans(pose, 'theta_median_deg', 2)} / "
+                     f"{spans(pose, 'phi_median_deg', 2)} degrees, mean {spans(pose, 'theta_mean_deg', 2)} / "
+                     f"{spans(pose, 'phi_mean_deg', 2)}")
         lines.append(line + ".")
     return "\n".join(lines)
 
@@ -145,13 +161,14 @@ def tables(metrics: dict, strategy: str | None, what: str = "the test sets") -> 
         "how-good": how_good(metrics, what),
         # The rolled sets' rows are in docs/results.md ("by-roll"); the README's lines say their numbers.
         "at-a-glance": table(metrics, AT_A_GLANCE, [m for m in ("check", "refined") if m in metrics], strategy,
-                             leave_out=tuple(ROLLED_SETS)),
+                             leave_out=tuple(ROLLED_SETS), intervals=("ap50", "theta_median_deg")),
         "detection-pose": table(metrics, DETECTION_POSE, strategy=strategy),
         "six-dof": table(metrics, SIX_DOF, needs="rot_err_mean_deg"),
         "symmetry": table(metrics, SYMMETRY, needs="theta_sym_median_deg"),
         "by-size": table(metrics, BY_SIZE, [m for m in ("learn", "check") if m in metrics]),
         "by-roll": table(metrics, BY_ROLL, [m for m in ("check", "crop", "refined") if m in metrics],
                          needs="rot_err_median_deg"),
+        "intervals": table(metrics, INTERVALS, needs="ap50_ci_low", intervals=INTERVAL_COLUMNS),
         "refinement": table(metrics, REFINEMENT, ["refined"] if "refined" in metrics else [],
                             needs="refine_ms_per_detection"),
     }

@@ -154,6 +154,21 @@ def available() -> bool:
     return True
 
 
+def compile_in_background():
+    """Compile the kernels into numba's on-disk cache in another process (a `subprocess.Popen`;
+    None when compiling is disabled or already done here), so a stage whose own work keeps one
+    core busy (nerf_fit's single-threaded fit) pays nothing for the compilation, which takes about
+    a minute in a fresh clone: `wait()` on it before the first render, which then loads the cache."""
+    if _kernels is not None or os.environ.get(DISABLE_ENV, "") not in ("", "0"):
+        return None
+    import subprocess
+    import sys
+
+    use_cache_dir()  # the child inherits NUMBA_CACHE_DIR: the same cache
+    code = "import sys; from drwlc.nerf import march; sys.exit(0 if march.available() else 1)"
+    return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
 def _warn_once(reason: str) -> None:
     """One line on stderr (warn_explicit with no source file, so no source line follows)."""
     global _warned

@@ -17,6 +17,7 @@ import torch
 from drwlc.core.config import to_dict
 from drwlc.core.errors import InputError
 from drwlc.core.io import atomic_dir, write_json
+from drwlc.nerf import march
 from drwlc.nerf.artifact import write_artifact
 from drwlc.nerf.config import NerfFitConfig
 from drwlc.nerf.data import load_capture
@@ -36,6 +37,7 @@ def run_nerf_fit(cfg: NerfFitConfig, rig, heldout, out, reports, resume_dir, pro
         raise InputError(f"params.yaml: nerf_fit.device={cfg.device!r}: this build of nerf_fit runs on the CPU only")
     rig, heldout, out, reports = Path(rig), Path(heldout), Path(out), Path(reports)
     t0 = time.perf_counter()
+    compiling = march.compile_in_background()  # on the core the fit leaves idle
     capture = load_capture(rig, cfg.min_frames, cfg.centre_tolerance)
     # Check the held-out set before spending minutes on the fit.
     held = load_heldout(heldout) if heldout_available(heldout) else None
@@ -58,6 +60,8 @@ def run_nerf_fit(cfg: NerfFitConfig, rig, heldout, out, reports, resume_dir, pro
                "train_psnr": round(result.history[-1]["psnr"], 3) if result.history else None,
                "tree_bricks": tree.bricks, "heldout_views": 0}
     tree_eval = None
+    if compiling is not None:
+        compiling.wait()  # the cache is complete: the warm-up below loads it
     warm_up(tree_r, capture)  # the marcher compiles on its first call: time renders, not the JIT
     if held is not None:
         net_eval = evaluate(net_r, held, cfg.report_batch)
