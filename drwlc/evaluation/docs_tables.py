@@ -69,7 +69,7 @@ def cell(m: dict, key: str, digits: int, theirs: float | None = None, interval: 
     text = paper.beside(m.get(key), theirs, digits)
     lo, hi = m.get(f"{key}_ci_low"), m.get(f"{key}_ci_high")
     if interval and lo is not None and hi is not None:
-        text += f" [{lo:.{max(digits - 1, 0)}f}, {hi:.{max(digits - 1, 0)}f}]"
+        text += f" [{lo:.{digits}f}, {hi:.{digits}f}]"
     return text
 
 
