@@ -25,8 +25,10 @@ $(VENV)/.installed: requirements.txt pyproject.toml | $(BIN)/python
 
 install: $(VENV)/.installed
 
+# `drwlc repro` is `dvc repro` with the independent stages side by side on both cores (check beside
+# crop_pose, testsets beside nerf_fit); the same stages, outputs and dvc.lock.
 run: install
-	$(BIN)/dvc repro
+	$(BIN)/drwlc repro
 	$(BIN)/drwlc summary
 
 test: install

@@ -23,7 +23,12 @@ stages:
       - drwlc/capture/sfm.py
       - drwlc/capture/simulate.py
       - drwlc/capture/stage.py
-      - drwlc/core
+      - drwlc/core/__init__.py
+      - drwlc/core/config.py
+      - drwlc/core/errors.py
+      - drwlc/core/io.py
+      - drwlc/core/seeds.py
+      - drwlc/core/stage.py
       - drwlc/formats/__init__.py
       - drwlc/formats/camera_file.py
       - drwlc/formats/coco.py
@@ -96,7 +101,12 @@ stages:
       - drwlc/__init__.py
       - drwlc/capture/__init__.py
       - drwlc/capture/config.py
-      - drwlc/core
+      - drwlc/core/__init__.py
+      - drwlc/core/config.py
+      - drwlc/core/errors.py
+      - drwlc/core/io.py
+      - drwlc/core/seeds.py
+      - drwlc/core/stage.py
       - drwlc/formats/__init__.py
       - drwlc/formats/camera_file.py
       - drwlc/formats/transforms_json.py
@@ -137,7 +147,12 @@ stages:
       - drwlc/__init__.py
       - drwlc/capture/__init__.py
       - drwlc/capture/config.py
-      - drwlc/core
+      - drwlc/core/__init__.py
+      - drwlc/core/config.py
+      - drwlc/core/errors.py
+      - drwlc/core/io.py
+      - drwlc/core/seeds.py
+      - drwlc/core/stage.py
       - drwlc/formats/__init__.py
       - drwlc/formats/bop.py
       - drwlc/formats/camera_file.py
@@ -625,7 +640,12 @@ stages:
       - drwlc/check/backgrounds.py
       - drwlc/check/composite.py
       - drwlc/check/config.py
-      - drwlc/core
+      - drwlc/core/__init__.py
+      - drwlc/core/config.py
+      - drwlc/core/errors.py
+      - drwlc/core/io.py
+      - drwlc/core/seeds.py
+      - drwlc/core/stage.py
       - drwlc/croppose
       - drwlc/detr/__init__.py
       - drwlc/detr/backbone.py
@@ -719,6 +739,7 @@ stages:
       - drwlc/core/__init__.py
       - drwlc/core/config.py
       - drwlc/core/errors.py
+      - drwlc/core/forked.py
       - drwlc/core/io.py
       - drwlc/core/stage.py
       - drwlc/croppose/__init__.py
@@ -749,6 +770,7 @@ stages:
       - drwlc/evaluation/metrics.py
       - drwlc/evaluation/overlay.py
       - drwlc/evaluation/paper.py
+      - drwlc/evaluation/parallel.py
       - drwlc/evaluation/scoring.py
       - drwlc/evaluation/sets.py
       - drwlc/evaluation/stage.py
@@ -808,6 +830,7 @@ stages:
       - evaluate.figure_count
       - evaluate.bootstrap
       - evaluate.threads
+      - evaluate.workers
       - evaluate.refine_model
       - evaluate.detection.tiles
       - evaluate.detection.min_object_px

@@ -103,7 +103,7 @@ nerf_fit:
   occupancy_threshold: 0.01  # opacity of one coarse step that marks a voxel occupied
   occupancy_interval: 16     # training steps between occupancy updates
   bounds_every: 4            # occupancy updates between refreshes of the rays' depth bounds
-  steps: 1000
+  steps: 500                 # held-out PSNR 27.51 / tree 27.44 dB, IoU 0.972 (1000: 27.62 / 27.70, 0.968), docs/experiments.md
   batch_rays: 4096
   lr_grid: 0.03
   lr_mlp: 0.01
@@ -282,7 +282,7 @@ crop_pose:
   # The crop pose model (drwlc.croppose): CoordNet from a detection's crop to the visible mask and dense
   # object coordinates, trained on NerfTree renders; PnP-RANSAC on its output gives R, t with roll.
   seed: 0
-  threads: 2                 # torch threads while training
+  threads: 1                 # torch threads while training (one: it runs beside check under `drwlc repro`)
   size: 64                   # the crop's side, px (the output grid is half); a multiple of 2^len(channels)
   margin: 0.15               # the crop: the box's larger side grown by this share on each side
   channels: [16, 32, 64, 128]  # CoordNet's widths, a resolution halving each
@@ -325,6 +325,7 @@ evaluate:
   figure_count: 12
   bootstrap: 1000            # resamples of a set's images: each headline number's 95% interval (0: none)
   threads: 1
+  workers: 2                 # processes detecting, each model on each set (the same results at any count) [1, 64]
   extra_sets: all            # your own test images: all, or folder names under data/extra_sets (COCO or BOP)
   refine_model: check        # the model refined by render-and-compare into `refined` (null: none)
   detection:                 # an image of any size: the whole of it, then tiles, merged (drwlc/detr/multiscale.py)

@@ -7,6 +7,7 @@
     drwlc export --onnx model.onnx [--model data/check/model.pt]
     drwlc score MODEL [--sets clean scenes ...] [--test data/test] [--out metrics.json]
     drwlc summary [--metrics reports/evaluate/metrics.json] [--markdown] [--params params.yaml]
+    drwlc repro [STAGES...] [--jobs N]
 
 Each command is a function of its parsed arguments (`drwlc.cli.detect`, `drwlc.cli.commands`);
 an `InputError` anywhere below is one line on stderr and exit status 2.
@@ -20,6 +21,7 @@ import sys
 from drwlc.cli.commands import export, score, summary
 from drwlc.cli.detect import DETECT_EPILOG, detect
 from drwlc.cli.detector import DEFAULT_MODEL
+from drwlc.cli.repro import repro
 from drwlc.core.errors import InputError
 from drwlc.detr.inference import DEFAULT_TOP_K
 
@@ -74,6 +76,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--params", default="params.yaml", metavar="YAML",
                    help="for the paper's strategy (default params.yaml)")
     s.set_defaults(func=summary)
+    r = sub.add_parser("repro", help="dvc repro with independent stages on every core at once",
+                       description="Run the pipeline as `dvc repro` does (the same stages, the same dvc.lock), "
+                       "independent stages side by side, at most --jobs cores busy; then `dvc repro`.")
+    r.add_argument("targets", nargs="*", metavar="STAGE", help="stages to bring up to date (default: all)")
+    r.add_argument("--jobs", type=int, default=None, metavar="N", help="cores to fill (default: the machine's)")
+    r.add_argument("--params", default="params.yaml", metavar="YAML",
+                   help="stages take nproc x threads cores (default params.yaml)")
+    r.set_defaults(func=repro)
     return parser
 
 

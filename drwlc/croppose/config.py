@@ -13,7 +13,7 @@ from drwlc.core.config import knob
 @dataclass(frozen=True)
 class CropPoseConfig:
     seed: int = knob(0, 0, None)
-    threads: int = knob(2, 1, 64)             # torch threads while training
+    threads: int = knob(1, 1, 64)             # torch threads while training (one: check runs beside it)
     size: int = knob(64, 16, 256)             # the crop's side, px (the output grid is half of it)
     margin: float = knob(0.15, 0.0, 1.0)      # the crop: the box's larger side grown by this share on each side
     channels: list = knob([16, 32, 64, 128], items=(4, 512))  # CoordNet's widths, a resolution halving each

@@ -14,7 +14,6 @@ from pathlib import Path
 import numpy as np
 
 from drwlc.detr.multiscale import MultiScaleConfig, detect_images
-from drwlc.evaluation.config import EvaluateConfig
 from drwlc.evaluation.metrics import accumulated_cocoeval, match_poses, score, topk_recall
 from drwlc.evaluation.sets import EvalSet, set_intrinsics
 from drwlc.geometry.symmetry import symmetric_theta_error, symmetry_period
@@ -115,36 +114,40 @@ def scored(eval_set: EvalSet, results: list[dict], model, obj: ObjectModel | Non
             **confidence_intervals(eval_set.labels, results, obj, resamples)}
 
 
-def refined_results(refiner, model, eval_set: EvalSet, cfg: EvaluateConfig,
-                    fov_deg: float) -> tuple[EvalSet, list, dict]:
-    """The model's best detection of each image refined (`drwlc.refine`); its next queries
-    serve as extra starts. Returns the set refined (the first `refine.subset` images when
-    set), the refined results and the refinement's stats (time a detection, share kept)."""
-    from drwlc.refine.parallel import refine_images
-
-    n = refiner.cfg.subset or len(eval_set.images)
+def refine_subset(eval_set: EvalSet, count: int) -> EvalSet:
+    """The set's first `count` images and their labels (0 or more than it has: the whole set), those refined."""
+    n = count or len(eval_set.images)
+    if n >= len(eval_set.images):
+        return eval_set
     labels = eval_set.labels
-    if n < len(eval_set.images):
-        keep = {int(im["id"]) for im in labels["images"][:n]}
-        labels = {**labels, "images": labels["images"][:n],
-                  "annotations": [a for a in labels["annotations"] if int(a["image_id"]) in keep]}
-    subset = EvalSet(eval_set.name, eval_set.images[:n], labels)
-    ids = [int(im["id"]) for im in labels["images"]]
-    raw = detect_images(model, subset.images, cfg.detection, cfg.score_threshold, 1 + refiner.cfg.query_starts, ids)
+    keep = {int(im["id"]) for im in labels["images"][:n]}
+    labels = {**labels, "images": labels["images"][:n],
+              "annotations": [a for a in labels["annotations"] if int(a["image_id"]) in keep]}
+    return EvalSet(eval_set.name, eval_set.images[:n], labels)
+
+
+def refine_items(subset: EvalSet, detections: list[dict], fov_deg: float) -> list[tuple]:
+    """[(image, its detections best first, `Intrinsics`)] of the subset, as `drwlc.refine.parallel` takes
+    them: the model's best detection of each image is refined, its next queries serve as extra starts."""
+    ids = [int(im["id"]) for im in subset.labels["images"]]
     by_image: dict[int, list] = {}
-    for r in raw:
+    for r in detections:
         by_image.setdefault(int(r["image_id"]), []).append(r)
-    items = [(image, by_image.get(image_id, []), intr)
-             for image, image_id, intr in zip(subset.images, ids, set_intrinsics(subset, fov_deg))]
+    return [(image, by_image.get(image_id, []), intr)
+            for image, image_id, intr in zip(subset.images, ids, set_intrinsics(subset, fov_deg))]
+
+
+def refined_from(items: list[tuple], refined: list[tuple[list[dict], float]]) -> tuple[list, dict]:
+    """(the refined results, the refinement's stats: time a detection, share kept) of `refine_items`'
+    items and `drwlc.refine.parallel.refine_images`' output for them."""
     results, seconds = [], []
-    for (_, dets, _), (refined, took) in zip(items, refine_images(refiner, items, refiner.cfg.workers)):
-        results += refined
+    for (_, dets, _), (out, took) in zip(items, refined):
+        results += out
         if dets:
             seconds.append(took)
     kept = [r.get("refined", False) for r in results]
-    stats = {"refine_ms_per_detection": 1000.0 * float(np.mean(seconds)) if seconds else None,
-             "refined_share": float(np.mean(kept)) if kept else None, "n_refined_images": len(subset.images)}
-    return subset, results, stats
+    return results, {"refine_ms_per_detection": 1000.0 * float(np.mean(seconds)) if seconds else None,
+                     "refined_share": float(np.mean(kept)) if kept else None, "n_refined_images": len(items)}
 
 
 def crop_results(eval_set: EvalSet, refined: list[dict], fov_deg: float) -> list[dict]:

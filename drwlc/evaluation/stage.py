@@ -10,15 +10,8 @@ from drwlc.core.io import atomic_write_text
 from drwlc.evaluation.config import EvaluateConfig
 from drwlc.evaluation.figures import error_curves, pr_figure, refine_figure, scenes_figure
 from drwlc.evaluation.metrics import topk_recall
-from drwlc.evaluation.scoring import (
-    crop_results,
-    evaluate_model,
-    load_object_model,
-    pose_error_rows,
-    precision_recall,
-    refined_results,
-    scored,
-)
+from drwlc.evaluation.parallel import detect_all, refine_all
+from drwlc.evaluation.scoring import crop_results, load_object_model, pose_error_rows, precision_recall, scored
 from drwlc.evaluation.sets import load_eval_sets, load_user_sets, set_intrinsics
 from drwlc.evaluation.tables import (
     SET_NOTES,
@@ -65,19 +58,21 @@ def run_evaluate(cfg: EvaluateConfig, label_cfg, refine_cfg, models: dict, nerf,
     obj = load_object_model(Path(test), symmetric=symmetry_period(symmetry) is not None)
 
     out = Path(reports) / "evaluate"
-    metrics, rows, curves, scene_results, loaded = {}, [], {}, {}, {}
-    for model_name, path in models.items():
-        model = loaded[model_name] = load_model(path)
+    loaded = {name: load_model(path) for name, path in models.items()}
+    refining = cfg.refine_model is not None
+    scores, subsets, starts = detect_all(loaded, eval_sets, cfg, obj, meta["fov_deg"], symmetry, cfg.refine_model,
+                                         refine_cfg.subset, 1 + refine_cfg.query_starts, cfg.workers)
+    metrics, rows, curves, scene_results = {}, [], {}, {}
+    for model_name in models:
         for es in eval_sets:
-            m, results = evaluate_model(model, es, cfg.score_threshold, cfg.top_k, obj, meta["fov_deg"], symmetry,
-                                        cfg.detection, cfg.bootstrap)
+            m, results = scores[model_name, es.name]
             metrics.setdefault(model_name, {})[es.name] = m
             rows += pose_error_rows(model_name, es, results, symmetry)
             curves[f"{model_name}/{es.name}"] = precision_recall(es.labels, results)
             scene_results.setdefault(model_name, {})[es.name] = (es, results)
             print(progress_line(f"{model_name}/{es.name}", m))
     refined_sets = {}
-    if cfg.refine_model is not None:
+    if refining:
         from drwlc.refine import Refiner
 
         estimator = None
@@ -85,9 +80,10 @@ def run_evaluate(cfg: EvaluateConfig, label_cfg, refine_cfg, models: dict, nerf,
             from drwlc.croppose.pnp import CropPoseEstimator
 
             estimator = CropPoseEstimator.load(crop_pose)
-        refiner = Refiner(renderer, refine_cfg, estimator)
+        refined = refine_all(Refiner(renderer, refine_cfg, estimator), subsets, starts, meta["fov_deg"],
+                             refine_cfg.workers)
         for es in eval_sets:
-            subset, results, stats = refined_results(refiner, loaded[cfg.refine_model], es, cfg, meta["fov_deg"])
+            subset, (results, stats) = subsets[es.name], refined[es.name]
             if estimator is not None:
                 crop = crop_results(subset, results, meta["fov_deg"])
                 metrics.setdefault("crop", {})[es.name] = scored(subset, crop, loaded[cfg.refine_model], obj,
