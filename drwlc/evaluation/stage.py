@@ -36,7 +36,8 @@ def run_evaluate(cfg: EvaluateConfig, label_cfg, refine_cfg, models: dict, nerf,
     figures) and `reports`/tables.md; returns the metrics {model: {set: {metric}}}. A declared
     `symmetry` (``capture.symmetry``) adds the errors modulo it. `crop_pose` (the crop_pose
     stage's model.pt) gives refinement its PnP start and the metrics a `crop` row: that pose
-    before refinement, on the refined detections."""
+    before refinement, on the refined detections. The detections run on `cfg.workers` processes,
+    the refinements on `refine_cfg.workers` (`drwlc.evaluation.parallel`)."""
     import torch
 
     from drwlc.detr.inference import load_model
@@ -59,7 +60,6 @@ def run_evaluate(cfg: EvaluateConfig, label_cfg, refine_cfg, models: dict, nerf,
 
     out = Path(reports) / "evaluate"
     loaded = {name: load_model(path) for name, path in models.items()}
-    refining = cfg.refine_model is not None
     scores, subsets, starts = detect_all(loaded, eval_sets, cfg, obj, meta["fov_deg"], symmetry, cfg.refine_model,
                                          refine_cfg.subset, 1 + refine_cfg.query_starts, cfg.workers)
     metrics, rows, curves, scene_results = {}, [], {}, {}
@@ -72,7 +72,7 @@ def run_evaluate(cfg: EvaluateConfig, label_cfg, refine_cfg, models: dict, nerf,
             scene_results.setdefault(model_name, {})[es.name] = (es, results)
             print(progress_line(f"{model_name}/{es.name}", m))
     refined_sets = {}
-    if refining:
+    if cfg.refine_model is not None:
         from drwlc.refine import Refiner
 
         estimator = None
