@@ -103,7 +103,7 @@ nerf_fit:
   occupancy_threshold: 0.01  # opacity of one coarse step that marks a voxel occupied
   occupancy_interval: 16     # training steps between occupancy updates
   bounds_every: 4            # occupancy updates between refreshes of the rays' depth bounds
-  steps: 500                 # held-out PSNR 27.51 / tree 27.44 dB, IoU 0.972 (1000: 27.62 / 27.70, 0.968), docs/experiments.md
+  steps: 1000               # 500 kept the held-out PSNR (27.44-27.72 dB) but its check models lost on the held-out sets (docs/experiments.md)
   batch_rays: 4096
   lr_grid: 0.03
   lr_mlp: 0.01

@@ -46,7 +46,7 @@ class NerfFitConfig:
     occupancy_interval: int = knob(16, 1, 1000000)      # steps between updates
     bounds_every: int = knob(4, 1, 1000000)    # refresh the training rays' depth bounds every this many updates
     # training
-    steps: int = knob(500, 0, 10000000)
+    steps: int = knob(1000, 0, 10000000)
     batch_rays: int = knob(4096, 16, 10000000)
     lr_grid: float = knob(0.03, 0.0, 10.0)
     lr_mlp: float = knob(0.01, 0.0, 10.0)
