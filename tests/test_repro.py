@@ -120,6 +120,12 @@ def test_independent_stages_run_at_once_and_dvc_records_every_one(toy):
     assert "left " in proc.stdout.split("stage  start  minutes")[1]  # the timeline at the end
     again = repro(toy, "--jobs", "2")
     assert again.returncode == 0 and "Running stage" not in again.stdout, again.stdout
+    assert "[first]" not in again.stdout  # up to date by `dvc status`: no dvc repro of its own
+    (toy / "log.py").write_text(LOG + "# changed\n")
+    third = repro(toy, "--jobs", "2")
+    ran = {s for s in ("first", "left", "right", "last") if f"Running stage '{s}'" in third.stdout}
+    assert third.returncode == 0 and ran == {"left", "right", "last"}, third.stdout  # new times: last again
+    assert "[first]" not in third.stdout
 
 
 def test_a_failed_stage_stops_the_run_with_one_line_and_nothing_after_it(toy):

@@ -9,7 +9,8 @@ longest chain of stages after it first. A stage also waits rather than take the 
 chain's next stage needs the moment its running predecessors end. A stage's cores are its own:
 learn's two processes step together and two torch threads wait on each other at every operation,
 so a third busy process beside them stalls both. A plain `dvc repro` ends the run, so
-the outcome is `dvc repro`'s: unchanged stages are skipped, and it has nothing left to do.
+the outcome is `dvc repro`'s: the stages `dvc status` finds up to date (nor after a changed one) are
+skipped, and it has nothing left to do.
 """
 
 from __future__ import annotations
@@ -131,10 +132,33 @@ def _relay(stage: str, stream, out) -> None:
             out(f"[{stage}] {text}")
 
 
-def run_stages(g: Graph, weight: dict[str, int], jobs: int, dvc: list[str]) -> dict[str, tuple[float, float]]:
-    """Every stage of `g` by `dvc repro --single-item`, as `next_stages` schedules them; returns
-    {stage: (start, end)}, seconds from the first start. A failed stage lets the running ones end,
-    starts no other and raises InputError."""
+def stale_stages(g: Graph, dvc: list[str]) -> set[str]:
+    """The stages `dvc status` calls changed and every stage after them: the others are up to date,
+    and skipping them here saves a `dvc repro` process each (seconds apiece). Where `dvc status`
+    fails, every stage (each `dvc repro` then decides)."""
+    import json
+
+    proc = subprocess.run([*dvc, "status", "--json"], capture_output=True, text=True)
+    try:
+        changed = set(json.loads(proc.stdout or "null")) if proc.returncode == 0 else None
+    except (ValueError, TypeError):
+        changed = None
+    if changed is None:
+        return set(g.before)
+    stale, todo = set(), [s for s in changed if s in g.before]
+    while todo:
+        s = todo.pop()
+        if s not in stale:
+            stale.add(s)
+            todo += g.after(s)
+    return stale
+
+
+def run_stages(g: Graph, weight: dict[str, int], jobs: int, dvc: list[str],
+               up_to_date: set[str] = frozenset()) -> dict[str, tuple[float, float]]:
+    """Every stage of `g` but those `up_to_date` by `dvc repro --single-item`, as `next_stages`
+    schedules them; returns {stage: (start, end)}, seconds from the first start. A failed stage
+    lets the running ones end, starts no other and raises InputError."""
     lock = threading.Lock()
     t0 = time.perf_counter()
     spans: dict[str, tuple[float, float]] = {}
@@ -143,7 +167,7 @@ def run_stages(g: Graph, weight: dict[str, int], jobs: int, dvc: list[str]) -> d
         with lock:
             print(line, flush=True)
 
-    done, running, procs, failed = set(), {}, {}, []
+    done, running, procs, failed = set(up_to_date), {}, {}, []
     while len(done) < len(g.before):
         if not failed:
             for s in next_stages(g, done, running, weight, jobs):
@@ -196,7 +220,8 @@ def repro(args) -> int:
     if args.targets:
         g = g.upstream(args.targets)
     start = time.perf_counter()
-    spans = run_stages(g, stage_weights(Path(args.params), g.before), jobs, dvc)
+    up_to_date = set(g.before) - stale_stages(g, dvc)
+    spans = run_stages(g, stage_weights(Path(args.params), g.before), jobs, dvc, up_to_date)
     final = subprocess.run([*dvc, "repro", *args.targets])
     print(timeline(spans))
     print(f"drwlc repro: {len(g.before)} stages on {jobs} cores in {(time.perf_counter() - start) / 60:.1f} min")
