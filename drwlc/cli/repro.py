@@ -47,14 +47,19 @@ class Graph:
             memo[stage] = 1 + max((self.chain(s, memo) for s in self.after(stage)), default=0)
         return memo[stage]
 
-    def upstream(self, targets: list[str]) -> "Graph":
-        """The targets and every stage they depend on."""
-        keep, todo = set(), list(targets)
+    def reach(self, stages, step) -> set[str]:
+        """The stages and every stage `step` (a stage -> its neighbours) leads to from them."""
+        seen, todo = set(), list(stages)
         while todo:
             s = todo.pop()
-            if s not in keep:
-                keep.add(s)
-                todo += self.before[s]
+            if s not in seen:
+                seen.add(s)
+                todo += step(s)
+        return seen
+
+    def upstream(self, targets: list[str]) -> "Graph":
+        """The targets and every stage they depend on."""
+        keep = self.reach(targets, self.before.__getitem__)
         return Graph({s: self.before[s] & keep for s in keep})
 
 
@@ -145,13 +150,7 @@ def stale_stages(g: Graph, dvc: list[str]) -> set[str]:
         changed = None
     if changed is None:
         return set(g.before)
-    stale, todo = set(), [s for s in changed if s in g.before]
-    while todo:
-        s = todo.pop()
-        if s not in stale:
-            stale.add(s)
-            todo += g.after(s)
-    return stale
+    return g.reach([s for s in changed if s in g.before], g.after)
 
 
 def run_stages(g: Graph, weight: dict[str, int], jobs: int, dvc: list[str],

@@ -1,7 +1,7 @@
 """The evaluate stage's work on every core: first each model on each set (and the refined model's
 starts on each refined subset), then every refined image of every set, each list one pool of
-forked workers (`drwlc.core.forked`) handed out costliest first. A set at a time, one model at a
-time, the second core idled through the detections and through each set's last refinements.
+forked workers (`drwlc.core.forked`) handed out costliest first. (Taken a set at a time and a model
+at a time, the second core idled through the detections and through each set's last refinements.)
 
 The results are those of one process (every item is independent, the workers on one torch thread
 as the stage's own `evaluate.threads: 1`); only the measured times differ.
