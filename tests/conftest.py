@@ -16,7 +16,7 @@ def one_torch_thread():
 
 # The slowest files first: `make test` runs pytest-xdist with --dist loadfile, which hands files to
 # the two workers in collection order, and a slow file handed out last becomes the suite's tail.
-SLOW_FIRST = ("test_pipeline.py", "test_pipeline_rerun.py", "test_folder_capture_pipeline.py")
+SLOW_FIRST = ("test_pipeline.py", "test_folder_capture_pipeline.py")
 
 
 def pytest_collection_modifyitems(session, config, items):

@@ -100,8 +100,9 @@ def test_test_sets_and_backgrounds_follow_the_recorded_radius(duck_capture, tmp_
 
     rig = duck_capture / "rig" / "transforms.json"
     radius = rig_geometry(rig)[0]
-    cfg = from_params(TestsetsConfig, {"clean_count": 3, "scenes_count": 2, "shadows_count": 0, "size": 48,
-                                       "bop": False}, "testsets")
+    cfg = from_params(TestsetsConfig, {"clean_count": 3, "scenes_count": 2, "shadows_count": 0, "photos_count": 0,
+                                       "rooms_heldout_count": 0, "photos_scales_count": 0, "size": 48, "bop": False},
+                      "testsets")
     # capture.radius in params is ignored downstream: the rig's recorded radius counts.
     run_testsets(cfg, from_params(CaptureConfig, {"object": DUCK, "radius": 9.0}, "capture"), rig, tmp_path / "test")
     for name in ("clean", "scenes"):
@@ -123,7 +124,8 @@ def test_test_sets_drawn_on_two_processes_are_the_same_bytes(duck_capture, tmp_p
     trees = {}
     for workers in (1, 2):
         cfg = from_params(TestsetsConfig, {"clean_count": 2, "scenes_count": 2, "shadows_count": 1, "photos_count": 1,
-                                           "rooms_heldout_count": 1, "size": 32, "bop": False, "workers": workers},
+                                           "rooms_heldout_count": 1, "photos_scales_count": 1, "size": 32, "bop": False,
+                                           "workers": workers},
                           "testsets")
         out = tmp_path / f"w{workers}"
         run_testsets(cfg, capture, rig, out)

@@ -122,7 +122,7 @@ def test_a_capture_rotated_and_scaled_at_random_imports_to_the_same_rig(tmp_path
         rigs[name] = json.loads((tmp_path / f"rig_{name}" / "transforms.json").read_text())
     # The same frames, held out the same way, at the same poses to the written digit, the same
     # images: nerf_fit, watch and label_boxes are deterministic functions of these bytes
-    # (tests/test_pipeline_rerun.py's forced re-runs), so they give the same views and labels.
+    # (tests/test_pipeline.py's forced re-runs), so they give the same views and labels.
     assert rigs["up"]["frames"] == rigs["moved"]["frames"]
     assert rigs["up"]["heldout_frames"] == rigs["moved"]["heldout_frames"]
     assert rigs["moved"]["orientation"]["scale"] == pytest.approx(rigs["up"]["orientation"]["scale"] / 3.7)

@@ -1,13 +1,15 @@
 """End to end: the real `dvc repro` on a tiny configuration in a temporary copy of the repo.
 
-The forced reruns of the trained stages are tests/test_pipeline_rerun.py's, on a repo of their own,
-so the two halves run on both of `make test`'s workers."""
+One repo serves every test here, the forced reruns of the trained stages last: a second tiny repo
+for them cost the suite a whole `dvc repro` (68 worker-seconds) to save half a minute of one worker."""
 
 import json
 
 import pytest
 import yaml
 from tiny_pipeline import dvc, tiny_repo
+
+TRAINED = (("nerf_fit", "live"), ("learn", "live"), ("check", "live"), ("crop_pose", "train"))
 
 
 @pytest.fixture(scope="module")
@@ -43,28 +45,49 @@ def test_dvc_never_reaches_the_network(repo):
     assert "analytics = false" in config and "check_update = false" in config
 
 
-def test_second_repro_runs_nothing_and_a_test_set_change_reruns_only_what_reads_it(repo):
+def test_second_repro_runs_nothing(repo):
     assert list((repo / "drwlc").rglob("*.pyc")), "the stages ran the copy's code"
     assert "up to date" in dvc(repo, "status")  # bytecode is not a dependency
     out = dvc(repo, "repro")
     assert "Running stage" not in out
+
+
+def test_a_test_set_change_and_refinement_off_rerun_only_what_reads_them(repo):
+    # One repro for two changes (evaluate runs once): a test set's count reruns testsets and
+    # evaluate, nothing trained. Table 1 and 2 run evaluate with refinement off; a declared figure
+    # it did not write failed every such experiment at its last step.
     params = yaml.safe_load((repo / "params.yaml").read_text())
     params["testsets"]["clean_count"] = 5
-    (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-    out = dvc(repo, "repro")
-    ran = sorted(line.split("'")[1] for line in out.splitlines() if line.startswith("Running stage"))
-    assert ran == ["evaluate", "testsets"]
-
-
-def test_evaluate_without_refinement_writes_every_declared_output(repo):
-    # Table 1 and 2 run evaluate with refinement off; a declared figure it did not write failed
-    # every such experiment at its last step.
-    params = yaml.safe_load((repo / "params.yaml").read_text())
     params["evaluate"]["refine_model"] = None
     (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     (repo / "reports/evaluate/refine.png").unlink()
     out = dvc(repo, "repro")
     ran = sorted(line.split("'")[1] for line in out.splitlines() if line.startswith("Running stage"))
-    assert ran == ["evaluate"] and (repo / "reports/evaluate/refine.png").stat().st_size > 0
+    assert ran == ["evaluate", "testsets"] and (repo / "reports/evaluate/refine.png").stat().st_size > 0
     metrics = json.loads((repo / "reports/evaluate/metrics.json").read_text())
     assert "refined" not in metrics and "check" in metrics
+    assert len(json.loads((repo / "data/test/clean/annotations.json").read_text())["images"]) == 5
+
+
+def _artifact_hashes(repo) -> dict:
+    """{stage: {out path: md5}} of the cached outputs (data/) in dvc.lock; metrics and plots,
+    which hold timings, are left out."""
+    lock = yaml.safe_load((repo / "dvc.lock").read_text())["stages"]
+    return {name: {o["path"]: o.get("md5") for o in stage.get("outs", []) if o["path"].startswith("data/")}
+            for name, stage in lock.items()}
+
+
+def test_forced_rerun_of_each_trained_stage_trains_again_to_the_same_bytes(repo):
+    # `dvc repro -f -s <stage>` after a finished run: no resume cache is left to skip the
+    # training, every declared output (curves included) is written, and the artifacts are
+    # byte-identical, so nothing downstream is out of date. Last in this file: the tests
+    # above change only the test sets' and evaluate's params, which no trained stage reads.
+    before = _artifact_hashes(repo)
+    for stage, _ in TRAINED:
+        assert not (repo / ".cache" / stage).exists(), stage
+    out = dvc(repo, "repro", "-f", "-s", *(stage for stage, _ in TRAINED))
+    for stage, curves in TRAINED:
+        assert f"Running stage '{stage}'" in out
+        assert (repo / "reports" / stage / curves / "plots" / "metrics" / "train" / "loss.tsv").is_file()
+    assert _artifact_hashes(repo) == before
+    assert "up to date" in dvc(repo, "status")

@@ -26,7 +26,7 @@ TINY = {
               "log_every": 1, "warmup_steps": 1},
     "crop_pose": {"size": 16, "channels": [4, 8], "views": 16, "render_batch": 16, "steps": 2, "batch_size": 2,
                   "heldout": 2, "log_every": 1, "warmup_steps": 1},
-    "evaluate": {"paper_count": 4, "figure_count": 2, "detection": {"batch_size": 4}},
+    "evaluate": {"paper_count": 4, "figure_count": 2, "bootstrap": 100, "detection": {"batch_size": 4}},
 }
 
 

@@ -20,10 +20,10 @@ The full 6-DoF pose built on a viewpoint is `drwlc.geometry.pose6d`'s.
 
 from __future__ import annotations
 
+import sys
 from typing import Sequence
 
 import numpy as np
-import torch
 
 PHI_MAX = 90.0  # the highest elevation: the top view
 RIG_LOOP_ELEVATIONS = (0.0, 30.0, 60.0)
@@ -31,8 +31,15 @@ RIG_LOOP_CAMERAS = 16
 RIG_TOP_CAMERAS = 4
 
 
+def _torch_of(x):
+    """torch when `x` is a tensor, else None. torch is not imported for it: a process that never
+    loaded torch holds no tensor, and the stages that draw with numpy alone start 3 s sooner."""
+    torch = sys.modules.get("torch")
+    return torch if torch is not None and isinstance(x, torch.Tensor) else None
+
+
 def array_module(x):
-    return torch if isinstance(x, torch.Tensor) else np
+    return _torch_of(x) or np
 
 
 def wrap_theta(theta):
@@ -60,7 +67,8 @@ def camera_position(theta, phi, gamma):
 
 
 def _broadcast(*xs):
-    if isinstance(xs[0], torch.Tensor):
+    torch = _torch_of(xs[0])
+    if torch is not None:
         return torch.broadcast_tensors(*(torch.as_tensor(x, dtype=xs[0].dtype) for x in xs))
     return np.broadcast_arrays(*(np.asarray(x, dtype=np.float64) for x in xs))
 
