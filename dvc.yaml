@@ -297,6 +297,7 @@ stages:
       - drwlc/core/__init__.py
       - drwlc/core/config.py
       - drwlc/core/errors.py
+      - drwlc/core/forked.py
       - drwlc/core/io.py
       - drwlc/core/stage.py
       - drwlc/formats/__init__.py
@@ -332,6 +333,7 @@ stages:
       - watch.random_distribution
       - watch.seed
       - watch.threads
+      - watch.workers
     outs:
     - data/watch
 
@@ -346,6 +348,7 @@ stages:
       - drwlc/core/__init__.py
       - drwlc/core/config.py
       - drwlc/core/errors.py
+      - drwlc/core/forked.py
       - drwlc/core/io.py
       - drwlc/core/stage.py
       - drwlc/formats/__init__.py
@@ -378,6 +381,7 @@ stages:
       - label_boxes.audit
       - label_boxes.audit_object
       - label_boxes.figure_count
+      - label_boxes.workers
       - capture.object
       - capture.source
     outs:

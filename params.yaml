@@ -127,6 +127,7 @@ watch:
   random_distribution: angles  # random: uniform in (theta, phi) (angles) or over the hemisphere (sphere)
   seed: 0
   threads: 1                 # torch threads while rendering
+  workers: 2                 # processes rendering, whole batches each (the same bytes at any count) [1, 64]
 
 label_boxes:
   # The paper's morphology (Eqs. 3, 4): the occupied region by T_occ, the object by T_single, a box kept
@@ -145,6 +146,7 @@ label_boxes:
   audit: true                # compare the boxes with the true object's (simulated capture only)
   audit_object: null         # the true object's URDF; null: capture.object
   figure_count: 15           # renders in reports/label_boxes/labelled.png
+  workers: 2                 # processes rendering the audit's true object (the same boxes at any count) [1, 64]
 
 learn:
   # DETR-DR trained on the labelled watch renders; drwlc/detr/config.py has every range.

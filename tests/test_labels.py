@@ -324,6 +324,14 @@ def test_render_label_audit_round_trip(tmp_path):
     assert m["box_iou_min"] > 0.85 and m["box_iou_mean"] > 0.9 and m["share_iou_ge_075"] == 1.0
 
 
+def test_the_audit_on_two_workers_gives_one_workers_boxes():
+    # Each forked worker opens its own simulator (pybullet's connection is its process's).
+    vp = loop_viewpoints(30, 30, 1.3)
+    one = true_boxes(DiscScene(), vp, 48, 40.0, batch_size=7, progress=False)
+    two = true_boxes(DiscScene, vp, 48, 40.0, batch_size=7, progress=False, workers=2)
+    assert one == two == [mask_to_box(m) for m in DiscScene.masks(vp, 48)]
+
+
 # ---- the stage script ----------------------------------------------------------------------
 
 def test_label_boxes_stage(tmp_path, rng):

@@ -254,6 +254,19 @@ def test_render_views_failure_keeps_previous_folder(tmp_path):
     assert sorted(str(p.relative_to(out)) for p in out.rglob("*")) == before
 
 
+def test_two_workers_write_the_same_folder_and_a_workers_failure_keeps_the_previous_one(tmp_path):
+    vp = loop_viewpoints(30, 30, 1.0)  # 48 views: 12 batches of 4, shared by two forked processes
+    one = render_views(DiscRenderer(), vp, 20, 40.0, 4, tmp_path / "one", progress=False)
+    two = render_views(DiscRenderer(), vp, 20, 40.0, 4, tmp_path / "two", progress=False, workers=2)
+    files = sorted(p.relative_to(one) for p in one.rglob("*") if p.is_file())
+    assert len(files) == 2 * 48 + 2 and files == sorted(p.relative_to(two) for p in two.rglob("*") if p.is_file())
+    assert all((one / f).read_bytes() == (two / f).read_bytes() for f in files)
+    with pytest.raises(InputError, match="non-finite values at viewpoint 2"):  # raised in a worker
+        render_views(DiscRenderer(nan_at=2), vp, 20, 40.0, 4, two, progress=False, workers=2)
+    assert all((one / f).read_bytes() == (two / f).read_bytes() for f in files)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["one", "two"]
+
+
 def test_read_watch_errors(tmp_path):
     with pytest.raises(InputError, match="viewpoints.csv: watch viewpoints file not found"):
         read_watch(tmp_path)

@@ -8,7 +8,9 @@ cores busy (a stage takes its params.yaml section's `nproc` x `threads`), the st
 longest chain of stages after it first. A stage also waits rather than take the core a longer
 chain's next stage needs the moment its running predecessors end. A stage's cores are its own:
 learn's two processes step together and two torch threads wait on each other at every operation,
-so a third busy process beside them stalls both. A plain `dvc repro` ends the run, so
+so a third busy process beside them stalls both. A section's forked `workers` (testsets, watch,
+label_boxes, evaluate) are not counted: they share independent items and make do with what is free.
+A plain `dvc repro` ends the run, so
 the outcome is `dvc repro`'s: the stages `dvc status` finds up to date (nor after a changed one) are
 skipped, and it has nothing left to do.
 """

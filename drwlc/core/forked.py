@@ -14,6 +14,7 @@ images refined on 2 workers: 356 ms a detection, 173 on one BLAS thread).
 from __future__ import annotations
 
 import multiprocessing
+import sys
 from contextlib import contextmanager
 from typing import Callable, Sequence
 
@@ -29,18 +30,18 @@ def _call(task):
 
 @contextmanager
 def _one_thread():
-    """OpenCV and torch on one thread (no pool to inherit half-alive), restored on exit."""
-    import cv2
-    import torch
-
-    cv_threads, torch_threads = cv2.getNumThreads(), torch.get_num_threads()
-    cv2.setNumThreads(1)
-    torch.set_num_threads(1)
+    """OpenCV and torch on one thread (no pool to inherit half-alive), restored on exit; a library
+    this process has not imported has no pool, and is not imported for it (torch takes 3 s)."""
+    pools = [(lib.getNumThreads, lib.setNumThreads) for lib in (sys.modules.get("cv2"),) if lib is not None]
+    pools += [(lib.get_num_threads, lib.set_num_threads) for lib in (sys.modules.get("torch"),) if lib is not None]
+    before = [get() for get, _ in pools]
+    for _, set_threads in pools:
+        set_threads(1)
     try:
         yield
     finally:
-        cv2.setNumThreads(cv_threads)
-        torch.set_num_threads(torch_threads)
+        for (_, set_threads), threads in zip(pools, before):
+            set_threads(threads)
 
 
 def forked_map(function: Callable, state, items: Sequence, workers: int = 1, cost: Sequence[float] | None = None,

@@ -7,6 +7,7 @@ from typing import Sequence
 import numpy as np
 from tqdm import tqdm
 
+from drwlc.core.forked import forked_map
 from drwlc.geometry.boxes import box_iou, mask_to_box
 
 IOU_GOOD = 0.75
@@ -57,17 +58,50 @@ def audit_labels(pred_boxes: Sequence, true_boxes: Sequence, iou_good: float = I
     }
 
 
+_worker_simulator = None  # a forked worker's own simulator: pybullet's connection is its process's
+
+
+def _batch_boxes(simulator, vp: np.ndarray, size: int, fov_deg: float, batch_size: int,
+                 start: int) -> list[list[float] | None]:
+    _, masks = simulator.render_viewpoints(vp[start:start + batch_size], size, fov_deg)
+    return [mask_to_box(m) for m in np.asarray(masks)]
+
+
+def _forked_batch_boxes(state, start: int) -> list[list[float] | None]:
+    global _worker_simulator
+    open_simulator, *args = state
+    if _worker_simulator is None:
+        _worker_simulator = open_simulator()
+    return _batch_boxes(_worker_simulator, *args, start)
+
+
 def true_boxes(simulator, viewpoints, size: int, fov_deg: float, batch_size: int = 64,
-               progress: bool = True) -> list[list[float] | None]:
+               progress: bool = True, workers: int = 1) -> list[list[float] | None]:
     """Boxes of the true object's masks rendered by `simulator` at the same viewpoints.
 
-    `simulator.render_viewpoints(viewpoints, size, fov_deg)` -> (rgb, mask (N, H, W)).
+    `simulator.render_viewpoints(viewpoints, size, fov_deg)` -> (rgb, mask (N, H, W)); `simulator`
+    is one, or a function opening one (e.g. ``functools.partial(Simulator, urdf)``), which each of
+    `workers` > 1 forked processes calls for its own. A view is rendered alone, so the boxes are the
+    same at any count.
     """
     vp = np.asarray(viewpoints, dtype=np.float64)
-    boxes: list[list[float] | None] = []
+    starts = list(range(0, len(vp), batch_size))
+    opens = isinstance(simulator, type) or not hasattr(simulator, "render_viewpoints")  # a class or a factory
     with tqdm(total=len(vp), desc="label_boxes: audit", unit="view", disable=not progress) as bar:
-        for start in range(0, len(vp), batch_size):
-            _, masks = simulator.render_viewpoints(vp[start:start + batch_size], size, fov_deg)
-            boxes.extend(mask_to_box(m) for m in np.asarray(masks))
-            bar.update(min(batch_size, len(vp) - start))
-    return boxes
+        def advance(_=1):
+            bar.update(min(batch_size, len(vp) - bar.n))
+
+        if opens and workers > 1:
+            batches = forked_map(_forked_batch_boxes, (simulator, vp, size, fov_deg, batch_size), starts, workers,
+                                 progress=advance)
+        else:
+            sim = simulator() if opens else simulator
+            try:
+                batches = []
+                for start in starts:
+                    batches.append(_batch_boxes(sim, vp, size, fov_deg, batch_size, start))
+                    advance()
+            finally:
+                if opens and hasattr(sim, "close"):
+                    sim.close()
+    return [box for batch in batches for box in batch]

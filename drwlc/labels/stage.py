@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 
 from drwlc.core.errors import InputError
@@ -25,8 +26,8 @@ def run_label_boxes(cfg: LabelBoxesConfig, capture, watch, labels, reports, prog
             raise InputError(f"{Path(watch) / 'watch.json'}: no fov_deg, which label_boxes.audit needs")
         from drwlc.sim.simulator import Simulator
 
-        with Simulator(cfg.audit_object or capture.object) as sim:
-            truth = true_boxes(sim, result.watch.viewpoints, result.width, fov, progress=progress)
+        truth = true_boxes(partial(Simulator, cfg.audit_object or capture.object), result.watch.viewpoints,
+                           result.width, fov, progress=progress, workers=cfg.workers)
         metrics.update(audit_labels(result.boxes, truth))
     from drwlc.core.io import write_json
 

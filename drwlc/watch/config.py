@@ -33,6 +33,7 @@ class WatchConfig:
     random_distribution: str = knob("angles", choices=RANDOM_DISTRIBUTIONS)
     seed: int = knob(0, 0, 2**31 - 1)
     threads: int = knob(1, 1, 256)                # torch threads while rendering
+    workers: int = knob(2, 1, 64)                 # processes rendering (the same bytes at any count)
 
     def validate(self, where) -> None:
         view_counts(self.theta_step, self.phi_step, str(where))

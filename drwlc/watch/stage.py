@@ -26,5 +26,5 @@ def run_watch(cfg: WatchConfig, nerf, rig, out, progress: bool = True) -> int:
                  meta={"strategy": cfg.strategy, "theta_step": cfg.theta_step, "phi_step": cfg.phi_step,
                        "gamma": cfg.gamma, "seed": cfg.seed, "random_distribution": cfg.random_distribution,
                        "nerf_id": read_meta(nerf).get("nerf_id")},
-                 progress=progress)
+                 progress=progress, workers=cfg.workers)
     return len(viewpoints)
