@@ -206,7 +206,7 @@ learn:
   checkpoint_every: 250      # steps between resumable checkpoints (.cache/learn, removed on success)
   log_every: 10
   num_workers: 0
-  prefetch: true             # the next batch drawn on a second thread (the same batches)
+  prefetch: false            # the next batch drawn on a second thread (the same batches); off: nproc 2 holds both cores
 
 check:
   # DETR-DR fine-tuned with the frozen NerfTree (clean renders train pose) and the backgrounds (composites).

@@ -144,7 +144,7 @@ class LearnConfig:
     checkpoint_every: int = knob(250, 1, None)
     log_every: int = knob(10, 1, None)
     num_workers: int = knob(0, 0, 64)
-    prefetch: bool = knob(True)             # the next step's batch drawn on a second thread (`drwlc.training.prefetch`)
+    prefetch: bool = knob(False)            # the next step's batch drawn on a second thread (`drwlc.training.prefetch`)
 
     # What changes how a run executes, not what it computes (`drwlc.training.checkpoint`).
     # Not `steps` or `epochs`: the schedule follows them, so a run of other steps is another run.

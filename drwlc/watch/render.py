@@ -106,8 +106,6 @@ def render_views(renderer: Renderer, viewpoints, size: int, fov_deg: float, batc
     starts = list(range(0, len(vp), batch_size))
     with atomic_dir(out_dir) as tmp, no_grad, tqdm(total=len(vp), desc="watch", unit="view",
                                                    disable=not progress) as bar:
-        (tmp / "images").mkdir(parents=True, exist_ok=True)
-        (tmp / "alpha").mkdir(parents=True, exist_ok=True)
         batches = forked_map(_render_batch, (renderer, vp, size, fov_deg, batch_size, tmp), starts, workers,
                              progress=lambda _: bar.update(min(batch_size, len(vp) - bar.n)))
         rows = [row for batch in batches for row in batch]
