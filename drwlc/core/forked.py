@@ -32,8 +32,12 @@ def _call(task):
 def _one_thread():
     """OpenCV and torch on one thread (no pool to inherit half-alive), restored on exit; a library
     this process has not imported has no pool, and is not imported for it (torch takes 3 s)."""
-    pools = [(lib.getNumThreads, lib.setNumThreads) for lib in (sys.modules.get("cv2"),) if lib is not None]
-    pools += [(lib.get_num_threads, lib.set_num_threads) for lib in (sys.modules.get("torch"),) if lib is not None]
+    cv2, torch = sys.modules.get("cv2"), sys.modules.get("torch")
+    pools = []
+    if cv2 is not None:
+        pools.append((cv2.getNumThreads, cv2.setNumThreads))
+    if torch is not None:
+        pools.append((torch.get_num_threads, torch.set_num_threads))
     before = [get() for get, _ in pools]
     for _, set_threads in pools:
         set_threads(1)
