@@ -1,13 +1,11 @@
-# Params are listed leaf by leaf, never as whole sections: DVC 3.67 restores stale
-# outputs from its run cache when a dict-valued param changes (treeverse/dvc#10296).
-# tests/test_dvc_params.py keeps this list complete; tests/test_dvc_deps.py checks that
-# every stage's deps cover every module its script can import. Paths live here only:
-# each stage script takes them as options.
-# Metrics: only evaluate's headline (reports/evaluate/headline/<set>.json) is declared as
-# `metrics`, so `dvc metrics show` / `diff` stay a table a terminal can hold (tests/test_docs.py);
-# every stage's full metrics.json is a plain `cache: false` out: `dvc metrics show <file>`.
+# Written by `drwlc dvc-yaml` from the stage registry (drwlc/pipeline/stages.py): edit the registry,
+# then run it; `drwlc dvc-yaml --check` (in the suite) fails when this file is not what it writes.
+# Code deps are the modules each stage script can import; params are listed leaf by leaf, never as
+# whole sections: DVC 3.67 restores stale outputs from its run cache when a dict-valued param
+# changes (treeverse/dvc#10296). Only evaluate's headline is declared as `metrics`, so `dvc metrics
+# show` stays a table a terminal can hold; every stage's full metrics.json is a `cache: false` out.
 stages:
-  capture:
+  capture:  # the rig's views of the object (simulated, a folder, or photos with poses by SfM)
     cmd: >-
       python stages/capture.py --rig data/rig --rig-gt data/rig_gt --heldout data/heldout --sheet reports/capture/contact_sheet.png --sfm data/sfm --report reports/capture
     deps:
@@ -27,6 +25,7 @@ stages:
       - drwlc/core/config.py
       - drwlc/core/errors.py
       - drwlc/core/io.py
+      - drwlc/core/machine.py
       - drwlc/core/seeds.py
       - drwlc/core/stage.py
       - drwlc/formats/__init__.py
@@ -69,7 +68,6 @@ stages:
       - capture.sfm.max_image_size
       - capture.sfm.max_features
       - capture.sfm.min_registered
-      - capture.sfm.threads
       - capture.sfm.seed
       - capture.segment.table_tolerance
       - capture.segment.min_height
@@ -86,14 +84,14 @@ stages:
     - reports/capture/sfm.json:
         cache: false
     plots:
-    - reports/capture/contact_sheet.png:
-        cache: false
-    - reports/capture/cameras.png:
-        cache: false
-    - reports/capture/masks.png:
-        cache: false
+      - reports/capture/contact_sheet.png:
+          cache: false
+      - reports/capture/cameras.png:
+          cache: false
+      - reports/capture/masks.png:
+          cache: false
 
-  backgrounds:
+  backgrounds:  # object-free room photographs for Checking's composites
     cmd: >-
       python stages/backgrounds.py --rig data/rig/transforms.json --out data/backgrounds
     deps:
@@ -139,7 +137,7 @@ stages:
     outs:
     - data/backgrounds
 
-  testsets:
+  testsets:  # the held-out test sets with exact ground truth
     cmd: >-
       python stages/testsets.py --rig data/rig/transforms.json --heldout data/heldout --out data/test
     deps:
@@ -151,6 +149,7 @@ stages:
       - drwlc/core/config.py
       - drwlc/core/errors.py
       - drwlc/core/io.py
+      - drwlc/core/machine.py
       - drwlc/core/seeds.py
       - drwlc/core/stage.py
       - drwlc/formats/__init__.py
@@ -198,7 +197,6 @@ stages:
       - testsets.min_visible
       - testsets.seed
       - testsets.bop
-      - testsets.workers
       - testsets.effects.exposure_jitter
       - testsets.effects.white_balance_jitter
       - testsets.effects.noise_std
@@ -209,7 +207,7 @@ stages:
     outs:
     - data/test
 
-  nerf_fit:
+  nerf_fit:  # E-NeRF fitted to the rig, baked into a NerfTree
     cmd: >-
       python stages/nerf_fit.py --rig data/rig --heldout data/heldout --out data/nerf --reports reports/nerf_fit --resume-dir .cache/nerf_fit
     deps:
@@ -219,6 +217,7 @@ stages:
       - drwlc/core/config.py
       - drwlc/core/errors.py
       - drwlc/core/io.py
+      - drwlc/core/machine.py
       - drwlc/core/stage.py
       - drwlc/formats/__init__.py
       - drwlc/formats/camera_file.py
@@ -238,7 +237,6 @@ stages:
     params:
       - nerf_fit.seed
       - nerf_fit.device
-      - nerf_fit.threads
       - nerf_fit.min_frames
       - nerf_fit.centre_tolerance
       - nerf_fit.aabb
@@ -280,15 +278,15 @@ stages:
     - reports/nerf_fit/metrics.json:
         cache: false
     plots:
-    - reports/nerf_fit/live/plots/metrics:
-        x: step
-        cache: false
-    - reports/nerf_fit/heldout.png:
-        cache: false
-    - reports/nerf_fit/relit.png:
-        cache: false
+      - reports/nerf_fit/live/plots/metrics:
+          cache: false
+          x: step
+      - reports/nerf_fit/heldout.png:
+          cache: false
+      - reports/nerf_fit/relit.png:
+          cache: false
 
-  watch:
+  watch:  # Watching: the NeRF rendered at the strategy's viewpoints
     cmd: >-
       python stages/watch.py --nerf data/nerf --rig data/rig --out data/watch
     deps:
@@ -299,6 +297,7 @@ stages:
       - drwlc/core/errors.py
       - drwlc/core/forked.py
       - drwlc/core/io.py
+      - drwlc/core/machine.py
       - drwlc/core/stage.py
       - drwlc/formats/__init__.py
       - drwlc/formats/camera_file.py
@@ -332,12 +331,10 @@ stages:
       - watch.batch_size
       - watch.random_distribution
       - watch.seed
-      - watch.threads
-      - watch.workers
     outs:
     - data/watch
 
-  label_boxes:
+  label_boxes:  # the paper's morphological boxes on the watch renders (COCO)
     cmd: >-
       python stages/label_boxes.py --watch data/watch --labels data/labels --reports reports/label_boxes
     deps:
@@ -350,6 +347,7 @@ stages:
       - drwlc/core/errors.py
       - drwlc/core/forked.py
       - drwlc/core/io.py
+      - drwlc/core/machine.py
       - drwlc/core/stage.py
       - drwlc/formats/__init__.py
       - drwlc/formats/coco.py
@@ -381,7 +379,6 @@ stages:
       - label_boxes.audit
       - label_boxes.audit_object
       - label_boxes.figure_count
-      - label_boxes.workers
       - capture.object
       - capture.source
     outs:
@@ -389,10 +386,10 @@ stages:
     - reports/label_boxes/metrics.json:
         cache: false
     plots:
-    - reports/label_boxes/labelled.png:
-        cache: false
+      - reports/label_boxes/labelled.png:
+          cache: false
 
-  learn:
+  learn:  # Learning: DETR-DR trained on the labelled renders
     cmd: >-
       python stages/learn.py --labels data/labels/labels.json --watch data/watch --out data/learn --resume-dir .cache/learn --reports reports/learn
     deps:
@@ -495,11 +492,11 @@ stages:
     - reports/learn/metrics.json:
         cache: false
     plots:
-    - reports/learn/live/plots/metrics:
-        cache: false
-        x: step
+      - reports/learn/live/plots/metrics:
+          cache: false
+          x: step
 
-  check:
+  check:  # Checking: DETR-DR fine-tuned with the frozen NerfTree and the backgrounds
     cmd: >-
       python stages/check.py --model data/learn/model.pt --nerf data/nerf --watch data/watch --backgrounds data/backgrounds --out data/check --resume-dir .cache/check --reports reports/check
     deps:
@@ -628,11 +625,11 @@ stages:
     - reports/check/metrics.json:
         cache: false
     plots:
-    - reports/check/live/plots/metrics:
-        cache: false
-        x: step
+      - reports/check/live/plots/metrics:
+          cache: false
+          x: step
 
-  crop_pose:
+  crop_pose:  # the crop pose model: a detection's crop to object coordinates, PnP
     cmd: >-
       python stages/crop_pose.py --nerf data/nerf --watch data/watch --backgrounds data/backgrounds --out data/crop_pose --reports reports
     deps:
@@ -728,11 +725,11 @@ stages:
     - reports/crop_pose/predictions.png:
         cache: false
     plots:
-    - reports/crop_pose/train/plots/metrics:
-        cache: false
-        x: step
+      - reports/crop_pose/train/plots/metrics:
+          cache: false
+          x: step
 
-  evaluate:
+  evaluate:  # every model on every test set, the refined pose; metrics, tables, figures
     cmd: >-
       python stages/evaluate.py --models learn=data/learn/model.pt,check=data/check/model.pt --nerf data/nerf --watch data/watch --test data/test --extra data/extra_sets --reports reports --crop-pose data/crop_pose/model.pt
     deps:
@@ -828,13 +825,13 @@ stages:
       - evaluate.paper_seed
       - evaluate.sets
       - evaluate.roll_deg
-      - evaluate.extra_sets
       - evaluate.score_threshold
       - evaluate.top_k
       - evaluate.figure_count
       - evaluate.bootstrap
       - evaluate.threads
       - evaluate.workers
+      - evaluate.extra_sets
       - evaluate.refine_model
       - evaluate.detection.tiles
       - evaluate.detection.min_object_px
@@ -885,11 +882,11 @@ stages:
       - capture.symmetry
       - label_boxes.T_occ
       - label_boxes.T_occ_mode
+      - label_boxes.blur_kernel
+      - label_boxes.blur_sigma
       - label_boxes.T_single
       - label_boxes.T_single_mode
       - label_boxes.T_rect
-      - label_boxes.blur_kernel
-      - label_boxes.blur_sigma
       - label_boxes.close_kernel
       - label_boxes.close_kernel_step
       - label_boxes.close_kernel_max
@@ -908,17 +905,17 @@ stages:
     - reports/evaluate/metrics.json:
         cache: false
     metrics:
-    - reports/evaluate/headline:
-        cache: false
+      - reports/evaluate/headline:
+          cache: false
     plots:
-    - reports/evaluate/pr.png:
-        cache: false
-    - reports/evaluate/errors.png:
-        cache: false
-    - reports/evaluate/scenes.png:
-        cache: false
-    - reports/evaluate/refine.png:
-        cache: false
+      - reports/evaluate/pr.png:
+          cache: false
+      - reports/evaluate/errors.png:
+          cache: false
+      - reports/evaluate/scenes.png:
+          cache: false
+      - reports/evaluate/refine.png:
+          cache: false
 
 # Plots of the evaluate tables (`dvc plots show`); columns are <model>_<set>.
 plots:

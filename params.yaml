@@ -35,7 +35,6 @@ capture:
     max_image_size: 1600         # features found at this longest side, px [100, 20000]
     max_features: 8192           # SIFT features a photo [100, 100000]
     min_registered: 20           # fewer photos registered is an error [3, 100000]
-    threads: 2                   # CPU threads [1, 64]
     seed: 0
   segment:             # masks from geometry; lengths are shares of the median camera distance
     table_tolerance: 0.005       # sparse points this near the table plane are the table [1e-4, 0.2]
@@ -72,7 +71,6 @@ testsets:
   min_visible: 0.4           # least visible share of an occluded object [0, 1]
   seed: 1000
   bop: true                  # also each set in BOP layout (<set>/bop) and the object's model (models/, mm)
-  workers: 2                 # processes drawing the sets (the same bytes at any count) [1, 64]
   effects: {exposure_jitter: 0.08, white_balance_jitter: 0.04, noise_std: 0.012, blur_sigma: 0.5}
 
 nerf_fit:
@@ -80,7 +78,6 @@ nerf_fit:
   # radius (scaled by rig radius / 1.3); drwlc/nerf/config.py has every range.
   seed: 0
   device: cpu                # auto | cpu | cuda
-  threads: 1                 # torch CPU threads (another count changes the float order, so every model after)
   min_frames: 8              # fewer rig frames is an error
   centre_tolerance: 0.1      # optical axes may miss the common centre by this share of the camera distance
   aabb: auto                 # auto (the silhouettes' visual hull) or [[xmin, ymin, zmin], [xmax, ymax, zmax]]
@@ -126,8 +123,6 @@ watch:
   batch_size: 8              # views a renderer call
   random_distribution: angles  # random: uniform in (theta, phi) (angles) or over the hemisphere (sphere)
   seed: 0
-  threads: 1                 # torch threads while rendering
-  workers: 2                 # processes rendering, whole batches each (the same bytes at any count) [1, 64]
 
 label_boxes:
   # The paper's morphology (Eqs. 3, 4): the occupied region by T_occ, the object by T_single, a box kept
@@ -146,7 +141,6 @@ label_boxes:
   audit: true                # compare the boxes with the true object's (simulated capture only)
   audit_object: null         # the true object's URDF; null: capture.object
   figure_count: 15           # renders in reports/label_boxes/labelled.png
-  workers: 2                 # processes rendering the audit's true object (the same boxes at any count) [1, 64]
 
 learn:
   # DETR-DR trained on the labelled watch renders; drwlc/detr/config.py has every range.

@@ -27,7 +27,6 @@ class SfmConfig:
     max_image_size: int = knob(1600, 100, 20000)   # features found at this longest side, px
     max_features: int = knob(8192, 100, 100000)    # SIFT features a photo
     min_registered: int = knob(20, 3, 100000)      # fewer photos registered is an error
-    threads: int = knob(2, 1, 64)
     seed: int = knob(0, 0, 2**31 - 1)
 
 

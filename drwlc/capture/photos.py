@@ -74,13 +74,13 @@ class Prepared:
     colours: np.ndarray
 
 
-def prepare_photos(cfg, out_dir: Path, progress: bool = True) -> Prepared:
+def prepare_photos(cfg, out_dir: Path, progress: bool = True, threads: int = 1) -> Prepared:
     """`out_dir` (module docstring; an empty folder, the caller renames it into place) from the
     photos in `cfg.folder` (`drwlc.capture.config.CaptureConfig`)."""
     from drwlc.capture.masks import geometry_masks
 
     where = str(cfg.folder)
-    result = run_sfm(Path(cfg.folder), cfg.sfm, progress)
+    result = run_sfm(Path(cfg.folder), cfg.sfm, progress, threads)
     similarity, oriented = up_from_table(result.c2w, result.points, cfg.scale, cfg.norm_radius,
                                          cfg.segment.table_tolerance, where)
     c2ws = np.round(similarity.c2w(result.c2w), 10) + 0.0

@@ -113,9 +113,10 @@ def _c2w(image) -> np.ndarray:
     return c2w
 
 
-def run_sfm(folder: Path, cfg, progress: bool = True) -> SfmResult:
+def run_sfm(folder: Path, cfg, progress: bool = True, threads: int = 1) -> SfmResult:
     """Structure from motion of the photos in `folder` (`photo_files`) with `cfg`
-    (`drwlc.capture.config.SfmConfig`); see the module docstring."""
+    (`drwlc.capture.config.SfmConfig`) on `threads` CPU threads (the machine's workers); see the module
+    docstring."""
     import pycolmap
 
     pycolmap.logging.minloglevel = 2  # COLMAP's INFO lines would bury the stage's own
@@ -128,7 +129,7 @@ def run_sfm(folder: Path, cfg, progress: bool = True) -> SfmResult:
         reader = pycolmap.ImageReaderOptions()
         reader.camera_model = cfg.camera_model
         extraction = pycolmap.FeatureExtractionOptions()
-        extraction.num_threads = cfg.threads
+        extraction.num_threads = threads
         extraction.max_image_size = cfg.max_image_size
         extraction.sift.max_num_features = cfg.max_features
         start = time.perf_counter()
@@ -138,12 +139,12 @@ def run_sfm(folder: Path, cfg, progress: bool = True) -> SfmResult:
                                   reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu)
         seconds["features"] = time.perf_counter() - start
         matching = pycolmap.FeatureMatchingOptions()
-        matching.num_threads = cfg.threads
+        matching.num_threads = threads
         start = time.perf_counter()
         pycolmap.match_exhaustive(db, matching_options=matching, device=pycolmap.Device.cpu)
         seconds["matches"] = time.perf_counter() - start
         options = pycolmap.IncrementalPipelineOptions()
-        options.num_threads = cfg.threads
+        options.num_threads = threads
         options.random_seed = int(cfg.seed)
         options.min_model_size = MIN_GROUP
         bar = tqdm(total=len(names), desc="sfm: register photos", unit="photo", disable=not progress)

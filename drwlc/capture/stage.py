@@ -42,10 +42,12 @@ def _import(cfg: CaptureConfig, folder: Path, rig_dir: Path, heldout_dir: Path, 
                           radius=cfg.norm_radius, source_name=name, aim=True if oriented else None)
 
 
-def run_capture(cfg: CaptureConfig, rig, rig_gt, heldout, sheet, sfm=None, report=None, progress: bool = True) -> dict:
+def run_capture(cfg: CaptureConfig, rig, rig_gt, heldout, sheet, sfm=None, report=None, progress: bool = True,
+                workers: int = 1) -> dict:
     """The capture stage: simulate (default), import a real capture, or structure from motion of
     photos (`drwlc.capture.photos`, its folder written to `sfm`), then the contact sheet and, with
-    `report` (a folder), sfm.json, cameras.png and masks.png. Returns the report."""
+    `report` (a folder), sfm.json, cameras.png and masks.png. Structure from motion runs on `workers`
+    threads. Returns the report."""
     rig_dir, gt_dir, heldout_dir, sheet = Path(rig), Path(rig_gt), Path(heldout), Path(sheet)
     prepared = None
     if cfg.source == "simulate":
@@ -57,7 +59,7 @@ def run_capture(cfg: CaptureConfig, rig, rig_gt, heldout, sheet, sfm=None, repor
 
         sfm_dir = Path(sfm) if sfm is not None else None
         with (atomic_dir(sfm_dir) if sfm_dir is not None else _scratch()) as tmp:
-            prepared = prepare_photos(cfg, Path(tmp), progress)
+            prepared = prepare_photos(cfg, Path(tmp), progress, workers)
             _import(cfg, Path(tmp), rig_dir, heldout_dir, name=str(sfm_dir or cfg.folder), oriented=True)
         info = prepared.report
         write_no_ground_truth(gt_dir, f"photos from {cfg.folder}: no exact ground truth of the rig frames")

@@ -8,6 +8,8 @@
     drwlc score MODEL [--sets clean scenes ...] [--test data/test] [--out metrics.json]
     drwlc summary [--metrics reports/evaluate/metrics.json] [--markdown] [--params params.yaml]
     drwlc repro [STAGES...] [--jobs N]
+    drwlc params [--write | --check] [--defaults]
+    drwlc dvc-yaml [--write | --check]
 
 Each command is a function of its parsed arguments (`drwlc.cli.detect`, `drwlc.cli.commands`);
 an `InputError` anywhere below is one line on stderr and exit status 2.
@@ -21,6 +23,7 @@ import sys
 from drwlc.cli.commands import export, score, summary
 from drwlc.cli.detect import DETECT_EPILOG, detect
 from drwlc.cli.detector import DEFAULT_MODEL
+from drwlc.cli.pipeline_files import dvc_yaml_file, params_file
 from drwlc.cli.repro import repro
 from drwlc.core.errors import InputError
 from drwlc.detr.inference import DEFAULT_TOP_K
@@ -82,9 +85,28 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("targets", nargs="*", metavar="STAGE", help="stages to bring up to date (default: all)")
     r.add_argument("--jobs", type=int, default=None, metavar="N", help="cores to fill (default: the machine's)")
     r.add_argument("--params", default="params.yaml", metavar="YAML",
-                   help="stages take nproc x threads cores (default params.yaml)")
+                   help="a stage takes its section's nproc cores (default params.yaml)")
     r.set_defaults(func=repro)
+    p = sub.add_parser("params", help="write params.yaml from the config dataclasses (or check it)",
+                       description="params.yaml from each setting's one declaration, its config dataclass: "
+                       "the values of the file kept, comments, ranges and order written afresh.")
+    p.add_argument("--file", default="params.yaml", metavar="YAML", help="the parameters file (default params.yaml)")
+    p.add_argument("--defaults", action="store_true", help="the dataclasses' defaults, not the file's values")
+    _write_or_check(p)
+    p.set_defaults(func=params_file)
+    y = sub.add_parser("dvc-yaml", help="write dvc.yaml from the stage registry (or check it)",
+                       description="dvc.yaml from drwlc/pipeline/stages.py: code deps from each script's "
+                       "imports, params from params.yaml's sections.")
+    y.add_argument("--root", default=".", metavar="DIR", help="the repository (default .)")
+    _write_or_check(y)
+    y.set_defaults(func=dvc_yaml_file)
     return parser
+
+
+def _write_or_check(p: argparse.ArgumentParser) -> None:
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--write", action="store_true", help="write the file")
+    mode.add_argument("--check", action="store_true", help="exit 1 if the file is not what would be written")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -4,7 +4,7 @@ DVC runs one stage at a time; its documented way to run independent branches tog
 `dvc repro` process a branch, each waiting for the repository's lock while another writes
 dvc.lock (`dvc --wait-for-lock repro --single-item STAGE`). This schedules those processes from
 the graph `dvc dag` gives: a stage starts once every stage before it has ended, at most `jobs`
-cores busy (a stage takes its params.yaml section's `nproc` x `threads`), the stage with the
+cores busy (a stage takes its params.yaml section's `nproc`, one torch thread a process), the stage with the
 longest chain of stages after it first. A stage also waits rather than take the core a longer
 chain's next stage needs the moment its running predecessors end. A stage's cores are its own:
 learn's two processes step together and two torch threads wait on each other at every operation,
@@ -101,8 +101,8 @@ def next_stages(g: Graph, done: set[str], running: dict[str, int], weight: dict[
 
 
 def stage_weights(params: Path, stages) -> dict[str, int]:
-    """Cores a stage takes: its params.yaml section's `nproc` (processes) times its `threads` (torch
-    threads each), each one where the section has none."""
+    """Cores a stage takes: its params.yaml section's `nproc` (processes of one torch thread each,
+    `drwlc.core.machine.STAGE_THREADS`), one where the section has none."""
     import yaml
 
     sections = yaml.safe_load(params.read_text()) if params.is_file() else {}
@@ -111,8 +111,7 @@ def stage_weights(params: Path, stages) -> dict[str, int]:
         value = section.get(key, 1) if isinstance(section, dict) else 1
         return value if isinstance(value, int) and value > 0 else 1
 
-    return {s: count(section := (sections or {}).get(s.split("@")[0]), "nproc") * count(section, "threads")
-            for s in stages}
+    return {s: count((sections or {}).get(s.split("@")[0]), "nproc") for s in stages}
 
 
 def _relay(stage: str, stream, out) -> None:

@@ -39,14 +39,19 @@ PARAMS_FILE = "params.yaml"
 
 
 def knob(default, lo=None, hi=None, *, choices: tuple | None = None, length: int | None = None,
-         items: tuple | None = None):
-    """A dataclass field: its default and what a value may be.
+         items: tuple | None = None, help: str = "", fixed: bool = False):
+    """A dataclass field: its default, what a value may be and what it means: the one declaration
+    of a setting (params.yaml is written from it: `drwlc.pipeline.params_yaml`).
 
     lo, hi: inclusive range of a number (either may be None); choices: the allowed values;
-    length: the length of a list; items: (lo, hi) of a list's numbers.
+    length: the length of a list; items: (lo, hi) of a list's numbers; help: its meaning and
+    unit, as params.yaml's comment shows it. fixed: a value the method settled on measurements
+    (docs/experiments.md): it stays out of params.yaml, and a params file that sets it is an
+    error; code (a test, a benchmark) may still construct the dataclass with another value.
     Mutable defaults (lists, dataclass instances) are copied for every instance.
     """
-    meta = {"lo": lo, "hi": hi, "choices": choices, "length": length, "items": items}
+    meta = {"lo": lo, "hi": hi, "choices": choices, "length": length, "items": items, "help": help,
+            "fixed": fixed}
     if isinstance(default, list) or dataclasses.is_dataclass(default):
         return dataclasses.field(default_factory=lambda: _copy(default), metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
@@ -89,7 +94,11 @@ def _build(cls, section, where: Where, base):
     fields = {f.name: f for f in dataclasses.fields(cls)}
     for key in section:
         if key not in fields:
-            raise where.error(f".{key} is not a known parameter (known: {', '.join(fields)})")
+            known = ", ".join(k for k, f in fields.items() if not f.metadata.get("fixed"))
+            raise where.error(f".{key} is not a known parameter (known: {known})")
+        if fields[key].metadata.get("fixed"):
+            raise where.error(f".{key} is fixed in {_source(cls)}, not a parameter (docs/experiments.md has "
+                              "what it measured)")
     hints = typing.get_type_hints(cls)
     base = base if base is not None else cls()
     values = {}
@@ -108,6 +117,16 @@ def _build(cls, section, where: Where, base):
     if callable(validate):
         validate(where)
     return cfg
+
+
+def _source(cls) -> str:
+    module = cls.__module__.replace(".", "/")
+    return f"{module}.py"
+
+
+def is_fixed(f: dataclasses.Field) -> bool:
+    """Whether a config field is a fixed value of the method (`knob(..., fixed=True)`), not a parameter."""
+    return bool(f.metadata.get("fixed"))
 
 
 def _check(value, kind, meta, where: Where):

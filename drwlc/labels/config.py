@@ -16,4 +16,3 @@ class LabelBoxesConfig(LabelConfig):
     audit_object: str | None = knob(None)  # URDF of the true object; None: capture.object (skipped for a
     #                                        real capture, capture.source: folder)
     figure_count: int = knob(15, 1, 200)  # renders shown in the labelled figure
-    workers: int = knob(2, 1, 64)         # processes rendering the audit's true object (the same boxes)

@@ -12,7 +12,8 @@ from drwlc.labels.figure import labelled_figure
 from drwlc.labels.label_set import build_coco, label_summary, label_watch, rejected_list
 
 
-def run_label_boxes(cfg: LabelBoxesConfig, capture, watch, labels, reports, progress: bool = True) -> dict:
+def run_label_boxes(cfg: LabelBoxesConfig, capture, watch, labels, reports, progress: bool = True,
+                    workers: int = 1) -> dict:
     """The label_boxes stage: Eqs. 3 and 4 over the watch folder `watch`, the COCO labels and the
     rejected list into `labels`, and `reports`/metrics.json + labelled.png (with the audit against
     the true object when there is one: a simulated capture, or `audit_object`). Returns the metrics."""
@@ -27,7 +28,7 @@ def run_label_boxes(cfg: LabelBoxesConfig, capture, watch, labels, reports, prog
         from drwlc.sim.simulator import Simulator
 
         truth = true_boxes(partial(Simulator, cfg.audit_object or capture.object), result.watch.viewpoints,
-                           result.width, fov, progress=progress, workers=cfg.workers)
+                           result.width, fov, progress=progress, workers=workers)
         metrics.update(audit_labels(result.boxes, truth))
     from drwlc.core.io import write_json
 

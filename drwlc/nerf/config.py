@@ -15,8 +15,6 @@ from drwlc.core.config import knob
 class NerfFitConfig:
     seed: int = knob(0, 0, 2**31 - 1)
     device: str = knob("cpu", choices=("auto", "cpu", "cuda"))  # this build fits on the CPU
-    threads: int = knob(1, 1, 256)    # torch CPU threads (2: 1.23-1.31x a step on quiet cores, no shorter make run;
-                                      # 3.5-6x slower on shared ones)
     # capture checks
     min_frames: int = knob(8, 1, 100000)
     centre_tolerance: float = knob(0.1, 0.0, 10.0)  # optical axes may miss the common centre by this x distance
@@ -64,7 +62,7 @@ class NerfFitConfig:
     # What changes how a fit executes, not the fitted network (`drwlc.training.checkpoint`):
     # the bake and the report do not enter the fit either.
     # Not `steps`: the learning-rate schedule follows it.
-    EXECUTION: ClassVar[tuple] = ("device", "threads", "log_every", "checkpoint_every", "tree_subdiv",
+    EXECUTION: ClassVar[tuple] = ("device", "log_every", "checkpoint_every", "tree_subdiv",
                                   "tree_visibility", "report_batch", "figure_count")
 
     def validate(self, where) -> None:

@@ -16,6 +16,7 @@ import torch
 
 from drwlc.core.config import to_dict
 from drwlc.core.errors import InputError
+from drwlc.core.machine import STAGE_THREADS
 from drwlc.core.io import atomic_dir, write_json
 from drwlc.nerf import march
 from drwlc.nerf.artifact import write_artifact
@@ -30,7 +31,7 @@ from drwlc.training.log import write_curve
 def run_nerf_fit(cfg: NerfFitConfig, rig, heldout, out, reports, resume_dir, progress: bool = True) -> dict:
     """Fit the NeRF to `rig`, write `out` (tree + network + meta) and `reports` (metrics, curve,
     figure); returns the metrics. The fit checkpoints into `resume_dir` (removed on success)."""
-    torch.set_num_threads(cfg.threads)
+    torch.set_num_threads(STAGE_THREADS)
     # The samplers index CPU tensors throughout, so `auto` means the CPU here and an explicit
     # CUDA device is refused plainly rather than half-used.
     if cfg.device != "auto" and select_device(cfg.device).type != "cpu":

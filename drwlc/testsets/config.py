@@ -31,7 +31,6 @@ class TestsetsConfig:
     min_visible: float = knob(0.4, 0.0, 1.0)  # scenes: least visible share of the object when occluded
     seed: int = knob(1000, 0, 2**31 - 1)
     bop: bool = knob(True)  # also write each set in BOP layout (<set>/bop) and the model (models/)
-    workers: int = knob(2, 1, 64)  # processes drawing the sets side by side (the same bytes at any count)
     effects: CameraEffects = knob(CameraEffects(exposure_jitter=0.08, white_balance_jitter=0.04, noise_std=0.012,
                                                 blur_sigma=0.5))
 

@@ -83,10 +83,11 @@ def run_jobs(jobs: list, workers: int) -> None:
         pool.map(_call, jobs, chunksize=1)
 
 
-def run_testsets(cfg: TestsetsConfig, capture, rig, out, heldout=None) -> list[str]:
+def run_testsets(cfg: TestsetsConfig, capture, rig, out, heldout=None, workers: int = 1) -> list[str]:
     """The testsets stage (module docstring) under `out`: the simulated sets at distances around
     the rig radius the capture recorded in its transforms.json `rig` (`drwlc.formats.transforms_json.rig_geometry`),
-    in rooms sized to it; the capture sets from `heldout`. Returns the names of the sets written."""
+    in rooms sized to it; the capture sets from `heldout`; the sets drawn on `workers` processes (the same
+    bytes at any count). Returns the names of the sets written."""
     from drwlc.testsets.photos import make_photos_test
     from drwlc.testsets.scales import ScalesConfig, make_photos_scales_test
 
@@ -114,7 +115,7 @@ def run_testsets(cfg: TestsetsConfig, capture, rig, out, heldout=None) -> list[s
             if cfg.rooms_heldout_count:
                 jobs.append((make_rooms_heldout_test, (geometry, cfg.rooms_heldout_count, tmp / "rooms_heldout",
                                                        capture.object, cfg.min_visible)))
-            run_jobs(jobs, cfg.workers)
+            run_jobs(jobs, workers)
         else:
             reason = (f"capture.source: {capture.source}: the simulator's capture.object ({capture.object}) is not "
                       "the captured object (set testsets.simulated: true if it is)")

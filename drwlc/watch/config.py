@@ -32,8 +32,6 @@ class WatchConfig:
     batch_size: int = knob(8, 1, None)            # views a renderer call (the NeRF's camera batch)
     random_distribution: str = knob("angles", choices=RANDOM_DISTRIBUTIONS)
     seed: int = knob(0, 0, 2**31 - 1)
-    threads: int = knob(1, 1, 256)                # torch threads while rendering
-    workers: int = knob(2, 1, 64)                 # processes rendering (the same bytes at any count)
 
     def validate(self, where) -> None:
         view_counts(self.theta_step, self.phi_step, str(where))
