@@ -415,7 +415,6 @@ stages:
       - drwlc/detr/matcher.py
       - drwlc/detr/model.py
       - drwlc/detr/pose.py
-      - drwlc/detr/pose_bins.py
       - drwlc/detr/position_encoding.py
       - drwlc/detr/train.py
       - drwlc/detr/transformer.py
@@ -446,13 +445,6 @@ stages:
       - learn.model.num_queries
       - learn.model.num_classes
       - learn.model.gamma_ref
-      - learn.model.pose_head
-      - learn.model.theta_bins
-      - learn.model.phi_bins
-      - learn.model.bin_sigma
-      - learn.model.bin_logit_scale
-      - learn.model.bin_feature_grad
-      - learn.model.hypotheses
       - learn.steps
       - learn.epochs
       - learn.batch_size
@@ -524,7 +516,6 @@ stages:
       - drwlc/detr/matcher.py
       - drwlc/detr/model.py
       - drwlc/detr/pose.py
-      - drwlc/detr/pose_bins.py
       - drwlc/detr/position_encoding.py
       - drwlc/detr/transformer.py
       - drwlc/formats/__init__.py
@@ -764,7 +755,6 @@ stages:
       - drwlc/detr/model.py
       - drwlc/detr/multiscale.py
       - drwlc/detr/pose.py
-      - drwlc/detr/pose_bins.py
       - drwlc/detr/position_encoding.py
       - drwlc/detr/transformer.py
       - drwlc/evaluation/__init__.py
@@ -861,7 +851,6 @@ stages:
       - refine.flip_start
       - refine.pole_start_above
       - refine.query_starts
-      - refine.hypothesis_starts
       - refine.template_starts
       - refine.template_step
       - refine.template_size

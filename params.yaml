@@ -166,13 +166,6 @@ learn:
     num_queries: 4
     num_classes: 1
     gamma_ref: null          # the pose code's reference distance; null: the labels' median gamma
-    pose_head: regress       # regress: the paper's; bins: theta / phi classified over bins + an offset, top-K
-    theta_bins: 36           # bins head: circular theta bins (divides 360)
-    phi_bins: 9              # bins head: phi bins over [0, 90] (divides 90)
-    bin_sigma: 1.0           # bins head: soft labels' Gaussian width, bins [0.05, 10]
-    bin_logit_scale: 10.0    # bins head: factor on its logits [0.01, 1000]
-    bin_feature_grad: 0.3    # bins head: scale of its gradient into the shared layers [0, 1] (null: 1 / logit scale)
-    hypotheses: 5            # top-K viewpoints a detection carries (regress: 1)
   steps: 1500                # optimizer steps, when epochs is null
   epochs: null               # passes over the renders instead: steps = ceil(epochs x views / batch_size)
   batch_size: 32
@@ -360,7 +353,6 @@ refine:
   flip_start: false          # also start from theta + 180 (front / back look-alikes)
   pole_start_above: 60.0     # also start from the top view when phi is above this, degrees
   query_starts: 0            # the detector's next queries tried as starts [0, 8]
-  hypothesis_starts: 2       # the detection's next top-K hypotheses (bins head) tried as starts [0, 99]
   template_starts: 3         # viewpoints of the template match (the crop against NerfTree renders) tried [0, 32]
   template_step: [10.0, 10.0]  # the template grid's theta and phi steps, degrees
   template_size: 32          # templates' side, px [8, 128]

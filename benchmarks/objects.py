@@ -120,9 +120,9 @@ COLUMNS = (
     ("check clean theta med", metric("evaluate", "check", "clean", "theta_median_deg"), 2),
     ("... modulo symmetry", metric("evaluate", "check", "clean", "theta_sym_median_deg"), 2),
     ("check clean phi med", metric("evaluate", "check", "clean", "phi_median_deg"), 2),
-    # Top-5 recall at 15 deg: the share of found objects with one of the first five viewpoints
-    # within 15 deg, the detector's hypotheses and the refiner's template match.
-    ("check clean top-5 recall", metric("evaluate", "check", "clean", "top5_recall_15deg"), 2),
+    # Recall at 15 deg: the share of found objects within 15 deg, the detector's viewpoint and one
+    # of the refiner's first five template matches.
+    ("check clean top-1 recall", metric("evaluate", "check", "clean", "top1_recall_15deg"), 2),
     ("template clean top-5 recall", metric("evaluate", "refined", "clean", "template_top5_recall_15deg"), 2),
     ("refined clean theta med", metric("evaluate", "refined", "clean", "theta_median_deg"), 2),
     ("refined ... modulo symmetry", metric("evaluate", "refined", "clean", "theta_sym_median_deg"), 2),

@@ -78,29 +78,3 @@ def test_pose_losses_phi_gradient_near_the_top_views():
     assert _phi_gradient(code, 85.0) > 0
     both = CheckConfig(pose_loss="iou+code", loss=CheckLossConfig(code=5.0))
     assert _phi_gradient(both, 89.0) > 3 * _phi_gradient(paper, 89.0)  # code's 5 / 90 a degree on top of 2 / 89
-
-
-@pytest.mark.parametrize("pose_loss", ["iou", "code", "iou+code"])
-def test_check_pose_losses_with_the_bins_head(pose_loss):
-    """With the binned head, Eq. 5 on the decoded pose reaches the best bins' offsets only; the
-    code loss (cross-entropy on the rendered viewpoint's bins) reaches the bins' logits."""
-    from drwlc.check.config import CheckConfig
-    from drwlc.check.criterion import CheckCriterion
-    from drwlc.detr.config import MatcherConfig
-    from drwlc.detr.matcher import HungarianMatcher
-    from drwlc.detr.pose_bins import BinnedPose
-
-    code = BinnedPose(36, 9, 1.0, 1.3)
-    crit = CheckCriterion(CheckConfig(pose_loss=pose_loss), 1, HungarianMatcher.from_config(MatcherConfig()), 1.3,
-                          code)
-    box = torch.tensor([[[0.5, 0.5, 0.3, 0.2]]])
-    raw = (0.1 * torch.randn(1, 1, code.dim, generator=torch.Generator().manual_seed(0))).requires_grad_()
-    outputs = {"pred_logits": torch.tensor([[[4.0, -4.0]]]), "pred_boxes": box, "pred_pose": raw}
-    target = {"labels": torch.zeros(1, dtype=torch.int64), "boxes": box[0], "pose": torch.tensor([[40.0, 30.0, 1.3]])}
-    losses = crit.pose_losses(outputs, [target])
-    assert ("iou" in losses) == ("iou" in pose_loss) and ("code" in losses) == ("code" in pose_loss)
-    sum(losses[k] for k in ("iou", "code") if k in losses).backward()
-    theta_logit_grad = raw.grad[0, 0, :36].abs().sum()
-    theta_offset_grad = raw.grad[0, 0, 36:72]
-    assert (theta_logit_grad > 0) == ("code" in pose_loss)
-    assert (theta_offset_grad != 0).sum() >= 1

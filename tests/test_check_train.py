@@ -246,19 +246,6 @@ def test_checkpoint_of_other_backgrounds_or_steps_is_not_resumed(tree_renderer, 
     assert longer["resumed_from"] == 0 and "check.steps=4 (now 6)" in capsys.readouterr().err
 
 
-def test_check_trains_a_bins_head_model(tree_renderer, tmp_path):
-    learn = tmp_path / "learn.pt"
-    write_learn_checkpoint(learn, {**TINY_MODEL, "pose_head": "bins", "theta_bins": 12, "phi_bins": 3,
-                                   "bin_sigma": 1.0, "hypotheses": 3})
-    out = tmp_path / "check.pt"
-    summary = train_check(small_config(pose_loss="iou+code"), learn, tree_renderer, backgrounds(), out, SIZE, FOV,
-                          RADIUS, progress=False)
-    assert summary["step"] == 4
-    trained, initial = load_model(out), load_model(learn)
-    assert trained.config["pose_head"] == "bins"
-    assert not torch.equal(trained.pose_head.layers[-1].weight, initial.pose_head.layers[-1].weight)
-
-
 def test_a_share_of_the_composites_are_negatives_with_nothing_to_find(tree_renderer):
     from drwlc.check.train import composite_items
 

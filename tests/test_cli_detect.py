@@ -75,6 +75,43 @@ def test_bad_input_is_one_line(model_path, tmp_path):
     assert not (tmp_path / "p.json").exists()
 
 
+def _with_model_config(src, dst, **keys):
+    """A copy of checkpoint `src` at `dst`, its model config with `keys` added."""
+    import torch
+
+    from drwlc.training.checkpoint import save_checkpoint
+
+    state = torch.load(src, map_location="cpu", weights_only=True)
+    save_checkpoint(dst, {**state, "model_config": {**state["model_config"], **keys}})
+    return dst
+
+
+# The keys of the removed bins pose head, as a regression's checkpoint written before the removal holds them.
+OLD_REGRESS_KEYS = {"pose_head": "regress", "theta_bins": 36, "phi_bins": 9, "bin_sigma": 1.0,
+                    "bin_logit_scale": 10.0, "bin_feature_grad": 0.3, "hypotheses": 5}
+
+
+def test_a_regression_checkpoint_from_before_the_bins_removal_detects_the_same(model_path, folder, tmp_path):
+    old = _with_model_config(model_path, tmp_path / "old.pt", **OLD_REGRESS_KEYS)
+    outs = []
+    for path in (model_path, old):
+        out = tmp_path / f"{path.stem}.json"
+        assert cli.main(["detect", str(folder), "--model", str(path), "--out", str(out), "--score-threshold", "0",
+                         "--top-k", "2"]) == 1  # the corrupt file
+        outs.append(json.loads(out.read_text()))
+    assert outs[0] == outs[1] and outs[0]
+
+
+def test_a_bins_head_checkpoint_is_one_line_exit_2(model_path, folder, tmp_path, capsys):
+    bins = _with_model_config(model_path, tmp_path / "bins.pt", **{**OLD_REGRESS_KEYS, "pose_head": "bins"})
+    out = tmp_path / "p.json"
+    status = cli.main(["detect", str(folder), "--model", str(bins), "--out", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert status == 2 and err.count("\n") == 0, err
+    assert str(bins) in err and "removed bins pose head" in err and "retrain" in err
+    assert not out.exists()
+
+
 # ---- camera, 6-DoF pose, BOP results ---------------------------------------------------------
 
 from drwlc.formats.bop import read_results_csv  # noqa: E402

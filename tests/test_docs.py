@@ -451,20 +451,3 @@ def test_the_readme_onnx_example_decodes_what_detect_does(onnx_file, tmp_path, m
     assert np.allclose(ns["box"], want.box, atol=box_px), (ns["box"], want.box)
     assert angle_error(ns["theta"], want.theta) < deg and abs(ns["phi"] - want.phi) < deg
     assert ns["gamma"] == pytest.approx(want.gamma, rel=max(1e-4, 0.05 * deg))
-
-
-def test_detect_md_decodes_the_binned_pose_code_as_the_model_does():
-    import torch
-
-    from drwlc.detr.pose_bins import BinnedPose
-
-    config = {"theta_bins": 36, "phi_bins": 9, "gamma_ref": 1.3, "bin_logit_scale": 10.0}
-    head = BinnedPose(36, 9, 1.0, 1.3, 10.0)
-    block = section_block("docs/detect.md", "The ONNX file")
-    for seed in range(20):
-        raw = np.random.default_rng(seed).normal(0.0, 1.0, head.dim).astype(np.float32)  # offsets beyond +-0.5 too
-        ns = {"np": np, "config": config, "raw": raw}
-        exec(compile(block, "docs/detect.md", "exec"), ns)
-        theta, phi, gamma = head.decode(torch.from_numpy(raw)).tolist()
-        assert ns["theta"] == pytest.approx(theta, abs=1e-3) and ns["phi"] == pytest.approx(phi, abs=1e-3)
-        assert ns["gamma"] == pytest.approx(gamma, rel=1e-5)

@@ -92,7 +92,7 @@ def test_pose_median_and_mean_differ():
     assert m["theta_mean_deg"] == pytest.approx((1 + 2 + 60) / 3)
 
 
-def test_topk_recall_counts_a_hypothesis_within_15_degrees():
+def test_topk_recall_counts_a_viewpoint_within_15_degrees():
     from drwlc.evaluation.metrics import topk_recall
 
     labels = {"images": [{"id": i, "width": 64, "height": 64} for i in (1, 2)], "categories": [{"id": 1}],
@@ -100,15 +100,20 @@ def test_topk_recall_counts_a_hypothesis_within_15_degrees():
                                "phi": 30.0, "gamma": 1.0} for i in (1, 2)]}
     hyp = lambda t, p: {"theta": t, "phi": p, "gamma": 1.0, "p": 0.1}  # noqa: E731
     flipped = {"image_id": 1, "category_id": 1, "bbox": [0, 0, 10, 10], "score": 0.9, "theta": 190.0, "phi": 30.0,
-               "gamma": 1.0, "hypotheses": [hyp(190.0, 30.0), hyp(100.0, 30.0), hyp(12.0, 35.0)]}
+               "gamma": 1.0}
     plain = {"image_id": 2, "category_id": 1, "bbox": [0, 0, 10, 10], "score": 0.9, "theta": 20.0, "phi": 30.0,
-             "gamma": 1.0}  # no hypotheses (a regression's result): its own pose for every K
-    got = topk_recall(labels, [flipped, plain])
-    assert got == {"top1_recall_15deg": 0.5, "top3_recall_15deg": 1.0, "top5_recall_15deg": 1.0}
-    # Modulo a two-fold symmetry the flipped first hypothesis is right.
-    assert topk_recall(labels, [flipped, plain], symmetry=2)["top1_recall_15deg"] == 1.0
+             "gamma": 1.0}
+    # Without a key each result's own viewpoint, for every K: flipped is 180 deg off, plain 10.
+    assert topk_recall(labels, [flipped, plain], ks=(1,)) == {"top1_recall_15deg": 0.5}
+    # Modulo a two-fold symmetry the flipped viewpoint is right.
+    assert topk_recall(labels, [flipped, plain], symmetry=2, ks=(1,)) == {"top1_recall_15deg": 1.0}
     assert topk_recall(labels, [])["top1_recall_15deg"] is None
     # The template match's viewpoints are read from their own key, under their own names.
+    matched = {**flipped, "template_hypotheses": [hyp(190.0, 30.0), hyp(100.0, 30.0), hyp(12.0, 35.0)]}
+    got = topk_recall(labels, [matched, plain], key="template_hypotheses", prefix="template_")
+    assert got == {"template_top1_recall_15deg": 0.5, "template_top3_recall_15deg": 1.0,
+                   "template_top5_recall_15deg": 1.0}  # plain has none: its own pose for every K
+    assert topk_recall(labels, [matched, plain], ks=(1,)) == {"top1_recall_15deg": 0.5}  # no key: its own pose
     templated = {**plain, "template_hypotheses": [hyp(200.0, 30.0), hyp(11.0, 31.0)]}
     got = topk_recall(labels, [flipped, templated], key="template_hypotheses", prefix="template_")
     assert got == {"template_top1_recall_15deg": 0.0, "template_top3_recall_15deg": 0.5,

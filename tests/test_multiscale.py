@@ -60,9 +60,6 @@ class OracleModel:
     def decode_pose(self, raw):
         return raw[..., :3]
 
-    def pose_hypotheses(self, raw):
-        return torch.cat([raw[..., :3], torch.ones_like(raw[..., :1])], -1)[:, None]
-
 
 def picture(width=640, height=480, box=(400, 300, 20, 20)) -> np.ndarray:
     rng = np.random.default_rng(0)
@@ -102,7 +99,6 @@ def test_a_small_object_is_found_by_the_tiles_not_by_the_whole_image():
     assert len(found) == 1 and np.allclose(found[0]["bbox"], [400, 300, 20, 20], atol=2.5)
     # gamma in the whole image's terms: K over the side the whole image would have shown (20 x 64 / 640)
     assert found[0]["gamma"] == pytest.approx(K / (20 * INPUT / 640), rel=0.15)
-    assert found[0]["hypotheses"][0]["gamma"] == pytest.approx(found[0]["gamma"])
 
 
 def test_a_box_cut_by_a_tile_side_is_dropped_and_duplicates_are_merged():

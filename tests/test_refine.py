@@ -18,7 +18,6 @@ from drwlc.nerf.render import Renderer, SamplingConfig
 from drwlc.nerf.sh import rgb_to_sh_dc
 from drwlc.nerf.tree import NerfTree
 from drwlc.refine import RefineConfig, Refiner
-from drwlc.refine.refiner import starts
 from drwlc.refine.render import render_pose
 
 INTR = Intrinsics.from_fov(64, 40.0)
@@ -188,22 +187,6 @@ def test_a_nerf_of_another_capture_is_refused(tmp_path):
     check_nerf(types.SimpleNamespace(meta={}), tmp_path)                     # no id: taken on trust
     with pytest.raises(InputError, match="not the one the model was trained from"):
         check_nerf(types.SimpleNamespace(meta={"nerf_id": "bbbb"}), tmp_path)
-
-
-def test_a_wrong_first_hypothesis_and_a_right_second_one_refine_to_the_truth(renderer):
-    image, box = picture(renderer)
-    wrong = detection(box, dtheta=100.0, dphi=10.0)
-    right = {"theta": TRUTH["theta"] + 6.0, "phi": TRUTH["phi"] - 4.0, "gamma": TRUTH["gamma"] * 1.02, "p": 0.3}
-    det = {**wrong, "hypotheses": [{k: wrong[k] for k in ("theta", "phi", "gamma")} | {"p": 0.4}, right]}
-    cfg = config(flip_start=False, query_starts=0)
-    out = Refiner(renderer, cfg).refine(image / 255.0, det, INTR)
-    rot, dth, dph = errors(out)
-    assert out.refined and out.start == "hypothesis 2"
-    assert rot < 0.5 and dth < 0.5 and dph < 0.5, (rot, dth, dph)
-    # The second hypothesis is what rescued it: without it the detection's wrong pose is the only start.
-    names = lambda c: [name for name, *_ in starts(det, [], INTR, c)]  # noqa: E731
-    assert names(cfg) == ["detection", "hypothesis 2"]
-    assert names(dataclasses.replace(cfg, hypothesis_starts=0)) == ["detection"]
 
 
 def test_refit_box_gives_a_kept_pose_its_silhouettes_box_and_keeps_the_detectors(renderer):

@@ -103,9 +103,7 @@ class CheckConfig:
     warmup_steps: int = knob(20, 0, 10**8)
     weight_decay: float = knob(1e-4, 0.0, 1e6)
     grad_clip: float = knob(0.1, 0.0, 1e6)
-    # iou (Eq. 5 on the decoded pose), code (learn's pose loss of the model's head: L1 of the regressed
-    # code, or the bins' cross-entropy on the rendered viewpoint's bins) or iou+code (with the bins
-    # head: Eq. 5 alone reaches only the offsets of the best bins, not the classifier)
+    # iou (Eq. 5 on the decoded pose), code (learn's pose loss: L1 of the regressed code) or iou+code
     pose_loss: str = knob("iou", choices=POSE_LOSSES)
     loss: CheckLossConfig = knob(CheckLossConfig())
     render_detection: bool = knob(True)     # clean renders train detection too (false: the paper, composites only)

@@ -3,11 +3,9 @@
 * Renders: each render's object (its box from the render's alpha) is matched to a query
   (`HungarianMatcher`, as in learn); the matched query's decoded (theta, phi) enter the
   paper's IoU loss (`drwlc.check.pose_loss`, Eq. 5) and gamma an L1 loss relative to
-  gamma_ref. ``pose_loss: code`` uses learn's own pose loss of the model's head instead
-  (``pose_code.losses``: for the regression the L1 of theta as sin/cos and phi / 90; for the
-  bins the cross-entropy on the rendered viewpoint's bins plus the true bin's offset),
-  ``iou+code`` both. With the bins, Eq. 5 on the decoded pose (best bin plus offset) reaches
-  the offsets only, not the bins' logits: the classifier learns from ``code``.
+  gamma_ref. ``pose_loss: code`` uses learn's own pose loss instead
+  (`drwlc.detr.pose.RegressPose.losses`: the L1 of theta as sin/cos and phi / 90),
+  ``iou+code`` both.
 * Composites: class cross-entropy and GIoU (and L1 box, weight 0 by default) through
   learn's `SetCriterion`, with every pose weight 0, so composites never touch the pose loss
   (the paper's split). ``composite_pose`` (not the paper's) also puts the pose terms on
@@ -24,9 +22,9 @@ from torch import nn
 
 from drwlc.check.config import CheckConfig
 from drwlc.check.pose_loss import iou_pose_loss
-from drwlc.detr import pose as pose_codes
 from drwlc.detr.criterion import SetCriterion
 from drwlc.detr.matcher import HungarianMatcher
+from drwlc.detr.pose import RegressPose
 
 POSE_TERMS = ("iou", "code", "gamma")
 DETECTION_TERMS = ("ce", "giou", "bbox")
@@ -43,12 +41,10 @@ class CheckTargets:
 
 
 class CheckCriterion(nn.Module):
-    def __init__(self, cfg: CheckConfig, num_classes: int, matcher: HungarianMatcher, gamma_ref: float,
-                 pose_code=None):
+    def __init__(self, cfg: CheckConfig, num_classes: int, matcher: HungarianMatcher, gamma_ref: float):
         super().__init__()
         self.cfg, self.matcher, self.gamma_ref = cfg, matcher, float(gamma_ref)
-        # The model's pose code (`DETRDR.pose_code`); None: the regression.
-        self.pose_code = pose_code if pose_code is not None else pose_codes.RegressPose(gamma_ref)
+        self.pose_code = RegressPose(gamma_ref)
         w = cfg.loss
         self.detection = SetCriterion(num_classes, matcher, eos_coef=w.eos_coef, aux=True, gamma_ref=gamma_ref,
                                       weights={"ce": w.ce, "bbox": w.bbox, "giou": w.giou,
@@ -56,7 +52,7 @@ class CheckCriterion(nn.Module):
         code = w.code if cfg.pose_loss in ("code", "iou+code") else 0.0
         self.code = SetCriterion(num_classes, matcher, eos_coef=w.eos_coef, aux=False, gamma_ref=gamma_ref,
                                  weights={"ce": 0.0, "bbox": 0.0, "giou": 0.0, "theta": code, "phi": code,
-                                          "gamma": 0.0}, pose_code=self.pose_code)
+                                          "gamma": 0.0})
 
     def pose_losses(self, outputs: dict, targets: list[dict]) -> dict:
         """Last-layer outputs on renders (B images) and their targets (labels, boxes, pose) ->

@@ -50,7 +50,6 @@ from drwlc.detr.engine import train_steps
 from drwlc.detr.inference import predict
 from drwlc.detr.matcher import HungarianMatcher
 from drwlc.detr.model import DETRDR
-from drwlc.detr.pose import pose_head
 from drwlc.geometry.boxes import mask_to_box
 from drwlc.sim.effects import CameraEffects
 from drwlc.training.checkpoint import clear_resume, json_fingerprint, resume_state, save_checkpoint, weights_fingerprint
@@ -280,9 +279,7 @@ def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[n
         if not cfg.pose_augment:
             aug = replace(aug, enabled=False)
         matcher = HungarianMatcher.from_config(from_params(MatcherConfig, learn_cfg.get("matcher"), "learn.matcher"))
-        # The model's pose head, its code read against the renders' distance as before the bins.
-        pose_code = pose_head({**model.config, "gamma_ref": gamma_ref})
-        criterion = CheckCriterion(cfg, model.num_classes, matcher, gamma_ref, pose_code).to(ctx.device)
+        criterion = CheckCriterion(cfg, model.num_classes, matcher, gamma_ref).to(ctx.device)
         net = model
         if ctx.distributed:
             net = DistributedDataParallel(model, find_unused_parameters=True,

@@ -41,7 +41,7 @@ def summary(args) -> int:
 
 SCORE_KEYS = ("map", "ap50", "ap50_small", "ap50_medium", "ap50_large", "theta_mean_deg", "theta_median_deg",
               "phi_mean_deg", "phi_median_deg", "ms_per_image",
-              "top1_recall_15deg", "top3_recall_15deg", "top5_recall_15deg")
+              "top1_recall_15deg")
 
 
 def score(args) -> int:

@@ -7,8 +7,7 @@
 detect writes COCO results (one entry a detection: image_id, file_name, category_id, bbox in
 the original image's pixels, score, theta, phi, gamma, and the object-to-camera pose R (9
 numbers, row by row) and t (3, scene units) in the OpenCV camera of the images: `--camera`,
-`--fov-deg`, or else the model's training camera, and ``hypotheses``, the top-K viewpoints
-[{theta, phi, gamma, p}, ...] of the model's pose head, best first); `--bop` also writes them as a BOP results
+`--fov-deg`, or else the model's training camera); `--bop` also writes them as a BOP results
 CSV. With `--refine`, each image's best detection is refined by render-and-compare through
 the NerfTree of `--nerf` (`drwlc.refine`): its pose, R and t become the refined ones, with a
 score, and `refined` says whether the refined pose was kept. Images of any size are resized

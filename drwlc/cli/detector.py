@@ -185,7 +185,7 @@ class Detector:
     def results(self, rgb: np.ndarray, image_id: int = 1, where: str = "camera", undistorted: bool = False
                 ) -> list[dict]:
         """COCO results of one RGB uint8 image (H, W, 3), best first: box, score, viewpoint with gamma
-        in this image's camera, its top-K ``hypotheses``, R and t when the camera is known, and the
+        in this image's camera, R and t when the camera is known, and the
         refined pose of the best one with `refine`. An image of a camera with distortion is
         undistorted first (`undistort`; `undistorted`: the caller did it already)."""
         from drwlc.detr.multiscale import detect
@@ -200,8 +200,6 @@ class Detector:
         scale = gamma_scale(self.model, intr)
         for d in dets:
             d["gamma"] *= scale
-            for h in d.get("hypotheses", []):
-                h["gamma"] *= scale
             if intr is not None:
                 add_Rt(d, intr)
             if self.lens is not None:

@@ -17,11 +17,28 @@ from drwlc.core.errors import InputError
 from drwlc.training.checkpoint import read_checkpoint
 
 CHECKPOINT_FORMAT = "drwlc-detr-dr/1"
+# learn.model keys of the binned pose head, removed (docs/experiments.md, "The binned viewpoint
+# head"): a regression's checkpoint written before the removal still carries them.
+REMOVED_MODEL_KEYS = ("pose_head", "theta_bins", "phi_bins", "bin_sigma", "bin_logit_scale", "bin_feature_grad",
+                      "hypotheses")
 
 
 def read_model_checkpoint(path, map_location="cpu") -> dict:
-    """A DETR-DR checkpoint (learn's or check's); InputError if missing, unreadable or not one."""
-    return read_checkpoint(path, CHECKPOINT_FORMAT, "DETR-DR checkpoint", map_location)
+    """A DETR-DR checkpoint (learn's or check's), its ``model_config`` as `current_model_config`
+    reads it; InputError if missing, unreadable or not one."""
+    state = read_checkpoint(path, CHECKPOINT_FORMAT, "DETR-DR checkpoint", map_location)
+    return {**state, "model_config": current_model_config(state["model_config"], path)}
+
+
+def current_model_config(config: dict, path) -> dict:
+    """A saved model config (a checkpoint's or an ONNX export's) without the removed keys, which
+    with ``pose_head: regress`` only restate the regression this code builds (so its weights load);
+    InputError naming `path` for a model of the removed bins head, whose weights are of another shape."""
+    if config.get("pose_head", "regress") != "regress":
+        raise InputError(f"{path}: was trained with the removed {config['pose_head']} pose head "
+                         "(learn.model.pose_head, removed in issue 51: docs/experiments.md measured it worse); "
+                         "retrain it")
+    return {k: v for k, v in config.items() if k not in REMOVED_MODEL_KEYS}
 
 
 def checkpoint_state(model, optimizer, step: int, categories: list, category_ids, config: dict,
@@ -48,13 +65,8 @@ def _as_python_state(state):
 
 def load_weights(model, state: dict, path) -> None:
     """The checkpoint's weights into `model` (built from its ``model_config``); InputError naming the
-    file and the pose head when they do not fit, as when a checkpoint of one head type carries the
-    params of the other (``learn.model.pose_head``, ``theta_bins``, ``phi_bins``)."""
+    file when they do not fit."""
     try:
         model.load_state_dict(state["model"])
     except RuntimeError:
-        cfg = model.config
-        head = cfg.get("pose_head", "regress")
-        bins = f", theta_bins={cfg.get('theta_bins')}, phi_bins={cfg.get('phi_bins')}" if head == "bins" else ""
-        raise InputError(f"{path}: its weights do not fit its model config learn.model.pose_head={head}{bins} "
-                         "(a checkpoint of the other head type, or of other bin counts)") from None
+        raise InputError(f"{path}: its weights do not fit its model config") from None

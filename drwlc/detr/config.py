@@ -22,7 +22,6 @@ from drwlc.training.dist import DEVICES
 from drwlc.training.schedule import steps_for_epochs
 
 INF = math.inf
-POSE_HEADS = ("bins", "regress")
 
 
 @dataclass(frozen=True)
@@ -41,17 +40,6 @@ class ModelConfig:
     num_classes: int = knob(1, 1, None)
     # reference distance of the pose code; null: the training labels' median gamma (the watch distance, the rig radius)
     gamma_ref: float | None = knob(None, 1e-6, None)
-    # The pose head (`drwlc.detr.pose.pose_head`): bins (theta and phi classified over bins plus a
-    # within-bin offset, `drwlc.detr.pose_bins`) or regress (the paper's regression, `drwlc.detr.pose`).
-    pose_head: str = knob("regress", choices=POSE_HEADS)
-    theta_bins: int = knob(36, 2, 3600)     # circular theta bins (bins head), dividing 360 degrees
-    phi_bins: int = knob(9, 1, 900)         # phi bins over [0, 90] (bins head), dividing 90 degrees
-    bin_sigma: float = knob(1.0, 0.05, 10.0)  # width of the soft labels' Gaussian, in bins (bins head)
-    bin_logit_scale: float = knob(10.0, 0.01, 1000.0)  # factor on the bins head's logit outputs (`BinnedPose`)
-    # Scale of the bins head's gradient into the shared layers (the logit scale multiplies it, and
-    # at full scale the classifier's gradient outweighed the boxes'); null: 1 / bin_logit_scale.
-    bin_feature_grad: float | None = knob(0.3, 0.0, 1.0)
-    hypotheses: int = knob(5, 1, 100)       # top-K viewpoints a detection carries (bins head; regress: 1)
 
     @property
     def stride(self) -> int:
@@ -65,13 +53,6 @@ class ModelConfig:
                               f"{self.stride} (2 ^ len(channels))")
         if self.d_model % self.nhead or self.d_model % 4:
             raise where.error(f".d_model={self.d_model} must be a multiple of 4 and of nhead={self.nhead}")
-        if 360 % self.theta_bins:
-            raise where.error(f".theta_bins={self.theta_bins} must divide 360 (whole-degree bins)")
-        if 90 % self.phi_bins:
-            raise where.error(f".phi_bins={self.phi_bins} must divide 90 (whole-degree bins)")
-        if self.hypotheses > self.theta_bins * self.phi_bins:
-            raise where.error(f".hypotheses={self.hypotheses} must not exceed the theta_bins x phi_bins = "
-                              f"{self.theta_bins * self.phi_bins} bins")
 
 
 @dataclass(frozen=True)

@@ -6,9 +6,8 @@ After Hungarian matching, the loss has these terms, each with its own weight:
   by ``eos_coef`` (most queries are unmatched);
 * ``bbox``, ``giou``: L1 and generalized-IoU losses of the matched boxes;
 * ``theta``, ``phi``, ``gamma``: the pose code's losses of the matched queries' raw pose
-  outputs (``pose_code.losses``): for the regression (`drwlc.detr.pose`) L1 against
-  (sin, cos) of theta, phi / 90 and log(gamma / gamma_ref); for the bins
-  (`drwlc.detr.pose_bins`) soft-label cross-entropy plus the true bin's offset, and L1 of gamma.
+  outputs (`drwlc.detr.pose.RegressPose.losses`): L1 against (sin, cos) of theta, phi / 90
+  and log(gamma / gamma_ref).
 
 A term whose weight is 0 is not computed at all, so detection-only training (pose
 weights 0, e.g. on composites whose pose is unknown) and pose-only training
@@ -26,9 +25,9 @@ import torch.nn.functional as F
 from torch import distributed as dist
 from torch import nn
 
-from drwlc.detr import pose as pose_codes
 from drwlc.detr.box_ops import box_cxcywh_to_xyxy, generalized_box_iou
 from drwlc.detr.matcher import HungarianMatcher
+from drwlc.detr.pose import RegressPose
 
 LOSS_TERMS = ("ce", "bbox", "giou", "theta", "phi", "gamma")
 POSE_TERMS = ("theta", "phi", "gamma")
@@ -38,14 +37,13 @@ class SetCriterion(nn.Module):
     """weights: one per term of LOSS_TERMS (learn's come from `drwlc.detr.config.LossConfig`)."""
 
     def __init__(self, num_classes: int, matcher: HungarianMatcher, weights: dict, eos_coef: float,
-                 aux: bool, gamma_ref: float, pose_code=None):
+                 aux: bool, gamma_ref: float):
         super().__init__()
         if set(weights) != set(LOSS_TERMS):
             raise ValueError(f"loss weights {sorted(weights)} must name exactly the terms {LOSS_TERMS}")
         self.num_classes, self.matcher, self.weights = num_classes, matcher, weights
         self.aux, self.gamma_ref = aux, gamma_ref
-        # The model's pose code (`DETRDR.pose_code`); None: the regression.
-        self.pose_code = pose_code if pose_code is not None else pose_codes.RegressPose(gamma_ref)
+        self.pose_code = RegressPose(gamma_ref)
         class_weight = torch.ones(num_classes + 1)
         class_weight[-1] = eos_coef
         self.register_buffer("class_weight", class_weight)

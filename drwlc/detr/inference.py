@@ -3,11 +3,8 @@
 Each image is letterboxed to the model's square input size (longer side resized,
 shorter padded with white, the test sets' background), the network runs in
 batches, and each kept query becomes a COCO result
-``{image_id, category_id, bbox [x, y, w, h], score, theta, phi, gamma, hypotheses}`` with the
-box mapped back to the original image's pixels; ``hypotheses`` is the detection's top-K
-viewpoints ``[{theta, phi, gamma, p}, ...]``, best first, the first the result's own pose
-(`DETRDR.pose_hypotheses`: K modes of the binned head, the one decoded pose with p = 1 of the
-regression).
+``{image_id, category_id, bbox [x, y, w, h], score, theta, phi, gamma}`` with the
+box mapped back to the original image's pixels.
 
 On gamma: resizing an image does not move the camera, so the predicted gamma is not
 rescaled. It is the distance at which the training camera (its field of view,
@@ -90,23 +87,18 @@ def predict(model: DETRDR, images: Sequence[np.ndarray], score_threshold: float 
             scores, labels = probs.max(-1)
             boxes = box_cxcywh_to_xyxy(out["pred_boxes"]) * size
             poses = model.decode_pose(out["pred_pose"])
-            raw = out["pred_pose"]
-            hyps = model.pose_hypotheses(raw.reshape(-1, raw.shape[-1])).reshape(*raw.shape[:2], -1, 4)
             for j, img in enumerate(chunk):
                 results += _image_results(image_ids[start + j], img.shape[:2], boxed[j][1], scores[j].cpu(),
                                           labels[j].cpu(), boxes[j].cpu(), poses[j].cpu(), category_ids,
-                                          score_threshold, top_k, hyps[j].cpu())
+                                          score_threshold, top_k)
     finally:
         model.train(was_training)
     return results
 
 
-def _image_results(image_id, hw, transform, scores, labels, boxes, poses, category_ids, threshold, top_k,
-                   hyps=None) -> list[dict]:
-    """The kept queries of one image as COCO results in original pixels; `hyps` (Q, K, 4) their
-    hypotheses (None: each query's pose, p = 1)."""
-    if hyps is None:
-        hyps = torch.cat([poses, torch.ones_like(poses[:, :1])], -1)[:, None]
+def _image_results(image_id, hw, transform, scores, labels, boxes, poses, category_ids, threshold,
+                   top_k) -> list[dict]:
+    """The kept queries of one image as COCO results in original pixels."""
     h, w = hw
     r, px, py = transform
     order = torch.argsort(scores, descending=True)
@@ -123,8 +115,7 @@ def _image_results(image_id, hw, transform, scores, labels, boxes, poses, catego
         theta, phi, gamma = poses[q].tolist()
         out.append({"image_id": int(image_id), "category_id": int(category_ids[int(labels[q])]),
                     "bbox": [float(x0), float(y0), float(x1 - x0), float(y1 - y0)],
-                    "score": float(scores[q]), "theta": theta, "phi": phi, "gamma": gamma,
-                    "hypotheses": [dict(zip(("theta", "phi", "gamma", "p"), h)) for h in hyps[q].tolist()]})
+                    "score": float(scores[q]), "theta": theta, "phi": phi, "gamma": gamma})
     return out
 
 

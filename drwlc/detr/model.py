@@ -2,9 +2,8 @@
 
 Per object query the network predicts class logits over K classes plus "no object",
 a box as normalised (cx, cy, w, h) through a sigmoid, and a raw pose vector that the
-model's pose code (``model.pose_code``: `drwlc.detr.pose.RegressPose` or
-`drwlc.detr.pose_bins.BinnedPose`, by ``pose_head``) turns into (theta, phi, gamma) and
-top-K hypotheses. Images enter as floats in [0, 1];
+model's pose code (``model.pose_code``, `drwlc.detr.pose.RegressPose`) turns into
+(theta, phi, gamma). Images enter as floats in [0, 1];
 the network standardises them itself, so callers never need to know its statistics.
 """
 
@@ -15,9 +14,9 @@ from torch import nn
 
 from drwlc.core.config import from_params, to_dict
 from drwlc.core.errors import InputError
-from drwlc.detr import pose as pose_code
 from drwlc.detr.backbone import Backbone
 from drwlc.detr.config import ModelConfig
+from drwlc.detr.pose import RegressPose
 from drwlc.detr.position_encoding import PositionEmbeddingSine
 from drwlc.detr.transformer import Transformer
 
@@ -51,7 +50,7 @@ class DETRDR(nn.Module):
             raise InputError("learn.model.gamma_ref is null: learn resolves it from its training labels "
                              "(drwlc.detr.train.with_gamma_ref); a model built without them needs a number")
         self.gamma_ref = float(cfg.gamma_ref)
-        self.pose_code = pose_code.pose_head(self.config)
+        self.pose_code = RegressPose(self.gamma_ref)
         self.backbone = Backbone(cfg.channels)
         self.input_proj = nn.Conv2d(self.backbone.num_channels, cfg.d_model, 1)
         self.position = PositionEmbeddingSine(cfg.d_model)
@@ -68,11 +67,9 @@ class DETRDR(nn.Module):
 
     @classmethod
     def from_config(cls, config: dict | ModelConfig, where: str = "model") -> "DETRDR":
-        """A model from a `ModelConfig` or its plain values (a checkpoint's ``model_config``;
-        keys left out take the defaults, but a config without ``pose_head`` predates the bins and
-        is a regression)."""
+        """A model from a `ModelConfig` or its plain values (a checkpoint's ``model_config``, read by
+        `drwlc.detr.checkpoint.current_model_config`; keys left out take the defaults)."""
         if not isinstance(config, ModelConfig):
-            config = {"pose_head": "regress", **config}
             config = from_params(ModelConfig, config, where)
         return cls(config)
 
@@ -81,7 +78,7 @@ class DETRDR(nn.Module):
 
         * pred_logits (B, Q, K + 1): class logits, the last one "no object";
         * pred_boxes (B, Q, 4): normalised (cx, cy, w, h) in (0, 1);
-        * pred_pose (B, Q, D): raw pose outputs (D = ``pose_code.dim``: 4 regressed, 2T + 2P + 1 binned);
+        * pred_pose (B, Q, 4): raw pose outputs (``pose_code.dim``);
         * aux_outputs: the same three for each earlier decoder layer (a list of dicts).
         """
         x = (images - self.pixel_mean) / self.pixel_std
@@ -96,8 +93,8 @@ class DETRDR(nn.Module):
 
     def _pose_features(self, hs: torch.Tensor) -> torch.Tensor:
         """The decoder output the pose head reads: the same values, its gradient into the shared
-        layers scaled by `pose_feature_grad` times the pose code's own `feature_grad` (0: detached)."""
-        scale = self.pose_feature_grad * self.pose_code.feature_grad
+        layers scaled by `pose_feature_grad` (0: detached)."""
+        scale = self.pose_feature_grad
         if scale == 0:
             return hs.detach()
         if scale == 1:
@@ -106,13 +103,8 @@ class DETRDR(nn.Module):
         return frozen + scale * (hs - frozen)
 
     def decode_pose(self, raw: torch.Tensor) -> torch.Tensor:
-        """Raw pose outputs (..., D) -> (theta deg, phi deg, gamma) (..., 3)."""
+        """Raw pose outputs (..., 4) -> (theta deg, phi deg, gamma) (..., 3)."""
         return self.pose_code.decode(raw)
-
-    def pose_hypotheses(self, raw: torch.Tensor) -> torch.Tensor:
-        """Raw pose outputs (N, D) -> the top-K viewpoints (N, K', 4) of (theta, phi, gamma, p), best
-        first (K = ``hypotheses``; a regression has K' = 1, p = 1)."""
-        return self.pose_code.hypotheses(raw, int(self.config.get("hypotheses", 1)))
 
 
 def count_parameters(model: nn.Module) -> int:

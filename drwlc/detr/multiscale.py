@@ -127,14 +127,11 @@ def _cut_by(box, window: Window, edge: float) -> bool:
 
 
 def _in_image(det: dict, window: Window, longer: int) -> dict:
-    """A window's detection in image pixels, gamma (and its hypotheses') relative to the image's
-    longer side (module docstring)."""
+    """A window's detection in image pixels, gamma relative to the image's longer side (module
+    docstring)."""
     x, y, w, h = det["bbox"]
     s, k = window.scale, longer / window.longer
-    out = {**det, "bbox": [x / s + window.x0, y / s + window.y0, w / s, h / s], "gamma": det["gamma"] * k}
-    if "hypotheses" in det:
-        out["hypotheses"] = [{**hyp, "gamma": hyp["gamma"] * k} for hyp in det["hypotheses"]]
-    return out
+    return {**det, "bbox": [x / s + window.x0, y / s + window.y0, w / s, h / s], "gamma": det["gamma"] * k}
 
 
 def suppress(dets: list[dict], iou: float) -> list[dict]:

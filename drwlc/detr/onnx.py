@@ -30,7 +30,8 @@ import torch
 from torch import nn
 
 from drwlc.core.errors import InputError
-from drwlc.detr import pose as pose_code
+from drwlc.detr.checkpoint import current_model_config
+from drwlc.detr.pose import RegressPose
 
 OPSET = 17
 OUTPUTS = ("pred_logits", "pred_boxes", "pred_pose")
@@ -126,8 +127,7 @@ class OnnxDETR:
     """An exported DETR-DR run by onnxruntime, with the interface `predict` uses of a DETRDR:
     ``config``, ``num_classes``, ``category_ids``, ``categories``, ``fov_deg``, ``render_size``,
     ``trained_steps``, ``meta``; calling it on images (B, 3, S, S) in [0, 1] returns
-    {pred_logits, pred_boxes, pred_pose} as torch tensors; ``decode_pose`` and ``pose_hypotheses``
-    as DETRDR's."""
+    {pred_logits, pred_boxes, pred_pose} as torch tensors; ``decode_pose`` as DETRDR's."""
 
     training = False
 
@@ -141,11 +141,10 @@ class OnnxDETR:
         if meta is None:
             raise InputError(f"{path}: not a drwlc export (no '{METADATA_KEY}' metadata; use `drwlc export --onnx`)")
         info = json.loads(meta)
-        self.config = dict(info["model_config"])
+        self.config = current_model_config(info["model_config"], path)
         self.num_classes = int(self.config["num_classes"])
         self.gamma_ref = float(self.config["gamma_ref"])
-        # A config without pose_head was exported before the bins: a regression (`pose_head`).
-        self.pose_code = pose_code.pose_head(self.config)
+        self.pose_code = RegressPose(self.gamma_ref)
         self.category_ids = list(info["category_ids"])
         self.categories = list(info.get("categories", []))
         self.trained_steps = int(info.get("trained_steps", 0))
@@ -178,9 +177,6 @@ class OnnxDETR:
 
     def decode_pose(self, raw: torch.Tensor) -> torch.Tensor:
         return self.pose_code.decode(raw)
-
-    def pose_hypotheses(self, raw: torch.Tensor) -> torch.Tensor:
-        return self.pose_code.hypotheses(raw, int(self.config.get("hypotheses", 1)))
 
 
 def load_onnx(path: str | os.PathLike, threads: int = 1) -> OnnxDETR:

@@ -68,12 +68,9 @@ def raw_to_pose(raw: torch.Tensor, gamma_ref: float) -> torch.Tensor:
 
 
 class RegressPose:
-    """The regressed code as a pose head of `DETRDR` (the interface `drwlc.detr.pose_bins.BinnedPose`
-    shares): `dim` raw numbers, `losses`, `decode`, `hypotheses`."""
+    """The regressed code as `DETRDR`'s pose head: `dim` raw numbers, their `losses` and `decode`."""
 
-    name = "regress"
     dim = 4
-    feature_grad = 1.0  # scale of its gradient into the shared layers (`DETRDR._pose_features`)
 
     def __init__(self, gamma_ref: float):
         self.gamma_ref = float(gamma_ref)
@@ -89,21 +86,3 @@ class RegressPose:
     def decode(self, raw: torch.Tensor) -> torch.Tensor:
         """raw (..., 4) -> viewpoints (..., 3)."""
         return raw_to_pose(raw, self.gamma_ref)
-
-    def hypotheses(self, raw: torch.Tensor, k: int) -> torch.Tensor:
-        """raw (N, 4) -> (N, 1, 4): a regression has one answer, the decoded pose with p = 1."""
-        pose = self.decode(raw)
-        return torch.cat([pose, torch.ones_like(pose[..., :1])], -1)[:, None]
-
-
-def pose_head(config: dict):
-    """The pose code a model config names (``pose_head``: regress or bins): `RegressPose` or
-    `drwlc.detr.pose_bins.BinnedPose`. A config without ``pose_head`` (a checkpoint written before
-    the bins existed) is a regression."""
-    gamma_ref = float(config["gamma_ref"])
-    if config.get("pose_head", "regress") == "regress":
-        return RegressPose(gamma_ref)
-    from drwlc.detr.pose_bins import BinnedPose
-
-    return BinnedPose(config["theta_bins"], config["phi_bins"], config["bin_sigma"], gamma_ref,
-                      config.get("bin_logit_scale", 1.0), config.get("bin_feature_grad", 1.0))

@@ -53,7 +53,6 @@ from drwlc.detr.data import Batches, RenderDataset, render_meta
 from drwlc.detr.engine import train_steps
 from drwlc.detr.matcher import HungarianMatcher
 from drwlc.detr.model import DETRDR
-from drwlc.detr.pose import pose_head
 from drwlc.formats.coco import read_labels
 from drwlc.training.checkpoint import (
     clear_resume,
@@ -91,8 +90,7 @@ def with_gamma_ref(cfg: LearnConfig, labels: dict) -> LearnConfig:
 
 def build_criterion(cfg: LearnConfig, num_classes: int) -> SetCriterion:
     return SetCriterion(num_classes, HungarianMatcher.from_config(cfg.matcher), weights=cfg.loss.weights(),
-                        eos_coef=cfg.loss.eos_coef, aux=cfg.loss.aux, gamma_ref=cfg.model.gamma_ref,
-                        pose_code=pose_head(to_dict(cfg.model)))
+                        eos_coef=cfg.loss.eos_coef, aux=cfg.loss.aux, gamma_ref=cfg.model.gamma_ref)
 
 
 def train(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir=None, resume: bool = True,

@@ -36,10 +36,11 @@ matched pairs:
   ``acc_5deg_5cm`` of those within 5 degrees and 5 cm (0.05 scene units, metres): a missed
   object counts as a failure, as in the pose literature.
 
-Top-K recall (`topk_recall`, evaluate): ``top{K}_recall_15deg`` for K in ``TOPK``, the share of
-found objects with one of the detection's first K ``hypotheses`` (its own theta, phi when it has
-none) within 15 degrees of rotation of the truth: the rotation between the two viewpoints, roll 0,
-modulo a declared symmetry (`drwlc.geometry.symmetry.symmetric_rotation_error_deg`).
+Top-K recall (`topk_recall`, evaluate): ``top1_recall_15deg``, the share of found objects whose
+viewpoint is within 15 degrees of rotation of the truth, and ``template_top{K}_recall_15deg`` for K
+in ``TOPK``, of the refiner's first K ``template_hypotheses`` (the detection's own viewpoint when it
+has none): the rotation between the two viewpoints, roll 0, modulo a declared symmetry
+(`drwlc.geometry.symmetry.symmetric_rotation_error_deg`).
 
 A value that is undefined (no ground truth, or no object found) is None, JSON null.
 """
@@ -342,9 +343,10 @@ def viewpoint_rotation(theta, phi) -> np.ndarray:
 
 
 def topk_recall(labels: dict, results: list[dict], symmetry=None, ks=TOPK, limit: float = TOPK_DEG,
-                key: str = "hypotheses", prefix: str = "") -> dict:
+                key: str | None = None, prefix: str = "") -> dict:
     """``{prefix}top{K}_recall_15deg`` for each K of `ks` over the found objects (None when none is
-    found), of the viewpoints each result lists under `key` (its own theta, phi when none)."""
+    found), of the viewpoints each result lists under `key` (its own theta, phi when none, or with
+    no `key`)."""
     found = [(a, p) for a, p in match_poses(labels, results) if p is not None]
     names = [f"{prefix}top{k}_recall_{limit:g}deg" for k in ks]
     if not found:
@@ -353,7 +355,7 @@ def topk_recall(labels: dict, results: list[dict], symmetry=None, ks=TOPK, limit
     # Each found object's first `depth` hypotheses, padded with its last so every row has `depth`.
     hyps = []
     for _, p in found:
-        h = [(float(x["theta"]), float(x["phi"])) for x in p.get(key) or []][:depth]
+        h = [(float(x["theta"]), float(x["phi"])) for x in (p.get(key) if key else None) or []][:depth]
         h = h or [(float(p["theta"]), float(p["phi"]))]
         hyps.append(h + [h[-1]] * (depth - len(h)))
     h = np.asarray(hyps)                                                       # (n, depth, 2)

@@ -32,7 +32,7 @@ def evaluate_model(model, eval_set: EvalSet, score_threshold: float, top_k: int,
     results = detect_images(model, eval_set.images, detection, score_threshold, top_k, ids)
     elapsed = time.perf_counter() - start
     metrics = {**scored(eval_set, results, model, obj, fov_deg, symmetry, resamples),
-               **topk_recall(eval_set.labels, results, symmetry)}
+               **topk_recall(eval_set.labels, results, symmetry, ks=(1,))}
     metrics["images_per_s"] = len(eval_set.images) / elapsed if elapsed > 0 else None
     metrics["ms_per_image"] = 1000.0 * elapsed / len(eval_set.images) if eval_set.images else None
     return metrics, results

@@ -145,13 +145,12 @@ def tables_markdown(metrics: dict, strategy: str | None = None, setting: str = "
     topk_rows = [(model, set_name, m) for model, sets in metrics.items() for set_name, m in sets.items()
                  if m.get("top1_recall_15deg") is not None]
     if topk_rows:
-        lines += ["", "## Top-K viewpoint recall", "",
-                  "The share of found objects with one of the detection's first K hypotheses within 15 degrees of",
-                  "rotation of the truth (modulo a declared symmetry; a regression's one pose counts for every K).", "",
-                  "| model | set | top-1 | top-3 | top-5 |", "|---|---|---|---|---|"]
+        lines += ["", "## Viewpoint recall", "",
+                  "The share of found objects whose viewpoint is within 15 degrees of rotation of the truth",
+                  "(modulo a declared symmetry).", "",
+                  "| model | set | top-1 |", "|---|---|---|"]
         for model, set_name, m in topk_rows:
-            lines.append(f"| {model} | {set_name} | {_fmt(m['top1_recall_15deg'])} | {_fmt(m['top3_recall_15deg'])} | "
-                         f"{_fmt(m['top5_recall_15deg'])} |")
+            lines.append(f"| {model} | {set_name} | {_fmt(m['top1_recall_15deg'])} |")
     if notes:
         lines += ["", notes]
     return "\n".join(lines) + "\n"

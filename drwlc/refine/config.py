@@ -34,7 +34,6 @@ class RefineConfig:
     flip_start: bool = knob(False)
     pole_start_above: float = knob(60.0, 0.0, 90.0)  # a top-view start when phi exceeds this (90: never)
     query_starts: int = knob(0, 0, 8)               # other queries of the detector tried as starts
-    hypothesis_starts: int = knob(2, 0, 99)         # the detection's next top-K hypotheses (bins head) tried as starts
     # Template hypotheses (drwlc.refine.templates): the crop matched against NerfTree renders of a
     # viewpoint grid (theta every template_step[0] degrees, phi every template_step[1]) at
     # template_size px; the best template_starts viewpoints, template_separation degrees of

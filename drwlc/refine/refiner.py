@@ -5,8 +5,7 @@ intrinsics:
 
 1. starts: the crop pose model's (PnP on the crop's dense correspondences, roll included:
    `drwlc.croppose`, when the refiner has one; first by default, `refine.crop_start`), the
-   detection's pose (`drwlc.geometry.pose6d.pose_to_Rt`, at the box centre, roll 0), its
-   next hypotheses (the binned head's other modes, ``hypotheses`` of the result), the
+   detection's pose (`drwlc.geometry.pose6d.pose_to_Rt`, at the box centre, roll 0), the
    alternatives the head may have confused with it (theta + 180, the top view, the detector's
    next queries) and the viewpoints whose NerfTree renders best match the crop
    (`drwlc.refine.templates`: found without the detector, so a head that never learnt the
@@ -91,9 +90,6 @@ def start_viewpoints(det: dict, others: list[dict], cfg: RefineConfig) -> list[t
     """(name, viewpoint as a detection {theta, phi, gamma, ...}, its box or None for the
     detection's) of every start but the template match's, the detection's first."""
     out = [("detection", det, None)]
-    # The first hypothesis is the detection's own pose; a regression has no others.
-    for k, h in enumerate(det.get("hypotheses", [])[1:1 + cfg.hypothesis_starts]):
-        out.append((f"hypothesis {k + 2}", {**det, **h}, None))
     if cfg.flip_start:
         out.append(("theta+180", {**det, "theta": wrap_theta(det["theta"] + 180.0)}, None))
     if det["phi"] > cfg.pole_start_above:
