@@ -412,7 +412,6 @@ stages:
       - drwlc/detr/matcher.py
       - drwlc/detr/model.py
       - drwlc/detr/pose.py
-      - drwlc/detr/pose_bins.py
       - drwlc/detr/position_encoding.py
       - drwlc/detr/train.py
       - drwlc/detr/transformer.py
@@ -443,13 +442,6 @@ stages:
       - learn.model.num_queries
       - learn.model.num_classes
       - learn.model.gamma_ref
-      - learn.model.pose_head
-      - learn.model.theta_bins
-      - learn.model.phi_bins
-      - learn.model.bin_sigma
-      - learn.model.bin_logit_scale
-      - learn.model.bin_feature_grad
-      - learn.model.hypotheses
       - learn.steps
       - learn.epochs
       - learn.batch_size
@@ -521,7 +513,6 @@ stages:
       - drwlc/detr/matcher.py
       - drwlc/detr/model.py
       - drwlc/detr/pose.py
-      - drwlc/detr/pose_bins.py
       - drwlc/detr/position_encoding.py
       - drwlc/detr/transformer.py
       - drwlc/formats/__init__.py
@@ -761,7 +752,6 @@ stages:
       - drwlc/detr/model.py
       - drwlc/detr/multiscale.py
       - drwlc/detr/pose.py
-      - drwlc/detr/pose_bins.py
       - drwlc/detr/position_encoding.py
       - drwlc/detr/transformer.py
       - drwlc/evaluation/__init__.py
@@ -858,7 +848,6 @@ stages:
       - refine.flip_start
       - refine.pole_start_above
       - refine.query_starts
-      - refine.hypothesis_starts
       - refine.template_starts
       - refine.template_step
       - refine.template_size
