@@ -308,7 +308,7 @@ stages:
       - drwlc/geometry/pose6d.py
       - drwlc/geometry/viewpoint.py
       - drwlc/nerf/__init__.py
-      - drwlc/nerf/_march_kernels.py
+      - drwlc/nerf/march_kernels.py
       - drwlc/nerf/artifact.py
       - drwlc/nerf/field.py
       - drwlc/nerf/march.py
@@ -506,6 +506,9 @@ stages:
       - stages/check.py
       - drwlc/__init__.py
       - drwlc/check
+      - drwlc/composite/__init__.py
+      - drwlc/composite/backgrounds.py
+      - drwlc/composite/paste.py
       - drwlc/core/__init__.py
       - drwlc/core/config.py
       - drwlc/core/errors.py
@@ -536,10 +539,10 @@ stages:
       - drwlc/labels/__init__.py
       - drwlc/labels/morphology.py
       - drwlc/nerf/__init__.py
-      - drwlc/nerf/_march_kernels.py
       - drwlc/nerf/artifact.py
       - drwlc/nerf/field.py
       - drwlc/nerf/march.py
+      - drwlc/nerf/march_kernels.py
       - drwlc/nerf/numba_cache.py
       - drwlc/nerf/occupancy.py
       - drwlc/nerf/rays.py
@@ -549,7 +552,6 @@ stages:
       - drwlc/nerf/tree.py
       - drwlc/sim/__init__.py
       - drwlc/sim/effects.py
-      - drwlc/sim/textures.py
       - drwlc/training
       - drwlc/watch/__init__.py
       - drwlc/watch/folder.py
@@ -604,24 +606,6 @@ stages:
       - check.composite.background_scale_min
       - check.composite.camera_effects
       - check.composite.border
-      - check.composite.light
-      - check.composite.colour_cast
-      - check.composite.gamma
-      - check.composite.exposure
-      - check.composite.shadow
-      - check.composite.occluder
-      - check.composite.distractors
-      - check.composite.procedural
-      - check.composite.textures
-      - check.composite.background_turn
-      - check.composite.background_jitter
-      - check.composite.feather
-      - check.composite.defocus
-      - check.composite.motion_blur
-      - check.composite.blur_px
-      - check.composite.noise
-      - check.composite.occluder_texture
-      - check.composite.shapes
       - check.composite.min_background_px
     outs:
     - data/check
@@ -640,10 +624,12 @@ stages:
       - drwlc/__init__.py
       - drwlc/capture/__init__.py
       - drwlc/capture/config.py
-      - drwlc/check/__init__.py
-      - drwlc/check/backgrounds.py
-      - drwlc/check/composite.py
-      - drwlc/check/config.py
+      - drwlc/composite/__init__.py
+      - drwlc/composite/backgrounds.py
+      - drwlc/composite/light.py
+      - drwlc/composite/noise.py
+      - drwlc/composite/occluders.py
+      - drwlc/composite/textures.py
       - drwlc/core/__init__.py
       - drwlc/core/config.py
       - drwlc/core/errors.py
@@ -651,21 +637,17 @@ stages:
       - drwlc/core/seeds.py
       - drwlc/core/stage.py
       - drwlc/croppose
-      - drwlc/detr/__init__.py
-      - drwlc/detr/backbone.py
       - drwlc/geometry/__init__.py
       - drwlc/geometry/boxes.py
       - drwlc/geometry/intrinsics.py
       - drwlc/geometry/pose6d.py
       - drwlc/geometry/symmetry.py
       - drwlc/geometry/viewpoint.py
-      - drwlc/labels/__init__.py
-      - drwlc/labels/morphology.py
       - drwlc/nerf/__init__.py
-      - drwlc/nerf/_march_kernels.py
       - drwlc/nerf/artifact.py
       - drwlc/nerf/field.py
       - drwlc/nerf/march.py
+      - drwlc/nerf/march_kernels.py
       - drwlc/nerf/numba_cache.py
       - drwlc/nerf/occupancy.py
       - drwlc/nerf/rays.py
@@ -676,10 +658,9 @@ stages:
       - drwlc/sim/__init__.py
       - drwlc/sim/effects.py
       - drwlc/sim/simulator.py
-      - drwlc/sim/textures.py
       - drwlc/training/__init__.py
+      - drwlc/training/blocks.py
       - drwlc/training/checkpoint.py
-      - drwlc/training/dist.py
       - drwlc/training/log.py
       - drwlc/training/schedule.py
       - drwlc/watch/__init__.py
@@ -790,10 +771,10 @@ stages:
       - drwlc/labels/label_set.py
       - drwlc/labels/morphology.py
       - drwlc/nerf/__init__.py
-      - drwlc/nerf/_march_kernels.py
       - drwlc/nerf/artifact.py
       - drwlc/nerf/field.py
       - drwlc/nerf/march.py
+      - drwlc/nerf/march_kernels.py
       - drwlc/nerf/numba_cache.py
       - drwlc/nerf/occupancy.py
       - drwlc/nerf/rays.py
@@ -808,6 +789,7 @@ stages:
       - drwlc/testsets/__init__.py
       - drwlc/testsets/rolled.py
       - drwlc/training/__init__.py
+      - drwlc/training/blocks.py
       - drwlc/training/checkpoint.py
       - drwlc/training/dist.py
       - drwlc/training/schedule.py

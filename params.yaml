@@ -258,26 +258,6 @@ check:
     background_scale_min: 0.4  # background crop side, share of the photo's short side (0, 1]
     camera_effects: true     # learn.augment.effects on each composite
     border: 0.33             # share of a pasted object that may lie outside the image, a side [0, 0.9]
-    # What a real room does to the object: chances and strengths, 0: off.
-    light: 0.0               # directional ramp across the object: gain 1 +- this at its edges [0, 2]
-    colour_cast: 0.0         # per-channel gain in 1 +- this [0, 1]
-    gamma: 0.0               # the object's gamma in [1 / (1 + g), 1 + g] [0, 3]
-    exposure: 0.0            # gain in 1 +- this [0, 1]
-    shadow: 0.0              # chance of a cast shadow under and beside each object [0, 1]
-    occluder: 0.0            # chance of an occluder over each object [0, 1]
-    distractors: 0.0         # chance of look-alike negatives [0, 1]
-    # Domain randomisation (drwlc/sim/textures.py): chances and strengths, 0: off.
-    procedural: 0.0          # chance a background is a procedural texture [0, 1]
-    textures: [noise, stripes, checkers, gradient, polygons, colour]  # the procedural kinds drawn
-    background_turn: 0.0     # chance a background is turned (upside down, 90 degrees) [0, 1]
-    background_jitter: 0.0   # strength of every background's colour jitter [0, 1]
-    feather: 0.0             # chance the object's edge is feathered [0, 1]
-    defocus: 0.0             # chance the object is out of focus [0, 1]
-    motion_blur: 0.0         # chance the object is motion-blurred [0, 1]
-    blur_px: 2.0             # largest feather / defocus sigma and motion half-length, px [0.1, 50]
-    noise: 0.0               # camera noise std over the composite, share of full scale [0, 0.5]
-    occluder_texture: 0.0    # chance an occluder is a procedural patch [0, 1]
-    shapes: 0.0              # chance of 1-4 procedural shapes as negatives [0, 1]
     min_background_px: 16    # a background photo's short side at least this, px [1, 4096]
 
 crop_pose:

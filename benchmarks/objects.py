@@ -57,7 +57,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks._experiments import cli, matches, newest, seed_overrides, spread  # noqa: E402
+from benchmarks.experiments import cli, matches, newest, seed_overrides, spread  # noqa: E402
 
 NAME_PREFIX = "obj-"
 THUMBNAIL_VIEW = (30.0, 30.0)   # (theta, phi) in degrees of each object's thumbnail, at its rig radius
@@ -189,7 +189,7 @@ def row(obj: PipelineObject, seeds_of: list) -> str:
 
 
 def table(exps, profile: str) -> str:
-    """reports/objects.md from the experiments (`benchmarks._experiments.Experiment`) of `profile`."""
+    """reports/objects.md from the experiments (`benchmarks.experiments.Experiment`) of `profile`."""
     runs = runs_of(exps, profile)
     seeds = sorted({seed for _, seed in runs}, key=str)
     lines = ["# The pipeline on other objects", "",

@@ -42,7 +42,7 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks._experiments import parse_override  # noqa: E402
+from benchmarks.experiments import parse_override  # noqa: E402
 from drwlc.core.config import from_params, to_dict  # noqa: E402
 from drwlc.core.errors import InputError  # noqa: E402
 from drwlc.core.io import read_rgb, write_json  # noqa: E402

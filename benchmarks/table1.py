@@ -40,7 +40,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks._experiments import beside, cli, matches, newest, ranking, seed_overrides, spread  # noqa: E402
+from benchmarks.experiments import beside, cli, matches, newest, ranking, seed_overrides, spread  # noqa: E402
 from drwlc.evaluation import paper  # noqa: E402
 
 STRATEGIES = paper.STRATEGIES
@@ -90,7 +90,7 @@ def cell_key(exp):
 
 
 def table(exps, profile: str) -> str:
-    """reports/table1.md from the experiments (`benchmarks._experiments.Experiment`) of `profile`."""
+    """reports/table1.md from the experiments (`benchmarks.experiments.Experiment`) of `profile`."""
     runs = newest([e for e in exps if matches(e, PROFILES[profile])], cell_key)
     seeds = sorted({k[3] for k in runs}, key=str)
     by_cell = {}

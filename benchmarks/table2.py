@@ -35,7 +35,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks._experiments import beside, cli, matches, newest, ranking, seed_overrides, spread  # noqa: E402
+from benchmarks.experiments import beside, cli, matches, newest, ranking, seed_overrides, spread  # noqa: E402
 from drwlc.evaluation import paper  # noqa: E402
 
 STRATEGIES = paper.STRATEGIES
@@ -72,7 +72,7 @@ def run_key(exp):
 
 
 def table(exps, profile: str) -> str:
-    """reports/table2.md from the experiments (`benchmarks._experiments.Experiment`) of `profile`."""
+    """reports/table2.md from the experiments (`benchmarks.experiments.Experiment`) of `profile`."""
     runs = newest([e for e in exps if matches(e, PROFILES[profile])], run_key)
     seeds = sorted({seed for _, seed in runs}, key=str)
     by_strategy = {}

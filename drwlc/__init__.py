@@ -6,9 +6,12 @@ The map of the package, one folder a concern (each imports only the ones above i
                  streams, the stage scripts' helpers
     geometry/    the viewpoint convention (theta, phi, gamma), 6-DoF pose, intrinsics, symmetry, boxes
     formats/     COCO, BOP, PLY, transforms.json, camera files, the user's own labelled sets
-    training/    what every training loop shares: process context, checkpoints, schedule, logs
+    training/    what every training loop shares: process context, checkpoints, schedule, logs;
+                 the convolution blocks the models are built of
     sim/         the pybullet simulator, the assets split (train / eval), rooms, light, camera
-                 effects, procedural textures, the backgrounds stage
+                 effects, the backgrounds stage
+    composite/   the augmentation check and croppose share: background photos loaded and cropped,
+                 procedural textures, cut-outs pasted, occluders, light and shadows, camera noise
     capture/     the capture stage: the simulated rig, a user's folder imported into its layout, photos
                  alone (structure from motion, orientation, masks from the geometry)
     testsets/    the test sets with exact ground truth and the testsets stage

@@ -10,7 +10,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the benchmarks package
 
-from benchmarks import _experiments as ex  # noqa: E402
+from benchmarks import experiments as ex  # noqa: E402
 
 
 def params_of(overrides: list[str]) -> dict:

@@ -60,7 +60,7 @@ def test_no_training_module_reads_the_evaluation_part():
     # evaluation assets, the package photographs, or the evaluation camera.
     package = Path(__file__).resolve().parents[1] / "drwlc"
     forbidden = ("EVAL_ASSETS", "package_photo", "EvalCameraEffects", "skimage", "eval_lighting")
-    training = ("check", "detr", "nerf", "watch", "labels", "training")
+    training = ("check", "composite", "croppose", "detr", "nerf", "watch", "labels", "training")
     for path in [*(p for name in training for p in (package / name).rglob("*.py")), package / "sim" / "backgrounds.py"]:
         text = path.read_text()
         assert not any(word in text for word in forbidden), path

@@ -13,9 +13,10 @@ import torch
 from test_refine import INTR as REFINE_INTR
 from test_refine import block_renderer, config, detection, picture, truth_pose
 
+from drwlc.composite.occluders import occluder_mask
 from drwlc.core.config import from_params
 from drwlc.core.errors import InputError
-from drwlc.croppose.augment import composite, occluder_mask
+from drwlc.croppose.augment import composite
 from drwlc.croppose.config import CropPoseConfig
 from drwlc.croppose.loss import canonical_points, coord_loss, grid_targets, symmetry_turns
 from drwlc.croppose.model import CoordNet

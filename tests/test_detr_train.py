@@ -202,10 +202,10 @@ def test_inference_maps_boxes_to_original_pixels(renders, tmp_path):
         assert r["category_id"] == 1 and 0 <= r["score"] <= 1
     assert predict(model, images, score_threshold=1.01) == []
     # Same box in input pixels, mapped back: a 90 x 30 image letterboxes at scale 32/90, pad y 32*(1-30/90)/2.
-    from drwlc.detr.inference import _image_results
-    out = _image_results(1, (30, 90), (32 / 90, 0.0, 32 * (1 - 30 / 90) / 2), torch.tensor([0.9]),
-                         torch.tensor([0]), torch.tensor([[8.0, 12.0, 16.0, 18.0]]),
-                         torch.tensor([[1.0, 2.0, 3.0]]), [1], 0.5, 1)
+    from drwlc.detr.inference import image_results
+    out = image_results(1, (30, 90), (32 / 90, 0.0, 32 * (1 - 30 / 90) / 2), torch.tensor([0.9]),
+                        torch.tensor([0]), torch.tensor([[8.0, 12.0, 16.0, 18.0]]),
+                        torch.tensor([[1.0, 2.0, 3.0]]), [1], 0.5, 1)
     assert out[0]["bbox"] == pytest.approx([22.5, 3.75, 22.5, 16.875])
     with pytest.raises(InputError, match="image 0 has shape"):
         predict(model, [np.zeros((8, 8), np.uint8)])

@@ -8,7 +8,7 @@ import subprocess
 
 from exp_show_payload import evaluate_metrics, group, params_of, payload, rev  # puts the repository on sys.path
 
-from benchmarks import _experiments as ex
+from benchmarks import experiments as ex
 
 
 def test_undeclared_metrics_files_are_read_from_the_experiments_commit():

@@ -1,5 +1,6 @@
 """The package's layout holds: packages by concern in the order drwlc/__init__.py's map gives, each
-importing only those above it, no import circle, short modules, nothing loose at the top."""
+importing only those above it, no import circle, short modules, nothing loose at the top, no stage's
+package importing another stage's, no private name imported from another module."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ import drwlc
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "drwlc"
 LONGEST = 450
-LONG_ON_PURPOSE = {"drwlc/nerf/_march_kernels.py"}  # the numba kernels: one compiled unit
+LONG_ON_PURPOSE = {"drwlc/nerf/march_kernels.py"}  # the numba kernels: one compiled unit
 
 
 def map_order() -> list[str]:
@@ -55,6 +56,34 @@ def test_a_package_imports_only_the_packages_above_it():
             other = module.split(".")[1]
             if other != parts[0] and order.index(other) > order.index(parts[0]):
                 wrong.append(f"{path.relative_to(ROOT)} imports {module}")
+    assert not wrong, wrong
+
+
+def test_the_crop_pose_model_imports_nothing_of_checking():
+    # Both stages' augmentation is drwlc.composite's: neither trains on the other's code.
+    wrong = [f"{path.relative_to(ROOT)} imports {module}" for path in (PACKAGE / "croppose").rglob("*.py")
+             for module in drwlc_imports(path) if module.split(".")[1] == "check"]
+    assert not wrong, wrong
+
+
+def private_imports(path: Path) -> list[str]:
+    """The private names (`_x`, not dunders) an import statement of `path` takes from another
+    module, or the private modules it names."""
+    def private(name: str) -> bool:
+        return any(part.startswith("_") and not part.startswith("__") for part in name.split("."))
+
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            out += [f"{node.module}.{a.name}" for a in node.names if private(a.name) or private(node.module or "")]
+        elif isinstance(node, ast.Import):
+            out += [a.name for a in node.names if private(a.name)]
+    return out
+
+
+def test_no_private_name_is_imported_from_another_module():
+    wrong = [f"{path.relative_to(ROOT)}: {name}" for folder in ("drwlc", "stages", "benchmarks", "tests")
+             for path in sorted((ROOT / folder).rglob("*.py")) for name in private_imports(path)]
     assert not wrong, wrong
 
 

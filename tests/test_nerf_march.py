@@ -222,9 +222,9 @@ def test_numba_cache_stays_out_of_the_source_tree():
     """DVC hashes drwlc/ as a stage dependency: no cache file may be written inside it."""
     from pathlib import Path
 
-    from drwlc.nerf import _march_kernels
+    from drwlc.nerf import march_kernels
 
-    package = Path(_march_kernels.__file__).resolve().parents[1]  # drwlc/
-    for kernel in (_march_kernels.render_rays, _march_kernels.render_views, _march_kernels.render_jacobian):
+    package = Path(march_kernels.__file__).resolve().parents[1]  # drwlc/
+    for kernel in (march_kernels.render_rays, march_kernels.render_views, march_kernels.render_jacobian):
         assert package not in Path(kernel._cache._cache_path).resolve().parents
     assert not list(package.rglob("*.nbi")) and not list(package.rglob("*.nbc"))

@@ -11,7 +11,7 @@ import pybullet_data
 import pytest
 from exp_show_payload import evaluate_metrics, group, params_of, payload, rev  # puts the repository on sys.path
 
-from benchmarks import _experiments as ex
+from benchmarks import experiments as ex
 from benchmarks import objects
 from drwlc.core.io import read_rgb
 

@@ -119,7 +119,7 @@ def room_photo():
 
 
 def test_refinement_returns_to_the_truth_pasted_on_a_background(renderer, room_photo):
-    from drwlc.check.backgrounds import background_crop
+    from drwlc.composite.backgrounds import background_crop
 
     rng = np.random.default_rng(0)
     crops = [background_crop(room_photo, 64, rng, 0.4).astype(np.float64) / 255.0 for _ in range(20)]

@@ -15,7 +15,7 @@ ROBUST = dict(score="robust")
 
 
 def textured_background(room_photo):  # noqa: F811
-    from drwlc.check.backgrounds import background_crop
+    from drwlc.composite.backgrounds import background_crop
 
     rng = np.random.default_rng(0)
     crops = [background_crop(room_photo, 64, rng, 0.4).astype(np.float64) / 255.0 for _ in range(20)]

@@ -11,7 +11,7 @@ from __future__ import annotations
 import pytest
 from exp_show_payload import evaluate_metrics, group, params_of, payload, rev  # puts the repository on sys.path
 
-from benchmarks import _experiments as ex
+from benchmarks import experiments as ex
 from benchmarks import table1, table2
 from drwlc.evaluation import paper
 

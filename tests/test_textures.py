@@ -1,5 +1,5 @@
 """Procedural textures: every kind draws a structured image from the generator alone, and
-nothing in Checking's composites touches the photographs shipped inside Python packages."""
+nothing in the training composites touches the photographs shipped inside Python packages."""
 
 import subprocess
 import sys
@@ -7,7 +7,8 @@ import sys
 import numpy as np
 import pytest
 
-from drwlc.sim import textures
+from drwlc.composite import textures
+from drwlc.composite.light import colour_jitter
 
 
 @pytest.mark.parametrize("kind", textures.KINDS)
@@ -31,19 +32,23 @@ def test_a_seed_draws_the_same_texture_and_tiny_sizes_work():
 
 def test_colour_jitter_strength_zero_is_identity_and_keeps_the_shape():
     rgb = textures.texture(20, 30, np.random.default_rng(2))
-    assert textures.colour_jitter(rgb, np.random.default_rng(0), 0.0) is rgb
-    jittered = textures.colour_jitter(rgb, np.random.default_rng(0), 0.8)
+    assert colour_jitter(rgb, np.random.default_rng(0), 0.0) is rgb
+    jittered = colour_jitter(rgb, np.random.default_rng(0), 0.8)
     assert jittered.shape == rgb.shape and jittered.dtype == np.uint8 and not np.array_equal(jittered, rgb)
 
 
 def test_composites_never_load_packaged_photographs():
     """skimage.data, matplotlib's sample_data and sklearn's images are evaluation-only: the
-    composite and texture modules must not even import those packages."""
-    code = ("import sys, numpy as np, drwlc.sim.textures, drwlc.check.composite as c, drwlc.check.backgrounds as b; "
-            "from drwlc.check.config import CompositeConfig; "
-            "cfg = CompositeConfig(procedural=1.0, shapes=1.0, occluder=1.0, occluder_texture=1.0); "
-            "c.compose(b.draw_background([np.zeros((8, 8, 3), np.uint8)], 32, np.random.default_rng(0), cfg), [], "
-            "np.random.default_rng(0), cfg); "
+    augmentation modules, Checking's composites and the crop pose model's crops must not even
+    import those packages."""
+    code = ("import sys, numpy as np, drwlc.composite.textures; "
+            "from drwlc.composite import backgrounds, light, noise, occluders, paste; "
+            "import drwlc.check.composite as c, drwlc.croppose.augment as a; "
+            "from drwlc.check.config import CompositeConfig; from drwlc.croppose.config import CropPoseConfig; "
+            "c.compose(c.draw_background([np.zeros((8, 8, 3), np.uint8)], 32, np.random.default_rng(0), 0.4), [], "
+            "np.random.default_rng(0), CompositeConfig()); "
+            "a.composite(np.zeros((16, 16, 3), np.float32), np.ones((16, 16), np.float32), [], "
+            "np.random.default_rng(0), CropPoseConfig(procedural=1.0, occluder=1.0, shadow=1.0)); "
             "print(sorted(m for m in sys.modules if m.split('.')[0] in ('skimage', 'matplotlib', 'sklearn')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"

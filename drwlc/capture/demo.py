@@ -106,8 +106,8 @@ def _leg(client: int, position, half_height: float) -> None:
 
 def rich_texture(size: int, rng: np.random.Generator) -> np.ndarray:
     """A procedural texture with detail at every scale, as wood, cloth or a printed cover has:
-    random polygons shaded by fine value noise (`drwlc.sim.textures`)."""
-    from drwlc.sim.textures import polygons, value_noise
+    random polygons shaded by fine value noise (`drwlc.composite.textures`)."""
+    from drwlc.composite.textures import polygons, value_noise
 
     fine = np.zeros((size, size), np.float32)
     for cells in (96, 32):
@@ -120,7 +120,7 @@ def rich_texture(size: int, rng: np.random.Generator) -> np.ndarray:
 def wood_texture(size: int, rng: np.random.Generator) -> np.ndarray:
     """A table top's texture: warped grain lines in one random hue with fine noise and a few
     darker knots, enough detail for feature matching (procedural, no photograph)."""
-    from drwlc.sim.textures import value_noise
+    from drwlc.composite.textures import value_noise
 
     yy, xx = np.mgrid[:size, :size].astype(np.float32)
     warp = 60.0 * value_noise(size, size, rng) + 12.0 * value_noise(size, size, rng)

@@ -9,7 +9,6 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from drwlc.core.config import knob
-from drwlc.sim.textures import KINDS
 from drwlc.training.dist import DEVICES
 
 POSE_LOSSES = ("iou", "code", "iou+code")
@@ -34,25 +33,6 @@ class CompositeConfig:
     background_scale_min: float = knob(0.4, 1e-3, 1.0)  # background crop side relative to the photo's short side
     camera_effects: bool = knob(True)  # learn.augment.effects on each composite: the pasted render is clean
     border: float = knob(0.33, 0.0, 0.9)      # share of a pasted object that may lie outside the image (a side)
-    light: float = knob(0.0, 0.0, 2.0)        # directional ramp across the object: gain 1 +- light at its edges
-    colour_cast: float = knob(0.0, 0.0, 1.0)  # per-channel gain on the object in 1 +- this
-    gamma: float = knob(0.0, 0.0, 3.0)        # the object's gamma in [1 / (1 + g), 1 + g]
-    exposure: float = knob(0.0, 0.0, 1.0)     # the object's gain in 1 +- this (over / under exposure)
-    shadow: float = knob(0.0, 0.0, 1.0)       # chance of a cast shadow under and beside each object
-    occluder: float = knob(0.0, 0.0, 1.0)     # chance of an occluder (a background patch) over each object
-    distractors: float = knob(0.0, 0.0, 1.0)  # chance a composite gets look-alike negatives under the objects
-    # Domain randomisation (0: off).
-    procedural: float = knob(0.0, 0.0, 1.0)   # chance a composite's background is a procedural texture
-    textures: list = knob(list(KINDS))        # the procedural kinds drawn from (drwlc.sim.textures.KINDS)
-    background_turn: float = knob(0.0, 0.0, 1.0)    # chance a background is upside down or turned 90 deg
-    background_jitter: float = knob(0.0, 0.0, 1.0)  # colour jitter of every background (brightness ... hue)
-    feather: float = knob(0.0, 0.0, 1.0)      # chance the object's edge is feathered (a soft alpha)
-    defocus: float = knob(0.0, 0.0, 1.0)      # chance the object is out of focus (object and edge blurred)
-    motion_blur: float = knob(0.0, 0.0, 1.0)  # chance the object is motion-blurred along a random direction
-    blur_px: float = knob(2.0, 0.1, 50.0)     # largest feather / defocus sigma and motion half-length (px)
-    noise: float = knob(0.0, 0.0, 0.5)        # camera noise std over the composite in [0, noise] of full scale
-    occluder_texture: float = knob(0.0, 0.0, 1.0)  # chance an occluder is a procedural patch, not a photo patch
-    shapes: float = knob(0.0, 0.0, 1.0)       # chance a composite gets 1-4 procedural shapes as negatives
     min_background_px: int = knob(16, 1, 4096)  # a background image's short side must be at least this (px)
 
     def validate(self, where) -> None:
@@ -62,8 +42,6 @@ class CompositeConfig:
             raise where.error(f".objects={self.objects!r} must be integers [min, max] with min <= max")
         if self.scale[0] > self.scale[1]:
             raise where.error(f".scale={self.scale!r} has min > max")
-        if not self.textures or any(k not in KINDS for k in self.textures):
-            raise where.error(f".textures={self.textures!r} must be a non-empty list of {', '.join(KINDS)}")
 
 
 @dataclass(frozen=True)

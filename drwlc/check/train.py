@@ -34,11 +34,12 @@ import numpy as np
 import torch
 from torch.nn.parallel import DistributedDataParallel
 
-from drwlc.check.backgrounds import draw_background, load_backgrounds
-from drwlc.check.composite import Cutout, compose, cut_out
+from drwlc.check.composite import compose, cut_out, draw_background
 from drwlc.check.config import CheckConfig
 from drwlc.check.criterion import TERMS, CheckCriterion, CheckTargets
 from drwlc.check.views import RenderPool, refresh_steps
+from drwlc.composite.backgrounds import load_backgrounds
+from drwlc.composite.paste import Cutout
 from drwlc.core.config import from_params, to_dict
 from drwlc.core.errors import InputError
 from drwlc.core.io import list_images, write_json
@@ -148,9 +149,9 @@ def composite_items(pool: RenderPool, backgrounds: list[np.ndarray], n: int, rng
             if cut is not None:
                 cutouts.append(cut)
                 views.append(pool.viewpoints[i])
-        bg = draw_background(backgrounds, pool.size, rng, cc)
+        bg = draw_background(backgrounds, pool.size, rng, cc.background_scale_min)
         placed, visible = [], []
-        canvas, boxes = compose(bg, cutouts, rng, cc, placed, photos=backgrounds, visible=visible)
+        canvas, boxes = compose(bg, cutouts, rng, cc, placed, visible=visible)
         if cc.aspect and rng.random() < cc.aspect:
             canvas, boxes, placed = letterboxed(canvas, visible, placed, rng, cc.min_pixels)
         pose = np.array([[views[j][0], views[j][1], views[j][2] / s] for j, s in placed]).reshape(-1, 3)
@@ -364,7 +365,8 @@ def run_check(cfg: CheckConfig, model, nerf, watch, backgrounds, out, resume_dir
     size = int(cfg.render_size or meta["size"])
     fov = float(cfg.fov_deg or meta["fov_deg"])
     renderer = load_renderer(nerf)
-    photos = load_backgrounds(list_images(backgrounds, "background folder"), size, cfg.composite.min_background_px)
+    photos = load_backgrounds(list_images(backgrounds, "background folder"), size, cfg.composite.min_background_px,
+                              "check.composite.min_background_px")
     resume = Path(resume_dir) / "model.pt"
     summary = train_check(cfg, model, renderer, photos, resume, size, fov, float(meta["gamma"]),
                           tree_path=Path(nerf) / TREE_FILE, live_dir=Path(reports) / "live", progress=progress,

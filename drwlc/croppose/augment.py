@@ -7,46 +7,14 @@ same background, occluder or light twice for one render.
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
-from drwlc.check.backgrounds import background_crop
-from drwlc.check.composite import Cutout, blob_mask, camera_noise, patch_from, relight
-from drwlc.check.config import CompositeConfig
+from drwlc.composite.backgrounds import background_crop
+from drwlc.composite.light import colour_jitter, relight, shadow_gain
+from drwlc.composite.noise import camera_noise
+from drwlc.composite.occluders import occluder_mask, patch_from
+from drwlc.composite.textures import texture
 from drwlc.croppose.config import CropPoseConfig
-from drwlc.sim.textures import colour_jitter, texture
-
-
-def occluder_mask(size: int, alpha: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """(size, size) bool: a blob or bar over a random part of the object (alpha > 0.5), a quarter to
-    two thirds of the object's box across, entering from anywhere about it."""
-    ys, xs = np.nonzero(alpha > 0.5)
-    out = np.zeros((size, size), bool)
-    if not len(xs):
-        return out
-    bw, bh = xs.max() - xs.min() + 1, ys.max() - ys.min() + 1
-    w, h = max(2, int(bw * rng.uniform(0.25, 0.66))), max(2, int(bh * rng.uniform(0.25, 0.66)))
-    k = int(rng.integers(len(xs)))
-    x0, y0 = int(xs[k] - w // 2), int(ys[k] - h // 2)
-    blob = blob_mask(h, w, rng)
-    sx, sy = slice(max(x0, 0), min(x0 + w, size)), slice(max(y0, 0), min(y0 + h, size))
-    out[sy, sx] = blob[sy.start - y0:sy.stop - y0, sx.start - x0:sx.stop - x0]
-    return out
-
-
-def shadow_gain(size: int, rng: np.random.Generator) -> np.ndarray:
-    """(size, size) gain in (0, 1]: a blurred ellipse or half-plane darkened by 30-70%, a shadow
-    something else casts over the scene and the object alike (the object stays visible)."""
-    yy, xx = np.mgrid[0:size, 0:size] + 0.5
-    if rng.random() < 0.5:
-        cx, cy = rng.uniform(0, size, 2)
-        rx, ry = rng.uniform(0.2, 0.6, 2) * size
-        inside = ((xx - cx) / rx) ** 2 + ((yy - cy) / ry) ** 2 <= 1.0
-    else:
-        a = rng.uniform(0, 2 * np.pi)
-        inside = (xx - size / 2) * np.cos(a) + (yy - size / 2) * np.sin(a) > rng.uniform(-0.3, 0.3) * size
-    soft = cv2.GaussianBlur(inside.astype(np.float32), (0, 0), rng.uniform(0.5, 0.08 * size + 0.5))
-    return 1.0 - rng.uniform(0.3, 0.7) * soft
 
 
 def composite(rgb: np.ndarray, alpha: np.ndarray, photos: list, rng: np.random.Generator,
@@ -62,14 +30,14 @@ def composite(rgb: np.ndarray, alpha: np.ndarray, photos: list, rng: np.random.G
     if cfg.light:
         obj = colour_jitter(obj, rng, rng.uniform(0, cfg.light))
     if cfg.shade:
-        obj = relight(Cutout(obj, alpha > 0.5), rng, CompositeConfig(light=cfg.shade)).rgb
+        obj = relight(obj, rng, cfg.shade)
     a = alpha[..., None]
     canvas = obj.astype(np.float32) * a + background.astype(np.float32) * (1 - a)
     visible = alpha.copy()
     if cfg.occluder and rng.random() < cfg.occluder:
         mask = occluder_mask(size, alpha, rng)
         patch = texture(size, size, rng) if not photos or rng.random() < 0.3 else \
-            patch_from(photos, size, size, size, rng, background)
+            patch_from(photos, size, size, rng, background)
         canvas[mask] = patch[mask]
         visible[mask] = 0.0
     if cfg.shadow and rng.random() < cfg.shadow:

@@ -1,5 +1,6 @@
 """CoordNet: a small encoder-decoder from a detection's crop to the object's visible mask and
-its dense object coordinates (a U-Net without pretrained weights, GroupNorm as DETR-DR's backbone).
+its dense object coordinates (a U-Net without pretrained weights, built of DETR-DR's backbone
+stages, `drwlc.training.blocks`).
 
 The output is at half the input's resolution: a 64 px crop gives a 32 x 32 grid of
 correspondences, hundreds of points for PnP, at a quarter of a full-resolution decoder's cost.
@@ -13,11 +14,11 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from drwlc.detr.backbone import ConvStage, _norm
+from drwlc.training.blocks import ConvStage, group_norm
 
 
 def _conv(in_channels: int, out_channels: int) -> nn.Sequential:
-    return nn.Sequential(nn.Conv2d(in_channels, out_channels, 3, padding=1, bias=False), _norm(out_channels),
+    return nn.Sequential(nn.Conv2d(in_channels, out_channels, 3, padding=1, bias=False), group_norm(out_channels),
                          nn.ReLU(inplace=True))
 
 

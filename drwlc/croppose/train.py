@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from drwlc.check.backgrounds import load_backgrounds
+from drwlc.composite.backgrounds import load_backgrounds
 from drwlc.core.io import list_images, write_json
 from drwlc.core.seeds import rng_for
 from drwlc.croppose.augment import composite

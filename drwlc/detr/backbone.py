@@ -1,12 +1,10 @@
 """A small CNN backbone trained from scratch (no pretrained weights).
 
-Each stage halves the resolution: a strided 3x3 convolution then a 3x3 convolution,
-each followed by GroupNorm and ReLU; n stages reach stride 2^n. The learn default has
-three (stride 8): at its 64 px input that is an 8 x 8 feature map, where four stages'
-4 x 4 map left the predicted boxes several pixels off (mean IoU 0.71 against 0.89
-on the clean test set, both after 2000 training steps). GroupNorm rather
-than BatchNorm keeps the network independent of the batch size and of how a batch
-is split across DistributedDataParallel processes.
+Each stage (`drwlc.training.blocks.ConvStage`) halves the resolution: a strided 3x3
+convolution then a 3x3 convolution, each followed by GroupNorm and ReLU; n stages reach
+stride 2^n. The learn default has three (stride 8): at its 64 px input that is an 8 x 8
+feature map, where four stages' 4 x 4 map left the predicted boxes several pixels off (mean
+IoU 0.71 against 0.89 on the clean test set, both after 2000 training steps).
 """
 
 from __future__ import annotations
@@ -16,26 +14,7 @@ from typing import Sequence
 import torch
 from torch import nn
 
-
-def _norm(channels: int) -> nn.GroupNorm:
-    groups = next(g for g in (8, 4, 2, 1) if channels % g == 0)
-    return nn.GroupNorm(groups, channels)
-
-
-class ConvStage(nn.Module):
-    """Conv(stride 2) - GN - ReLU - Conv - GN - ReLU."""
-
-    def __init__(self, in_channels: int, out_channels: int):
-        super().__init__()
-        self.body = nn.Sequential(
-            nn.Conv2d(in_channels, out_channels, 3, stride=2, padding=1, bias=False),
-            _norm(out_channels), nn.ReLU(inplace=True),
-            nn.Conv2d(out_channels, out_channels, 3, padding=1, bias=False),
-            _norm(out_channels), nn.ReLU(inplace=True))
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, C_in, H, W) -> (B, C_out, ceil(H/2), ceil(W/2))."""
-        return self.body(x)
+from drwlc.training.blocks import ConvStage
 
 
 class Backbone(nn.Module):

@@ -93,16 +93,16 @@ def predict(model: DETRDR, images: Sequence[np.ndarray], score_threshold: float 
             raw = out["pred_pose"]
             hyps = model.pose_hypotheses(raw.reshape(-1, raw.shape[-1])).reshape(*raw.shape[:2], -1, 4)
             for j, img in enumerate(chunk):
-                results += _image_results(image_ids[start + j], img.shape[:2], boxed[j][1], scores[j].cpu(),
-                                          labels[j].cpu(), boxes[j].cpu(), poses[j].cpu(), category_ids,
-                                          score_threshold, top_k, hyps[j].cpu())
+                results += image_results(image_ids[start + j], img.shape[:2], boxed[j][1], scores[j].cpu(),
+                                         labels[j].cpu(), boxes[j].cpu(), poses[j].cpu(), category_ids,
+                                         score_threshold, top_k, hyps[j].cpu())
     finally:
         model.train(was_training)
     return results
 
 
-def _image_results(image_id, hw, transform, scores, labels, boxes, poses, category_ids, threshold, top_k,
-                   hyps=None) -> list[dict]:
+def image_results(image_id, hw, transform, scores, labels, boxes, poses, category_ids, threshold, top_k,
+                  hyps=None) -> list[dict]:
     """The kept queries of one image as COCO results in original pixels; `hyps` (Q, K, 4) their
     hypotheses (None: each query's pose, p = 1)."""
     if hyps is None:

@@ -19,10 +19,10 @@ import numpy as np
 
 from drwlc.evaluation.metrics import (
     ADD_FRACTION,
-    _rt,
     accumulated_cocoeval,
     add_errors,
     adds_errors,
+    entry_rt,
     has_Rt,
     match_poses,
     rotation_errors,
@@ -113,8 +113,8 @@ def object_errors(labels: dict, results: list[dict], image_index: dict[int, int]
     if obj is not None and pairs and has_Rt(a for a, _ in pairs) and has_Rt(pairs[k][1] for k in found):
         out["add_ok"] = np.zeros(n)
         if found:
-            r_true, t_true = (np.stack(x) for x in zip(*(_rt(pairs[k][0]) for k in found)))
-            r_pred, t_pred = (np.stack(x) for x in zip(*(_rt(pairs[k][1]) for k in found)))
+            r_true, t_true = (np.stack(x) for x in zip(*(entry_rt(pairs[k][0]) for k in found)))
+            r_pred, t_pred = (np.stack(x) for x in zip(*(entry_rt(pairs[k][1]) for k in found)))
             out["rot"][found] = rotation_errors(r_pred, r_true)
             add = (adds_errors if obj.symmetric else add_errors)(r_pred, t_pred, r_true, t_true, obj.points)
             out["add_ok"][found] = add < ADD_FRACTION * obj.diameter

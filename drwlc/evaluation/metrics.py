@@ -205,7 +205,8 @@ ADD_FRACTION = 0.1  # ADD(-S) counts as correct below this x the object's diamet
 DEG_LIMIT, DIST_LIMIT = 5.0, 0.05  # 5 degrees, 5 cm in metres (scene units)
 
 
-def _rt(entry: dict) -> tuple[np.ndarray, np.ndarray]:
+def entry_rt(entry: dict) -> tuple[np.ndarray, np.ndarray]:
+    """An annotation's or a result's rotation R (3, 3) and translation t (3,), float64."""
     return (np.asarray(entry["R"], dtype=np.float64).reshape(3, 3),
             np.asarray(entry["t"], dtype=np.float64).reshape(3))
 
@@ -293,8 +294,8 @@ def pose_metrics(labels: dict, results: list[dict], points, diameter: float, sym
     if not has_Rt(a for a, _ in pairs) or not has_Rt(p for _, p in found):
         raise InputError("pose metrics: every annotation and every matched result needs R and t")
     if found:
-        r_true, t_true = (np.stack(x) for x in zip(*(_rt(a) for a, _ in found)))
-        r_pred, t_pred = (np.stack(x) for x in zip(*(_rt(p) for _, p in found)))
+        r_true, t_true = (np.stack(x) for x in zip(*(entry_rt(a) for a, _ in found)))
+        r_pred, t_pred = (np.stack(x) for x in zip(*(entry_rt(p) for _, p in found)))
         rot = rotation_errors(r_pred, r_true)
         trans = translation_errors(t_pred, t_true)
         add = (adds_errors if symmetric else add_errors)(r_pred, t_pred, r_true, t_true, points)

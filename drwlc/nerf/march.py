@@ -129,7 +129,7 @@ def vertex_records(sigma: np.ndarray, codes: np.ndarray) -> np.ndarray:
 def _load_kernels():
     """Import numba and the kernels (cache outside the source tree), run them once on a toy tree."""
     use_cache_dir()
-    from drwlc.nerf import _march_kernels as k
+    from drwlc.nerf import march_kernels as k
 
     _smoke_test(k)
     return k
@@ -219,7 +219,7 @@ def work_arrays(max_steps: int, max_pivots: int) -> tuple:
 
 
 def jacobian_work_arrays(p: int) -> tuple:
-    """The Jacobian kernel's extra work arrays for P parameters (_march_kernels.sample_jacobian):
+    """The Jacobian kernel's extra work arrays for P parameters (march_kernels.sample_jacobian):
     d basis / d direction (9, 3), its scaled form (3, 32) float32 and offset share (3, 3) per
     axis, d sigma (P,), d rgb (3, P), d codes / d fraction (3, 32) float32, d logits (3, 6),
     d fraction / d p (3, P), one unused (3,), d tau before the sample (P,)."""

@@ -1,2 +1,2 @@
 """The pybullet simulator: the true object, rooms and their light, the assets split (train /
-eval), camera effects, procedural textures and the backgrounds stage."""
+eval), camera effects and the backgrounds stage."""

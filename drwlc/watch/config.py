@@ -12,7 +12,7 @@ from drwlc.watch.strategies import (
     DEFAULT_WHERE,
     RANDOM_DISTRIBUTIONS,
     STRATEGIES,
-    _is_number,
+    is_number,
     view_counts,
     watch_viewpoints,
 )
@@ -60,7 +60,7 @@ class WatchConfig:
 def check_render_args(size, fov_deg, batch_size, where: str = DEFAULT_WHERE) -> None:
     if isinstance(size, bool) or not isinstance(size, int) or not 8 <= size <= 4096:
         raise InputError(f"{where}.size={size!r} must be an integer number of pixels in [8, 4096]")
-    if not _is_number(fov_deg) or not 0 < fov_deg < 180:
+    if not is_number(fov_deg) or not 0 < fov_deg < 180:
         raise InputError(f"{where}.fov_deg={fov_deg!r} must be degrees in (0, 180)")
     if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
         raise InputError(f"{where}.batch_size={batch_size!r} must be a positive integer")

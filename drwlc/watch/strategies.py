@@ -32,12 +32,13 @@ RANDOM_DISTRIBUTIONS = ("angles", "sphere")
 DEFAULT_WHERE = "params.yaml: watch"
 
 
-def _is_number(v) -> bool:
+def is_number(v) -> bool:
+    """A finite int or float, not a bool (a params.yaml value that can be a count or an angle)."""
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
 def _steps(total: float, step, name: str, where: str) -> int:
-    if not _is_number(step) or step <= 0:
+    if not is_number(step) or step <= 0:
         raise InputError(f"{where}.{name}={step!r} must be a positive number of degrees")
     n = total / step
     if abs(n - round(n)) > 1e-9 * max(1.0, n):

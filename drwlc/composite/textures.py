@@ -1,11 +1,13 @@
-"""Procedural textures: images drawn from numbers alone, for domain-randomised Checking.
+"""Procedural textures: images drawn from numbers alone, for backgrounds and occluders.
 
-Checking's backgrounds come from one room generator (or a user's photos); a detector trained
+The backgrounds stage's photos come from one room generator (or a user's photos); a model trained
 on them alone learns that generator. These textures cover far more of what a camera may see
 behind, over or beside the object: value noise at several scales, stripes, checkers, linear and
-radial gradients, random polygons and flat random colours, and blends of two of them. Nothing
-here reads a file: photographs shipped inside Python packages (skimage.data, matplotlib's
-sample_data, sklearn's images) are reserved for evaluation and are never a training input.
+radial gradients, random polygons and flat random colours, and blends of two of them (the crop
+pose model's backgrounds and occluders, `drwlc.croppose.augment`; the demo object's surfaces,
+`drwlc.capture.demo`). Nothing here reads a file: photographs shipped inside Python packages
+(scikit-image's data module, matplotlib's sample_data, sklearn's images) are reserved for
+evaluation and are never a training input.
 
 Every function takes the image size and a numpy Generator and returns uint8 RGB (h, w, 3), so
 a draw is a function of the generator's state (seeded runs stay reproducible).
@@ -145,22 +147,3 @@ def texture(h: int, w: int, rng: np.random.Generator, kinds=KINDS) -> np.ndarray
     elif r < 0.5:
         out = out * (1.0 + rng.uniform(0.1, 0.6) * (value_noise(h, w, rng)[..., None] - 0.5))
     return np.clip(np.round(out), 0, 255).astype(np.uint8)
-
-
-def colour_jitter(rgb: np.ndarray, rng: np.random.Generator, strength: float) -> np.ndarray:
-    """Brightness, contrast, saturation and hue of a uint8 RGB image jittered by up to `strength`
-    (0: unchanged; 1: brightness and contrast x [0, 2], saturation x [0, 2], hue +- 90 deg)."""
-    if strength <= 0:
-        return rgb
-    x = rgb.astype(np.float32)
-    mean = x.mean()
-    x = (x - mean) * rng.uniform(1 - strength, 1 + strength) + mean * rng.uniform(1 - strength, 1 + strength)
-    gray = x.mean(-1, keepdims=True)
-    x = gray + (x - gray) * rng.uniform(1 - strength, 1 + strength)
-    x = np.clip(np.round(x), 0, 255).astype(np.uint8)
-    shift = int(round(rng.uniform(-strength, strength) * 45))  # OpenCV hue runs 0..179 (2 deg a unit)
-    if shift:
-        hsv = cv2.cvtColor(x, cv2.COLOR_RGB2HSV)
-        hsv[..., 0] = ((hsv[..., 0].astype(np.int32) + shift) % 180).astype(np.uint8)
-        x = cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)
-    return x
