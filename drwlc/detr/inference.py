@@ -88,16 +88,16 @@ def predict(model: DETRDR, images: Sequence[np.ndarray], score_threshold: float 
             boxes = box_cxcywh_to_xyxy(out["pred_boxes"]) * size
             poses = model.decode_pose(out["pred_pose"])
             for j, img in enumerate(chunk):
-                results += _image_results(image_ids[start + j], img.shape[:2], boxed[j][1], scores[j].cpu(),
-                                          labels[j].cpu(), boxes[j].cpu(), poses[j].cpu(), category_ids,
-                                          score_threshold, top_k)
+                results += image_results(image_ids[start + j], img.shape[:2], boxed[j][1], scores[j].cpu(),
+                                         labels[j].cpu(), boxes[j].cpu(), poses[j].cpu(), category_ids,
+                                         score_threshold, top_k)
     finally:
         model.train(was_training)
     return results
 
 
-def _image_results(image_id, hw, transform, scores, labels, boxes, poses, category_ids, threshold,
-                   top_k) -> list[dict]:
+def image_results(image_id, hw, transform, scores, labels, boxes, poses, category_ids, threshold,
+                  top_k) -> list[dict]:
     """The kept queries of one image as COCO results in original pixels."""
     h, w = hw
     r, px, py = transform
