@@ -307,10 +307,10 @@ stages:
       - drwlc/geometry/pose6d.py
       - drwlc/geometry/viewpoint.py
       - drwlc/nerf/__init__.py
-      - drwlc/nerf/march_kernels.py
       - drwlc/nerf/artifact.py
       - drwlc/nerf/field.py
       - drwlc/nerf/march.py
+      - drwlc/nerf/march_kernels.py
       - drwlc/nerf/numba_cache.py
       - drwlc/nerf/occupancy.py
       - drwlc/nerf/rays.py

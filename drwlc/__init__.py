@@ -24,11 +24,14 @@ The map of the package, one folder a concern (each imports only the ones above i
     croppose/    the crop pose model: a detection's crop to dense object coordinates (CoordNet), PnP;
                  the crop_pose stage
     evaluation/  the sets, scoring, metrics, tables, figures, the paper's numbers (evaluate)
+    pipeline/    the DVC pipeline as data: each params.yaml section's dataclass, the stage registry;
+                 params.yaml and dvc.yaml written from them
     cli/         the `drwlc` command line and `Detector`, the library face
 
-A stage's parameters are a frozen dataclass in its package's `config.py`; a stage script
-(`stages/<stage>.py`) parses its paths, reads its section and calls the package's
-`stage.run_<stage>`. `Detector` is imported lazily: `import drwlc` loads nothing else.
+A stage's parameters are a frozen dataclass in its package's `config.py`, each setting declared
+once there (meaning, unit, range, default); params.yaml is written from those dataclasses and
+dvc.yaml from the stage registry (`drwlc.pipeline`). A stage script (`stages/<stage>.py`) parses
+its paths, reads its section and calls the package's `stage.run_<stage>`. `Detector` is imported lazily: `import drwlc` loads nothing else.
 """
 
 import importlib
