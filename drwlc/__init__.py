@@ -31,7 +31,8 @@ The map of the package, one folder a concern (each imports only the ones above i
 A stage's parameters are a frozen dataclass in its package's `config.py`, each setting declared
 once there (meaning, unit, range, default); params.yaml is written from those dataclasses and
 dvc.yaml from the stage registry (`drwlc.pipeline`). A stage script (`stages/<stage>.py`) parses
-its paths, reads its section and calls the package's `stage.run_<stage>`. `Detector` is imported lazily: `import drwlc` loads nothing else.
+its paths, reads its section and calls the package's `stage.run_<stage>`. `Detector` is imported
+lazily: `import drwlc` loads nothing else.
 """
 
 import importlib

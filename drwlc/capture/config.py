@@ -23,11 +23,13 @@ CAMERA_MODELS = ("SIMPLE_PINHOLE", "PINHOLE", "SIMPLE_RADIAL", "RADIAL", "OPENCV
 class SfmConfig:
     """`capture.sfm`: structure from motion of a folder of photos (pycolmap, `drwlc.capture.sfm`)."""
 
-    camera_model: str = knob("SIMPLE_RADIAL", choices=CAMERA_MODELS)  # one camera for every photo
-    max_image_size: int = knob(1600, 100, 20000)   # features found at this longest side, px
-    max_features: int = knob(8192, 100, 100000)    # SIFT features a photo
-    min_registered: int = knob(20, 3, 100000)      # fewer photos registered is an error
-    seed: int = knob(0, 0, 2**31 - 1)
+    camera_model: str = knob("SIMPLE_RADIAL", choices=CAMERA_MODELS,
+                             help="one camera for all photos: SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL (f, cx, cy, k1), "
+                                  "RADIAL or OPENCV")
+    max_image_size: int = knob(1600, 100, 20000, help="features found at this longest side, px", fixed=True)
+    max_features: int = knob(8192, 100, 100000, help="SIFT features a photo", fixed=True)
+    min_registered: int = knob(20, 3, 100000, help="fewer photos registered is an error")
+    seed: int = knob(0, 0, 2**31 - 1, help="seed of COLMAP's random choices", fixed=True)
 
 
 @dataclass(frozen=True)
@@ -35,49 +37,51 @@ class SegmentConfig:
     """`capture.segment`: the object's masks from the capture's own geometry (`drwlc.capture.masks`).
     Lengths are shares of the median camera distance, so they hold at any scale."""
 
-    table_tolerance: float = knob(0.005, 1e-4, 0.2)  # sparse points this near the table plane are the table
-    min_height: float = knob(0.008, 0.0, 0.5)        # object points stand at least this above the table
-    object_radius: float = knob(0.5, 0.05, 2.0)      # object points lie within this of the cameras' look-at axis
-    hull_margin: float = knob(0.02, 0.0, 0.5)        # the object points' hull grown by this
-    region_px: int = knob(6, 0, 200)                 # its projection grown by this, px at work_size
-    grabcut_iterations: int = knob(5, 1, 50)
-    work_size: int = knob(640, 64, 8192)             # masks cut at this longest side, px, then resized
+    table_tolerance: float = knob(0.005, 1e-4, 0.2, help="sparse points this near the table plane are the table")
+    min_height: float = knob(0.008, 0.0, 0.5, help="the object's points stand at least this above the table")
+    object_radius: float = knob(0.5, 0.05, 2.0, help="and lie within this of the cameras' look-at axis")
+    hull_margin: float = knob(0.02, 0.0, 0.5, help="their convex hull grown by this")
+    region_px: int = knob(6, 0, 200, help="its projection in a photo grown by this, px at work_size")
+    grabcut_iterations: int = knob(5, 1, 50, help="GrabCut iterations a photo")
+    work_size: int = knob(640, 64, 8192, help="masks cut at this longest side, px, then resized")
 
 
 @dataclass(frozen=True)
 class CaptureConfig:
-    """The `capture` section of params.yaml (defaults: params.yaml's)."""
+    """The object's views on the rig: the demo object simulated, a real capture imported from a
+    folder, or photos alone (poses by structure from motion, masks from the geometry)."""
 
-    # simulate: render the demo object with pybullet's CPU renderer; folder: import a real capture
-    # (transforms.json); photos: images alone, poses by structure from motion
-    source: str = knob("simulate", choices=("simulate", "folder", "photos"))
-    folder: str = knob("data/capture_in")
-    object: str = knob(DEFAULT_OBJECT)       # a URDF inside pybullet_data, or a path
-    size: int = knob(128, 16, 2048)          # image width = height in pixels
-    fov_deg: float = knob(40.0, 5.0, 120.0)  # horizontal field of view
-    # rig radius (camera distance, scene units) in [0.1, 100], or auto: sized to the object (`rig_radius`)
-    radius: Any = knob(1.3)
-    fill: float = knob(0.6, 0.05, 1.0)       # radius auto: bounding sphere radius / the image's half-width there
-    # null, n (n-fold symmetry about the object's up axis, z) or continuous: evaluate also scores theta modulo it
-    symmetry: Any = knob(None)
-    top_elevation: float = knob(90.0, 60.0, 90.0)  # elevation of the 4-camera top ring
-    light_direction: list = knob([0.6, 0.4, 1.0], length=3, items=(-1e6, 1e6))  # world direction toward the light
-    heldout_views: int = knob(24, 1, 10000)  # exact renders at poses off the rig, for NeRF quality
-    # source folder: share of the capture's frames kept out of nerf_fit, watch and learn (spread over
-    # the viewing sphere): real frames with known poses and masks, the `capture_heldout` test sets
-    heldout_share: float = knob(0.15, 0.0, 0.5)
-    seed: int = knob(0, 0, 2**31 - 1)
-    effects: CameraEffects = knob(CameraEffects())  # per-camera imperfections of a real capture
-    # folder / photos: auto: up, azimuth, centre and scale from the cameras (`drwlc.capture.orient`);
-    # given: the capture's own axes and units, only the centre moved to where the cameras look
-    orient: str = knob("auto", choices=("auto", "given"))
-    # orient auto: null (the median camera distance becomes the rig radius) or metres a unit of the capture
-    scale: Any = knob(None)
-    # auto: masks/ or the alpha channel, else photos: geometry, folder: white; white: the backdrop is
-    # white already; geometry: cut from the capture's sparse points (photos only)
-    masks: str = knob("auto", choices=("auto", "white", "geometry"))
-    sfm: SfmConfig = knob(SfmConfig())
-    segment: SegmentConfig = knob(SegmentConfig())
+    source: str = knob("simulate", choices=("simulate", "folder", "photos"),
+                       help="simulate: the demo object in pybullet's CPU renderer; folder: a real capture in folder "
+                            "(transforms.json); photos: images alone in folder (docs/your-object.md)")
+    folder: str = knob("data/capture_in", help="the capture's folder (source folder or photos)")
+    object: str = knob(DEFAULT_OBJECT, help="simulate: a URDF inside pybullet_data, or a path")
+    size: int = knob(128, 16, 2048, help="rig image width = height, px")
+    fov_deg: float = knob(40.0, 5.0, 120.0, help="rig camera's horizontal field of view, degrees")
+    radius: Any = knob(1.3, help="rig radius (camera distance, scene units) in [0.1, 100], or auto: sized to the "
+                                 "object by fill (`rig_radius`)")
+    fill: float = knob(0.6, 0.05, 1.0,
+                       help="radius auto: the object's bounding sphere as a share of the image half-width")
+    symmetry: Any = knob(None, help="null, n (n-fold about the object's up axis) or continuous: theta also scored "
+                                    "modulo it")
+    top_elevation: float = knob(90.0, 60.0, 90.0, help="elevation of the 4-camera top ring, degrees", fixed=True)
+    light_direction: list = knob([0.6, 0.4, 1.0], length=3, items=(-1e6, 1e6),
+                                 help="world direction toward the simulated rig's light", fixed=True)
+    heldout_views: int = knob(24, 1, 10000, help="simulate: exact renders off the rig for the NeRF's held-out quality")
+    heldout_share: float = knob(0.15, 0.0, 0.5, help="folder: share of the frames kept out of training (spread over "
+                                                     "the viewing sphere), the capture_heldout test sets")
+    seed: int = knob(0, 0, 2**31 - 1, help="seed of the simulated rig's random streams")
+    effects: CameraEffects = knob(CameraEffects(), help="simulate: a real capture's per-camera imperfections")
+    orient: str = knob("auto", choices=("auto", "given"),
+                       help="folder / photos: auto: up, azimuth, centre and scale from the cameras; given: the "
+                            "capture's own axes and units, only the centre moved (folder only)")
+    scale: Any = knob(None,
+                      help="null: median camera distance -> the rig radius; > 0: metres a unit of the capture's poses")
+    masks: str = knob("auto", choices=("auto", "white", "geometry"),
+                      help="auto: masks/ or alpha, else geometry (photos) or white (folder); white: the backdrop is "
+                           "white; geometry: cut from structure from motion's points (photos)")
+    sfm: SfmConfig = knob(SfmConfig(), help="photos: structure from motion (pycolmap)")
+    segment: SegmentConfig = knob(SegmentConfig(), help="photos: masks from the geometry", fixed=True)
 
     def validate(self, where) -> None:
         if not np.linalg.norm(self.light_direction) > 0:

@@ -1,7 +1,4 @@
-"""The `check` section of params.yaml: every knob of the Checking stage, with its range.
-
-The defaults are params.yaml's (tests/test_config.py holds them to it).
-"""
+"""The `check` section of params.yaml: every setting of the Checking stage, declared once."""
 
 from __future__ import annotations
 
@@ -17,23 +14,27 @@ MASK_METHODS = ("morphology", "alpha")
 
 @dataclass(frozen=True)
 class CompositeConfig:
-    """Knobs of the composites (the `check.composite` section of params.yaml)."""
+    """The composites: rendered objects cut out and pasted into the background photographs."""
 
-    mask: str = knob("morphology", choices=MASK_METHODS)  # morphology (the paper's) or alpha (the render's)
-    T_single: float = knob(0.9, 1e-6, 1.0)  # morphology: object = closed gray below T_single x max(gray)
-    close_kernel: int = knob(3, 1, 99)      # odd
-    objects: list = knob([1, 3], length=2, items=(1, 100))   # pasted objects a composite, [min, max]
-    empty: float = knob(0.2, 0.0, 1.0)      # chance a composite has no object (a negative: nothing to find)
-    aspect: float = knob(0.3, 0.0, 1.0)     # chance a composite is cut to another shape and letterboxed on white
-    # pasted size relative to the render, drawn log-uniformly: from the smallest the tiles of detection
-    # hand the network (`evaluate.detection.input_object_px`) to larger than the render
-    scale: list = knob([0.4, 1.8], length=2, items=(1e-3, 100.0))
-    min_visible: float = knob(0.3, 0.0, 1.0)  # least share of a pasted object left visible to keep its label
-    min_pixels: int = knob(12, 0, None)
-    background_scale_min: float = knob(0.4, 1e-3, 1.0)  # background crop side relative to the photo's short side
-    camera_effects: bool = knob(True)  # learn.augment.effects on each composite: the pasted render is clean
-    border: float = knob(0.33, 0.0, 0.9)      # share of a pasted object that may lie outside the image (a side)
-    min_background_px: int = knob(16, 1, 4096)  # a background image's short side must be at least this (px)
+    mask: str = knob("morphology", choices=MASK_METHODS, help="the cut-out: morphology AND Rect (the paper) or alpha")
+    T_single: float = knob(0.9, 1e-6, 1.0, help="morphology: object = closed gray below T_single x max(gray)",
+                           fixed=True)
+    close_kernel: int = knob(3, 1, 99, help="morphology: the close kernel, px, odd", fixed=True)
+    objects: list = knob([1, 3], length=2, items=(1, 100), help="pasted objects a composite [min, max]")
+    empty: float = knob(0.2, 0.0, 1.0, help="chance a composite has no object: a negative")
+    aspect: float = knob(0.3, 0.0, 1.0,
+                         help="chance a composite is cut to an aspect in [1/2, 2] and letterboxed on white")
+    # from the smallest the tiles of detection hand the network (`evaluate.detection.input_object_px`)
+    # to larger than the render
+    scale: list = knob([0.4, 1.8], length=2, items=(1e-3, 100.0), help="pasted size, share of the render (log-uniform)")
+    min_visible: float = knob(0.3, 0.0, 1.0, help="least visible share of a pasted object to keep its label")
+    min_pixels: int = knob(12, 0, None, help="least visible pixels of a pasted object to keep its label", fixed=True)
+    background_scale_min: float = knob(0.4, 1e-3, 1.0, fixed=True,
+                                       help="background crop side, share of the photo's short side (0, 1]")
+    camera_effects: bool = knob(True, help="learn.augment.effects on each composite")
+    border: float = knob(0.33, 0.0, 0.9, help="share of a pasted object that may lie outside the image, a side")
+    min_background_px: int = knob(16, 1, 4096, help="a background photo's short side at least this, px",
+                                  fixed=True)
 
     def validate(self, where) -> None:
         if self.close_kernel % 2 == 0:
@@ -48,47 +49,56 @@ class CompositeConfig:
 class CheckLossConfig:
     """Weights of the Checking losses (`drwlc.check.criterion`)."""
 
-    iou: float = knob(2.0, 0.0, 1e6)        # the paper's IoU pose loss (Eq. 5)
-    code: float = knob(2.0, 0.0, 1e6)       # learn's pose loss of the head (pose_loss code or iou+code)
-    gamma: float = knob(2.0, 0.0, 1e6)      # L1 of gamma / gamma_ref
-    ce: float = knob(1.0, 0.0, 1e6)
-    giou: float = knob(2.0, 0.0, 1e6)
-    bbox: float = knob(0.0, 0.0, 1e6)       # the paper trains composites with GIoU and class only
-    eos_coef: float = knob(0.1, 0.0, 1.0)
-    phi_offset: float = knob(0.0, 0.0, 90.0)  # degrees added to both elevations in Eq. 5 (0: the paper's)
+    iou: float = knob(2.0, 0.0, 1e6, help="the paper's IoU pose loss (Eq. 5)")
+    code: float = knob(2.0, 0.0, 1e6, help="learn's pose loss of the head (pose_loss code or iou+code)", fixed=True)
+    gamma: float = knob(2.0, 0.0, 1e6, help="L1 of gamma / gamma_ref")
+    ce: float = knob(1.0, 0.0, 1e6, help="class cross-entropy")
+    giou: float = knob(2.0, 0.0, 1e6, help="box generalised IoU")
+    bbox: float = knob(0.0, 0.0, 1e6, help="the paper trains composites with GIoU and class only")
+    eos_coef: float = knob(0.1, 0.0, 1.0, help="weight of the \"no object\" class")
+    phi_offset: float = knob(0.0, 0.0, 90.0, help="degrees added to both elevations in Eq. 5 (0: the paper's)",
+                              fixed=True)
 
 
 @dataclass(frozen=True)
 class CheckConfig:
-    seed: int = knob(0, 0, 2**31 - 1)
-    device: str = knob("auto", choices=DEVICES)
-    threads: int = knob(1, 0, 1024)         # CPU threads a process; 0: torch's default
-    prefetch: bool = knob(True)             # the next step's batch drawn on a second thread (`drwlc.training.prefetch`)
-    steps: int = knob(800, 1, 10**8)
-    R: int = knob(2000, 1, 10**9)           # random viewpoints rendered from the NerfTree over the run (paper: 5000)
-    pool_size: int = knob(64, 1, 100000)    # renders held at once; refreshed render_batch at a time
-    render_batch: int = knob(16, 1, 4096)   # views rendered a call (batched rendering)
-    render_size: int | None = knob(None, 16, 4096)   # px; null: the watch renders' size
-    fov_deg: float | None = knob(None, 1.0, 179.0)   # null: the watch renders' field of view
-    gamma_range: list = knob([0.85, 1.15], length=2, items=(0.05, 100.0))  # distances, x the rig radius
-    pose_batch: int = knob(16, 0, 4096)     # clean renders a step: pose branches (and detection, render_detection)
-    composite_batch: int = knob(16, 0, 4096)  # composites a step: detection (and pose, composite_pose)
-    pose_augment: bool = knob(True)         # learn's scale / shift / background augmentation on the renders
-    lr: float = knob(3e-4, 0.0, 1e6)
-    shared_lr_scale: float = knob(0.5, 0.0, 1e3)  # lr multiplier of the shared features (backbone, transformer)
-    pose_lr_scale: float = knob(1.0, 0.0, 1e3)    # lr multiplier of the pose head
-    lr_min_ratio: float = knob(0.1, 0.0, 1.0)
-    warmup_steps: int = knob(20, 0, 10**8)
-    weight_decay: float = knob(1e-4, 0.0, 1e6)
-    grad_clip: float = knob(0.1, 0.0, 1e6)
-    # iou (Eq. 5 on the decoded pose), code (learn's pose loss: L1 of the regressed code) or iou+code
-    pose_loss: str = knob("iou", choices=POSE_LOSSES)
-    loss: CheckLossConfig = knob(CheckLossConfig())
-    render_detection: bool = knob(True)     # clean renders train detection too (false: the paper, composites only)
-    composite_pose: bool = knob(True)       # composites train the pose branches too (false: the paper, renders only)
-    checkpoint_every: int = knob(100, 1, 10**8)
-    log_every: int = knob(10, 1, 10**8)
-    composite: CompositeConfig = knob(CompositeConfig())
+    """Checking: DETR-DR fine-tuned with the frozen NerfTree (clean renders train pose) and the
+    backgrounds (composites train detection)."""
+
+    seed: int = knob(0, 0, 2**31 - 1, help="seed of the viewpoints, batches and composites")
+    device: str = knob("auto", choices=DEVICES, help="auto | cpu | cuda")
+    threads: int = knob(1, 0, 1024, help="CPU threads a process; 0: torch's default")
+    prefetch: bool = knob(True,
+                          help="the next step's renders and composites drawn on a second thread (the same batches)")
+    steps: int = knob(800, 1, 10**8, help="optimizer steps")
+    R: int = knob(2000, 1, 10**9, help="random NerfTree viewpoints rendered over the run (the paper: 5000)")
+    pool_size: int = knob(64, 1, 100000, help="renders held at once")
+    render_batch: int = knob(16, 1, 4096, help="views a render call")
+    render_size: int | None = knob(None, 16, 4096, help="render side, px; null: the watch renders'")
+    fov_deg: float | None = knob(None, 1.0, 179.0, help="field of view, degrees; null: the watch renders'")
+    gamma_range: list = knob([0.85, 1.15], length=2, items=(0.05, 100.0),
+                             help="render distances, share of the rig radius")
+    pose_batch: int = knob(16, 0, 4096, help="clean renders a step (pose, and detection with render_detection)")
+    composite_batch: int = knob(16, 0, 4096, help="composites a step (detection, and pose with composite_pose)")
+    pose_augment: bool = knob(True, help="learn's augmentation on the clean renders")
+    lr: float = knob(3e-4, 0.0, 1e6, help="AdamW's peak learning rate")
+    shared_lr_scale: float = knob(0.5, 0.0, 1e3, fixed=True,
+                                  help="lr multiplier of the shared features (backbone, transformer)")
+    pose_lr_scale: float = knob(1.0, 0.0, 1e3, help="lr multiplier of the pose head", fixed=True)
+    lr_min_ratio: float = knob(0.1, 0.0, 1.0, help="final learning rate as a share of lr (cosine)")
+    warmup_steps: int = knob(20, 0, 10**8, help="linear warm-up steps")
+    weight_decay: float = knob(1e-4, 0.0, 1e6, help="AdamW's weight decay")
+    grad_clip: float = knob(0.1, 0.0, 1e6, help="gradient norm (0: none)")
+    # code and iou+code measured worse (docs/experiments.md, "Checking variants")
+    pose_loss: str = knob("iou", choices=POSE_LOSSES, fixed=True,
+                          help="iou (the paper's Eq. 5 on the decoded pose), code (learn's pose loss: L1 of the "
+                               "regressed code) or iou+code")
+    loss: CheckLossConfig = knob(CheckLossConfig(), help="weights of the loss terms")
+    render_detection: bool = knob(True, help="clean renders train detection too (false: the paper, composites only)")
+    composite_pose: bool = knob(True, help="composites train pose too (false: the paper, renders only)")
+    checkpoint_every: int = knob(100, 1, 10**8, help="steps between resumable checkpoints (.cache/check)")
+    log_every: int = knob(10, 1, 10**8, help="steps between curve points")
+    composite: CompositeConfig = knob(CompositeConfig(), help="the composites")
 
     # What changes how a run executes, not what it computes (`drwlc.training.checkpoint`).
     # Not `steps`: the schedule and the pool's refresh steps follow it.

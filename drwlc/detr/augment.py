@@ -42,16 +42,17 @@ from drwlc.sim.effects import CameraEffects
 class AugmentConfig:
     """The `learn.augment` section: the paper's augmentation and a camera's look."""
 
-    enabled: bool = knob(True)
-    scale: list = knob([0.75, 1.33], length=2, items=(0.1, 10.0))  # zoom s, drawn log-uniformly
-    shift: float = knob(0.25, 0.0, 1.0)       # max shift of the object, as a fraction of the image size
-    background: bool = knob(True)             # replace the render's background by a random colour
-    white_prob: float = knob(0.3, 0.0, 1.0)   # chance of keeping a white background (the test sets' look)
-    min_visible: float = knob(0.5, 0.0, 1.0)  # drop a box with less of its area inside the image
-    render_background: list = knob([1.0, 1.0, 1.0], length=3, items=(0.0, 1.0))  # the renders' backdrop
-    # A camera's look on the result, at the output resolution (all 0: none).
+    enabled: bool = knob(True, help="augment the renders (false: the renders as watched)")
+    scale: list = knob([0.75, 1.33], length=2, items=(0.1, 10.0), help="zoom range, log-uniform")
+    shift: float = knob(0.25, 0.0, 1.0, help="shift, share of the image")
+    background: bool = knob(True, help="random background colour")
+    white_prob: float = knob(0.3, 0.0, 1.0, help="chance of keeping the white backdrop")
+    min_visible: float = knob(0.5, 0.0, 1.0, help="least share of the object left in the frame")
+    render_background: list = knob([1.0, 1.0, 1.0], length=3, items=(0.0, 1.0), fixed=True,
+                                   help="the renders' backdrop colour")
     effects: CameraEffects = knob(CameraEffects(exposure_jitter=0.08, white_balance_jitter=0.04,
-                                                noise_std=0.008, blur_sigma=0.3))
+                                                noise_std=0.008, blur_sigma=0.3),
+                                  help="a camera's look on the result, at the output resolution (all 0: none)")
 
     def validate(self, where) -> None:
         if self.scale[0] > self.scale[1]:

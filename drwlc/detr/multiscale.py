@@ -40,18 +40,21 @@ from drwlc.geometry.boxes import box_iou
 class MultiScaleConfig:
     """How detection covers an image of any size (the `evaluate.detection` section of params.yaml)."""
 
-    tiles: bool = knob(True)                      # the tiled levels (false: the whole image only)
-    min_object_px: float = knob(24.0, 2.0, 4096.0)  # the smallest object to find: its box's longer side, px
-    input_object_px: float = knob(12.0, 2.0, 1024.0)  # ... and the least it must span at the network input, px
-    overlap: float = knob(0.5, 0.0, 0.9)          # tiles of one level overlap by this share of their side
-    max_tiles: int = knob(256, 1, 100000)         # at most this many tiles an image (the finest levels go first)
-    edge_px: float = knob(1.0, 0.0, 64.0)         # a box this near a tile's inner side was cut by it, px
-    nms_iou: float = knob(0.5, 0.05, 1.0)         # detections overlapping a better one this much are dropped
-    redetect: bool = knob(True)                   # re-detect each kept detection in a crop framing it
-    redetect_fill: float = knob(0.45, 0.05, 1.0)  # the object's share of that crop's side
-    redetect_iou: float = knob(0.3, 0.0, 1.0)     # the crop's detection must overlap the first box this much
-    redetect_zoom: float = knob(2.0, 1.0, 100.0)  # ... only where the crop magnifies the object this much at least
-    batch_size: int = knob(64, 1, 4096)           # tiles a forward pass
+    tiles: bool = knob(True, help="the tiled levels (false: the whole image only)")
+    min_object_px: float = knob(24.0, 2.0, 4096.0, help="the smallest object to find: its box's longer side, px")
+    input_object_px: float = knob(12.0, 2.0, 1024.0, help="... and the least it must span at the network input, px")
+    overlap: float = knob(0.5, 0.0, 0.9, fixed=True, help="tiles of one level overlap by this share of their side")
+    max_tiles: int = knob(256, 1, 100000, fixed=True, help="at most this many tiles an image (coarse levels first)")
+    edge_px: float = knob(1.0, 0.0, 64.0, fixed=True,
+                                          help="a box this near a tile's inner side was cut by it: dropped, px")
+    nms_iou: float = knob(0.5, 0.05, 1.0, fixed=True, help="detections overlapping a better one this much are dropped")
+    redetect: bool = knob(True, help="each kept detection detected again in a crop that frames it")
+    redetect_fill: float = knob(0.45, 0.05, 1.0, fixed=True, help="the object's share of that crop's side")
+    redetect_iou: float = knob(0.3, 0.0, 1.0, fixed=True,
+                                              help="the crop's detection must overlap the first box this much")
+    redetect_zoom: float = knob(2.0, 1.0, 100.0,
+                                fixed=True, help="... and only where that crop magnifies the object at least this much")
+    batch_size: int = knob(64, 1, 4096, help="windows a forward pass")
 
 
 @dataclass(frozen=True)

@@ -10,9 +10,9 @@ from drwlc.labels.morphology import LabelConfig
 
 @dataclass(frozen=True)
 class LabelBoxesConfig(LabelConfig):
-    """The `label_boxes` section of params.yaml: the thresholds, the audit and the figure."""
+    """The paper's morphology (Eqs. 3, 4): the occupied region by T_occ, the object by T_single, a box
+    kept when its share inside the occupied region passes T_rect; then the audit and the figure."""
 
-    audit: bool = knob(True)             # render the true object at the watch poses and compare boxes
-    audit_object: str | None = knob(None)  # URDF of the true object; None: capture.object (skipped for a
-    #                                        real capture, capture.source: folder)
-    figure_count: int = knob(15, 1, 200)  # renders shown in the labelled figure
+    audit: bool = knob(True, help="compare the boxes with the true object's (simulated capture only)")
+    audit_object: str | None = knob(None, help="the true object's URDF (a real capture of it); null: capture.object")
+    figure_count: int = knob(15, 1, 200, help="renders in reports/label_boxes/labelled.png")

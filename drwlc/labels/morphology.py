@@ -70,17 +70,19 @@ def _is_int(v) -> bool:
 class LabelConfig:
     """The thresholds and kernels of Eqs. 3 and 4 (the paper's defaults)."""
 
-    T_occ: float = knob(0.95)
-    T_occ_mode: str = knob("ratio", choices=MODES)   # ratio: T x max gray; absolute: T in [0, 255]
-    T_single: float = knob(0.9)
-    T_single_mode: str = knob("ratio", choices=MODES)
-    T_rect: float = knob(0.75)
-    blur_kernel: int = knob(5)           # Gaussian filter of Eq. 3: odd size in pixels (1 = no blur)
-    blur_sigma: float = knob(0.0)        # 0: OpenCV's sigma for the size, 0.3 ((k - 1) / 2 - 1) + 0.8
-    close_kernel: int = knob(3)          # first close kernel of Eq. 4 (odd, pixels; 1 = no close)
-    close_kernel_step: int = knob(2)     # growth per retry (even, so kernels stay odd)
-    close_kernel_max: int = knob(15)     # largest kernel tried before the image is rejected
-    close_kernel_shape: str = knob("rect", choices=tuple(KERNEL_SHAPES))
+    T_occ: float = knob(0.95, help="the occupied region: gray below T_occ (ratio: x the image's maximum gray, "
+                                   "(0, 1]; absolute: a gray level, (0, 255])")
+    T_occ_mode: str = knob("ratio", choices=MODES, help="ratio | absolute")
+    T_single: float = knob(0.9, help="the object in one image: as T_occ")
+    T_single_mode: str = knob("ratio", choices=MODES, help="ratio | absolute")
+    T_rect: float = knob(0.75, help="a box is kept when this share of it lies inside the occupied region, (0, 1)")
+    blur_kernel: int = knob(5, help="Eq. 3's Gaussian filter, px, odd (1: none)")
+    # 0: OpenCV's sigma for the size, 0.3 ((k - 1) / 2 - 1) + 0.8
+    blur_sigma: float = knob(0.0, help="its sigma, px (0: OpenCV's for the kernel size)", fixed=True)
+    close_kernel: int = knob(3, help="Eq. 4's first close kernel, px, odd (1: no close)")
+    close_kernel_step: int = knob(2, help="growth a retry, px, even (kernels stay odd)", fixed=True)
+    close_kernel_max: int = knob(15, help="largest kernel tried before the image is rejected, px")
+    close_kernel_shape: str = knob("rect", choices=tuple(KERNEL_SHAPES), help="rect | ellipse | cross", fixed=True)
 
     def validate(self, where=DEFAULT_WHERE) -> None:
         where = str(where)

@@ -16,8 +16,8 @@ import torch
 
 from drwlc.core.config import to_dict
 from drwlc.core.errors import InputError
-from drwlc.core.machine import STAGE_THREADS
 from drwlc.core.io import atomic_dir, write_json
+from drwlc.core.machine import STAGE_THREADS
 from drwlc.nerf import march
 from drwlc.nerf.artifact import write_artifact
 from drwlc.nerf.config import NerfFitConfig

@@ -24,15 +24,17 @@ from drwlc.sim.simulator import Simulator
 
 @dataclass(frozen=True)
 class BackgroundsConfig:
-    """The `backgrounds` section of params.yaml (defaults: params.yaml's)."""
+    """Object-free photographs of rooms, Checking's composites' backgrounds: simulated rooms of the
+    training assets, or your own photos (never the evaluation-only packaged photographs)."""
 
-    source: str = knob("simulate", choices=("simulate", "folder"))  # pybullet rooms, or your photos
-    folder: str = knob("data/backgrounds_in")
-    count: int = knob(240, 1, 100000)
-    size: int = knob(160, 16, 2048)
-    seed: int = knob(1, 0, 2**31 - 1)
+    source: str = knob("simulate", choices=("simulate", "folder"),
+                       help="simulate: random pybullet rooms without the object; folder: your photos (any size)")
+    folder: str = knob("data/backgrounds_in", help="folder: the photos")
+    count: int = knob(240, 1, 100000, help="simulate: images")
+    size: int = knob(160, 16, 2048, help="simulate: image side, px")
+    seed: int = knob(1, 0, 2**31 - 1, help="seed of the rooms' random streams")
     effects: CameraEffects = knob(CameraEffects(exposure_jitter=0.1, white_balance_jitter=0.05, noise_std=0.012,
-                                                blur_sigma=0.5))
+                                                blur_sigma=0.5), help="simulate: camera imperfections on each room")
 
 
 def make_backgrounds(cfg: SceneSetConfig, count: int, out_dir: Path, object_urdf: str,

@@ -23,10 +23,10 @@ class CameraEffects:
     carry effects (backgrounds, testsets, learn.augment) give their own defaults.
     """
 
-    exposure_jitter: float = knob(0.05, 0.0, 0.5)
-    white_balance_jitter: float = knob(0.03, 0.0, 0.5)
-    noise_std: float = knob(0.012, 0.0, 0.5)  # sensor noise std (fraction of full scale)
-    blur_sigma: float = knob(0.5, 0.0, 5.0)   # Gaussian blur in pixels
+    exposure_jitter: float = knob(0.05, 0.0, 0.5, help="exposure gain in 1 +- this")
+    white_balance_jitter: float = knob(0.03, 0.0, 0.5, help="per-channel gain in 1 +- this")
+    noise_std: float = knob(0.012, 0.0, 0.5, help="sensor noise std, share of full scale")
+    blur_sigma: float = knob(0.5, 0.0, 5.0, help="Gaussian blur, px")
 
     def apply(self, rgb: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Expose, white-balance, blur and add sensor noise to one uint8 RGB image."""

@@ -1,4 +1,4 @@
-"""The `testsets` section of params.yaml."""
+"""The `testsets` section of params.yaml: the test sets with exact ground truth."""
 
 from __future__ import annotations
 
@@ -11,28 +11,33 @@ from drwlc.sim.effects import CameraEffects
 
 @dataclass(frozen=True)
 class TestsetsConfig:
-    """The `testsets` section of params.yaml (defaults: params.yaml's)."""
+    """The test sets of the true object with exact ground truth, on random streams no training input
+    draws from. scenes and shadows share their generator with Checking's backgrounds (in-house);
+    photos, rooms_heldout and photos_scales share no source with any training input."""
 
     __test__ = False  # pytest: not a test class despite its name
 
-    clean_count: int = knob(500, 1, 100000)
-    scenes_count: int = knob(300, 1, 100000)
-    shadows_count: int = knob(200, 0, 100000)  # the harsh-light set (0: none)
-    photos_count: int = knob(200, 0, 100000)   # held-out: the object on scikit-image's photographs (0: none)
-    rooms_heldout_count: int = knob(200, 0, 100000)  # held-out: rooms of the evaluation assets (0: none)
-    # held-out: the object at any distance and place in 640x480 / 320x240 photographs (0: none)
-    photos_scales_count: int = knob(200, 0, 100000)
-    scales_gamma_range: list = knob([0.7, 5.0], length=2, items=(0.1, 100.0))  # its distances / the rig radius
-    scales_fov_range: list = knob([50.0, 75.0], length=2, items=(5.0, 120.0))  # its cameras' fields of view
-    # auto: the simulated sets for a simulated capture only; true: a folder capture of capture.object
-    simulated: Any = knob("auto")
-    size: int = knob(128, 16, 2048)
-    gamma_range: list = knob([0.85, 1.15], length=2, items=(1e-3, 100.0))  # camera distance / capture.radius
-    min_visible: float = knob(0.4, 0.0, 1.0)  # scenes: least visible share of the object when occluded
-    seed: int = knob(1000, 0, 2**31 - 1)
-    bop: bool = knob(True)  # also write each set in BOP layout (<set>/bop) and the model (models/)
+    clean_count: int = knob(500, 1, 100000, help="the object alone on white")
+    scenes_count: int = knob(300, 1, 100000, help="cluttered rooms")
+    shadows_count: int = knob(200, 0, 100000, help="harsh light, patterned floors, the object anywhere (0: none)")
+    photos_count: int = knob(200, 0, 100000, help="the object on scikit-image's photographs, evaluation only (0: none)")
+    rooms_heldout_count: int = knob(200, 0, 100000, help="rooms of the evaluation assets (0: none)")
+    photos_scales_count: int = knob(200, 0, 100000, help="the object at any distance and place in 640x480 / 320x240 "
+                                                         "photographs (0: none)")
+    scales_gamma_range: list = knob([0.7, 5.0], length=2, items=(0.1, 100.0), fixed=True,
+                                    help="photos_scales: camera distance, share of the rig radius (log-uniform)")
+    scales_fov_range: list = knob([50.0, 75.0], length=2, items=(5.0, 120.0), fixed=True,
+                                  help="photos_scales: the cameras' horizontal fields of view, degrees")
+    simulated: Any = knob("auto", help="auto: simulated sets for a simulated capture only; true: capture.object is "
+                                       "the captured object")
+    size: int = knob(128, 16, 2048, help="image side of the square sets, px")
+    gamma_range: list = knob([0.85, 1.15], length=2, items=(1e-3, 100.0), fixed=True,
+                             help="camera distance as a share of the rig radius")
+    min_visible: float = knob(0.4, 0.0, 1.0, help="least visible share of an occluded object", fixed=True)
+    seed: int = knob(1000, 0, 2**31 - 1, help="seed of the sets' random streams")
+    bop: bool = knob(True, help="also each set in BOP layout (<set>/bop) and the object's model (models/, mm)")
     effects: CameraEffects = knob(CameraEffects(exposure_jitter=0.08, white_balance_jitter=0.04, noise_std=0.012,
-                                                blur_sigma=0.5))
+                                                blur_sigma=0.5), help="camera imperfections on each image", fixed=True)
 
     def validate(self, where) -> None:
         for name in ("gamma_range", "scales_gamma_range", "scales_fov_range"):

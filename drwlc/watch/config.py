@@ -20,18 +20,21 @@ from drwlc.watch.strategies import (
 
 @dataclass(frozen=True)
 class WatchConfig:
-    """The `watch` section of params.yaml. `gamma` / `fov_deg` None: the capture rig's."""
+    """Watching: the viewpoints a strategy picks (the paper's loops by default), rendered by the NerfTree."""
 
-    strategy: str = knob("loop", choices=STRATEGIES)
-    # Degrees between views in azimuth / loops in elevation; `view_counts` checks they divide 360 / 90.
-    theta_step: object = knob(2.0)
-    phi_step: object = knob(5.0)
-    gamma: float | None = knob(None, 1e-6, 1e6)   # camera distance; null: the rig radius
-    fov_deg: float | None = knob(None, 1e-3, 179.999)  # null: the rig's field of view
-    size: int = knob(128, 8, 4096)
-    batch_size: int = knob(8, 1, None)            # views a renderer call (the NeRF's camera batch)
-    random_distribution: str = knob("angles", choices=RANDOM_DISTRIBUTIONS)
-    seed: int = knob(0, 0, 2**31 - 1)
+    strategy: str = knob("loop", choices=STRATEGIES,
+                         help="loop: theta x phi grid (the paper's loops); helix: one spiral; random: uniform draws")
+    # `view_counts` checks that the steps divide 360 / 90.
+    theta_step: object = knob(2.0, help="degrees between views in azimuth (divides 360); 2 and 5: the paper's "
+                                        "Table 2, 3420 views")
+    phi_step: object = knob(5.0, help="degrees between loops in elevation (divides 90)")
+    gamma: float | None = knob(None, 1e-6, 1e6, help="camera distance, scene units; null: the rig radius")
+    fov_deg: float | None = knob(None, 1e-3, 179.999, help="the renders' field of view, degrees; null: the rig's")
+    size: int = knob(128, 8, 4096, help="render side, px")
+    batch_size: int = knob(8, 1, None, help="views a renderer call")
+    random_distribution: str = knob("angles", choices=RANDOM_DISTRIBUTIONS,
+                                    help="random: uniform in (theta, phi) (angles) or over the hemisphere (sphere)")
+    seed: int = knob(0, 0, 2**31 - 1, help="random: seed of the draws")
 
     def validate(self, where) -> None:
         view_counts(self.theta_step, self.phi_step, str(where))
