@@ -2,8 +2,9 @@
 
 Each line of params.yaml is one setting: ``key: value  # meaning, unit [range]``, the comment
 from the field's `knob(..., help=...)` and range; a section opens with its dataclass's docstring.
-A nested section of a few plain values is one line in YAML's flow style
-(``effects: {exposure_jitter: 0.05, ...}``). Fields declared `fixed` (values the method settled on,
+A nested section of plain values that fits a line is one line in YAML's flow style
+(``effects: {exposure_jitter: 0.05, ...}``; each value's meaning: its dataclass,
+docs/params.md). Fields declared `fixed` (values the method settled on,
 docs/experiments.md) are not written. `render(values)` keeps the given values (a user's own
 params.yaml), so `drwlc params --write` refreshes the comments and order without changing a
 value; `drwlc params --check` (tests/test_params_yaml.py) holds the committed file to the defaults.
@@ -19,7 +20,7 @@ from pathlib import Path
 
 import yaml
 
-from drwlc.core.config import describe, is_fixed
+from drwlc.core.config import is_fixed
 from drwlc.core.errors import InputError
 from drwlc.pipeline.sections import SECTIONS, section_class
 
@@ -30,7 +31,7 @@ HEADER = """\
 # ranges are checked. Machine settings (workers, prefetch) are not here: drwlc/core/machine.py.
 """
 WIDTH = 110
-FLOW_FIELDS = 4  # a nested section of at most this many plain values is written on one line
+FLOW_WIDTH = 100  # a nested section of plain values that fits this many characters is written on one line
 
 
 def user_fields(cls) -> list[dataclasses.Field]:
@@ -45,6 +46,12 @@ def _fields(cls) -> list[tuple[dataclasses.Field, type | None]]:
         kind = hints[f.name]
         out.append((f, kind if dataclasses.is_dataclass(kind) and isinstance(kind, type) else None))
     return out
+
+
+def user_values(cfg) -> dict:
+    """A config's settings that params.yaml holds, as plain values (nested sections as dicts)."""
+    return {f.name: user_values(getattr(cfg, f.name)) if sub is not None else getattr(cfg, f.name)
+            for f, sub in _fields(type(cfg))}
 
 
 def leaves(cls, prefix: str = "") -> list[str]:
@@ -77,15 +84,25 @@ def comment(f: dataclasses.Field) -> str:
         extra = _range(meta)
     elif meta.get("choices") and not all(str(c) in help_ for c in meta["choices"]):
         extra = " | ".join(str(c) for c in meta["choices"])
+    if extra.startswith((">", "<")):
+        return f"{help_} ({extra})".strip()
     return f"{help_} [{extra}]".strip() if extra else help_
 
 
 def _range(meta) -> str:
+    """`[lo, hi]`, `>= lo` or `<= hi`; a bound at or past a million is no bound (a seed's, a count's)."""
     lo, hi = meta.get("lo"), meta.get("hi")
     if meta.get("items") is not None:
         lo, hi = meta["items"]
-    text = describe(float, {"lo": lo, "hi": hi})
-    return text.split(" in ", 1)[1].strip("[]") if " in " in text else ""
+    lo = None if lo is not None and lo <= -1e6 else lo
+    hi = None if hi is not None and hi >= 1e6 else hi
+    if lo is not None and hi is not None:
+        return f"{_num(lo)}, {_num(hi)}"
+    return f">= {_num(lo)}" if lo is not None else f"<= {_num(hi)}" if hi is not None else ""
+
+
+def _num(v) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
 
 
 def _line(indent: str, key: str, value: str, note: str) -> str:
@@ -95,21 +112,24 @@ def _line(indent: str, key: str, value: str, note: str) -> str:
 def _section_lines(cls, values: dict, indent: str, where: str) -> list[str]:
     unknown = set(values) - {f.name for f, _ in _fields(cls)}
     if unknown:
-        raise InputError(f"params.yaml: {where}.{sorted(unknown)[0]} is not a known parameter")
+        key = sorted(unknown)[0]
+        fixed = any(f.name == key for f in dataclasses.fields(cls))
+        raise InputError(f"params.yaml: {where}.{key} is " + (f"fixed in {cls.__module__.replace('.', '/')}.py, "
+                                                              "not a parameter" if fixed else "not a known parameter"))
     lines = []
     for f, sub in _fields(cls):
         default = getattr(cls(), f.name)
-        value = values.get(f.name, dataclasses.asdict(default) if sub is not None else default)
+        value = values.get(f.name, {} if sub is not None else default)
         if sub is None:
             lines.append(_line(indent, f.name, scalar(value), comment(f)))
             continue
         if not isinstance(value, dict):
             raise InputError(f"params.yaml: {where}.{f.name} must be a mapping of parameters (got {value!r})")
         subfields = _fields(sub)
-        merged = {**dataclasses.asdict(default), **value}
-        if len(subfields) <= FLOW_FIELDS and all(s is None for _, s in subfields):
-            flow = ", ".join(f"{g.name}: {scalar(merged[g.name])}" for g, _ in subfields)
-            lines.append(_line(indent, f.name, "{" + flow + "}", comment(f)))
+        merged = {**user_values(default), **value}
+        flow = "{" + ", ".join(f"{g.name}: {scalar(merged[g.name])}" for g, _ in subfields) + "}"
+        if all(s is None for _, s in subfields) and len(f"{indent}{f.name}: {flow}") <= FLOW_WIDTH:
+            lines.append(_line(indent, f.name, flow, comment(f)))
         else:
             lines.append(f"{indent}{f.name}:  # {comment(f)}" if comment(f) else f"{indent}{f.name}:")
             lines += _section_lines(sub, merged, indent + "  ", f"{where}.{f.name}")
