@@ -9,7 +9,10 @@ import pytest
 import yaml
 from tiny_pipeline import dvc, tiny_repo
 
+from drwlc.core.machine import cores
+
 TRAINED = (("nerf_fit", "live"), ("learn", "live"), ("check", "live"), ("crop_pose", "train"))
+FORKED = (("testsets", None), ("watch", None), ("label_boxes", None))  # stages that fork `workers`
 
 
 @pytest.fixture(scope="module")
@@ -77,17 +80,21 @@ def _artifact_hashes(repo) -> dict:
             for name, stage in lock.items()}
 
 
-def test_forced_rerun_of_each_trained_stage_trains_again_to_the_same_bytes(repo):
+def test_forced_rerun_at_other_machine_settings_writes_the_same_bytes(repo):
     # `dvc repro -f -s <stage>` after a finished run: no resume cache is left to skip the
     # training, every declared output (curves included) is written, and the artifacts are
-    # byte-identical, so nothing downstream is out of date. Last in this file: the tests
-    # above change only the test sets' and evaluate's params, which no trained stage reads.
+    # byte-identical, so nothing downstream is out of date. The first run had the machine's
+    # workers and prefetch; this one one worker and the other prefetch (drwlc/core/machine.py):
+    # machine settings change no output byte. Last in this file: the tests above change only
+    # the test sets' and evaluate's params, which no trained stage reads.
     before = _artifact_hashes(repo)
     for stage, _ in TRAINED:
         assert not (repo / ".cache" / stage).exists(), stage
-    out = dvc(repo, "repro", "-f", "-s", *(stage for stage, _ in TRAINED))
-    for stage, curves in TRAINED:
+    machine = {"DRWLC_WORKERS": "1", "DRWLC_PREFETCH": "on" if cores() < 2 else "off"}
+    out = dvc(repo, "repro", "-f", "-s", *(stage for stage, _ in TRAINED + FORKED), env=machine)
+    for stage, curves in TRAINED + FORKED:
         assert f"Running stage '{stage}'" in out
-        assert (repo / "reports" / stage / curves / "plots" / "metrics" / "train" / "loss.tsv").is_file()
+        curve = repo / "reports" / stage / str(curves) / "plots" / "metrics" / "train" / "loss.tsv"
+        assert curves is None or curve.is_file()
     assert _artifact_hashes(repo) == before
     assert "up to date" in dvc(repo, "status")

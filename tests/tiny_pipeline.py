@@ -44,17 +44,17 @@ def tracked_files() -> list[str]:
     return [f for f in out.splitlines() if f and (ROOT / f).is_file()]
 
 
-def run(args, cwd):
+def run(args, cwd, env: dict | None = None):
     # The copy's own code runs (PYTHONPATH), so its bytecode lands beside the copy's deps, as in a
     # user's checkout: `dvc status` must stay clean all the same.
-    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
-               DVC_NO_ANALYTICS="1", PYTHONPATH=str(cwd))
-    env.pop("PYTHONDONTWRITEBYTECODE", None)  # write bytecode, as most Pythons do
-    return subprocess.run(args, cwd=cwd, capture_output=True, text=True, env=env)
+    full = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
+                DVC_NO_ANALYTICS="1", PYTHONPATH=str(cwd), **(env or {}))
+    full.pop("PYTHONDONTWRITEBYTECODE", None)  # write bytecode, as most Pythons do
+    return subprocess.run(args, cwd=cwd, capture_output=True, text=True, env=full)
 
 
-def dvc(cwd, *args):
-    proc = run([sys.executable, "-m", "dvc", *args], cwd)
+def dvc(cwd, *args, env: dict | None = None):
+    proc = run([sys.executable, "-m", "dvc", *args], cwd, env)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     return proc.stdout
 

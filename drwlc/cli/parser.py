@@ -8,7 +8,7 @@
     drwlc score MODEL [--sets clean scenes ...] [--test data/test] [--out metrics.json]
     drwlc summary [--metrics reports/evaluate/metrics.json] [--markdown] [--params params.yaml]
     drwlc repro [STAGES...] [--jobs N]
-    drwlc params [--write | --check] [--defaults]
+    drwlc params [--write | --check] [--defaults] [--markdown]
     drwlc dvc-yaml [--write | --check]
 
 Each command is a function of its parsed arguments (`drwlc.cli.detect`, `drwlc.cli.commands`);
@@ -92,6 +92,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "the values of the file kept, comments, ranges and order written afresh.")
     p.add_argument("--file", default="params.yaml", metavar="YAML", help="the parameters file (default params.yaml)")
     p.add_argument("--defaults", action="store_true", help="the dataclasses' defaults, not the file's values")
+    p.add_argument("--markdown", action="store_true",
+                   help="docs/params.md (beside --file): every setting, fixed ones too, with its meaning")
     _write_or_check(p)
     p.set_defaults(func=params_file)
     y = sub.add_parser("dvc-yaml", help="write dvc.yaml from the stage registry (or check it)",

@@ -1,6 +1,7 @@
 """`drwlc params` and `drwlc dvc-yaml`: params.yaml and dvc.yaml written from their one source.
 
     drwlc params [--write | --check] [--defaults]   params.yaml from the config dataclasses
+    drwlc params --markdown [--write | --check]     docs/params.md: every setting, the fixed ones too
     drwlc dvc-yaml [--write | --check]              dvc.yaml from the stage registry
 
 Without --write or --check the text is printed. --check exits 1 and prints each line that
@@ -36,6 +37,12 @@ def _finish(args, path: Path, text: str, diffs: list[str]) -> int:
 def params_file(args) -> int:
     from drwlc.pipeline import params_yaml
 
+    if args.markdown:
+        path = Path(args.file).parent / "docs" / "params.md"
+        text = params_yaml.reference()
+        have = path.read_text() if path.is_file() else ""
+        diffs = [f"{path}: not what `drwlc params --markdown` writes"] if args.check and have != text else []
+        return _finish(args, path, text, diffs)
     path = Path(args.file)
     values = None if args.defaults or not path.is_file() else (yaml.safe_load(path.read_text()) or {})
     text = params_yaml.render(values)

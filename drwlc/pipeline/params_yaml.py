@@ -178,3 +178,38 @@ def check(path: str | Path = "params.yaml", defaults: bool = False) -> list[str]
     if len(have) != len(want):
         diffs.append(f"{path}: {len(have)} lines, should be {len(want)}")
     return diffs
+
+
+def reference(title: str = "# Every setting") -> str:
+    """docs/params.md: every setting of every section (the fixed ones too), its default, range and
+    meaning, from the dataclasses (`drwlc params --markdown`; tests/test_pipeline_files.py)."""
+    out = [title, "",
+           "Written by `drwlc params --markdown` from the config dataclasses, each setting's one declaration. "
+           "params.yaml holds the settings a run is changed by; a *fixed* one is a value the method settled on "
+           "(docs/experiments.md has what it measured): it is changed in its dataclass, in code, not in "
+           "params.yaml. Machine settings (workers, prefetch) are not here: `drwlc/core/machine.py`.", ""]
+    for name in SECTIONS:
+        cls = section_class(name)
+        out += [f"## {name}", "", doc_of(cls) or "", "", "| setting | default | range | meaning |",
+                "|---|---|---|---|"]
+        out += _reference_rows(cls(), name, False)
+        out.append("")
+    return "\n".join(out).rstrip() + "\n"
+
+
+def _reference_rows(cfg, prefix: str, fixed_above: bool) -> list[str]:
+    rows = []
+    hints = typing.get_type_hints(type(cfg))
+    for f in dataclasses.fields(cfg):
+        value, kind = getattr(cfg, f.name), hints[f.name]
+        fixed = fixed_above or is_fixed(f)
+        if dataclasses.is_dataclass(kind) and isinstance(kind, type):
+            rows += _reference_rows(value, f"{prefix}.{f.name}", fixed)
+            continue
+        meta = f.metadata
+        span = _range(meta) if any(meta.get(k) is not None for k in ("lo", "hi", "items")) else \
+            " \\| ".join(str(c) for c in meta["choices"]) if meta.get("choices") else ""
+        span = f"[{span}]" if "," in span and not span.startswith("[") and "\\|" not in span else span
+        what = meta.get("help", "").replace("|", "\\|")
+        rows.append(f"| `{prefix}.{f.name}` | `{scalar(value)}` | {span} | {what}{' *(fixed)*' if fixed else ''} |")
+    return rows
