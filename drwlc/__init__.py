@@ -6,7 +6,7 @@ The map of the package, one folder a concern (each imports only the ones above i
                  streams, the stage scripts' helpers
     geometry/    the viewpoint convention (theta, phi, gamma), 6-DoF pose, intrinsics, symmetry, boxes
     formats/     COCO, BOP, PLY, transforms.json, camera files, the user's own labelled sets
-    training/    what every training loop shares: process context, checkpoints, schedule, logs
+    training/    the one training loop (seeds, resume, DDP, logs, checkpoints) every trainer fills in
     sim/         the pybullet simulator, the assets split (train / eval), rooms, light, camera
                  effects, procedural textures, the backgrounds stage
     capture/     the capture stage: the simulated rig, a user's folder imported into its layout, photos

@@ -181,7 +181,7 @@ def test_killed_between_checkpoints_resumes_bit_for_bit(tree_renderer, learn_mod
     """A run stopped at step 5 (last checkpoint at 4) and resumed ends where an uninterrupted
     run ends: the pool (which chunk in which slot, the Rects earlier weights predicted), the
     counters and every random stream come back from the checkpoint."""
-    import drwlc.check.train as check_train
+    import drwlc.training.trainer as check_train  # the one loop writes every checkpoint
 
     # Two chunks in the pool and a refresh every step: a pool rebuilt in another order, or its
     # Rects predicted again by the resumed weights, would change the batches.

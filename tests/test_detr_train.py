@@ -64,7 +64,7 @@ def test_killed_between_checkpoints_resumes_bit_for_bit(renders, tmp_path, monke
     """Stopped at step 5 (the last checkpoint at 4, as kill -9 would leave it) and resumed: the
     weights and the checkpoint's bytes are an uninterrupted run's (data order, augmentation and
     dropout come back with the step; no timing is stored), at one torch thread and at two."""
-    import drwlc.detr.train as train_module
+    import drwlc.training.trainer as train_module  # the one loop writes every checkpoint
 
     labels, root = renders
     cfg = {**TINY, "threads": threads}

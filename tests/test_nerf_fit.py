@@ -104,7 +104,9 @@ def test_checkpoint_resume_continues_exactly(toy, tmp_path, monkeypatch):
     cfg = fit_config(steps=30, checkpoint_every=10)
     reference = train_mod.fit(cap, cfg, progress=False)
 
-    real_save = train_mod.save_checkpoint
+    from drwlc.training import trainer  # the one loop writes every checkpoint
+
+    real_save = trainer.save_checkpoint
     saves = []
 
     class Interrupted(Exception):
@@ -116,10 +118,10 @@ def test_checkpoint_resume_continues_exactly(toy, tmp_path, monkeypatch):
         if len(saves) == 2:
             raise Interrupted
 
-    monkeypatch.setattr(train_mod, "save_checkpoint", save_then_die)
+    monkeypatch.setattr(trainer, "save_checkpoint", save_then_die)
     with pytest.raises(Interrupted):
         train_mod.fit(cap, cfg, resume_dir=tmp_path, progress=False)
-    monkeypatch.setattr(train_mod, "save_checkpoint", real_save)
+    monkeypatch.setattr(trainer, "save_checkpoint", real_save)
     resumed = train_mod.fit(cap, cfg, resume_dir=tmp_path, progress=False)
     assert saves == [10, 20] and resumed.resumed_from == 20
     assert resumed.history == reference.history  # the curve (and meta.json's train_psnr) too

@@ -23,7 +23,6 @@ from __future__ import annotations
 import hashlib
 import math
 import os
-import random
 import shutil
 import time
 from dataclasses import replace
@@ -32,7 +31,6 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
-from torch.nn.parallel import DistributedDataParallel
 
 from drwlc.check.backgrounds import draw_background, load_backgrounds
 from drwlc.check.composite import Cutout, compose, cut_out
@@ -46,18 +44,19 @@ from drwlc.detr.augment import AugmentConfig, augment
 from drwlc.detr.checkpoint import CHECKPOINT_FORMAT, checkpoint_state, load_weights, read_model_checkpoint
 from drwlc.detr.config import MatcherConfig
 from drwlc.detr.data import xywh_to_normalised_cxcywh
-from drwlc.detr.engine import train_steps
+from drwlc.detr.engine import DetrTask
 from drwlc.detr.inference import predict
 from drwlc.detr.matcher import HungarianMatcher
 from drwlc.detr.model import DETRDR
 from drwlc.detr.pose import pose_head
 from drwlc.geometry.boxes import mask_to_box
 from drwlc.sim.effects import CameraEffects
-from drwlc.training.checkpoint import clear_resume, json_fingerprint, resume_state, save_checkpoint, weights_fingerprint
-from drwlc.training.dist import Context, to_device
+from drwlc.training import trainer
+from drwlc.training.checkpoint import clear_resume, json_fingerprint, weights_fingerprint
+from drwlc.training.dist import Context, Machine, to_device
 from drwlc.training.log import Logger
-from drwlc.training.prefetch import prefetch
 from drwlc.training.schedule import Schedule
+from drwlc.training.trainer import seed_all
 
 LOG_KEYS = ("loss",) + TERMS
 
@@ -240,6 +239,29 @@ def learn_config_of(init_state: dict) -> dict:
     return init_state.get("learn_config") or init_state.get("config") or {}
 
 
+class CheckTask(DetrTask):
+    """The learn model fine-tuned on `CheckBatches`; its checkpoint records every process's pool."""
+
+    def __init__(self, cfg: CheckConfig, model: DETRDR, net, criterion, optimizer, batches: CheckBatches,
+                 ctx: Context, init_state: dict, learn_cfg: dict, fingerprint: str):
+        super().__init__(model, net, criterion, optimizer, LOG_KEYS, ctx.device)
+        self.cfg, self.loader, self.ctx = cfg, batches, ctx
+        self.init_state, self.learn_cfg, self.fingerprint = init_state, learn_cfg, fingerprint
+
+    def batches(self, start: int):
+        return iter(self.loader)
+
+    def state(self, done: int) -> dict:
+        pool, ctx, init = self.loader.pool, self.ctx, self.init_state
+        pools = ctx.all_gather_object(pool.state_dict())  # every process, for its own pool
+        # Counts only: timings go to the metrics, so two runs write the same checkpoint.
+        return checkpoint_state(
+            self.detr, self.optimizer, done, init.get("categories", []), self.detr.category_ids, to_dict(self.cfg),
+            self.fingerprint, init.get("meta"), learn_config=self.learn_cfg,
+            learn_step=int(init.get("learn_step", init.get("step", 0))),
+            check={"rendered_views": pool.rendered * ctx.world}, pools=pools)
+
+
 def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[np.ndarray], checkpoint,
                 render_size: int, fov_deg: float, gamma_ref: float, tree_path=None, live_dir=None,
                 resume: bool = True, progress: bool = True, stop_at: int | None = None,
@@ -252,9 +274,8 @@ def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[n
     started = time.perf_counter()
     init_state = read_model_checkpoint(init_checkpoint)
     learn_cfg = learn_config_of(init_state)
-    with Context(cfg.device, cfg.threads, "check.device") as ctx:
-        torch.manual_seed(cfg.seed)
-        random.seed(cfg.seed)  # the checkpoint keeps Python's state: the same in every run
+    with Context(Machine.of(cfg), "check.device") as ctx:
+        seed_all(cfg.seed)
         model = DETRDR.from_config(init_state["model_config"])
         load_weights(model, init_state, init_checkpoint)
         model.category_ids = list(init_state["category_ids"])
@@ -263,9 +284,9 @@ def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[n
         groups = parameter_groups(model, cfg)
         optimizer = torch.optim.AdamW(groups, lr=cfg.lr, weight_decay=cfg.weight_decay)
         step = 0
-        state = resume_state(checkpoint, CHECKPOINT_FORMAT, to_dict(cfg), fingerprint, cfg.steps, "check",
-                             cfg.EXECUTION, data="another learn model, NerfTree, backgrounds or camera",
-                             announce=ctx.main, map_location=ctx.device, finished=resume_finished) if resume else None
+        state = trainer.resume(checkpoint, CHECKPOINT_FORMAT, cfg, fingerprint, "check", ctx,
+                               data="another learn model, NerfTree, backgrounds or camera",
+                               finished=resume_finished) if resume else None
         if state is not None:
             model.load_state_dict(state["model"])
             optimizer.load_state_dict(state["optimizer"])
@@ -283,10 +304,7 @@ def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[n
         # The model's pose head, its code read against the renders' distance as before the bins.
         pose_code = pose_head({**model.config, "gamma_ref": gamma_ref})
         criterion = CheckCriterion(cfg, model.num_classes, matcher, gamma_ref, pose_code).to(ctx.device)
-        net = model
-        if ctx.distributed:
-            net = DistributedDataParallel(model, find_unused_parameters=True,
-                                          device_ids=[ctx.device.index] if ctx.device.type == "cuda" else None)
+        net = ctx.parallel(model, find_unused=True)
 
         lo, hi = cfg.gamma_range
         pool = RenderPool(renderer, render_size, fov_deg, (lo * gamma_ref, hi * gamma_ref), cfg.pool_size,
@@ -305,41 +323,19 @@ def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[n
         batches = CheckBatches(pool, model, backgrounds, cfg, aug,
                                aug.effects if cfg.composite.camera_effects else None,
                                input_size, when, step, ctx.rank, ctx.device)
+        task = CheckTask(cfg, model, net, criterion, optimizer, batches, ctx, init_state, learn_cfg, fingerprint)
+        logger = Logger(LOG_KEYS, live_dir, start=step, total=stop, progress=progress, desc="check",
+                        log_every=cfg.log_every, main=ctx.main, resumed=step > 0)
         # A refresh step's batch needs the weights the step before it leaves: drawn after that step.
-        batches = prefetch(batches, step, ahead=lambda s: s not in when, enabled=cfg.prefetch)
-        logger = Logger(LOG_KEYS, live_dir, start=step, total=stop, progress=progress, desc="check", main=ctx.main,
-                        resumed=step > 0)
-
-        def render_facts() -> dict:
-            return {"rendered_views": pool.rendered * ctx.world, "render_seconds": pool.render_seconds,
-                    "seconds": time.perf_counter() - started}
-
-        def on_step(done: int) -> None:
-            if done % cfg.checkpoint_every == 0 or done == stop:
-                pools = ctx.all_gather_object(pool.state_dict())  # every process, for its own pool
-                if not ctx.main:
-                    return
-                # Counts only: timings go to the metrics, so two runs write the same checkpoint.
-                state = checkpoint_state(
-                    model, optimizer, done, init_state.get("categories", []), model.category_ids, to_dict(cfg),
-                    fingerprint, init_state.get("meta"), learn_config=learn_cfg,
-                    learn_step=int(init_state.get("learn_step", init_state.get("step", 0))),
-                    check={"rendered_views": pool.rendered * ctx.world}, pools=pools)
-                save_checkpoint(checkpoint, state)
-
-        try:
-            step = train_steps(net, criterion, optimizer, batches,
-                               Schedule(cfg.steps, cfg.warmup_steps, cfg.lr_min_ratio),
-                               [g["lr"] for g in groups], ctx, step, stop, cfg.seed, cfg.grad_clip,
-                               logger, cfg.log_every, "check",
-                               f"training stopped, the last checkpoint {checkpoint} was kept (try a lower check.lr)",
-                               on_step)
-        finally:
-            logger.close(step)
-        facts = render_facts()
-        return {**summary, "step": step, **logger.last, **facts,
-                "render_share": facts["render_seconds"] / max(facts["seconds"], 1e-9),
-                "weights_sha256": weights_fingerprint(model)}
+        loop = trainer.Loop("check", Schedule(cfg.steps, cfg.warmup_steps, cfg.lr_min_ratio),
+                            tuple(g["lr"] for g in groups), stop, checkpoint, cfg.checkpoint_every,
+                            grad_clip=cfg.grad_clip, seed=cfg.seed, ahead=lambda s: s not in when,
+                            after=f"training stopped, the last checkpoint {checkpoint} was kept (try a lower check.lr)")
+        step = trainer.fit(task, loop, ctx, step, logger)
+        seconds = time.perf_counter() - started
+        return {**summary, "step": step, **logger.last, "rendered_views": pool.rendered * ctx.world,
+                "render_seconds": pool.render_seconds, "seconds": seconds,
+                "render_share": pool.render_seconds / max(seconds, 1e-9), "weights_sha256": weights_fingerprint(model)}
 
 
 def check_inputs(init_checkpoint, backgrounds_dir) -> None:

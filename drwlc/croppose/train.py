@@ -23,6 +23,9 @@ from drwlc.croppose.model import CoordNet
 from drwlc.croppose.pnp import CropPoseEstimator, save_model, solve_pnp
 from drwlc.croppose.views import CropWindow, PoseDistribution, render_crops
 from drwlc.geometry.symmetry import CONTINUOUS, symmetric_rotation_error_deg
+from drwlc.training import trainer
+from drwlc.training.dist import Context, Machine
+from drwlc.training.log import Curve
 from drwlc.training.schedule import Schedule
 
 KEYS = ("loss", "mask", "coords")
@@ -72,33 +75,38 @@ def batch(crops: dict, points: np.ndarray, index, photos, rng, cfg: CropPoseConf
     return x, torch.from_numpy(share), torch.from_numpy(target)
 
 
+class CropTask:
+    """CoordNet on fresh composites of the rendered crops each step (their own seeded stream)."""
+
+    keys = KEYS
+
+    def __init__(self, model: CoordNet, crops: dict, points: np.ndarray, photos, turns, cfg: CropPoseConfig):
+        self.model, self.crops, self.points, self.cfg = model, crops, points, cfg
+        self.photos, self.turns = photos, turns
+        self.optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+        self.params = list(model.parameters())
+
+    def batches(self, start: int):
+        rng, cfg, n = rng_for(self.cfg.seed, 2), self.cfg, len(self.points)
+        while True:
+            yield batch(self.crops, self.points, rng.integers(0, n, cfg.batch_size), self.photos, rng, cfg)
+
+    def losses(self, step: int, batch) -> dict:
+        x, share, target = batch
+        logits, coords = self.model(x)
+        loss, terms = coord_loss(logits, coords, share, target, self.turns, self.cfg.w_mask, self.cfg.w_coords)
+        return {"loss": loss, **{k: torch.tensor(v) for k, v in terms.items()}}
+
+
 def train(model: CoordNet, crops: dict, points: np.ndarray, photos, turns, cfg: CropPoseConfig,
           progress: bool) -> list[dict]:
     """AdamW on fresh composites of the rendered crops each step; the loss curve (window means)."""
-    from tqdm import tqdm
-
-    rng = rng_for(cfg.seed, 2)
-    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    schedule = Schedule(cfg.steps, cfg.warmup_steps, cfg.lr_min_ratio)
-    history, window = [], []
-    model.train()
-    with tqdm(total=cfg.steps, desc="crop_pose", unit="step", disable=not progress, mininterval=1.0) as bar:
-        for step in range(cfg.steps):
-            lr = schedule.apply(opt, [cfg.lr], step)
-            x, share, target = batch(crops, points, rng.integers(0, len(points), cfg.batch_size), photos, rng, cfg)
-            logits, coords = model(x)
-            loss, terms = coord_loss(logits, coords, share, target, turns, cfg.w_mask, cfg.w_coords)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            window.append([float(loss.detach()), terms["mask"], terms["coords"]])
-            bar.update(1)
-            if (step + 1) % cfg.log_every == 0 or step + 1 == cfg.steps:
-                mean = np.mean(window, 0)
-                window = []
-                history.append({"step": step + 1, "lr": lr, **dict(zip(KEYS, mean.tolist()))})
-                bar.set_postfix({k: f"{v:.3f}" for k, v in zip(KEYS, mean)}, refresh=False)
-    return history
+    task = CropTask(model, crops, points, photos, turns, cfg)
+    curve = Curve(KEYS, cfg.steps, cfg.log_every, progress, "crop_pose")
+    with Context(Machine.of(cfg), "crop_pose") as ctx:
+        trainer.fit(task, trainer.Loop("crop_pose", Schedule(cfg.steps, cfg.warmup_steps, cfg.lr_min_ratio),
+                                       (cfg.lr,), cfg.steps), ctx, 0, curve)
+    return curve.rows
 
 
 def heldout_metrics(estimator: CropPoseEstimator, crops: dict, photos, symmetry, cfg: CropPoseConfig) -> dict:
@@ -139,7 +147,7 @@ def run_crop_pose(cfg: CropPoseConfig, nerf, watch, backgrounds, out, reports, s
     from drwlc.watch.folder import read_watch_meta
 
     torch.manual_seed(cfg.seed)
-    torch.set_num_threads(cfg.threads)
+    torch.set_num_threads(Machine.of(cfg).threads)
     meta = read_watch_meta(watch, require=("gamma",), stage="crop_pose")
     renderer = load_renderer(nerf)
     photos = load_backgrounds(list_images(backgrounds, "backgrounds folder"), cfg.size)

@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import random
 import shutil
 import subprocess
 import sys
@@ -41,7 +40,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from torch.nn.parallel import DistributedDataParallel
 
 from drwlc.core.config import from_params, to_dict
 from drwlc.core.errors import InputError
@@ -50,23 +48,17 @@ from drwlc.detr.checkpoint import CHECKPOINT_FORMAT, checkpoint_state, read_mode
 from drwlc.detr.config import LearnConfig
 from drwlc.detr.criterion import LOSS_TERMS, SetCriterion
 from drwlc.detr.data import Batches, RenderDataset, render_meta
-from drwlc.detr.engine import train_steps
+from drwlc.detr.engine import DetrTask
 from drwlc.detr.matcher import HungarianMatcher
 from drwlc.detr.model import DETRDR
 from drwlc.detr.pose import pose_head
 from drwlc.formats.coco import read_labels
-from drwlc.training.checkpoint import (
-    clear_resume,
-    discard_finished,
-    json_fingerprint,
-    resume_state,
-    save_checkpoint,
-    weights_fingerprint,
-)
-from drwlc.training.dist import Context, to_device
+from drwlc.training import trainer
+from drwlc.training.checkpoint import clear_resume, discard_finished, json_fingerprint, weights_fingerprint
+from drwlc.training.dist import Context, Machine, to_device
 from drwlc.training.log import Logger
-from drwlc.training.prefetch import prefetch
 from drwlc.training.schedule import Schedule, ramp_to_one, released_ramp
+from drwlc.training.trainer import seed_all
 
 LOG_KEYS = ("loss",) + LOSS_TERMS
 
@@ -95,6 +87,44 @@ def build_criterion(cfg: LearnConfig, num_classes: int) -> SetCriterion:
                         pose_code=pose_head(to_dict(cfg.model)))
 
 
+class LearnTask(DetrTask):
+    """DETR-DR on the labelled renders' batches, its pose features' gradient ramped (and gated)."""
+
+    def __init__(self, cfg: LearnConfig, model: DETRDR, net, criterion, optimizer, batches: Batches, ctx: Context,
+                 checkpoint_facts: dict, gate_opened_at: int | None):
+        super().__init__(model, net, criterion, optimizer, LOG_KEYS, ctx.device)
+        self.cfg, self.loader, self.facts = cfg, batches, checkpoint_facts
+        self.logger = None  # the run's Logger: the gate opens on its last window's class loss
+        # The step the class-loss gate opened (learn.loss.pose_feature_grad_gate); a checkpoint
+        # keeps it so a resumed run ramps as the uninterrupted one would (only when gated: an
+        # ungated run's checkpoint stays byte-for-byte what it was).
+        self.gate_opened_at = gate_opened_at
+
+    def batches(self, start: int):
+        return ((images, [to_device(t, self.device) for t in targets])
+                for images, targets in self.loader.from_step(start))
+
+    def gate_state(self) -> dict:
+        return {"pose_gate_opened_at": self.gate_opened_at} if self.cfg.loss.pose_feature_grad_gate > 0 else {}
+
+    def losses(self, step: int, batch) -> dict:
+        loss, steps = self.cfg.loss, self.cfg.steps
+        if loss.pose_feature_grad_gate <= 0:
+            feature_grad = ramp_to_one(step, steps, loss.pose_feature_grad, loss.pose_feature_grad_ramp)
+        else:
+            if self.gate_opened_at is None and self.logger.last.get("ce", float("inf")) < loss.pose_feature_grad_gate:
+                self.gate_opened_at = step
+            feature_grad = released_ramp(step, steps, loss.pose_feature_grad, loss.pose_feature_grad_ramp,
+                                         self.gate_opened_at)
+        self.detr.pose_feature_grad = feature_grad
+        return super().losses(step, batch)
+
+    def state(self, done: int) -> dict:
+        f = self.facts
+        return checkpoint_state(self.detr, self.optimizer, done, f["categories"], f["category_ids"], to_dict(self.cfg),
+                                f["fingerprint"], f["meta"], **self.gate_state())
+
+
 def train(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir=None, resume: bool = True,
           stop_at: int | None = None, progress: bool = True, init_from=None, meta: dict | None = None) -> dict:
     """Train DETR-DR; returns a summary {step, last window's loss terms, weights_sha256, seconds, ...}.
@@ -110,7 +140,7 @@ def train(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir=
     cfg = learn_config(config)
     checkpoint = Path(checkpoint)
     started = time.time()
-    with Context(cfg.device, cfg.threads, "learn.device") as ctx:
+    with Context(Machine.of(cfg), "learn.device") as ctx:
         dataset = RenderDataset(labels, root, cfg.model.input_size, cfg.augment, seed=cfg.seed)
         cfg = cfg.for_images(len(dataset))  # learn.epochs -> steps for this many images
         cfg = with_gamma_ref(cfg, dataset.labels)
@@ -118,15 +148,13 @@ def train(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir=
         if cfg.model.num_classes != num_classes:
             raise InputError(f"params.yaml: learn.model.num_classes={cfg.model.num_classes} but the labels "
                              f"have {num_classes} categories")
-        torch.manual_seed(cfg.seed)
-        random.seed(cfg.seed)  # the checkpoint keeps Python's state: the same in every run
+        seed_all(cfg.seed)
         model = DETRDR(cfg.model).to(ctx.device)
         optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
         # The renders' camera is part of what the labels mean: another fov is other data.
         fingerprint = json_fingerprint({**dataset.labels, "_meta": dict(meta or {})})
-        state = resume_state(checkpoint, CHECKPOINT_FORMAT, to_dict(cfg), fingerprint, cfg.steps, "learn",
-                             cfg.EXECUTION, data="other training labels", announce=ctx.main,
-                             map_location=ctx.device) if resume else None
+        state = trainer.resume(checkpoint, CHECKPOINT_FORMAT, cfg, fingerprint, "learn", ctx,
+                               data="other training labels") if resume else None
         step = 0
         if state is None and init_from is not None:
             init = read_model_checkpoint(init_from, ctx.device)
@@ -143,55 +171,23 @@ def train(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir=
         summary = {"step": step, "checkpoint": str(checkpoint), "resumed_from": step}
         if step >= stop:
             return {**summary, "weights_sha256": weights_fingerprint(model), "seconds": time.time() - started}
-        net = model
-        if ctx.distributed:
-            unused = not all(cfg.loss.weights().values())
-            net = DistributedDataParallel(model, device_ids=[ctx.device.index] if ctx.device.type == "cuda" else None,
-                                          find_unused_parameters=unused)
+        net = ctx.parallel(model, find_unused=not all(cfg.loss.weights().values()))
         criterion = build_criterion(cfg, num_classes).to(ctx.device)
-        batches = Batches(dataset, cfg.batch_size, ctx, cfg.seed, cfg.num_workers)
-        data = prefetch(((images, [to_device(t, ctx.device) for t in targets])
-                         for images, targets in batches.from_step(step)),
-                        step, enabled=cfg.prefetch)
-        logger = Logger(LOG_KEYS, live_dir, start=step, total=stop, progress=progress, desc="learn", main=ctx.main,
-                        resumed=step > 0)
-
-        loss = cfg.loss
-        # The step the class-loss gate opened (learn.loss.pose_feature_grad_gate); a checkpoint
-        # keeps it so a resumed run ramps as the uninterrupted one would (only when gated: an
-        # ungated run's checkpoint stays byte-for-byte what it was).
-        gate = {"opened_at": (state or {}).get("pose_gate_opened_at")}
-
-        def gate_state() -> dict:
-            return {"pose_gate_opened_at": gate["opened_at"]} if loss.pose_feature_grad_gate > 0 else {}
-
-        def ramp_pose(at: int) -> None:
-            if loss.pose_feature_grad_gate <= 0:
-                feature_grad = ramp_to_one(at, cfg.steps, loss.pose_feature_grad, loss.pose_feature_grad_ramp)
-            else:
-                if gate["opened_at"] is None and logger.last.get("ce", float("inf")) < loss.pose_feature_grad_gate:
-                    gate["opened_at"] = at
-                feature_grad = released_ramp(at, cfg.steps, loss.pose_feature_grad, loss.pose_feature_grad_ramp,
-                                             gate["opened_at"])
-            model.pose_feature_grad = feature_grad
-
-        def on_step(done: int) -> None:
-            if ctx.main and (done % cfg.checkpoint_every == 0 or done == stop):
-                save_checkpoint(checkpoint, checkpoint_state(model, optimizer, done, dataset.labels["categories"],
-                                                             dataset.category_ids, to_dict(cfg), fingerprint, meta,
-                                                             **gate_state()))
-
-        try:
-            step = train_steps(net, criterion, optimizer, data, Schedule(cfg.steps, cfg.warmup_steps, cfg.lr_min_ratio),
-                               [cfg.lr] * len(optimizer.param_groups), ctx, step, stop, cfg.seed, cfg.grad_clip,
-                               logger, cfg.log_every, "learn",
-                               f"training stopped, the last checkpoint {checkpoint} was kept (try a lower learn.lr)",
-                               on_step, batches.epoch_end, before_step=ramp_pose)
-        finally:
-            logger.close(step)
+        batches = Batches(dataset, cfg.batch_size, ctx, cfg.seed, ctx.machine.num_workers)
+        facts = {"categories": dataset.labels["categories"], "category_ids": dataset.category_ids,
+                 "fingerprint": fingerprint, "meta": meta}
+        task = LearnTask(cfg, model, net, criterion, optimizer, batches, ctx, facts,
+                         (state or {}).get("pose_gate_opened_at"))
+        task.logger = Logger(LOG_KEYS, live_dir, start=step, total=stop, progress=progress, desc="learn",
+                             log_every=cfg.log_every, main=ctx.main, resumed=step > 0, epoch_of=batches.epoch_end)
+        loop = trainer.Loop("learn", Schedule(cfg.steps, cfg.warmup_steps, cfg.lr_min_ratio),
+                            (cfg.lr,) * len(optimizer.param_groups), stop, checkpoint, cfg.checkpoint_every,
+                            grad_clip=cfg.grad_clip, seed=cfg.seed,
+                            after=f"training stopped, the last checkpoint {checkpoint} was kept (try a lower learn.lr)")
+        step = trainer.fit(task, loop, ctx, step, task.logger)
         ctx.barrier()
-        return {**summary, "step": step, **logger.last, "weights_sha256": weights_fingerprint(model),
-                "seconds": time.time() - started, **gate_state()}
+        return {**summary, "step": step, **task.logger.last, "weights_sha256": weights_fingerprint(model),
+                "seconds": time.time() - started, **task.gate_state()}
 
 
 def launch(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir=None, resume: bool = True,
@@ -199,13 +195,14 @@ def launch(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir
     """`train` in this process when ``nproc`` is 1, else under torchrun with nproc processes
     (the first process's summary comes back through a file)."""
     cfg = learn_config(config)
-    if cfg.nproc == 1 or int(os.environ.get("WORLD_SIZE", "1")) > 1:
+    nproc = Machine.of(cfg).nproc
+    if nproc == 1 or int(os.environ.get("WORLD_SIZE", "1")) > 1:
         return train(cfg, labels, root, checkpoint, live_dir, resume=resume, progress=progress, meta=meta)
     with tempfile.TemporaryDirectory(prefix="drwlc-learn-") as tmp:
         config_path = Path(tmp) / "learn.json"
         config_path.write_text(json.dumps(to_dict(cfg)))
         cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node",
-               str(cfg.nproc), "-m", "drwlc.detr.train", "--config", str(config_path),
+               str(nproc), "-m", "drwlc.detr.train", "--config", str(config_path),
                "--labels", str(labels), "--root", str(root), "--checkpoint", str(checkpoint)]
         cmd += ["--live-dir", str(live_dir)] if live_dir is not None else []
         cmd += ["--meta", json.dumps(meta)] if meta else []
@@ -214,7 +211,7 @@ def launch(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir
         summary_path = Path(tmp) / "summary.json"
         rc = subprocess.run(cmd + ["--summary", str(summary_path)]).returncode
         if rc != 0:
-            raise InputError(f"learn: training under torchrun with {cfg.nproc} processes failed "
+            raise InputError(f"learn: training under torchrun with {nproc} processes failed "
                              f"(exit code {rc}); see the messages above")
         return json.loads(summary_path.read_text())
 

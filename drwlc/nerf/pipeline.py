@@ -23,14 +23,16 @@ from drwlc.nerf.config import NerfFitConfig
 from drwlc.nerf.data import load_capture
 from drwlc.nerf.relight import relit_figure, rig_light
 from drwlc.nerf.report import evaluate, heldout_available, heldout_figure, load_heldout, no_heldout_figure
-from drwlc.nerf.train import bake_tree, clear_checkpoint, fit, select_device
+from drwlc.nerf.train import bake_tree, fit, select_device
+from drwlc.training.checkpoint import clear_resume
+from drwlc.training.dist import Machine
 from drwlc.training.log import write_curve
 
 
 def run_nerf_fit(cfg: NerfFitConfig, rig, heldout, out, reports, resume_dir, progress: bool = True) -> dict:
     """Fit the NeRF to `rig`, write `out` (tree + network + meta) and `reports` (metrics, curve,
     figure); returns the metrics. The fit checkpoints into `resume_dir` (removed on success)."""
-    torch.set_num_threads(cfg.threads)
+    torch.set_num_threads(Machine.of(cfg).threads)
     # The samplers index CPU tensors throughout, so `auto` means the CPU here and an explicit
     # CUDA device is refused plainly rather than half-used.
     if cfg.device != "auto" and select_device(cfg.device).type != "cpu":
@@ -105,7 +107,7 @@ def run_nerf_fit(cfg: NerfFitConfig, rig, heldout, out, reports, resume_dir, pro
     metrics.update(relit_figure(tree_r, capture.c2w, capture.intrinsics, capture_light, reports / "relit.png"))
     metrics["stage_seconds"] = round(time.perf_counter() - t0, 1)
     write_json(reports / "metrics.json", metrics)
-    clear_checkpoint(resume)
+    clear_resume(resume)
     return metrics
 
 

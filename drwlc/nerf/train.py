@@ -10,8 +10,8 @@ absorb each camera's exposure and white balance. A checkpoint is written atomica
 from __future__ import annotations
 
 import hashlib
+import itertools
 import math
-import shutil
 import time
 from dataclasses import dataclass
 from dataclasses import field as dc_field
@@ -32,9 +32,10 @@ from drwlc.nerf.rays import camera_rays
 from drwlc.nerf.render import Renderer, SamplingConfig
 from drwlc.nerf.sampling import packed_weights, ray_bounds, valid_samples
 from drwlc.nerf.tree import NerfTree
-from drwlc.training.checkpoint import resume_state, save_checkpoint
+from drwlc.training import trainer
+from drwlc.training.dist import Context, Machine
 from drwlc.training.schedule import Schedule
-from drwlc.training.step import optimiser_step
+from drwlc.training.trainer import seed_all
 
 CHECKPOINT = "checkpoint.pt"
 CHECKPOINT_FORMAT = "drwlc-nerf-fit/1"
@@ -100,6 +101,95 @@ def fingerprint(capture: Capture) -> str:
     return h.hexdigest()
 
 
+class FitLog:
+    """nerf_fit's curve: rows {step (0-based), loss, psnr of the loss's running mean} every
+    `log_every` steps from step 0 and at the last, and the progress bar."""
+
+    def __init__(self, cfg: NerfFitConfig, start: int, history: list, ema_mse: float | None, status, progress: bool):
+        self.log_every, self.total, self.history, self.ema_mse, self.status = cfg.log_every, cfg.steps, history, \
+            ema_mse, status
+        self.bar = tqdm(total=cfg.steps, initial=start, desc="nerf_fit", unit="step", disable=not progress,
+                        mininterval=1.0)
+
+    def step(self, done: int, values: torch.Tensor, lr: float) -> None:
+        m = float(values[0])
+        self.ema_mse = m if self.ema_mse is None else 0.9 * self.ema_mse + 0.1 * m
+        self.bar.update(1)
+        if (done - 1) % self.log_every == 0 or done == self.total:
+            p = psnr_from_mse(self.ema_mse)
+            self.bar.set_postfix(loss=f"{m:.5f}", psnr=f"{p:.2f}", **self.status())
+            self.history.append({"step": done - 1, "loss": m, "psnr": p})
+
+    def close(self, step: int) -> None:
+        self.bar.close()
+
+
+class FitTask:
+    """The field (and the per-image gains) on rays drawn from the capture's candidates each step,
+    the occupancy grid (and the rays' bounds) following the field."""
+
+    keys = ("loss",)
+
+    def __init__(self, cfg: NerfFitConfig, capture: Capture, field: GridField, renderer: Renderer, log_gain,
+                 optimizer, gen: torch.Generator, d_img: torch.Tensor, cand: torch.Tensor, step_len: float, fp: str):
+        self.cfg, self.capture, self.model, self.renderer, self.log_gain = cfg, capture, field, renderer, log_gain
+        self.optimizer, self.gen, self.cand, self.step_len, self.fp = optimizer, gen, cand, step_len, fp
+        self.params = [p for g in optimizer.param_groups for p in g["params"]]
+        n, h, w = capture.images.shape[:3]
+        self.rays_per_image = h * w
+        self.origins, self.dirs = capture.c2w[:, :3, 3], d_img.reshape(-1, 3)
+        self.pixels = capture.images.reshape(-1, 3)
+        self.bounds, self.n_fine, self.log, self.t_start = None, 0, None, time.perf_counter()
+
+    @property
+    def occupancy(self) -> OccupancyGrid:
+        return self.renderer.occupancy
+
+    def load(self, ck: dict) -> None:
+        self.model.load_state_dict(ck["field"])
+        self.optimizer.load_state_dict(ck["optimizer"])
+        with torch.no_grad():
+            self.log_gain.copy_(ck["log_gain"])
+        self.renderer.occupancy = OccupancyGrid.from_state(ck["occupancy"])
+        self.gen.set_state(ck["generator"])
+        self.t_start = time.perf_counter() - ck["elapsed"]
+        # A resumed run restores the bounds it was using, so it continues exactly as the
+        # uninterrupted run would.
+        self.bounds = ck.get("bounds")
+
+    def batches(self, start: int):
+        return itertools.count(start)  # a step's rays come from the generator after its occupancy update
+
+    def losses(self, step: int, batch) -> dict:
+        cfg, occ, capture = self.cfg, self.occupancy, self.capture
+        if step % cfg.occupancy_interval == 0:
+            occ.update(self.model, cfg.occupancy_momentum, cfg.occupancy_threshold, self.step_len, generator=self.gen)
+        # Bounds follow the occupancy every `bounds_every` updates.
+        if self.bounds is None or step % (cfg.occupancy_interval * cfg.bounds_every) == 0:
+            near = self.renderer.sampling.near
+            self.bounds = [b.reshape(-1) for b in ray_bounds(occ, capture.c2w, capture.intrinsics, near)]
+        sel = self.cand[torch.randint(0, self.cand.numel(), (cfg.batch_rays,), generator=self.gen)]
+        img = sel // self.rays_per_image
+        out = self.renderer.render_rays(self.origins[img], self.dirs[sel], t_lo=self.bounds[0][sel],
+                                        t_hi=self.bounds[1][sel], train=True, generator=self.gen)
+        self.n_fine = out["n_fine"]
+        pred = out["rgb"]
+        if cfg.appearance:
+            gain = torch.exp(self.log_gain - self.log_gain.mean(0, keepdim=True))
+            pred = (pred * gain[img]).clamp(max=1.0)
+        return {"loss": F.mse_loss(pred, self.pixels[sel])}
+
+    def status(self) -> dict:
+        return {"occ": f"{self.occupancy.occupied_fraction:.3f}", "fine": self.n_fine}
+
+    def state(self, done: int) -> dict:
+        return {"format": CHECKPOINT_FORMAT, "config": to_dict(self.cfg), "fingerprint": self.fp, "step": done,
+                "field": self.model.state_dict(), "optimizer": self.optimizer.state_dict(),
+                "log_gain": self.log_gain.detach(), "occupancy": self.occupancy.state_dict(),
+                "generator": self.gen.get_state(), "history": self.log.history,
+                "elapsed": time.perf_counter() - self.t_start, "bounds": self.bounds, "ema_mse": self.log.ema_mse}
+
+
 def fit(capture: Capture, cfg: NerfFitConfig, resume_dir: Path | None = None, progress: bool = True) -> FitResult:
     """Train the network field on `capture`; resumable from `resume_dir`/checkpoint.pt.
 
@@ -107,105 +197,54 @@ def fit(capture: Capture, cfg: NerfFitConfig, resume_dir: Path | None = None, pr
     of it); `drwlc.training.log.write_curve` logs it with dvclive afterwards. dvclive is not used during the fit
     because importing it (it imports dvc) slowed the training loop several-fold on 2 cores.
     """
-    torch.manual_seed(cfg.seed)
-    gen = torch.Generator().manual_seed(cfg.seed)
-    need_masks = cfg.hull or cfg.aabb == "auto"
-    masks = foreground_masks(capture.images, cfg.hull_threshold, cfg.hull_dilate_px) if need_masks else None
-    scale = scene_scale(capture)
-    aabb = scene_box(capture, cfg, masks)
-    occ = make_occupancy(capture, cfg, aabb, masks)
-    step_len = float(cfg.coarse_step * occ.voxel.min())
-    sampling = SamplingConfig(step=step_len, pivot_threshold=cfg.pivot_threshold, per_pivot=cfg.fine_per_pivot,
-                              dilate=cfg.pivot_dilate, max_pivots=cfg.max_pivots, near=cfg.near * scale)
-    field = GridField(aabb, cfg.grid_levels, cfg.grid_features, cfg.hidden, init_density=INIT_DENSITY / scale)
-    # Start every prior voxel just occupied, so momentum empties unsupported voxels quickly.
-    occ.density = occ.prior.float() * (-1.01 * math.log(1.0 - cfg.occupancy_threshold) / step_len)
-    occ.set_threshold(cfg.occupancy_threshold, step_len)
-    renderer = Renderer(field, occ, sampling, background=(1.0, 1.0, 1.0))
+    with Context(Machine.of(cfg), "nerf_fit.device") as ctx:
+        seed_all(cfg.seed)
+        gen = torch.Generator().manual_seed(cfg.seed)
+        need_masks = cfg.hull or cfg.aabb == "auto"
+        masks = foreground_masks(capture.images, cfg.hull_threshold, cfg.hull_dilate_px) if need_masks else None
+        scale = scene_scale(capture)
+        aabb = scene_box(capture, cfg, masks)
+        occ = make_occupancy(capture, cfg, aabb, masks)
+        step_len = float(cfg.coarse_step * occ.voxel.min())
+        sampling = SamplingConfig(step=step_len, pivot_threshold=cfg.pivot_threshold, per_pivot=cfg.fine_per_pivot,
+                                  dilate=cfg.pivot_dilate, max_pivots=cfg.max_pivots, near=cfg.near * scale)
+        field = GridField(aabb, cfg.grid_levels, cfg.grid_features, cfg.hidden, init_density=INIT_DENSITY / scale)
+        # Start every prior voxel just occupied, so momentum empties unsupported voxels quickly.
+        occ.density = occ.prior.float() * (-1.01 * math.log(1.0 - cfg.occupancy_threshold) / step_len)
+        occ.set_threshold(cfg.occupancy_threshold, step_len)
+        renderer = Renderer(field, occ, sampling, background=(1.0, 1.0, 1.0))
 
-    n, h, w = capture.images.shape[:3]
-    o_img, d_img, _ = camera_rays(capture.c2w, capture.intrinsics)
-    origins = capture.c2w[:, :3, 3]
-    dirs = d_img.reshape(-1, 3)
-    pixels = capture.images.reshape(-1, 3)
-    cand = candidate_rays(occ, origins, d_img, step_len, sampling.near)
-    if cand.numel() == 0:
-        raise InputError(f"{capture.root}: no camera ray meets the scene box {aabb.tolist()} "
-                         "(check poses / nerf_fit.aabb)")
+        n = capture.images.shape[0]
+        _, d_img, _ = camera_rays(capture.c2w, capture.intrinsics)
+        cand = candidate_rays(occ, capture.c2w[:, :3, 3], d_img, step_len, sampling.near)
+        if cand.numel() == 0:
+            raise InputError(f"{capture.root}: no camera ray meets the scene box {aabb.tolist()} "
+                             "(check poses / nerf_fit.aabb)")
 
-    log_gain = torch.zeros(n, 3, requires_grad=True)
-    groups = [{"params": field.grid_parameters(), "lr": cfg.lr_grid, "eps": 1e-15},
-              {"params": field.mlp_parameters(), "lr": cfg.lr_mlp}]
-    if cfg.appearance:
-        groups.append({"params": [log_gain], "lr": 1e-3})
-    opt = torch.optim.Adam(groups, betas=(0.9, 0.99))
-    base_lrs = [g["lr"] for g in opt.param_groups]
-
-    fp = fingerprint(capture)
-    start, history, elapsed, bounds, ema_mse = 0, [], 0.0, None, None
-    ckpt_path = Path(resume_dir) / CHECKPOINT if resume_dir else None
-    ck = resume_state(ckpt_path, CHECKPOINT_FORMAT, to_dict(cfg), fp, cfg.steps, "nerf_fit", cfg.EXECUTION,
-                      data="another capture") if ckpt_path is not None else None
-    if ck is not None:
-        field.load_state_dict(ck["field"])
-        opt.load_state_dict(ck["optimizer"])
-        with torch.no_grad():
-            log_gain.copy_(ck["log_gain"])
-        occ = OccupancyGrid.from_state(ck["occupancy"])
-        renderer.occupancy = occ
-        gen.set_state(ck["generator"])
-        start, history, elapsed = ck["step"], ck["history"], ck["elapsed"]
-        bounds = ck.get("bounds")
-        ema_mse = ck.get("ema_mse")  # the logged PSNR's running mean, so the curve and meta match too
-    resumed_from = start
-
-    t_start = time.perf_counter() - elapsed
-    bar = tqdm(range(start, cfg.steps), initial=start, total=cfg.steps, desc="nerf_fit", unit="step",
-               disable=not progress, mininterval=1.0)
-    schedule = Schedule(cfg.steps, min_ratio=cfg.lr_min_ratio, shape="exponential")
-    params = [p for g in opt.param_groups for p in g["params"]]
-    for step in bar:
-        schedule.apply(opt, base_lrs, step)
-        if step % cfg.occupancy_interval == 0:
-            occ.update(field, cfg.occupancy_momentum, cfg.occupancy_threshold, step_len, generator=gen)
-        # Bounds follow the occupancy every `bounds_every` updates; a resumed run restores the
-        # bounds it was using, so it continues exactly as the uninterrupted run would.
-        if bounds is None or step % (cfg.occupancy_interval * cfg.bounds_every) == 0:
-            bounds = [b.reshape(-1) for b in ray_bounds(occ, capture.c2w, capture.intrinsics, sampling.near)]
-        sel = cand[torch.randint(0, cand.numel(), (cfg.batch_rays,), generator=gen)]
-        img = sel // (h * w)
-        out = renderer.render_rays(origins[img], dirs[sel], t_lo=bounds[0][sel], t_hi=bounds[1][sel],
-                                   train=True, generator=gen)
-        pred = out["rgb"]
+        log_gain = torch.zeros(n, 3, requires_grad=True)
+        groups = [{"params": field.grid_parameters(), "lr": cfg.lr_grid, "eps": 1e-15},
+                  {"params": field.mlp_parameters(), "lr": cfg.lr_mlp}]
         if cfg.appearance:
-            gain = torch.exp(log_gain - log_gain.mean(0, keepdim=True))
-            pred = (pred * gain[img]).clamp(max=1.0)
-        mse = F.mse_loss(pred, pixels[sel])
-        loss = mse
-        optimiser_step(loss, opt, params, 0.0, {"loss": float(loss.detach())}, "nerf_fit", step + 1,
-                       "nothing was written (lower nerf_fit.lr_grid / lr_mlp or check the capture images)")
-        m = float(mse.detach())
-        ema_mse = m if ema_mse is None else 0.9 * ema_mse + 0.1 * m
-        if step % cfg.log_every == 0 or step == cfg.steps - 1:
-            p = psnr_from_mse(ema_mse)
-            bar.set_postfix(loss=f"{m:.5f}", psnr=f"{p:.2f}", occ=f"{occ.occupied_fraction:.3f}",
-                            fine=out["n_fine"])
-            history.append({"step": step, "loss": m, "psnr": p})
-        if ckpt_path is not None and ((step + 1) % cfg.checkpoint_every == 0) and step + 1 < cfg.steps:
-            save_checkpoint(ckpt_path, {
-                "format": CHECKPOINT_FORMAT, "config": to_dict(cfg), "fingerprint": fp, "step": step + 1,
-                "field": field.state_dict(), "optimizer": opt.state_dict(), "log_gain": log_gain.detach(),
-                "occupancy": occ.state_dict(), "generator": gen.get_state(), "history": history,
-                "elapsed": time.perf_counter() - t_start, "bounds": bounds, "ema_mse": ema_mse})
-    bar.close()
-    return FitResult(field=field, occupancy=occ, sampling=sampling, log_gain=log_gain.detach(),
-                     steps=cfg.steps, train_seconds=time.perf_counter() - t_start, history=history,
-                     resumed_from=resumed_from)
+            groups.append({"params": [log_gain], "lr": 1e-3})
+        opt = torch.optim.Adam(groups, betas=(0.9, 0.99))
+        base_lrs = tuple(g["lr"] for g in opt.param_groups)
 
-
-def clear_checkpoint(resume_dir: Path | None) -> None:
-    if resume_dir is not None:
-        shutil.rmtree(resume_dir, ignore_errors=True)
+        task = FitTask(cfg, capture, field, renderer, log_gain, opt, gen, d_img, cand, step_len, fingerprint(capture))
+        ckpt_path = Path(resume_dir) / CHECKPOINT if resume_dir else None
+        ck = trainer.resume(ckpt_path, CHECKPOINT_FORMAT, cfg, task.fp, "nerf_fit", ctx, data="another capture")
+        if ck is not None:
+            task.load(ck)
+        start = ck["step"] if ck is not None else 0
+        # The logged PSNR's running mean is resumed too, so the curve and meta match.
+        task.log = FitLog(cfg, start, ck["history"] if ck else [], ck.get("ema_mse") if ck else None, task.status,
+                          progress)
+        loop = trainer.Loop("nerf_fit", Schedule(cfg.steps, min_ratio=cfg.lr_min_ratio, shape="exponential"),
+                            base_lrs, cfg.steps, ckpt_path, cfg.checkpoint_every, save_last=False,
+                            after="nothing was written (lower nerf_fit.lr_grid / lr_mlp or check the capture images)")
+        trainer.fit(task, loop, ctx, start, task.log)
+    return FitResult(field=field, occupancy=task.occupancy, sampling=sampling, log_gain=log_gain.detach(),
+                     steps=cfg.steps, train_seconds=time.perf_counter() - task.t_start, history=task.log.history,
+                     resumed_from=start)
 
 
 @torch.no_grad()

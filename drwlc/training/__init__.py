@@ -1,5 +1,8 @@
-"""What every training loop shares (learn, check, nerf_fit): the process context, checkpoints
-with one resume policy, the learning-rate schedule, the guarded optimiser step and the logger.
+"""The one training loop (`trainer`) that learn, check, nerf_fit and crop_pose fill in with their
+model, data and loss, and what it is made of: the process context and machine settings (`dist`),
+checkpoints with one resume policy, the learning-rate schedule, the guarded optimiser step,
+the loggers and the batch prefetch.
 
-Nothing here parses a config: callers pass numbers and objects, as DETR's engine does.
+Nothing here parses params.yaml: a stage builds its task from its config; the trainer reads
+only the machine settings (`dist.Machine.of`) and the resume policy's fields of it.
 """

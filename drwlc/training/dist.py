@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass, fields
 
 import numpy as np
 import torch
@@ -22,20 +23,39 @@ def resolve_device(pref: str, local_rank: int = 0, where: str = "device") -> tor
     return torch.device("cuda", local_rank % torch.cuda.device_count())
 
 
-class Context:
-    """This process under torchrun (or alone): use as a context manager around training.
+@dataclass(frozen=True)
+class Machine:
+    """How a run executes on this machine, not what it learns: `Machine.of` is the one place a
+    trainer reads these settings (today from its stage's config)."""
 
-    Entering sets torch's CPU threads (`threads`; 0 means cores / local processes under
-    torchrun, torch's default alone) and joins the process group (gloo on CPU, nccl on
-    GPU); leaving restores the threads and leaves the group.
+    device: str = "cpu"
+    threads: int = 0         # torch CPU threads a process (0: see `Context`)
+    prefetch: bool = False   # the next step's batch drawn on a second thread (`drwlc.training.prefetch`)
+    nproc: int = 1           # processes under torchrun
+    num_workers: int = 0     # data-loading processes
+
+    @classmethod
+    def of(cls, cfg) -> "Machine":
+        """The settings a stage config has (the others at their defaults)."""
+        return cls(**{f.name: getattr(cfg, f.name) for f in fields(cls) if hasattr(cfg, f.name)})
+
+
+class Context:
+    """This process under torchrun (or alone) on `machine`: use as a context manager around training.
+
+    Entering sets torch's CPU threads (``machine.threads``; 0 means cores / local processes
+    under torchrun, torch's default alone) and joins the process group (gloo on CPU, nccl on
+    GPU); leaving restores the threads and leaves the group. `where` names the device knob in
+    an error.
     """
 
-    def __init__(self, device_pref: str, threads: int = 0, where: str = "device"):
-        self.threads = threads
+    def __init__(self, machine: Machine, where: str = "device"):
+        self.machine = machine
+        self.threads = machine.threads
         self.world = int(os.environ.get("WORLD_SIZE", "1"))
         self.rank = int(os.environ.get("RANK", "0"))
         self.local_rank = int(os.environ.get("LOCAL_RANK", "0"))
-        self.device = resolve_device(device_pref, self.local_rank, where)
+        self.device = resolve_device(machine.device, self.local_rank, where)
         self.distributed = self.world > 1
 
     def __enter__(self) -> "Context":
@@ -59,6 +79,15 @@ class Context:
     @property
     def main(self) -> bool:
         return self.rank == 0
+
+    def parallel(self, model: torch.nn.Module, find_unused: bool) -> torch.nn.Module:
+        """`model` wrapped in DistributedDataParallel under torchrun (itself alone)."""
+        if not self.distributed:
+            return model
+        from torch.nn.parallel import DistributedDataParallel
+
+        return DistributedDataParallel(model, device_ids=[self.device.index] if self.device.type == "cuda" else None,
+                                       find_unused_parameters=find_unused)
 
     def all_mean(self, x: torch.Tensor) -> torch.Tensor:
         """The mean of `x` over the processes (x itself when alone)."""

@@ -1,23 +1,30 @@
-"""Training curves and progress: window means of the loss terms to dvclive and a tqdm bar.
+"""Training curves and progress: window means of the loss terms and a tqdm bar.
 
-Only the main process logs. dvclive writes the curves that dvc.yaml declares as plots; the
-bar shows the latest window's terms as it goes.
+`Logger` writes them to dvclive as the run goes (learn, check; only the main process logs):
+the curves that dvc.yaml declares as plots. `Curve` keeps them in memory for `write_curve`
+after the run (crop_pose). The bar shows the latest window's terms as it goes.
 """
 
 from __future__ import annotations
 
+from typing import Callable
+
+import numpy as np
 import torch
 
 
 class Logger:
     """Window means of the loss terms `keys` every `log_every` steps (and at the last step,
-    so a short run still has a curve), optionally per-epoch means too."""
+    so a short run still has a curve), and per-epoch means at the steps where `epoch_of(step)`
+    gives the epoch that ended (None elsewhere)."""
 
-    def __init__(self, keys, live_dir, start: int, total: int, progress: bool, desc: str,
-                 main: bool = True, resumed: bool = False):
+    def __init__(self, keys, live_dir, start: int, total: int, progress: bool, desc: str, log_every: int,
+                 main: bool = True, resumed: bool = False, epoch_of: Callable[[int], int | None] | None = None):
         self.main = main
         self.keys = tuple(keys)
         self.total = total
+        self.log_every = log_every
+        self.epoch_of = epoch_of
         self.live = None
         self.window: list[torch.Tensor] = []
         self.epoch_sum, self.epoch_n = None, 0
@@ -33,15 +40,15 @@ class Logger:
             self.bar = tqdm(total=total, initial=start, desc=desc, unit="step", dynamic_ncols=True,
                             mininterval=1.0)
 
-    def step(self, step: int, values: torch.Tensor, lr: float, log_every: int,
-             end_of_epoch: int | None = None) -> None:
+    def step(self, step: int, values: torch.Tensor, lr: float) -> None:
         """values: (len(keys),) process means of this step's terms (0 for unused terms)."""
+        end_of_epoch = self.epoch_of(step) if self.epoch_of is not None else None
         self.window.append(values)
         self.epoch_sum = values if self.epoch_sum is None else self.epoch_sum + values
         self.epoch_n += 1
         if self.bar is not None:
             self.bar.update(1)
-        if step % log_every == 0 or end_of_epoch is not None or step == self.total:
+        if step % self.log_every == 0 or end_of_epoch is not None or step == self.total:
             mean = torch.stack(self.window).mean(0).tolist()
             self.window = []
             self.last = {k: v for k, v in zip(self.keys, mean)}
@@ -67,6 +74,31 @@ class Logger:
         if self.live is not None:
             self.live.summary["step"] = step
             self.live.end()
+
+
+class Curve:
+    """Rows {step, lr, <key>: window mean} of the loss terms `keys` every `log_every` steps and
+    at the last, kept in `rows` for `write_curve` (means in float64 of the steps' values)."""
+
+    def __init__(self, keys, total: int, log_every: int, progress: bool, desc: str):
+        from tqdm import tqdm
+
+        self.keys, self.total, self.log_every = tuple(keys), total, log_every
+        self.rows: list[dict] = []
+        self.window: list[list[float]] = []
+        self.bar = tqdm(total=total, desc=desc, unit="step", disable=not progress, mininterval=1.0)
+
+    def step(self, step: int, values: torch.Tensor, lr: float) -> None:
+        self.window.append(values.tolist())
+        self.bar.update(1)
+        if step % self.log_every == 0 or step == self.total:
+            mean = np.mean(self.window, 0)
+            self.window = []
+            self.rows.append({"step": step, "lr": lr, **dict(zip(self.keys, mean.tolist()))})
+            self.bar.set_postfix({k: f"{v:.3f}" for k, v in zip(self.keys, mean)}, refresh=False)
+
+    def close(self, step: int) -> None:
+        self.bar.close()
 
 
 def write_curve(history: list[dict], live_dir) -> None:
