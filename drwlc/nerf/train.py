@@ -3,8 +3,9 @@
 `fit` trains a `GridField` on the capture's rays with valid + pivotal sampling against the
 white backdrop: the backdrop is the renderer's background colour, so the field learns the
 object only. Per-image colour gains (normalised to a geometric mean of 1 over the capture)
-absorb each camera's exposure and white balance. A checkpoint is written atomically every
-`checkpoint_every` steps and continued under the one resume policy (`drwlc.training.checkpoint`).
+absorb each camera's exposure and white balance. `FitTask` is what the one training loop
+(`drwlc.training.trainer`) runs: it writes a checkpoint atomically every `checkpoint_every`
+steps, continued under the one resume policy (`drwlc.training.checkpoint`).
 """
 
 from __future__ import annotations
@@ -105,9 +106,10 @@ class FitLog:
     """nerf_fit's curve: rows {step (0-based), loss, psnr of the loss's running mean} every
     `log_every` steps from step 0 and at the last, and the progress bar."""
 
-    def __init__(self, cfg: NerfFitConfig, start: int, history: list, ema_mse: float | None, status, progress: bool):
-        self.log_every, self.total, self.history, self.ema_mse, self.status = cfg.log_every, cfg.steps, history, \
-            ema_mse, status
+    def __init__(self, cfg: NerfFitConfig, start: int, resumed: dict, status, progress: bool):
+        self.log_every, self.total, self.status = cfg.log_every, cfg.steps, status
+        # A resumed run continues the curve and the running mean, so the curve and meta match too.
+        self.history, self.ema_mse = resumed.get("history", []), resumed.get("ema_mse")
         self.bar = tqdm(total=cfg.steps, initial=start, desc="nerf_fit", unit="step", disable=not progress,
                         mininterval=1.0)
 
@@ -135,8 +137,7 @@ class FitTask:
         self.cfg, self.capture, self.model, self.renderer, self.log_gain = cfg, capture, field, renderer, log_gain
         self.optimizer, self.gen, self.cand, self.step_len, self.fp = optimizer, gen, cand, step_len, fp
         self.params = [p for g in optimizer.param_groups for p in g["params"]]
-        n, h, w = capture.images.shape[:3]
-        self.rays_per_image = h * w
+        self.rays_per_image = capture.images.shape[1] * capture.images.shape[2]
         self.origins, self.dirs = capture.c2w[:, :3, 3], d_img.reshape(-1, 3)
         self.pixels = capture.images.reshape(-1, 3)
         self.bounds, self.n_fine, self.log, self.t_start = None, 0, None, time.perf_counter()
@@ -235,9 +236,7 @@ def fit(capture: Capture, cfg: NerfFitConfig, resume_dir: Path | None = None, pr
         if ck is not None:
             task.load(ck)
         start = ck["step"] if ck is not None else 0
-        # The logged PSNR's running mean is resumed too, so the curve and meta match.
-        task.log = FitLog(cfg, start, ck["history"] if ck else [], ck.get("ema_mse") if ck else None, task.status,
-                          progress)
+        task.log = FitLog(cfg, start, ck or {}, task.status, progress)
         loop = trainer.Loop("nerf_fit", Schedule(cfg.steps, min_ratio=cfg.lr_min_ratio, shape="exponential"),
                             base_lrs, cfg.steps, ckpt_path, cfg.checkpoint_every, save_last=False,
                             after="nothing was written (lower nerf_fit.lr_grid / lr_mlp or check the capture images)")

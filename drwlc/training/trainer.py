@@ -41,7 +41,8 @@ class Task(Protocol):
         """The terms of step `step` (0-based) on `batch`, the minimised sum under "loss"."""
 
     def state(self, done: int) -> dict:
-        """The checkpoint after `done` steps (asked of every process: it may gather from them)."""
+        """The checkpoint after `done` steps, when the loop writes one (asked of every process:
+        it may gather from them)."""
 
 
 @dataclass(frozen=True)
