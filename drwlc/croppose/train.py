@@ -146,7 +146,7 @@ def run_crop_pose(cfg: CropPoseConfig, nerf, watch, backgrounds, out, reports, s
     from drwlc.training.log import write_curve
     from drwlc.watch.folder import read_watch_meta
 
-    torch.manual_seed(cfg.seed)
+    trainer.seed_all(cfg.seed)
     torch.set_num_threads(Machine.of(cfg).threads)
     meta = read_watch_meta(watch, require=("gamma",), stage="crop_pose")
     renderer = load_renderer(nerf)
