@@ -91,10 +91,10 @@ class LearnTask(DetrTask):
     """DETR-DR on the labelled renders' batches, its pose features' gradient ramped (and gated)."""
 
     def __init__(self, cfg: LearnConfig, model: DETRDR, net, criterion, optimizer, batches: Batches, ctx: Context,
-                 checkpoint_facts: dict, gate_opened_at: int | None):
+                 logger: Logger, checkpoint_facts: dict, gate_opened_at: int | None):
         super().__init__(model, net, criterion, optimizer, LOG_KEYS, ctx.device)
         self.cfg, self.loader, self.facts = cfg, batches, checkpoint_facts
-        self.logger = None  # the run's Logger: the gate opens on its last window's class loss
+        self.logger = logger  # the gate opens on its last window's class loss
         # The step the class-loss gate opened (learn.loss.pose_feature_grad_gate); a checkpoint
         # keeps it so a resumed run ramps as the uninterrupted one would (only when gated: an
         # ungated run's checkpoint stays byte-for-byte what it was).
@@ -176,17 +176,17 @@ def train(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir=
         batches = Batches(dataset, cfg.batch_size, ctx, cfg.seed, ctx.machine.num_workers)
         facts = {"categories": dataset.labels["categories"], "category_ids": dataset.category_ids,
                  "fingerprint": fingerprint, "meta": meta}
-        task = LearnTask(cfg, model, net, criterion, optimizer, batches, ctx, facts,
+        logger = Logger(LOG_KEYS, live_dir, start=step, total=stop, progress=progress, desc="learn",
+                        log_every=cfg.log_every, main=ctx.main, resumed=step > 0, epoch_of=batches.epoch_end)
+        task = LearnTask(cfg, model, net, criterion, optimizer, batches, ctx, logger, facts,
                          (state or {}).get("pose_gate_opened_at"))
-        task.logger = Logger(LOG_KEYS, live_dir, start=step, total=stop, progress=progress, desc="learn",
-                             log_every=cfg.log_every, main=ctx.main, resumed=step > 0, epoch_of=batches.epoch_end)
         loop = trainer.Loop("learn", Schedule(cfg.steps, cfg.warmup_steps, cfg.lr_min_ratio),
                             (cfg.lr,) * len(optimizer.param_groups), stop, checkpoint, cfg.checkpoint_every,
                             grad_clip=cfg.grad_clip, seed=cfg.seed,
                             after=f"training stopped, the last checkpoint {checkpoint} was kept (try a lower learn.lr)")
-        step = trainer.fit(task, loop, ctx, step, task.logger)
+        step = trainer.fit(task, loop, ctx, step, logger)
         ctx.barrier()
-        return {**summary, "step": step, **task.logger.last, "weights_sha256": weights_fingerprint(model),
+        return {**summary, "step": step, **logger.last, "weights_sha256": weights_fingerprint(model),
                 "seconds": time.time() - started, **task.gate_state()}
 
 
