@@ -6,8 +6,8 @@ The map of the package, one folder a concern (each imports only the ones above i
                  streams, the stage scripts' helpers
     geometry/    the viewpoint convention (theta, phi, gamma), 6-DoF pose, intrinsics, symmetry, boxes
     formats/     COCO, BOP, PLY, transforms.json, camera files, the user's own labelled sets
-    training/    what every training loop shares: process context, checkpoints, schedule, logs;
-                 the convolution blocks the models are built of
+    training/    the one training loop (seeds, resume, DDP, logs, checkpoints) every trainer fills in;
+                 the convolution blocks DETR-DR's backbone and CoordNet are built of
     sim/         the pybullet simulator, the assets split (train / eval), rooms, light, camera
                  effects, the backgrounds stage
     composite/   the augmentation check and croppose share: background photos loaded and cropped,

@@ -24,7 +24,8 @@ from drwlc.nerf.config import NerfFitConfig
 from drwlc.nerf.data import load_capture
 from drwlc.nerf.relight import relit_figure, rig_light
 from drwlc.nerf.report import evaluate, heldout_available, heldout_figure, load_heldout, no_heldout_figure
-from drwlc.nerf.train import bake_tree, clear_checkpoint, fit, select_device
+from drwlc.nerf.train import bake_tree, fit, select_device
+from drwlc.training.checkpoint import clear_resume
 from drwlc.training.log import write_curve
 
 
@@ -106,7 +107,7 @@ def run_nerf_fit(cfg: NerfFitConfig, rig, heldout, out, reports, resume_dir, pro
     metrics.update(relit_figure(tree_r, capture.c2w, capture.intrinsics, capture_light, reports / "relit.png"))
     metrics["stage_seconds"] = round(time.perf_counter() - t0, 1)
     write_json(reports / "metrics.json", metrics)
-    clear_checkpoint(resume)
+    clear_resume(resume)
     return metrics
 
 
