@@ -88,5 +88,5 @@ TOY_FIT = {
     "grid_levels": [8, 16, 32], "grid_features": 2, "hidden": 32, "coarse_res": 24,
     "steps": 120, "batch_rays": 1024, "occupancy_interval": 8, "log_every": 20,
     "checkpoint_every": 1000, "tree_subdiv": 2, "hull_dilate_px": 1, "aabb_margin": 0.03,
-    "hull_min_background_views": 2, "figure_count": 3, "appearance": False, "threads": 1,
+    "hull_min_background_views": 2, "figure_count": 3, "appearance": False,
 }

@@ -59,15 +59,14 @@ def test_resume_equals_straight_run(renders, tmp_path):
     assert shorter["weights_sha256"] != straight["weights_sha256"]
 
 
-@pytest.mark.parametrize("threads", [1, 2])
-def test_killed_between_checkpoints_resumes_bit_for_bit(renders, tmp_path, monkeypatch, threads):
+def test_killed_between_checkpoints_resumes_bit_for_bit(renders, tmp_path, monkeypatch):
     """Stopped at step 5 (the last checkpoint at 4, as kill -9 would leave it) and resumed: the
     weights and the checkpoint's bytes are an uninterrupted run's (data order, augmentation and
-    dropout come back with the step; no timing is stored), at one torch thread and at two."""
+    dropout come back with the step; no timing is stored)."""
     import drwlc.training.trainer as train_module  # the one loop writes every checkpoint
 
     labels, root = renders
-    cfg = {**TINY, "threads": threads}
+    cfg = dict(TINY)
     straight = train(cfg, labels, root, tmp_path / "a.pt", progress=False)
 
     class Killed(Exception):

@@ -31,7 +31,7 @@ TINY = {
     "model": {"input_size": 32, "channels": [8, 8, 16, 16], "d_model": 16, "nhead": 2, "enc_layers": 1,
               "dec_layers": 1, "ffn_dim": 32, "num_queries": 3},
     "batch_size": 4, "steps": 4, "warmup_steps": 1, "checkpoint_every": 2, "log_every": 1, "lr": 1e-3,
-    "threads": 1, "nproc": 1,
+    "nproc": 1,
 }
 
 

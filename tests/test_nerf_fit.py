@@ -22,6 +22,7 @@ from drwlc.nerf import train as train_mod
 from drwlc.nerf.config import NerfFitConfig
 from drwlc.nerf.data import load_capture
 from drwlc.nerf.pipeline import run_nerf_fit
+from drwlc.pipeline.params_yaml import leaves
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -215,7 +216,9 @@ def test_bad_params():
 
 def test_stage_script_bad_capture_exits_2_and_writes_nothing(tmp_path):
     write_capture(tmp_path / "rig", viewpoints=toy_viewpoints()[:4], size=16)
-    (tmp_path / "params.yaml").write_text(yaml.safe_dump({"nerf_fit": TOY_FIT}))
+    settings = set(leaves(NerfFitConfig))  # a params file holds no fixed value
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump({"nerf_fit": {k: v for k, v in TOY_FIT.items()
+                                                                       if k in settings}}))
     r = subprocess.run([sys.executable, str(ROOT / "stages" / "nerf_fit.py"), "--params", str(tmp_path / "params.yaml"),
                         "--rig", str(tmp_path / "rig"), "--heldout", str(tmp_path / "none"),
                         "--out", str(tmp_path / "nerf"), "--reports", str(tmp_path / "reports"),

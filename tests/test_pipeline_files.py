@@ -83,8 +83,9 @@ class Toy:
 def test_a_fixed_setting_is_refused_in_a_params_file_in_one_line():
     assert from_params(Toy, {"steps": 4}, "toy").steps == 4
     with pytest.raises(InputError, match=r"^params.yaml: toy.near is fixed in .*test_pipeline_files.py, not a param"):
-        from_params(Toy, {"near": 0.1}, "toy")
+        from_params(Toy, {"near": 0.1}, "toy", strict=True)
     assert Toy(near=0.1).near == 0.1  # code may still set it
+    assert from_params(Toy, {"near": 0.1}, "toy").near == 0.1  # and a config read back from a checkpoint
 
 
 def test_param_leaves_name_a_missing_setting():

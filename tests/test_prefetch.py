@@ -81,20 +81,22 @@ def test_the_worker_runs_torch_on_the_loops_threads():
         torch.set_num_threads(threads)
 
 
-def test_learn_with_and_without_prefetch_trains_the_same_weights(tmp_path):
+def test_learn_with_and_without_prefetch_trains_the_same_weights(tmp_path, monkeypatch):
     from drwlc.detr.synthetic import write_synthetic_renders
     from drwlc.detr.train import train
     from tests.test_detr_train import TINY
 
     labels = write_synthetic_renders(tmp_path / "renders", 10, size=48, seed=0)
-    on = train({**TINY, "prefetch": True}, labels, tmp_path / "renders", tmp_path / "a.pt", progress=False)
-    off = train({**TINY, "prefetch": False}, labels, tmp_path / "renders", tmp_path / "b.pt", progress=False)
+    monkeypatch.setenv("DRWLC_PREFETCH", "on")  # a machine setting (drwlc.core.machine)
+    on = train(TINY, labels, tmp_path / "renders", tmp_path / "a.pt", progress=False)
+    monkeypatch.setenv("DRWLC_PREFETCH", "off")
+    off = train(TINY, labels, tmp_path / "renders", tmp_path / "b.pt", progress=False)
     assert on["step"] == off["step"] == TINY["steps"]
     assert on["weights_sha256"] == off["weights_sha256"] and on["loss"] == off["loss"]
     same_states(tmp_path / "a.pt", tmp_path / "b.pt")
 
 
-def test_check_with_and_without_prefetch_trains_the_same_weights(tmp_path):
+def test_check_with_and_without_prefetch_trains_the_same_weights(tmp_path, monkeypatch):
     from drwlc.check.train import train_check
     from tests.detr_toys import write_learn_checkpoint
     from tests.test_check_train import FOV, RADIUS, SIZE, TINY_MODEL, backgrounds, small_config, toy_tree_renderer
@@ -103,8 +105,11 @@ def test_check_with_and_without_prefetch_trains_the_same_weights(tmp_path):
     write_learn_checkpoint(learn, TINY_MODEL)
     renderer = toy_tree_renderer()
     # 6 steps over 3 refreshes: steps drawn ahead and steps drawn after their predecessor.
-    runs = {flag: train_check(small_config(steps=6, R=32, prefetch=flag), learn, renderer, backgrounds(),
-                              tmp_path / f"{flag}.pt", SIZE, FOV, RADIUS, progress=False) for flag in (True, False)}
+    runs = {}
+    for flag in (True, False):
+        monkeypatch.setenv("DRWLC_PREFETCH", "on" if flag else "off")
+        runs[flag] = train_check(small_config(steps=6, R=32), learn, renderer, backgrounds(), tmp_path / f"{flag}.pt",
+                                 SIZE, FOV, RADIUS, progress=False)
     assert runs[True]["weights_sha256"] == runs[False]["weights_sha256"]
     assert runs[True]["loss"] == runs[False]["loss"] and runs[True]["rendered_views"] == 32
     same_states(tmp_path / "True.pt", tmp_path / "False.pt")

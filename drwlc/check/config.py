@@ -67,9 +67,6 @@ class CheckConfig:
 
     seed: int = knob(0, 0, 2**31 - 1, help="seed of the viewpoints, batches and composites")
     device: str = knob("auto", choices=DEVICES, help="auto | cpu | cuda")
-    threads: int = knob(1, 0, 1024, help="CPU threads a process; 0: torch's default")
-    prefetch: bool = knob(True,
-                          help="the next step's renders and composites drawn on a second thread (the same batches)")
     steps: int = knob(800, 1, 10**8, help="optimizer steps")
     R: int = knob(2000, 1, 10**9, help="random NerfTree viewpoints rendered over the run (the paper: 5000)")
     pool_size: int = knob(64, 1, 100000, help="renders held at once")
@@ -102,7 +99,7 @@ class CheckConfig:
 
     # What changes how a run executes, not what it computes (`drwlc.training.checkpoint`).
     # Not `steps`: the schedule and the pool's refresh steps follow it.
-    EXECUTION: ClassVar[tuple] = ("device", "threads", "prefetch", "checkpoint_every", "log_every")
+    EXECUTION: ClassVar[tuple] = ("device", "checkpoint_every", "log_every")
 
     def validate(self, where) -> None:
         lo, hi = self.gamma_range

@@ -53,7 +53,7 @@ from drwlc.geometry.boxes import mask_to_box
 from drwlc.sim.effects import CameraEffects
 from drwlc.training import trainer
 from drwlc.training.checkpoint import clear_resume, json_fingerprint, weights_fingerprint
-from drwlc.training.dist import Context, Machine, to_device
+from drwlc.training.dist import Context, Execution, to_device
 from drwlc.training.log import Logger
 from drwlc.training.schedule import Schedule
 from drwlc.training.trainer import seed_all
@@ -274,7 +274,7 @@ def train_check(cfg: CheckConfig, init_checkpoint, renderer, backgrounds: list[n
     started = time.perf_counter()
     init_state = read_model_checkpoint(init_checkpoint)
     learn_cfg = learn_config_of(init_state)
-    with Context(Machine.of(cfg), "check.device") as ctx:
+    with Context(Execution.of(cfg), "check.device") as ctx:
         seed_all(cfg.seed)
         model = DETRDR.from_config(init_state["model_config"])
         load_weights(model, init_state, init_checkpoint)

@@ -56,7 +56,7 @@ def score(args) -> int:
     from drwlc.evaluation.sets import load_coco_set
 
     section = load_params(args.params).get("evaluate") if Path(args.params).is_file() else None
-    cfg = from_params(EvaluateConfig, section, "evaluate", file=str(args.params))
+    cfg = from_params(EvaluateConfig, section, "evaluate", file=str(args.params), strict=True)
 
     if not Path(args.model).is_file():
         raise InputError(f"{args.model}: model checkpoint not found")

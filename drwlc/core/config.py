@@ -77,16 +77,17 @@ class Where:
         return f"{self.file}: {self.section}"
 
 
-def from_params(cls, section: dict | None, name: str, file: str = PARAMS_FILE, base=None):
+def from_params(cls, section: dict | None, name: str, file: str = PARAMS_FILE, base=None, strict: bool = False):
     """An instance of the dataclass `cls` from a params section (see the module docstring).
 
     `base` (an instance) supplies the values the section leaves out; by default the
-    dataclass's own defaults.
+    dataclass's own defaults. `strict`: the section is a parameters file's, which may not set a
+    fixed field (`knob(..., fixed=True)`); a config read back from a checkpoint may.
     """
-    return _build(cls, section, Where(name, file), base)
+    return _build(cls, section, Where(name, file), base, strict)
 
 
-def _build(cls, section, where: Where, base):
+def _build(cls, section, where: Where, base, strict: bool = False):
     if section is None:
         section = {}
     if not isinstance(section, dict):
@@ -96,7 +97,7 @@ def _build(cls, section, where: Where, base):
         if key not in fields:
             known = ", ".join(k for k, f in fields.items() if not f.metadata.get("fixed"))
             raise where.error(f".{key} is not a known parameter (known: {known})")
-        if fields[key].metadata.get("fixed"):
+        if strict and fields[key].metadata.get("fixed"):
             raise where.error(f".{key} is fixed in {_source(cls)}, not a parameter (docs/experiments.md has "
                               "what it measured)")
     hints = typing.get_type_hints(cls)
@@ -109,7 +110,7 @@ def _build(cls, section, where: Where, base):
             continue
         kind = hints[key]
         if dataclasses.is_dataclass(kind) and isinstance(kind, type):
-            values[key] = _build(kind, section[key], where.key(key), default)
+            values[key] = _build(kind, section[key], where.key(key), default, strict)
         else:
             values[key] = _check(section[key], kind, f.metadata, where.key(key))
     cfg = cls(**values)

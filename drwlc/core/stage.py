@@ -50,4 +50,4 @@ def stage_arguments(doc: str, *paths: str, argv: Sequence[str] | None = None) ->
 
 def load_config(params_path: str, name: str, cls):
     """The `name` section of the parameters file as a checked `cls` (`drwlc.core.config.from_params`)."""
-    return from_params(cls, load_params(params_path).get(name), name, file=str(params_path))
+    return from_params(cls, load_params(params_path).get(name), name, file=str(params_path), strict=True)

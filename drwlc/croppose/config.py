@@ -13,7 +13,6 @@ class CropPoseConfig:
     dense object coordinates, trained on NerfTree renders; PnP-RANSAC on its output gives R, t with roll."""
 
     seed: int = knob(0, 0, None, help="seed of the training crops, their composites and the initialisation")
-    threads: int = knob(1, 1, 64, help="torch threads while training (one: it runs beside check under `drwlc repro`)")
     size: int = knob(64, 16, 256, help="the crop's side, px (the output grid is half); a multiple of 2^len(channels)")
     margin: float = knob(0.15, 0.0, 1.0, help="the crop: the box's larger side grown by this share on each side")
     channels: list = knob([16, 32, 64, 128], items=(4, 512), help="CoordNet's widths, a resolution halving each")

@@ -15,6 +15,7 @@ import torch
 
 from drwlc.composite.backgrounds import load_backgrounds
 from drwlc.core.io import list_images, write_json
+from drwlc.core.machine import STAGE_THREADS
 from drwlc.core.seeds import rng_for
 from drwlc.croppose.augment import composite
 from drwlc.croppose.config import CropPoseConfig
@@ -24,7 +25,7 @@ from drwlc.croppose.pnp import CropPoseEstimator, save_model, solve_pnp
 from drwlc.croppose.views import CropWindow, PoseDistribution, render_crops
 from drwlc.geometry.symmetry import CONTINUOUS, symmetric_rotation_error_deg
 from drwlc.training import trainer
-from drwlc.training.dist import Context, Machine
+from drwlc.training.dist import Context, Execution
 from drwlc.training.log import Curve
 from drwlc.training.schedule import Schedule
 
@@ -103,7 +104,7 @@ def train(model: CoordNet, crops: dict, points: np.ndarray, photos, turns, cfg: 
     """AdamW on fresh composites of the rendered crops each step; the loss curve (window means)."""
     task = CropTask(model, crops, points, photos, turns, cfg)
     curve = Curve(KEYS, cfg.steps, cfg.log_every, progress, "crop_pose")
-    with Context(Machine.of(cfg), "crop_pose") as ctx:
+    with Context(Execution.of(cfg), "crop_pose") as ctx:
         trainer.fit(task, trainer.Loop("crop_pose", Schedule(cfg.steps, cfg.warmup_steps, cfg.lr_min_ratio),
                                        (cfg.lr,), cfg.steps), ctx, 0, curve)
     return curve.rows
@@ -147,7 +148,7 @@ def run_crop_pose(cfg: CropPoseConfig, nerf, watch, backgrounds, out, reports, s
     from drwlc.watch.folder import read_watch_meta
 
     trainer.seed_all(cfg.seed)
-    torch.set_num_threads(Machine.of(cfg).threads)
+    torch.set_num_threads(STAGE_THREADS)
     meta = read_watch_meta(watch, require=("gamma",), stage="crop_pose")
     renderer = load_renderer(nerf)
     photos = load_backgrounds(list_images(backgrounds, "backgrounds folder"), cfg.size)

@@ -5,8 +5,7 @@ CPU (DESIGN.md): a 64 px input (the 128 px renders are resampled once, with the
 augmentation) to an 8 x 8 feature map (3 stages, stride 8), no dropout, a camera's look
 (`drwlc.sim.effects`) on the clean renders, 4 queries (one object an image: fewer queries,
 fewer duplicates), pose weighted 5 so the shared features learn the viewpoint alongside the
-box instead of after it, and one thread: on a shared 2-core machine two threads a process
-oversubscribe the cores and run several times slower.
+box instead of after it.
 """
 
 from __future__ import annotations
@@ -113,7 +112,6 @@ class LearnConfig:
     seed: int = knob(0, 0, 2**31 - 1, help="seed of the initialisation, batches and augmentation")
     device: str = knob("auto", choices=DEVICES, help="auto | cpu | cuda")
     nproc: int = knob(2, 1, 256, help="processes (torchrun): both cores, 1.27x a step (docs/experiments.md)")
-    threads: int = knob(1, 0, 1024, help="torch threads a process")
     model: ModelConfig = knob(ModelConfig(), help="DETR-DR's architecture")
     steps: int = knob(1500, 1, None, help="optimizer steps, when epochs is null")
     # Passes over the training images instead: steps = ceil(epochs x images / batch_size), so runs
@@ -133,15 +131,10 @@ class LearnConfig:
     checkpoint_every: int = knob(250, 1, None,
                                  help="steps between resumable checkpoints (.cache/learn, removed on success)")
     log_every: int = knob(10, 1, None, help="steps between curve points")
-    num_workers: int = knob(0, 0, 64)
-    prefetch: bool = knob(False,
-                          help=("the next batch drawn on a second thread (the same batches); off: nproc 2 holds  "
-                                "both cores"))
 
     # What changes how a run executes, not what it computes (`drwlc.training.checkpoint`).
     # Not `steps` or `epochs`: the schedule follows them, so a run of other steps is another run.
-    EXECUTION: ClassVar[tuple] = ("device", "nproc", "threads", "num_workers", "prefetch", "checkpoint_every",
-                                  "log_every")
+    EXECUTION: ClassVar[tuple] = ("device", "nproc", "checkpoint_every", "log_every")
 
     def steps_for(self, n_images: int) -> int:
         """The run's optimizer steps on `n_images` training images: `steps`, or with `epochs`

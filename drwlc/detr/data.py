@@ -26,7 +26,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
-from torch.utils.data import DataLoader, Dataset, DistributedSampler
+from torch.utils.data import Dataset, DistributedSampler
 
 from drwlc.core.config import from_params
 from drwlc.core.errors import InputError
@@ -213,11 +213,11 @@ class ImageDataset(_CocoImages):
 class Batches:
     """Batches of (index, epoch) keys for each step, from a DistributedSampler per epoch."""
 
-    def __init__(self, dataset: RenderDataset, batch_size: int, ctx, seed: int, num_workers: int):
+    def __init__(self, dataset: RenderDataset, batch_size: int, ctx, seed: int):
         if batch_size % ctx.world:
             raise InputError(f"params.yaml: learn.batch_size={batch_size} is not divisible by the "
                              f"{ctx.world} processes")
-        self.dataset, self.per_rank, self.num_workers = dataset, batch_size // ctx.world, num_workers
+        self.dataset, self.per_rank = dataset, batch_size // ctx.world
         self.sampler = DistributedSampler(dataset, num_replicas=ctx.world, rank=ctx.rank, shuffle=True,
                                           seed=seed, drop_last=True)
         self.steps_per_epoch = len(self.sampler) // self.per_rank
@@ -233,12 +233,8 @@ class Batches:
             idx = list(self.sampler)
             keys = [[(i, epoch) for i in idx[b * self.per_rank:(b + 1) * self.per_rank]]
                     for b in range(offset, self.steps_per_epoch)]
-            if self.num_workers:
-                yield from DataLoader(self.dataset, batch_sampler=keys, collate_fn=collate,
-                                      num_workers=self.num_workers)
-            else:
-                for batch in keys:
-                    yield collate([self.dataset[k] for k in batch])
+            for batch in keys:
+                yield collate([self.dataset[k] for k in batch])
             epoch, offset = epoch + 1, 0
 
     def epoch_end(self, step: int) -> int | None:

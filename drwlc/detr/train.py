@@ -54,7 +54,7 @@ from drwlc.detr.model import DETRDR
 from drwlc.formats.coco import read_labels
 from drwlc.training import trainer
 from drwlc.training.checkpoint import clear_resume, discard_finished, json_fingerprint, weights_fingerprint
-from drwlc.training.dist import Context, Machine, to_device
+from drwlc.training.dist import Context, Execution, to_device
 from drwlc.training.log import Logger
 from drwlc.training.schedule import Schedule, ramp_to_one, released_ramp
 from drwlc.training.trainer import seed_all
@@ -138,7 +138,7 @@ def train(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir=
     cfg = learn_config(config)
     checkpoint = Path(checkpoint)
     started = time.time()
-    with Context(Machine.of(cfg), "learn.device") as ctx:
+    with Context(Execution.of(cfg), "learn.device") as ctx:
         dataset = RenderDataset(labels, root, cfg.model.input_size, cfg.augment, seed=cfg.seed)
         cfg = cfg.for_images(len(dataset))  # learn.epochs -> steps for this many images
         cfg = with_gamma_ref(cfg, dataset.labels)
@@ -171,7 +171,7 @@ def train(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir=
             return {**summary, "weights_sha256": weights_fingerprint(model), "seconds": time.time() - started}
         net = ctx.parallel(model, find_unused=not all(cfg.loss.weights().values()))
         criterion = build_criterion(cfg, num_classes).to(ctx.device)
-        batches = Batches(dataset, cfg.batch_size, ctx, cfg.seed, ctx.machine.num_workers)
+        batches = Batches(dataset, cfg.batch_size, ctx, cfg.seed)
         facts = {"categories": dataset.labels["categories"], "category_ids": dataset.category_ids,
                  "fingerprint": fingerprint, "meta": meta}
         logger = Logger(LOG_KEYS, live_dir, start=step, total=stop, progress=progress, desc="learn",
@@ -193,7 +193,7 @@ def launch(config: LearnConfig | dict | None, labels, root, checkpoint, live_dir
     """`train` in this process when ``nproc`` is 1, else under torchrun with nproc processes
     (the first process's summary comes back through a file)."""
     cfg = learn_config(config)
-    nproc = Machine.of(cfg).nproc
+    nproc = Execution.of(cfg).nproc
     if nproc == 1 or int(os.environ.get("WORLD_SIZE", "1")) > 1:
         return train(cfg, labels, root, checkpoint, live_dir, resume=resume, progress=progress, meta=meta)
     with tempfile.TemporaryDirectory(prefix="drwlc-learn-") as tmp:

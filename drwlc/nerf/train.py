@@ -34,7 +34,7 @@ from drwlc.nerf.render import Renderer, SamplingConfig
 from drwlc.nerf.sampling import packed_weights, ray_bounds, valid_samples
 from drwlc.nerf.tree import NerfTree
 from drwlc.training import trainer
-from drwlc.training.dist import Context, Machine
+from drwlc.training.dist import Context, Execution
 from drwlc.training.schedule import Schedule
 from drwlc.training.trainer import seed_all
 
@@ -198,7 +198,7 @@ def fit(capture: Capture, cfg: NerfFitConfig, resume_dir: Path | None = None, pr
     of it); `drwlc.training.log.write_curve` logs it with dvclive afterwards. dvclive is not used during the fit
     because importing it (it imports dvc) slowed the training loop several-fold on 2 cores.
     """
-    with Context(Machine.of(cfg), "nerf_fit.device") as ctx:
+    with Context(Execution.of(cfg), "nerf_fit.device") as ctx:
         seed_all(cfg.seed)
         gen = torch.Generator().manual_seed(cfg.seed)
         need_masks = cfg.hull or cfg.aabb == "auto"

@@ -5,5 +5,5 @@ the loggers and the batch prefetch; and the convolution blocks DETR-DR's backbon
 are built of (`blocks`).
 
 Nothing here parses params.yaml: a stage builds its task from its config; the trainer reads
-only the machine settings (`dist.Machine.of`) and the resume policy's fields of it.
+only how a run executes (`dist.Execution.of`) and the resume policy's fields of it.
 """

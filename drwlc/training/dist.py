@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 from torch import distributed as dist
 
 from drwlc.core.errors import InputError
+from drwlc.core.machine import STAGE_THREADS, machine
 
 DEVICES = ("auto", "cpu", "cuda")
 
@@ -24,47 +25,45 @@ def resolve_device(pref: str, local_rank: int = 0, where: str = "device") -> tor
 
 
 @dataclass(frozen=True)
-class Machine:
-    """How a run executes on this machine, not what it learns: `Machine.of` is the one place a
-    trainer reads these settings (today from its stage's config)."""
+class Execution:
+    """How a run executes, not what it learns: `Execution.of` is the one place a trainer reads it.
+
+    device and nproc are the stage's params (another process count is another float order);
+    one torch thread a process and the prefetch are the machine's (`drwlc.core.machine`)."""
 
     device: str = "cpu"
-    threads: int = 0         # torch CPU threads a process (0: see `Context`)
-    prefetch: bool = False   # the next step's batch drawn on a second thread (`drwlc.training.prefetch`)
     nproc: int = 1           # processes under torchrun
-    num_workers: int = 0     # data-loading processes
+    threads: int = STAGE_THREADS  # torch CPU threads a process
+    prefetch: bool = False   # the next step's batch drawn on a second thread (`drwlc.training.prefetch`)
 
     @classmethod
-    def of(cls, cfg) -> "Machine":
-        """The settings a stage config has (the others at their defaults)."""
-        return cls(**{f.name: getattr(cfg, f.name) for f in fields(cls) if hasattr(cfg, f.name)})
+    def of(cls, cfg) -> "Execution":
+        """A stage config's device and processes, with this machine's prefetch for them."""
+        nproc = getattr(cfg, "nproc", 1)
+        return cls(device=getattr(cfg, "device", "cpu"), nproc=nproc, prefetch=machine().prefetch_for(nproc))
 
 
 class Context:
-    """This process under torchrun (or alone) on `machine`: use as a context manager around training.
+    """This process under torchrun (or alone), run as `execution` says: use as a context manager
+    around training.
 
-    Entering sets torch's CPU threads (``machine.threads``; 0 means cores / local processes
-    under torchrun, torch's default alone) and joins the process group (gloo on CPU, nccl on
-    GPU); leaving restores the threads and leaves the group. `where` names the device knob in
-    an error.
+    Entering sets torch's CPU threads (``execution.threads``) and joins the process group (gloo
+    on CPU, nccl on GPU); leaving restores the threads and leaves the group. `where` names the
+    device knob in an error.
     """
 
-    def __init__(self, machine: Machine, where: str = "device"):
-        self.machine = machine
-        self.threads = machine.threads
+    def __init__(self, execution: Execution, where: str = "device"):
+        self.execution = execution
+        self.threads = execution.threads
         self.world = int(os.environ.get("WORLD_SIZE", "1"))
         self.rank = int(os.environ.get("RANK", "0"))
         self.local_rank = int(os.environ.get("LOCAL_RANK", "0"))
-        self.device = resolve_device(machine.device, self.local_rank, where)
+        self.device = resolve_device(execution.device, self.local_rank, where)
         self.distributed = self.world > 1
 
     def __enter__(self) -> "Context":
         self._threads_before = torch.get_num_threads()
-        if self.threads:
-            torch.set_num_threads(self.threads)
-        elif self.distributed and self.device.type == "cpu":
-            local_world = int(os.environ.get("LOCAL_WORLD_SIZE", str(self.world)))
-            torch.set_num_threads(max(1, (os.cpu_count() or 1) // local_world))
+        torch.set_num_threads(self.threads)
         if self.distributed and not dist.is_initialized():
             if self.device.type == "cuda":
                 torch.cuda.set_device(self.device)

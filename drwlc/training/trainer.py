@@ -6,7 +6,7 @@ of `drwlc.training.checkpoint`) and `fit` runs the steps. Each step seeds torch 
 (seed, step, rank) when the loop has a seed (dropout), sets the scheduled rates, asks the task
 for the step's loss terms, takes a guarded optimiser step (`drwlc.training.step`), logs the
 process means of the terms and, when one is due, writes the task's checkpoint (main process).
-The machine settings (device, threads, prefetch) come from `Context.machine` alone.
+How it executes (device, threads, prefetch) comes from `Context.execution` alone.
 """
 
 from __future__ import annotations
@@ -95,7 +95,7 @@ def fit(task: Task, loop: Loop, ctx: Context, start: int, logger) -> int:
         return step
     zero = torch.zeros((), device=ctx.device)
     task.model.train()
-    batches = prefetch(task.batches(start), start, ahead=loop.ahead, enabled=ctx.machine.prefetch)
+    batches = prefetch(task.batches(start), start, ahead=loop.ahead, enabled=ctx.execution.prefetch)
     try:
         for batch in batches:
             if loop.seed is not None:
