@@ -732,14 +732,184 @@ stages:
         cache: false
         x: step
 
-  evaluate:
+  paper_set:
     cmd: >-
-      python stages/evaluate.py --models learn=data/learn/model.pt,check=data/check/model.pt --nerf data/nerf --watch data/watch --test data/test --extra data/extra_sets --reports reports --crop-pose data/crop_pose/model.pt
+      python stages/paper_set.py --nerf data/nerf --watch data/watch --out data/paper_set
     deps:
-      - stages/evaluate.py
+      - stages/paper_set.py
       - drwlc/__init__.py
-      - drwlc/capture/__init__.py
-      - drwlc/capture/config.py
+      - drwlc/core/__init__.py
+      - drwlc/core/config.py
+      - drwlc/core/errors.py
+      - drwlc/core/forked.py
+      - drwlc/core/io.py
+      - drwlc/core/stage.py
+      - drwlc/detr/__init__.py
+      - drwlc/detr/augment.py
+      - drwlc/detr/backbone.py
+      - drwlc/detr/box_ops.py
+      - drwlc/detr/checkpoint.py
+      - drwlc/detr/config.py
+      - drwlc/detr/criterion.py
+      - drwlc/detr/data.py
+      - drwlc/detr/inference.py
+      - drwlc/detr/matcher.py
+      - drwlc/detr/model.py
+      - drwlc/detr/multiscale.py
+      - drwlc/detr/pose.py
+      - drwlc/detr/pose_bins.py
+      - drwlc/detr/position_encoding.py
+      - drwlc/detr/transformer.py
+      - drwlc/evaluation/__init__.py
+      - drwlc/evaluation/config.py
+      - drwlc/evaluation/machine.py
+      - drwlc/evaluation/paper_stage.py
+      - drwlc/formats/__init__.py
+      - drwlc/formats/coco.py
+      - drwlc/geometry/__init__.py
+      - drwlc/geometry/boxes.py
+      - drwlc/geometry/intrinsics.py
+      - drwlc/geometry/viewpoint.py
+      - drwlc/labels/__init__.py
+      - drwlc/labels/config.py
+      - drwlc/labels/label_set.py
+      - drwlc/labels/morphology.py
+      - drwlc/nerf/__init__.py
+      - drwlc/nerf/_march_kernels.py
+      - drwlc/nerf/artifact.py
+      - drwlc/nerf/field.py
+      - drwlc/nerf/march.py
+      - drwlc/nerf/numba_cache.py
+      - drwlc/nerf/occupancy.py
+      - drwlc/nerf/rays.py
+      - drwlc/nerf/render.py
+      - drwlc/nerf/sampling.py
+      - drwlc/nerf/sh.py
+      - drwlc/nerf/tree.py
+      - drwlc/sim/__init__.py
+      - drwlc/sim/effects.py
+      - drwlc/training/__init__.py
+      - drwlc/training/checkpoint.py
+      - drwlc/training/dist.py
+      - drwlc/training/schedule.py
+      - drwlc/watch/__init__.py
+      - drwlc/watch/config.py
+      - drwlc/watch/folder.py
+      - drwlc/watch/render.py
+      - drwlc/watch/strategies.py
+      - data/nerf
+      - data/watch/watch.json
+    params:
+      - evaluate.paper_count
+      - evaluate.paper_seed
+      - evaluate.sets
+      - evaluate.threads
+      - label_boxes.T_occ
+      - label_boxes.T_occ_mode
+      - label_boxes.T_single
+      - label_boxes.T_single_mode
+      - label_boxes.T_rect
+      - label_boxes.blur_kernel
+      - label_boxes.blur_sigma
+      - label_boxes.close_kernel
+      - label_boxes.close_kernel_step
+      - label_boxes.close_kernel_max
+      - label_boxes.close_kernel_shape
+    outs:
+    - data/paper_set
+
+  detect:
+    cmd: >-
+      python stages/detect.py --models learn=data/learn/model.pt,check=data/check/model.pt --test data/test --paper data/paper_set --extra data/extra_sets --out data/detections
+    deps:
+      - stages/detect.py
+      - drwlc/__init__.py
+      - drwlc/core/__init__.py
+      - drwlc/core/config.py
+      - drwlc/core/errors.py
+      - drwlc/core/forked.py
+      - drwlc/core/io.py
+      - drwlc/core/stage.py
+      - drwlc/detr/__init__.py
+      - drwlc/detr/augment.py
+      - drwlc/detr/backbone.py
+      - drwlc/detr/box_ops.py
+      - drwlc/detr/checkpoint.py
+      - drwlc/detr/config.py
+      - drwlc/detr/criterion.py
+      - drwlc/detr/data.py
+      - drwlc/detr/inference.py
+      - drwlc/detr/matcher.py
+      - drwlc/detr/model.py
+      - drwlc/detr/multiscale.py
+      - drwlc/detr/pose.py
+      - drwlc/detr/pose_bins.py
+      - drwlc/detr/position_encoding.py
+      - drwlc/detr/transformer.py
+      - drwlc/evaluation/__init__.py
+      - drwlc/evaluation/config.py
+      - drwlc/evaluation/detect.py
+      - drwlc/evaluation/detect_stage.py
+      - drwlc/evaluation/detections.py
+      - drwlc/evaluation/machine.py
+      - drwlc/evaluation/models.py
+      - drwlc/evaluation/sets.py
+      - drwlc/formats/__init__.py
+      - drwlc/formats/bop.py
+      - drwlc/formats/coco.py
+      - drwlc/formats/ply.py
+      - drwlc/formats/user_sets.py
+      - drwlc/geometry/__init__.py
+      - drwlc/geometry/boxes.py
+      - drwlc/geometry/detection_pose.py
+      - drwlc/geometry/intrinsics.py
+      - drwlc/geometry/pose6d.py
+      - drwlc/geometry/viewpoint.py
+      - drwlc/sim/__init__.py
+      - drwlc/sim/effects.py
+      - drwlc/testsets/__init__.py
+      - drwlc/testsets/rolled.py
+      - drwlc/training/__init__.py
+      - drwlc/training/checkpoint.py
+      - drwlc/training/dist.py
+      - drwlc/training/schedule.py
+      - drwlc/watch/__init__.py
+      - drwlc/watch/folder.py
+      - data/learn
+      - data/check
+      - data/paper_set
+      - data/test
+      - data/extra_sets
+    params:
+      - evaluate.sets
+      - evaluate.paper_seed
+      - evaluate.roll_deg
+      - evaluate.extra_sets
+      - evaluate.score_threshold
+      - evaluate.top_k
+      - evaluate.threads
+      - evaluate.workers
+      - evaluate.detection.tiles
+      - evaluate.detection.min_object_px
+      - evaluate.detection.input_object_px
+      - evaluate.detection.overlap
+      - evaluate.detection.max_tiles
+      - evaluate.detection.edge_px
+      - evaluate.detection.nms_iou
+      - evaluate.detection.redetect
+      - evaluate.detection.redetect_fill
+      - evaluate.detection.redetect_iou
+      - evaluate.detection.redetect_zoom
+      - evaluate.detection.batch_size
+    outs:
+    - data/detections
+
+  refine:
+    cmd: >-
+      python stages/refine.py --detections data/detections --nerf data/nerf --watch data/watch --test data/test --paper data/paper_set --extra data/extra_sets --crop-pose data/crop_pose/model.pt --out data/refined
+    deps:
+      - stages/refine.py
+      - drwlc/__init__.py
       - drwlc/core/__init__.py
       - drwlc/core/config.py
       - drwlc/core/errors.py
@@ -768,27 +938,24 @@ stages:
       - drwlc/detr/position_encoding.py
       - drwlc/detr/transformer.py
       - drwlc/evaluation/__init__.py
-      - drwlc/evaluation/bootstrap.py
       - drwlc/evaluation/config.py
-      - drwlc/evaluation/figures.py
-      - drwlc/evaluation/metrics.py
-      - drwlc/evaluation/overlay.py
-      - drwlc/evaluation/paper.py
-      - drwlc/evaluation/parallel.py
-      - drwlc/evaluation/scoring.py
+      - drwlc/evaluation/detections.py
+      - drwlc/evaluation/machine.py
+      - drwlc/evaluation/refine_sets.py
+      - drwlc/evaluation/refine_stage.py
+      - drwlc/evaluation/refined.py
       - drwlc/evaluation/sets.py
-      - drwlc/evaluation/stage.py
-      - drwlc/evaluation/tables.py
       - drwlc/formats/__init__.py
       - drwlc/formats/bop.py
       - drwlc/formats/coco.py
       - drwlc/formats/ply.py
       - drwlc/formats/user_sets.py
-      - drwlc/geometry
-      - drwlc/labels/__init__.py
-      - drwlc/labels/config.py
-      - drwlc/labels/label_set.py
-      - drwlc/labels/morphology.py
+      - drwlc/geometry/__init__.py
+      - drwlc/geometry/boxes.py
+      - drwlc/geometry/detection_pose.py
+      - drwlc/geometry/intrinsics.py
+      - drwlc/geometry/pose6d.py
+      - drwlc/geometry/viewpoint.py
       - drwlc/nerf/__init__.py
       - drwlc/nerf/_march_kernels.py
       - drwlc/nerf/artifact.py
@@ -804,7 +971,6 @@ stages:
       - drwlc/refine
       - drwlc/sim/__init__.py
       - drwlc/sim/effects.py
-      - drwlc/sim/simulator.py
       - drwlc/testsets/__init__.py
       - drwlc/testsets/rolled.py
       - drwlc/training/__init__.py
@@ -812,42 +978,21 @@ stages:
       - drwlc/training/dist.py
       - drwlc/training/schedule.py
       - drwlc/watch/__init__.py
-      - drwlc/watch/config.py
       - drwlc/watch/folder.py
-      - drwlc/watch/render.py
-      - drwlc/watch/strategies.py
-      - data/learn
-      - data/check
+      - data/detections
       - data/nerf
       - data/watch/watch.json
+      - data/paper_set
       - data/test
       - data/extra_sets
       - data/crop_pose
     params:
-      - evaluate.paper_count
-      - evaluate.paper_seed
       - evaluate.sets
+      - evaluate.paper_seed
       - evaluate.roll_deg
       - evaluate.extra_sets
-      - evaluate.score_threshold
-      - evaluate.top_k
-      - evaluate.figure_count
-      - evaluate.bootstrap
-      - evaluate.threads
-      - evaluate.workers
       - evaluate.refine_model
-      - evaluate.detection.tiles
-      - evaluate.detection.min_object_px
-      - evaluate.detection.input_object_px
-      - evaluate.detection.overlap
-      - evaluate.detection.max_tiles
-      - evaluate.detection.edge_px
-      - evaluate.detection.nms_iou
-      - evaluate.detection.redetect
-      - evaluate.detection.redetect_fill
-      - evaluate.detection.redetect_iou
-      - evaluate.detection.redetect_zoom
-      - evaluate.detection.batch_size
+      - evaluate.threads
       - refine.rays
       - refine.blur
       - refine.iterations
@@ -858,9 +1003,7 @@ stages:
       - refine.margin
       - refine.damping
       - refine.align_box
-      - refine.flip_start
       - refine.pole_start_above
-      - refine.query_starts
       - refine.hypothesis_starts
       - refine.template_starts
       - refine.template_step
@@ -873,7 +1016,6 @@ stages:
       - refine.w_colour
       - refine.w_gradient
       - refine.roll_prior
-      - refine.roll_prior_with_crop
       - refine.roll_prior_last_power
       - refine.huber
       - refine.score
@@ -882,18 +1024,111 @@ stages:
       - refine.refit_box
       - refine.subset
       - refine.workers
+    outs:
+    - data/refined
+
+  evaluate:
+    cmd: >-
+      python stages/evaluate.py --models learn=data/learn/model.pt,check=data/check/model.pt --detections data/detections --refined data/refined --nerf data/nerf --watch data/watch --test data/test --paper data/paper_set --extra data/extra_sets --reports reports
+    deps:
+      - stages/evaluate.py
+      - drwlc/__init__.py
+      - drwlc/capture/__init__.py
+      - drwlc/capture/config.py
+      - drwlc/core/__init__.py
+      - drwlc/core/config.py
+      - drwlc/core/errors.py
+      - drwlc/core/forked.py
+      - drwlc/core/io.py
+      - drwlc/core/stage.py
+      - drwlc/detr/__init__.py
+      - drwlc/detr/augment.py
+      - drwlc/detr/backbone.py
+      - drwlc/detr/box_ops.py
+      - drwlc/detr/checkpoint.py
+      - drwlc/detr/config.py
+      - drwlc/detr/criterion.py
+      - drwlc/detr/data.py
+      - drwlc/detr/inference.py
+      - drwlc/detr/matcher.py
+      - drwlc/detr/model.py
+      - drwlc/detr/multiscale.py
+      - drwlc/detr/pose.py
+      - drwlc/detr/pose_bins.py
+      - drwlc/detr/position_encoding.py
+      - drwlc/detr/transformer.py
+      - drwlc/evaluation/__init__.py
+      - drwlc/evaluation/bootstrap.py
+      - drwlc/evaluation/config.py
+      - drwlc/evaluation/detect.py
+      - drwlc/evaluation/detections.py
+      - drwlc/evaluation/figures.py
+      - drwlc/evaluation/machine.py
+      - drwlc/evaluation/metrics.py
+      - drwlc/evaluation/models.py
+      - drwlc/evaluation/overlay.py
+      - drwlc/evaluation/paper.py
+      - drwlc/evaluation/refined.py
+      - drwlc/evaluation/scoring.py
+      - drwlc/evaluation/sets.py
+      - drwlc/evaluation/stage.py
+      - drwlc/evaluation/tables.py
+      - drwlc/formats/__init__.py
+      - drwlc/formats/bop.py
+      - drwlc/formats/coco.py
+      - drwlc/formats/ply.py
+      - drwlc/formats/user_sets.py
+      - drwlc/geometry
+      - drwlc/nerf/__init__.py
+      - drwlc/nerf/_march_kernels.py
+      - drwlc/nerf/artifact.py
+      - drwlc/nerf/field.py
+      - drwlc/nerf/march.py
+      - drwlc/nerf/numba_cache.py
+      - drwlc/nerf/occupancy.py
+      - drwlc/nerf/rays.py
+      - drwlc/nerf/render.py
+      - drwlc/nerf/sampling.py
+      - drwlc/nerf/sh.py
+      - drwlc/nerf/tree.py
+      - drwlc/refine/__init__.py
+      - drwlc/refine/config.py
+      - drwlc/refine/crop.py
+      - drwlc/refine/loss.py
+      - drwlc/refine/refiner.py
+      - drwlc/refine/render.py
+      - drwlc/refine/robust.py
+      - drwlc/refine/templates.py
+      - drwlc/sim/__init__.py
+      - drwlc/sim/effects.py
+      - drwlc/sim/simulator.py
+      - drwlc/testsets/__init__.py
+      - drwlc/testsets/rolled.py
+      - drwlc/training/__init__.py
+      - drwlc/training/checkpoint.py
+      - drwlc/training/dist.py
+      - drwlc/training/schedule.py
+      - drwlc/watch/__init__.py
+      - drwlc/watch/folder.py
+      - data/learn
+      - data/check
+      - data/detections
+      - data/refined
+      - data/nerf
+      - data/watch/watch.json
+      - data/paper_set
+      - data/test
+      - data/extra_sets
+    params:
+      - evaluate.sets
+      - evaluate.paper_seed
+      - evaluate.roll_deg
+      - evaluate.extra_sets
+      - evaluate.bootstrap
+      - evaluate.figure_count
+      - evaluate.threads
+      - evaluate.workers
       - capture.symmetry
-      - label_boxes.T_occ
-      - label_boxes.T_occ_mode
-      - label_boxes.T_single
-      - label_boxes.T_single_mode
-      - label_boxes.T_rect
-      - label_boxes.blur_kernel
-      - label_boxes.blur_sigma
-      - label_boxes.close_kernel
-      - label_boxes.close_kernel_step
-      - label_boxes.close_kernel_max
-      - label_boxes.close_kernel_shape
     outs:
     - reports/tables.md:
         cache: false

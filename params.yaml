@@ -357,9 +357,7 @@ refine:
   margin: 0.25               # the crop: the box grown by this share of its size a side [0, 2]
   damping: 0.01              # Levenberg-Marquardt's initial damping
   align_box: true            # each start first moved and scaled so its silhouette fills the box
-  flip_start: false          # also start from theta + 180 (front / back look-alikes)
   pole_start_above: 60.0     # also start from the top view when phi is above this, degrees
-  query_starts: 0            # the detector's next queries tried as starts [0, 8]
   hypothesis_starts: 2       # the detection's next top-K hypotheses (bins head) tried as starts [0, 99]
   template_starts: 3         # viewpoints of the template match (the crop against NerfTree renders) tried [0, 32]
   template_step: [10.0, 10.0]  # the template grid's theta and phi steps, degrees
@@ -372,7 +370,6 @@ refine:
   w_colour: 1.0              # weight of the colour term (per-channel gain and offset fitted each step)
   w_gradient: 1.0            # weight of the image-gradient term (edges, texture)
   roll_prior: 0.1            # weight of the prior that the view is not rolled, per rad^2
-  roll_prior_with_crop: 0.0  # ... when a crop pose (PnP measured the roll) is a start
   roll_prior_last_power: 8.0 # last level: the prior x (sin^2 phi) to this power, held near the top view (0: off)
   huber: 1.0                 # Huber scale: residuals beyond this count linearly [1e-6, 10]
   score: robust              # the score that picks starts and keeps a refinement: robust or ncc (raw colour)

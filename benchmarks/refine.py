@@ -11,7 +11,7 @@ For each set, the first `--count` images: DETR-DR's prediction alone (batch 1, t
 case), then refinement of its best detection with params.yaml's `refine` section (the
 NerfTree's compiled Jacobians; the first call compiles and is left out of the times, not of
 the errors). Each `-S refine.KEY=VALUE` (repeatable; VALUE read as YAML, as `dvc exp run -S`
-reads it: ``-S refine.iterations=[6,5,3] -S refine.flip_start=true``) overrides one key of that
+reads it: ``-S refine.iterations=[6,5,3] -S refine.huber=0.5``) overrides one key of that
 section for this run; a key the section does not have, or a value out of its range, is refused
 in one line. `--crop-pose` gives the refiner the crop pose model's PnP start (`refine.crop_start`).
 
@@ -206,7 +206,7 @@ def main(argv=None) -> int:
         infer, refine, unrefined, refined = [], [], [], []
         for k, (image, im, intr) in enumerate(zip(images, labels["images"], cams)):
             start = time.perf_counter()
-            dets = predict(model, [image], top_k=1 + cfg.query_starts, image_ids=[int(im["id"])])
+            dets = predict(model, [image], top_k=1, image_ids=[int(im["id"])])
             infer.append(time.perf_counter() - start)
             if not dets:
                 continue

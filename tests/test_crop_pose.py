@@ -169,7 +169,7 @@ def white_renderer():
 def test_refinement_starts_from_the_crop_pose_when_the_detection_is_far_off(white_renderer):
     image, box = picture(white_renderer)
     det = detection(box, dtheta=110.0, dphi=15.0)  # a regression no start of its own brings back
-    cfg = config(template_starts=0, hypothesis_starts=0, flip_start=False)
+    cfg = config(template_starts=0, hypothesis_starts=0)
     out = Refiner(white_renderer, cfg, TruePose()).refine(image / 255.0, det, REFINE_INTR)
     r, _ = truth_pose()
     assert out.refined and out.start == "crop" and rotation_error_deg(out.r, r) < 1.0

@@ -128,8 +128,8 @@ def test_no_stage_depends_on_code_it_never_imports():
 
 
 def test_the_closure_follows_imports_inside_functions(tmp_path):
-    # evaluate imports the NeRF package lazily, inside run_evaluate: it must still count.
-    closure = {str(f.relative_to(ROOT)) for f in import_closure(stage_script(STAGES["evaluate"]))}
+    # paper_set imports the NeRF and labels packages lazily, inside run_paper_set: they must still count.
+    closure = {str(f.relative_to(ROOT)) for f in import_closure(stage_script(STAGES["paper_set"]))}
     assert "drwlc/nerf/artifact.py" in closure and "drwlc/labels/morphology.py" in closure
     # ... and only what it imports: the label figure is label_boxes' alone.
     assert "drwlc/labels/figure.py" not in closure

@@ -31,14 +31,20 @@ def test_every_declared_param_exists_and_is_a_leaf():
             assert not isinstance(_lookup(entry), dict), f"{name}: {entry} is a section; list its leaves"
 
 
-# Sections that belong to no stage of their own, and the stage that reads them.
-READ_BY = {"refine": "evaluate"}
+# Sections whose knobs several stages share out, leaf by leaf: the stages that read them.
+READ_BY = {"evaluate": ("paper_set", "detect", "refine", "evaluate")}
 
 
 def test_every_param_of_a_stage_section_is_declared_by_that_stage():
     for section, values in PARAMS.items():
-        stage = READ_BY.get(section, section)
-        assert stage in STAGES, f"params.yaml section {section!r} has no stage"
-        declared = set(STAGES[stage].get("params", []))
+        stages = READ_BY.get(section, (section,))
+        assert all(s in STAGES for s in stages), f"params.yaml section {section!r} has no stage"
+        declared = {p for s in stages for p in STAGES[s].get("params", [])}
         missing = set(_leaves(values, section)) - declared
-        assert not missing, f"stage {section} does not declare {sorted(missing)}"
+        assert not missing, f"stages {', '.join(stages)} do not declare {sorted(missing)}"
+
+
+def test_a_refine_or_bootstrap_knob_reruns_no_detection():
+    # Detections are a cached output of their own: a refinement or scoring knob leaves them be.
+    assert not [p for p in STAGES["detect"]["params"] if p.startswith("refine.")]
+    assert "evaluate.bootstrap" not in STAGES["detect"]["params"] + STAGES["refine"]["params"]

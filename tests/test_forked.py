@@ -8,8 +8,9 @@ import numpy as np
 
 from drwlc.core.forked import forked_map
 from drwlc.evaluation.config import EvaluateConfig
-from drwlc.evaluation.parallel import detect_all
+from drwlc.evaluation.detect import detect_all
 from drwlc.evaluation.sets import EvalSet
+from drwlc.evaluation.stage import score_all
 from tests.detr_toys import write_learn_checkpoint
 from tests.test_evaluate import labels
 
@@ -42,15 +43,13 @@ def test_evaluate_detections_on_two_workers_are_one_workers(tmp_path):
     rng = np.random.default_rng(0)
     sets = [EvalSet(name, [rng.integers(0, 255, (100, 100, 3), dtype=np.uint8) for _ in range(4)], labels())
             for name in ("clean", "scenes")]
-    cfg = EvaluateConfig(bootstrap=20)
-    runs = [detect_all(models, sets, cfg, None, 40.0, None, "check", 2, 3, workers, progress=False)
-            for workers in (1, 2)]
-    (one, subsets, starts), (two, _, starts_two) = runs
-    assert set(one) == {(m, s) for m in models for s in ("clean", "scenes")}
+    cfg = EvaluateConfig()
+    runs = [detect_all(models, sets, cfg, workers, progress=False) for workers in (1, 2)]
+    assert set(runs[0]) == {(m, s) for m in models for s in ("clean", "scenes")}
+    assert all(runs[0][key][0] == runs[1][key][0] and runs[0][key][0] for key in runs[0])
+    scores = [score_all(models, sets, runs[0], None, 40.0, None, 20, workers, progress=False) for workers in (1, 2)]
     timing = {"images_per_s", "ms_per_image"}
-    for key in one:
-        assert {k: v for k, v in one[key][0].items() if k not in timing} == \
-            {k: v for k, v in two[key][0].items() if k not in timing}
-        assert one[key][1] == two[key][1] and one[key][1]
-    assert [len(subsets[s].images) for s in ("clean", "scenes")] == [2, 2]
-    assert starts == starts_two and {r["image_id"] for r in starts["clean"]} <= {1, 2}
+    for key in runs[0]:
+        assert {k: v for k, v in scores[0][key].items() if k not in timing} == \
+            {k: v for k, v in scores[1][key].items() if k not in timing}
+        assert "ap50_ci_low" in scores[0][key]  # the bootstrap ran in the workers

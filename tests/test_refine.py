@@ -195,13 +195,13 @@ def test_a_wrong_first_hypothesis_and_a_right_second_one_refine_to_the_truth(ren
     wrong = detection(box, dtheta=100.0, dphi=10.0)
     right = {"theta": TRUTH["theta"] + 6.0, "phi": TRUTH["phi"] - 4.0, "gamma": TRUTH["gamma"] * 1.02, "p": 0.3}
     det = {**wrong, "hypotheses": [{k: wrong[k] for k in ("theta", "phi", "gamma")} | {"p": 0.4}, right]}
-    cfg = config(flip_start=False, query_starts=0)
+    cfg = config()
     out = Refiner(renderer, cfg).refine(image / 255.0, det, INTR)
     rot, dth, dph = errors(out)
     assert out.refined and out.start == "hypothesis 2"
     assert rot < 0.5 and dth < 0.5 and dph < 0.5, (rot, dth, dph)
     # The second hypothesis is what rescued it: without it the detection's wrong pose is the only start.
-    names = lambda c: [name for name, *_ in starts(det, [], INTR, c)]  # noqa: E731
+    names = lambda c: [name for name, *_ in starts(det, INTR, c)]  # noqa: E731
     assert names(cfg) == ["detection", "hypothesis 2"]
     assert names(dataclasses.replace(cfg, hypothesis_starts=0)) == ["detection"]
 

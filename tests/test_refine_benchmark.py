@@ -20,7 +20,7 @@ from drwlc.nerf.occupancy import OccupancyGrid  # noqa: E402
 from drwlc.nerf.render import Renderer, SamplingConfig  # noqa: E402
 from drwlc.nerf.tree import NerfTree  # noqa: E402
 
-REFINE = {"rays": [300, 900], "blur": [1.5, 1.0], "iterations": [1, 1], "query_starts": 1}
+REFINE = {"rays": [300, 900], "blur": [1.5, 1.0], "iterations": [1, 1]}
 
 
 def write_params(path, refine=REFINE):
@@ -30,10 +30,10 @@ def write_params(path, refine=REFINE):
 
 def test_overrides_are_read_as_yaml_and_laid_over_params_yaml(tmp_path):
     params = write_params(tmp_path / "params.yaml")
-    over = bench.refine_overrides(["refine.iterations=[6,5]", "refine.huber=0.5", "refine.flip_start=false"])
-    assert over == {"iterations": [6, 5], "huber": 0.5, "flip_start": False}
+    over = bench.refine_overrides(["refine.iterations=[6,5]", "refine.huber=0.5", "refine.align_box=false"])
+    assert over == {"iterations": [6, 5], "huber": 0.5, "align_box": False}
     cfg = bench.refine_config(str(params), over)
-    assert cfg.iterations == [6, 5] and cfg.huber == 0.5 and not cfg.flip_start
+    assert cfg.iterations == [6, 5] and cfg.huber == 0.5 and not cfg.align_box
     assert cfg.rays == [300, 900] and cfg.blur == [1.5, 1.0]          # the rest from params.yaml
     assert bench.refine_config(str(params), {}).iterations == [1, 1]
 
@@ -113,7 +113,7 @@ def test_main_times_and_scores_two_images_before_and_after_refinement(tmp_path, 
     status = bench.main(["--params", str(write_params(tmp_path / "params.yaml")), "--model", "unused.pt",
                          "--nerf", str(tmp_path / "nerf"), "--test", str(tmp_path / "test"), "--sets", "clean",
                          "--count", "2", "--out", str(out), "-S", "refine.iterations=[8,8]"])
-    assert status == 0 and seen == [(1, 2, [7]), (1, 2, [8])]             # the labels' ids, top_k 1 + query_starts
+    assert status == 0 and seen == [(1, 1, [7]), (1, 1, [8])]             # the labels' ids, the best detection
     doc = json.loads(out.read_text())
     assert doc["overrides"] == {"iterations": [8, 8]} and doc["refine"]["iterations"] == [8, 8]
     assert doc["refine"]["rays"] == [300, 900]

@@ -59,37 +59,36 @@ def test_the_best_template_is_the_true_viewpoint(renderer, bank, background):  #
 def test_a_template_start_rescues_a_detection_far_off(renderer):  # noqa: F811
     image, box = picture(renderer)
     det = detection(box, dtheta=120.0, dphi=30.0)
-    cfg = config(flip_start=False, query_starts=0, template_starts=2, template_step=[20.0, 15.0], template_size=24)
+    cfg = config(template_starts=2, template_step=[20.0, 15.0], template_size=24)
     refiner = Refiner(renderer, cfg)
     out = refiner.refine(image / 255.0, det, INTR)
     rot, dth, dph = errors(out)
     assert out.refined and out.start.startswith("template"), out.start
     assert rot < 0.5 and dth < 0.5 and dph < 0.5, (rot, dth, dph)
     # Without the templates the detection's pose is the only start, and it stays far off.
-    alone = Refiner(renderer, config(flip_start=False, query_starts=0,
-                                     template_starts=0)).refine(image / 255.0, det, INTR)
+    alone = Refiner(renderer, config(template_starts=0)).refine(image / 255.0, det, INTR)
     assert errors(alone)[0] > 20.0
     matched = refiner.template_match(image / 255.0, det)
     assert len(matched) == 5 and out.as_result()["template_hypotheses"] == matched
-    listed = starts(det, [], INTR, cfg, template_starts(det, matched, cfg))
+    listed = starts(det, INTR, cfg, template_starts(det, matched, cfg))
     assert [n for n, *_ in listed] == ["detection", "template 1", "template 2"]
     # Each start is aligned to a box: the detection's, or with template_box_start the template's own.
     views = [{**v, "box": [v["box"][0] + 3.0, *v["box"][1:]]} for v in template_starts(det, matched, cfg)]
     fixed = dataclasses.replace(cfg, template_box_start=False)
-    assert all(b == det["bbox"] for *_, b in starts(det, [], INTR, fixed, views))
-    placed = starts(det, [], INTR, dataclasses.replace(cfg, template_box_start=True), views)
+    assert all(b == det["bbox"] for *_, b in starts(det, INTR, fixed, views))
+    placed = starts(det, INTR, dataclasses.replace(cfg, template_box_start=True), views)
     assert placed[0][3] == det["bbox"] and [b for *_, b in placed[1:]] == [v["box"] for v in views]
-    assert not np.allclose(placed[1][2], starts(det, [], INTR, fixed, views)[1][2])  # moved to the box's centre
+    assert not np.allclose(placed[1][2], starts(det, INTR, fixed, views)[1][2])  # moved to the box's centre
     # A match near the detection's own viewpoint, or near another start's, is no new start.
     near = template_starts({**det, "theta": matched[0]["theta"], "phi": matched[0]["phi"]}, matched, cfg)
     assert matched[0] not in near and len(near) == 2
     flipped = {**det, "theta": matched[0]["theta"] + 180.0, "phi": matched[0]["phi"]}
     assert matched[0] in template_starts(flipped, matched, cfg)
-    assert matched[0] not in template_starts(flipped, matched, dataclasses.replace(cfg, flip_start=True))
-    query = [{"theta": matched[0]["theta"], "phi": matched[0]["phi"]}]
-    assert matched[0] in template_starts({**det, "theta": 0.0, "phi": 0.0}, matched, cfg, query)
-    assert matched[0] not in template_starts({**det, "theta": 0.0, "phi": 0.0}, matched,
-                                             dataclasses.replace(cfg, query_starts=1), query)
+    # ... near the detection's next hypothesis too.
+    second = {"theta": matched[0]["theta"], "phi": matched[0]["phi"], "gamma": det["gamma"], "p": 0.3}
+    hypothesised = {**det, "theta": 0.0, "phi": 0.0, "hypotheses": [{"theta": 0.0, "phi": 0.0, "p": 0.7}, second]}
+    assert matched[0] not in template_starts(hypothesised, matched, cfg)
+    assert matched[0] in template_starts(hypothesised, matched, dataclasses.replace(cfg, hypothesis_starts=0))
 
 
 def test_jittered_boxes_scale_about_the_centre_and_shift_by_the_larger_side():

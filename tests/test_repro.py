@@ -14,7 +14,9 @@ from tests.tiny_pipeline import ROOT, dvc, run
 
 # Minutes each stage took in a make run (docs/experiments.md, "The 15-minute run").
 MINUTES = {"capture": 0.4, "backgrounds": 0.2, "testsets": 0.9, "nerf_fit": 7.8, "watch": 1.2, "label_boxes": 0.9,
-           "learn": 8.5, "check": 6.1, "crop_pose": 6.5, "evaluate": 8.7}
+           "learn": 8.5, "check": 6.1, "crop_pose": 6.5,
+           # evaluate's 8.7 before it was split (paper_set, detect and refine were its parts)
+           "paper_set": 0.4, "detect": 2.8, "refine": 4.3, "evaluate": 1.2}
 
 
 def simulate(g: Graph, weight: dict, jobs: int) -> tuple[float, dict]:
@@ -40,7 +42,9 @@ def pipeline() -> Graph:
 def test_the_pipelines_graph_is_read_whole(pipeline):
     assert set(pipeline.before) == set(MINUTES)
     assert pipeline.before["check"] == {"learn", "nerf_fit", "watch", "backgrounds"}
-    assert pipeline.chain("capture") == 7 and pipeline.chain("evaluate") == 1
+    assert pipeline.chain("capture") == 9 and pipeline.chain("evaluate") == 1
+    assert pipeline.before["refine"] == {"detect", "crop_pose", "paper_set", "nerf_fit", "watch", "testsets"}
+    assert pipeline.before["evaluate"] >= {"detect", "refine"} and "crop_pose" not in pipeline.before["evaluate"]
 
 
 def test_independent_stages_share_the_cores_and_learn_runs_alone(pipeline):
@@ -49,7 +53,12 @@ def test_independent_stages_share_the_cores_and_learn_runs_alone(pipeline):
     one, _ = simulate(pipeline, weight, 1)
     two, spans = simulate(pipeline, weight, 2)
     assert one == pytest.approx(sum(MINUTES.values()))
-    assert spans["check"][0] == spans["crop_pose"][0] == spans["learn"][1]  # side by side after learn
+    # Side by side after learn: check, and crop_pose once the short paper_set (which waited for
+    # learn's two cores) has ended; the detections beside crop_pose, refinement after both.
+    assert spans["check"][0] == spans["paper_set"][0] == spans["learn"][1]
+    assert spans["crop_pose"][0] == spans["paper_set"][1]
+    assert spans["detect"][0] == spans["check"][1] < spans["crop_pose"][1]
+    assert spans["refine"][0] == max(spans["detect"][1], spans["crop_pose"][1])
     assert spans["backgrounds"][0] == spans["nerf_fit"][0]  # the capture's branches at once
     assert all(not (a < spans["learn"][1] and spans["learn"][0] < b) for s, (a, b) in spans.items() if s != "learn")
     assert two <= one - 7.0

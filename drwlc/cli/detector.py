@@ -195,8 +195,7 @@ class Detector:
         intr = self.camera_for(rgb.shape[1], rgb.shape[0], where)
         if self.lens is not None and not undistorted:
             rgb = self.undistort(rgb, where)
-        top_k = max(self.top_k, 1 + self.refiner.cfg.query_starts) if self.refiner is not None else self.top_k
-        dets = detect(self.model, rgb, self.detection, self.score_threshold, top_k, image_id)
+        dets = detect(self.model, rgb, self.detection, self.score_threshold, self.top_k, image_id)
         scale = gamma_scale(self.model, intr)
         for d in dets:
             d["gamma"] *= scale

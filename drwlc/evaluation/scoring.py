@@ -1,4 +1,4 @@
-"""Scoring a model on a set: its results, COCO metrics, pose and 6-DoF errors, and its refined poses.
+"""Scoring a model on a set: its results, COCO metrics, pose and 6-DoF errors.
 
 Metrics are named as `drwlc.evaluation.metrics.score` names them, plus ``images_per_s``; with a
 declared symmetry of the object (``capture.symmetry``) also the theta and rotation errors modulo
@@ -7,35 +7,38 @@ it (``theta_sym_*``, ``rot_sym_err_*``) beside the plain ones, and ADD-S for ADD
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from drwlc.detr.multiscale import MultiScaleConfig, detect_images
+from drwlc.detr.multiscale import MultiScaleConfig
+from drwlc.evaluation.detect import detect_set
 from drwlc.evaluation.metrics import accumulated_cocoeval, match_poses, score, topk_recall
 from drwlc.evaluation.sets import EvalSet, set_intrinsics
 from drwlc.geometry.symmetry import symmetric_theta_error, symmetry_period
 from drwlc.geometry.viewpoint import angle_error
 
 
+def model_metrics(eval_set: EvalSet, results: list[dict], seconds: float, model, obj: "ObjectModel | None" = None,
+                  fov_deg: float = 40.0, symmetry=None, resamples: int = 0) -> dict:
+    """The metrics of a model's `results` on a set that took it `seconds` (`detect_set`): `scored`'s
+    (6-DoF ones too with the object's model `obj`; errors modulo a declared `symmetry` too;
+    `resamples` > 0: the bootstrap's intervals), the top-K recall and the throughput
+    (``images_per_s``, ``ms_per_image``)."""
+    metrics = {**scored(eval_set, results, model, obj, fov_deg, symmetry, resamples),
+               **topk_recall(eval_set.labels, results, symmetry)}
+    metrics["images_per_s"] = len(eval_set.images) / seconds if seconds > 0 else None
+    metrics["ms_per_image"] = 1000.0 * seconds / len(eval_set.images) if eval_set.images else None
+    return metrics
+
+
 def evaluate_model(model, eval_set: EvalSet, score_threshold: float, top_k: int, obj: "ObjectModel | None" = None,
                    fov_deg: float = 40.0, symmetry=None, detection: MultiScaleConfig = MultiScaleConfig(),
                    resamples: int = 0) -> tuple[dict, list[dict]]:
-    """(metrics, results) of one model on one set, detected at each image's own resolution
-    (`detection`; 6-DoF metrics too with the object's model `obj`; errors modulo a declared
-    `symmetry` too; `resamples` > 0: the bootstrap's intervals, `scored`); throughput is
-    measured on the set (``ms_per_image``)."""
-    ids = [int(im["id"]) for im in eval_set.labels["images"]]
-    start = time.perf_counter()
-    results = detect_images(model, eval_set.images, detection, score_threshold, top_k, ids)
-    elapsed = time.perf_counter() - start
-    metrics = {**scored(eval_set, results, model, obj, fov_deg, symmetry, resamples),
-               **topk_recall(eval_set.labels, results, symmetry)}
-    metrics["images_per_s"] = len(eval_set.images) / elapsed if elapsed > 0 else None
-    metrics["ms_per_image"] = 1000.0 * elapsed / len(eval_set.images) if eval_set.images else None
-    return metrics, results
+    """(metrics, results) of one model on one set: `detect_set`, then `model_metrics`."""
+    results, seconds = detect_set(model, eval_set, score_threshold, top_k, detection)
+    return model_metrics(eval_set, results, seconds, model, obj, fov_deg, symmetry, resamples), results
 
 
 def precision_recall(labels: dict, results: list[dict], iou: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
@@ -112,63 +115,3 @@ def scored(eval_set: EvalSet, results: list[dict], model, obj: ObjectModel | Non
         results = with_Rt(results, cams, model)
     return {**score(eval_set.labels, results, obj.points, obj.diameter, obj.symmetric, symmetry),
             **confidence_intervals(eval_set.labels, results, obj, resamples)}
-
-
-def refine_subset(eval_set: EvalSet, count: int) -> EvalSet:
-    """The set's first `count` images and their labels (0 or more than it has: the whole set), those refined."""
-    n = count or len(eval_set.images)
-    if n >= len(eval_set.images):
-        return eval_set
-    labels = eval_set.labels
-    keep = {int(im["id"]) for im in labels["images"][:n]}
-    labels = {**labels, "images": labels["images"][:n],
-              "annotations": [a for a in labels["annotations"] if int(a["image_id"]) in keep]}
-    return EvalSet(eval_set.name, eval_set.images[:n], labels)
-
-
-def refine_items(subset: EvalSet, detections: list[dict], fov_deg: float) -> list[tuple]:
-    """[(image, its detections best first, `Intrinsics`)] of the subset, as `drwlc.refine.parallel` takes
-    them: the model's best detection of each image is refined, its next queries serve as extra starts."""
-    ids = [int(im["id"]) for im in subset.labels["images"]]
-    by_image: dict[int, list] = {}
-    for r in detections:
-        by_image.setdefault(int(r["image_id"]), []).append(r)
-    return [(image, by_image.get(image_id, []), intr)
-            for image, image_id, intr in zip(subset.images, ids, set_intrinsics(subset, fov_deg))]
-
-
-def refined_from(items: list[tuple], refined: list[tuple[list[dict], float]]) -> tuple[list, dict]:
-    """(the refined results, the refinement's stats: time a detection, share kept) of `refine_items`'
-    items and `drwlc.refine.parallel.refine_images`' output for them."""
-    results, seconds = [], []
-    for (_, dets, _), (out, took) in zip(items, refined):
-        results += out
-        if dets:
-            seconds.append(took)
-    kept = [r.get("refined", False) for r in results]
-    return results, {"refine_ms_per_detection": 1000.0 * float(np.mean(seconds)) if seconds else None,
-                     "refined_share": float(np.mean(kept)) if kept else None, "n_refined_images": len(items)}
-
-
-def crop_results(eval_set: EvalSet, refined: list[dict], fov_deg: float) -> list[dict]:
-    """The refined results with the crop pose model's pose before refinement (``crop_R``,
-    ``crop_t``) as their pose, viewpoint included; where PnP found none, the detection's
-    (``refine_scores``' unrefined start) as refinement would have started from it."""
-    from drwlc.geometry.pose6d import Rt_to_pose
-
-    cams = dict(zip((int(im["id"]) for im in eval_set.labels["images"]), set_intrinsics(eval_set, fov_deg)))
-    out = []
-    for res in refined:
-        if "crop_R" in res:
-            r, t = np.reshape(res["crop_R"], (3, 3)), np.asarray(res["crop_t"], dtype=np.float64)
-        else:
-            start = res.get("refine_scores", {}).get("start")
-            if start is None:
-                out.append(res)
-                continue
-            r, t = np.reshape(start["R"], (3, 3)), np.asarray(start["t"], dtype=np.float64)
-        pose = Rt_to_pose(r, t, cams[int(res["image_id"])])
-        out.append({**res, "bbox": res.get("detector_bbox", res["bbox"]), "R": r.reshape(-1).tolist(),
-                    "t": t.tolist(), "theta": float(pose["theta"]), "phi": float(pose["phi"]),
-                    "gamma": float(pose["gamma"]), "roll": float(pose["roll"])})
-    return out

@@ -2,7 +2,8 @@
 
 * ``paper``: the paper's protocol. Random viewpoints rendered by the NerfTree and boxed by
   the label_boxes algorithm with the same thresholds (a random watch set labelled by Eqs. 3
-  and 4, built with `drwlc.watch` and `drwlc.labels`);
+  and 4, built with `drwlc.watch` and `drwlc.labels`), written by the paper_set stage
+  (`drwlc.evaluation.paper_stage`);
 * the sets of `data/test/` with exact ground truth (`drwlc.testsets.stage`): ``clean``, the in-house
   clutter sets ``scenes`` and ``shadows``, the held-out ``photos`` and ``rooms_heldout`` (no
   training input shares their sources), and from a real capture ``capture_heldout`` and
@@ -51,22 +52,6 @@ def rolled_coco_set(name: str, folder: Path, max_deg: float, seed: int) -> EvalS
     return EvalSet(name, images, labels)
 
 
-def paper_set(renderer, out_dir: Path, count: int, seed: int, size: int, fov_deg: float, gamma: float,
-              label_cfg, batch_size: int = 16) -> EvalSet:
-    """The paper's protocol: random NerfTree views boxed by Eqs. 3 and 4 (`label_cfg`, a
-    `drwlc.labels.morphology.LabelConfig`; rejected views left out)."""
-    from drwlc.labels.label_set import build_coco, label_watch
-    from drwlc.watch.render import render_views
-
-    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 77]))
-    viewpoints = np.stack([rng.uniform(0, 360, count), rng.uniform(0, 90, count), np.full(count, gamma)], 1)
-    render_views(renderer, viewpoints, size, fov_deg, batch_size, out_dir)
-    result = label_watch(out_dir, label_cfg, progress=False)
-    labels = build_coco(result).to_dict()
-    images = [read_rgb(out_dir / im["file_name"]) for im in labels["images"]]
-    return EvalSet("paper", images, labels)
-
-
 def set_intrinsics(eval_set: EvalSet, fov_deg: float) -> list:
     """The camera of each image of a set: its own intrinsics when the labels carry them (`K`,
     as the testsets stage writes), else square pixels, the principal point at the centre and
@@ -79,8 +64,9 @@ def set_intrinsics(eval_set: EvalSet, fov_deg: float) -> list:
             for im in eval_set.labels["images"]]
 
 
-def load_eval_sets(cfg: EvaluateConfig, label_cfg, renderer, watch_meta: dict, test: Path, tmp: Path) -> list[EvalSet]:
-    """The sets `cfg.sets` names, in order: the paper protocol rendered under `tmp`, the others from `test`."""
+def load_eval_sets(cfg: EvaluateConfig, test: Path, paper: Path | None = None) -> list[EvalSet]:
+    """The sets `cfg.sets` names, in order: the paper protocol's from `paper` (the paper_set
+    stage's folder; none there: no paper set), the others from `test`."""
     import json
 
     made = test / "sets.json"
@@ -90,9 +76,10 @@ def load_eval_sets(cfg: EvaluateConfig, label_cfg, renderer, watch_meta: dict, t
         if name in skipped:
             print(f"evaluate: {name}: skipped, the testsets stage made none ({skipped[name]})")
         elif name == "paper":
-            if cfg.paper_count:
-                sets.append(paper_set(renderer, tmp / "paper", cfg.paper_count, cfg.paper_seed, watch_meta["size"],
-                                      watch_meta["fov_deg"], watch_meta["gamma"], label_cfg))
+            if paper is not None and (Path(paper) / "annotations.json").is_file():
+                found = load_coco_set("paper", Path(paper))
+                if found.images:
+                    sets.append(found)
         elif name in ROLLED_SETS:
             base = ROLLED_SETS[name]
             if base in skipped:
@@ -108,6 +95,11 @@ def load_eval_sets(cfg: EvaluateConfig, label_cfg, renderer, watch_meta: dict, t
     return sets
 
 
+def load_sets(cfg: EvaluateConfig, test, paper, extra) -> list[EvalSet]:
+    """Every set a stage of the evaluation reads: `load_eval_sets`, then your own (`load_user_sets`)."""
+    return load_eval_sets(cfg, Path(test), None if paper is None else Path(paper)) + load_user_sets(cfg, extra)
+
+
 def load_user_sets(cfg: EvaluateConfig, folder: Path | None) -> list[EvalSet]:
     """Your own test images: the folders `cfg.extra_sets` names under `folder` (`drwlc.formats.user_sets`)."""
     from drwlc.formats.user_sets import extra_set_names, load_extra_set
@@ -120,3 +112,20 @@ def load_user_sets(cfg: EvaluateConfig, folder: Path | None) -> list[EvalSet]:
         images = [read_rgb(Path(folder) / name / im["file_name"]) for im in labels["images"]]
         sets.append(EvalSet(name, images, labels))
     return sets
+
+
+def refine_subset(eval_set: EvalSet, count: int) -> EvalSet:
+    """The set's first `count` images and their labels (0 or more than it has: the whole set), those refined."""
+    n = count or len(eval_set.images)
+    if n >= len(eval_set.images):
+        return eval_set
+    labels = eval_set.labels
+    keep = {int(im["id"]) for im in labels["images"][:n]}
+    labels = {**labels, "images": labels["images"][:n],
+              "annotations": [a for a in labels["annotations"] if int(a["image_id"]) in keep]}
+    return EvalSet(eval_set.name, eval_set.images[:n], labels)
+
+
+def set_pixels(eval_set: EvalSet) -> float:
+    """The pixels of a set's images: its cost to detect or score."""
+    return float(sum(im.shape[0] * im.shape[1] for im in eval_set.images))

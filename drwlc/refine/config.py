@@ -27,13 +27,10 @@ class RefineConfig:
                                                    # detection's by this
     margin: float = knob(0.25, 0.0, 2.0)      # the crop: the box grown by this share of its size on each side
     damping: float = knob(1e-2, 0.0, 1e6)    # Levenberg-Marquardt's initial damping (its step size)
-    # Starts where the regression may be wrong: the detector's pose, theta + 180 (front / back
-    # look-alikes), the top view when phi is high, the next-best query's pose; each runs the
-    # first level, the best one goes on.
+    # Starts where the regression may be wrong: the detector's pose, its next hypotheses, the top
+    # view when phi is high; each runs the first level, the best ones go on.
     align_box: bool = knob(True)   # first move and scale each start so its silhouette fills the box
-    flip_start: bool = knob(False)
     pole_start_above: float = knob(60.0, 0.0, 90.0)  # a top-view start when phi exceeds this (90: never)
-    query_starts: int = knob(0, 0, 8)               # other queries of the detector tried as starts
     hypothesis_starts: int = knob(2, 0, 99)         # the detection's next top-K hypotheses (bins head) tried as starts
     # Template hypotheses (drwlc.refine.templates): the crop matched against NerfTree renders of a
     # viewpoint grid (theta every template_step[0] degrees, phi every template_step[1]) at
@@ -56,8 +53,8 @@ class RefineConfig:
     # gradients (unchanged by the offset: edges and texture).
     w_colour: float = knob(1.0, 0.0, 1e6)
     w_gradient: float = knob(1.0, 0.0, 1e6)
-    roll_prior: float = knob(0.1, 0.0, 1e6)  # weight of the prior that the view is not rolled (per rad^2)
-    roll_prior_with_crop: float = knob(0.0, 0.0, 1e6)  # ... when a crop pose (PnP, roll included) is a start
+    # weight of the prior that the view is not rolled (per rad^2); none with a crop pose start (PnP measured the roll)
+    roll_prior: float = knob(0.1, 0.0, 1e6)
     # On the last level, the prior's weight also times the pose's pole closeness to this power
     # (0: as on the levels before): held near the top view only, where roll and theta look
     # alike; elsewhere a rolled camera's image says its roll (`Refiner.finer_levels`).

@@ -6,9 +6,8 @@ intrinsics:
 1. starts: the crop pose model's (PnP on the crop's dense correspondences, roll included:
    `drwlc.croppose`, when the refiner has one; first by default, `refine.crop_start`), the
    detection's pose (`drwlc.geometry.pose6d.pose_to_Rt`, at the box centre, roll 0), its
-   next hypotheses (the binned head's other modes, ``hypotheses`` of the result), the
-   alternatives the head may have confused with it (theta + 180, the top view, the detector's
-   next queries) and the viewpoints whose NerfTree renders best match the crop
+   next hypotheses (the binned head's other modes, ``hypotheses`` of the result), the top view
+   when phi is high (the head may have confused them) and the viewpoints whose NerfTree renders best match the crop
    (`drwlc.refine.templates`: found without the detector, so a head that never learnt the
    object's viewpoint still gives refinement a start near the truth);
 2. each start runs the first (coarse) level: Levenberg-Marquardt steps on the pose
@@ -40,7 +39,7 @@ from drwlc.geometry.boxes import mask_to_box
 from drwlc.geometry.detection_pose import detection_Rt
 from drwlc.geometry.intrinsics import Intrinsics
 from drwlc.geometry.pose6d import Rt_to_pose, pole_closeness, pose_to_Rt, roll_of, rotation_error_deg
-from drwlc.geometry.viewpoint import camera_position, wrap_theta
+from drwlc.geometry.viewpoint import camera_position
 from drwlc.refine.config import RefineConfig
 from drwlc.refine.crop import Crop, anchor_at_box, crop_bounds, crop_level, object_rays, step
 from drwlc.refine.loss import Evaluation, blur, evaluate
@@ -87,41 +86,35 @@ def detection_pose(det: dict, intr: Intrinsics, box=None) -> tuple[np.ndarray, n
     return detection_Rt(det if box is None else {**det, "bbox": box}, intr)
 
 
-def start_viewpoints(det: dict, others: list[dict], cfg: RefineConfig) -> list[tuple[str, dict, list | None]]:
-    """(name, viewpoint as a detection {theta, phi, gamma, ...}, its box or None for the
-    detection's) of every start but the template match's, the detection's first."""
-    out = [("detection", det, None)]
+def start_viewpoints(det: dict, cfg: RefineConfig) -> list[tuple[str, dict]]:
+    """(name, viewpoint as a detection {theta, phi, gamma, ...}) of every start but the template
+    match's, the detection's first, each on the detection's box."""
+    out = [("detection", det)]
     # The first hypothesis is the detection's own pose; a regression has no others.
     for k, h in enumerate(det.get("hypotheses", [])[1:1 + cfg.hypothesis_starts]):
-        out.append((f"hypothesis {k + 2}", {**det, **h}, None))
-    if cfg.flip_start:
-        out.append(("theta+180", {**det, "theta": wrap_theta(det["theta"] + 180.0)}, None))
+        out.append((f"hypothesis {k + 2}", {**det, **h}))
     if det["phi"] > cfg.pole_start_above:
-        out.append(("top view", {**det, "phi": 89.0}, None))
-    for k, other in enumerate(others[:cfg.query_starts]):
-        out.append((f"query {k + 2}", other, det["bbox"]))
+        out.append(("top view", {**det, "phi": 89.0}))
     return out
 
 
-def template_starts(det: dict, matched: list[dict], cfg: RefineConfig, others: list[dict] = ()) -> list[dict]:
+def template_starts(det: dict, matched: list[dict], cfg: RefineConfig) -> list[dict]:
     """The first `template_starts` of the template match's viewpoints that are more than
     `template_separation` from the viewpoint of every other start (`start_viewpoints`): a
     template near one of them adds nothing but time."""
-    dirs = np.stack([camera_position(float(v["theta"]), float(v["phi"]), 1.0)
-                     for _, v, _ in start_viewpoints(det, list(others), cfg)])
+    dirs = np.stack([camera_position(float(v["theta"]), float(v["phi"]), 1.0) for _, v in start_viewpoints(det, cfg)])
     cos_sep = np.cos(np.radians(cfg.template_separation))
     far = [v for v in matched if (dirs @ camera_position(v["theta"], v["phi"], 1.0)).max() <= cos_sep]
     return far[:cfg.template_starts]
 
 
-def starts(det: dict, others: list[dict], intr: Intrinsics, cfg: RefineConfig,
+def starts(det: dict, intr: Intrinsics, cfg: RefineConfig,
            templates: list[dict] = ()) -> list[tuple[str, np.ndarray, np.ndarray, list]]:
     """(name, R, t, box) of the starting poses, the detection's first, each with the box it is
     aligned to (`Refiner.align_to_box`); `templates` are viewpoints ({theta, phi, box}) of
     the template match (`template_starts`), on the box they matched best with
     `template_box_start`, else on the detection's."""
-    out = [(name, *detection_pose(view, intr, box=box), det["bbox"])
-           for name, view, box in start_viewpoints(det, others, cfg)]
+    out = [(name, *detection_pose(view, intr), det["bbox"]) for name, view in start_viewpoints(det, cfg)]
     for k, view in enumerate(templates):
         box = view.get("box") if cfg.template_box_start and view.get("box") is not None else det["bbox"]
         out.append((f"template {k + 1}", *detection_pose({**det, "theta": view["theta"], "phi": view["phi"]}, intr,
@@ -166,9 +159,9 @@ class Refiner:
         """(cost, gradient (6,), Gauss-Newton matrix (6, 6)) of the prior that the image is not
         rolled about the ray to the object: the detector learnt upright views, and near the top
         view a roll and a turn of theta look alike, so the images alone leave them loose. Its
-        weight times `upright` (on the last level, `Refiner.finer_levels`); with a crop pose it is
-        `roll_prior_with_crop` (set by `refine`): PnP measured the roll, and a hand-held camera is
-        rolled as often as not."""
+        weight times `upright` (on the last level, `Refiner.finer_levels`); with a crop pose there
+        is none (set by `refine`): PnP measured the roll, and a hand-held camera is rolled as often
+        as not."""
         w = self.prior_weight * float(upright)
         if not w:
             return 0.0, np.zeros(6), np.zeros((6, 6))
@@ -246,7 +239,7 @@ class Refiner:
         return self.templates.hypotheses(image, det["bbox"], max(cfg.template_starts + 1, 5), cfg.template_separation,
                                          scored, cfg.template_box_scales, cfg.template_box_shift)
 
-    def refine(self, image: np.ndarray, det: dict, intr: Intrinsics, others: list[dict] = ()) -> Refined | None:
+    def refine(self, image: np.ndarray, det: dict, intr: Intrinsics) -> Refined | None:
         """Refine one detection in a float image (H, W, 3) in [0, 1]; None when its box leaves no crop."""
         started = time.perf_counter()
         cfg = self.cfg
@@ -257,15 +250,15 @@ class Refiner:
         scored = self.templates.match(image, det["bbox"], cfg.template_box_scales,
                                       cfg.template_box_shift) if self.templates else None
         matched = self.template_match(image, det, scored)
-        views = template_starts(det, matched, cfg, list(others))
-        first = starts(det, list(others), intr, cfg, views)
+        views = template_starts(det, matched, cfg)
+        first = starts(det, intr, cfg, views)
         if cfg.align_box:
             first = [(name, *self.align_to_box(r, t, box, crops[0], intr)) for name, r, t, box in first]
         else:
             first = [(name, r, t) for name, r, t, _ in first]
         crop = self.crop_start(image, det, intr)
         # This refinement's roll prior (the refiner serves one detection at a time).
-        self.prior_weight = cfg.roll_prior if crop is None else cfg.roll_prior_with_crop
+        self.prior_weight = cfg.roll_prior if crop is None else 0.0
         if crop is not None:
             # PnP's translation is its own (no box alignment); "first" gives it the detection's
             # role: the full first level and the others' switch margin to beat.
@@ -331,13 +324,13 @@ class Refiner:
 
 
     def refine_image_results(self, image: np.ndarray, results: list[dict], intr: Intrinsics) -> list[dict]:
-        """One image's COCO results (uint8 RGB image; results best first): the best one refined
-        (the others are its extra starts), as a result with the pose fields of `Refined`. A
-        detection that cannot be refined (its box leaves no crop) comes back unrefined, flagged."""
+        """One image's COCO results (uint8 RGB image; results best first): the best one refined, as
+        a result with the pose fields of `Refined`. A detection that cannot be refined (its box
+        leaves no crop) comes back unrefined, flagged."""
         if not results:
             return []
-        best, others = results[0], results[1:]
-        out = self.refine(image.astype(np.float64) / 255.0, best, intr, others)
+        best = results[0]
+        out = self.refine(image.astype(np.float64) / 255.0, best, intr)
         if out is None:
             r, t = detection_pose(best, intr)
             return [{**best, "R": r.reshape(-1).tolist(), "t": t.tolist(), "refined": False,
