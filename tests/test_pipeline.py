@@ -19,7 +19,9 @@ def repo(tmp_path_factory):
 
 def test_repro_runs_every_stage_and_writes_the_metrics(repo):
     for out in ("data/nerf/tree.pt", "data/labels/labels.json", "data/learn/model.pt", "data/check/model.pt",
-                "data/crop_pose/model.pt", "reports/tables.md", "reports/evaluate/scenes.png"):
+                "data/crop_pose/model.pt", "data/paper_set/annotations.json", "data/detections/check/clean.json",
+                "data/refined/refined/clean.json", "data/refined/crop/clean.json", "reports/tables.md",
+                "reports/evaluate/scenes.png"):
         assert (repo / out).is_file(), out
     headline = json.dumps(json.loads(dvc(repo, "metrics", "show", "--json")))  # the declared metrics
     for name in ("headline/clean.json", "headline/paper.json", "check", "learn", "refined", "mAP", "theta", "gamma"):
@@ -52,10 +54,38 @@ def test_second_repro_runs_nothing(repo):
     assert "Running stage" not in out
 
 
+def _stale_after(repo, section: str, key: str, value) -> set[str]:
+    """The stages `dvc status` calls changed once params.yaml's `section.key` is `value`, and every
+    stage after them (`drwlc repro`'s `stale_stages`): those a `dvc repro` would run. The params
+    are put back."""
+    from drwlc.cli.repro import parse_dot
+
+    before = (repo / "params.yaml").read_text()
+    params = yaml.safe_load(before)
+    params[section][key] = value
+    (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    try:
+        changed = set(json.loads(dvc(repo, "status", "--json")))
+    finally:
+        (repo / "params.yaml").write_text(before)
+    g = parse_dot(dvc(repo, "dag", "--dot"))
+    return g.reach(changed, g.after)
+
+
+def test_a_refinement_or_scoring_knob_detects_nothing_again(repo):
+    # Detections and refinements are cached outputs of their own: a refine knob re-runs
+    # refinement and the scores, a scoring knob the scores alone, neither the detection.
+    assert _stale_after(repo, "refine", "huber", 0.5) == {"refine", "evaluate"}
+    assert _stale_after(repo, "evaluate", "bootstrap", 50) == {"evaluate"}
+    assert _stale_after(repo, "evaluate", "detection", {**yaml.safe_load((repo / "params.yaml").read_text())[
+        "evaluate"]["detection"], "nms_iou": 0.4}) == {"detect", "refine", "evaluate"}
+    assert "up to date" in dvc(repo, "status")
+
+
 def test_a_test_set_change_and_refinement_off_rerun_only_what_reads_them(repo):
     # One repro for two changes (evaluate runs once): a test set's count reruns testsets and
-    # evaluate, nothing trained. Table 1 and 2 run evaluate with refinement off; a declared figure
-    # it did not write failed every such experiment at its last step.
+    # the evaluation's stages but the paper set, nothing trained. Table 1 and 2 run evaluate with
+    # refinement off; a declared figure it did not write failed every such experiment at its last step.
     params = yaml.safe_load((repo / "params.yaml").read_text())
     params["testsets"]["clean_count"] = 5
     params["evaluate"]["refine_model"] = None
@@ -63,7 +93,8 @@ def test_a_test_set_change_and_refinement_off_rerun_only_what_reads_them(repo):
     (repo / "reports/evaluate/refine.png").unlink()
     out = dvc(repo, "repro")
     ran = sorted(line.split("'")[1] for line in out.splitlines() if line.startswith("Running stage"))
-    assert ran == ["evaluate", "testsets"] and (repo / "reports/evaluate/refine.png").stat().st_size > 0
+    assert ran == ["detect", "evaluate", "refine", "testsets"]
+    assert (repo / "reports/evaluate/refine.png").stat().st_size > 0
     metrics = json.loads((repo / "reports/evaluate/metrics.json").read_text())
     assert "refined" not in metrics and "check" in metrics
     assert len(json.loads((repo / "data/test/clean/annotations.json").read_text())["images"]) == 5
