@@ -820,7 +820,7 @@ stages:
 
   detect:
     cmd: >-
-      python stages/detect.py --models learn=data/learn/model.pt,check=data/check/model.pt --test data/test --paper data/paper_set --extra data/extra_sets --out data/detections
+      python stages/detect.py --models learn=data/learn/model.pt,check=data/check/model.pt --test data/test --paper data/paper_set --extra data/extra_sets --out data/detections --times reports/detect/times.json
     deps:
       - stages/detect.py
       - drwlc/__init__.py
@@ -903,6 +903,8 @@ stages:
       - evaluate.detection.batch_size
     outs:
     - data/detections
+    - reports/detect/times.json:
+        cache: false
 
   refine:
     cmd: >-
@@ -1029,7 +1031,7 @@ stages:
 
   evaluate:
     cmd: >-
-      python stages/evaluate.py --models learn=data/learn/model.pt,check=data/check/model.pt --detections data/detections --refined data/refined --nerf data/nerf --watch data/watch --test data/test --paper data/paper_set --extra data/extra_sets --reports reports
+      python stages/evaluate.py --models learn=data/learn/model.pt,check=data/check/model.pt --detections data/detections --times reports/detect/times.json --refined data/refined --nerf data/nerf --watch data/watch --test data/test --paper data/paper_set --extra data/extra_sets --reports reports
     deps:
       - stages/evaluate.py
       - drwlc/__init__.py
@@ -1113,6 +1115,7 @@ stages:
       - data/learn
       - data/check
       - data/detections
+      - reports/detect/times.json
       - data/refined
       - data/nerf
       - data/watch/watch.json

@@ -2,7 +2,7 @@
 
 Each model of ``--models`` detects every set of `evaluate.sets` (the paper protocol's from the
 paper_set stage, the test sets, your own under `evaluate.extra_sets`) with `evaluate.detection`,
-`evaluate.score_threshold` and `evaluate.top_k`; the results and their times are written as
+`evaluate.score_threshold` and `evaluate.top_k`; the results (and apart, their times) are written as
 `drwlc.evaluation.detections` lays them out, for the refine and evaluate stages.
 """
 
@@ -16,13 +16,13 @@ from drwlc.evaluation.models import load_models
 from drwlc.evaluation.sets import load_sets
 
 
-def run_detect(cfg: EvaluateConfig, machine: Machine, models: dict, test, paper, extra, out) -> dict:
+def run_detect(cfg: EvaluateConfig, machine: Machine, models: dict, test, paper, extra, out, times) -> dict:
     """The stage: each model of `models` ({name: checkpoint}) on the sets of `test`, `paper` and
-    `extra`, written to `out`; {(model, set): (results, seconds)}."""
+    `extra`, written to `out` (the seconds each took to `times`); {(model, set): (results, seconds)}."""
     import torch
 
     loaded = load_models(models)
     torch.set_num_threads(machine.threads)
     found = detect_all(loaded, load_sets(cfg, test, paper, extra), cfg, machine.workers)
-    write_detections(out, found)
+    write_detections(out, times, found)
     return found

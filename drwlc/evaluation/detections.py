@@ -2,8 +2,9 @@
 
 ``<root>/<model>/<set>.json`` is that model's COCO results on that set (a list of {image_id,
 category_id, bbox, score, theta, phi, gamma, hypotheses}, `drwlc.detr.inference`), the set's own
-image ids; ``<root>/times.json`` the seconds each took, {model: {set: seconds}} (throughput is
-not a result). JSON writes a Python float's shortest repr, so every float reads back the same.
+image ids. The seconds each took are a report of their own ({model: {set: seconds}}): a time in
+the cached detections would make every re-run of the detection new to the stages after it.
+JSON writes a Python float's shortest repr, so every float reads back the same.
 """
 
 from __future__ import annotations
@@ -14,28 +15,31 @@ from pathlib import Path
 from drwlc.core.errors import InputError
 from drwlc.core.io import atomic_write_text, read_json, write_json
 
-TIMES = "times.json"
-
 
 def detections_path(root, model: str, set_name: str) -> Path:
     return Path(root) / model / f"{set_name}.json"
 
 
-def write_detections(root, found: dict) -> None:
-    """`found` {(model, set): (results, seconds)} written under `root`."""
-    times: dict = {}
-    for (model, set_name), (results, seconds) in found.items():
+def write_detections(root, times, found: dict) -> None:
+    """`found` {(model, set): (results, seconds)}: the results under `root`, the seconds to `times`."""
+    seconds: dict = {}
+    Path(root).mkdir(parents=True, exist_ok=True)
+    for (model, set_name), (results, took) in found.items():
         path = detections_path(root, model, set_name)
         path.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_text(path, json.dumps(results))
-        times.setdefault(model, {})[set_name] = seconds
-    write_json(Path(root) / TIMES, times)
+        seconds.setdefault(model, {})[set_name] = took
+    write_json(times, seconds)
 
 
-def read_detections(root, model: str, set_name: str) -> tuple[list[dict], float]:
-    """(results, seconds) of `model` on `set_name`; InputError when the detect stage made none."""
+def read_detections(root, model: str, set_name: str) -> list[dict]:
+    """The results of `model` on `set_name`; InputError when the detect stage made none."""
     path = detections_path(root, model, set_name)
     if not path.is_file():
         raise InputError(f"{path}: no detections of the {model} model on {set_name} (run the detect stage)")
-    times = read_json(Path(root) / TIMES, "detection times")
-    return read_json(path, "detections"), float(times[model][set_name])
+    return read_json(path, "detections")
+
+
+def read_times(times) -> dict:
+    """{model: {set: seconds}} of the detect stage's times file."""
+    return read_json(times, "detection times", "run the detect stage")

@@ -37,7 +37,7 @@ def run_refine(cfg: EvaluateConfig, refine_cfg, machine: Machine, detections, ne
         torch.set_num_threads(machine.threads)
         meta = read_watch_meta(watch, require=("fov_deg",), stage="refine")
         eval_sets = load_sets(cfg, test, paper, extra)
-        found = {es.name: read_detections(detections, cfg.refine_model, es.name)[0] for es in eval_sets}
+        found = {es.name: read_detections(detections, cfg.refine_model, es.name) for es in eval_sets}
         estimator = None
         if crop_pose is not None:
             from drwlc.croppose.pnp import CropPoseEstimator

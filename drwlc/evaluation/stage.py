@@ -17,7 +17,7 @@ from drwlc.core.forked import forked_map
 from drwlc.core.io import atomic_write_text
 from drwlc.evaluation.config import EvaluateConfig
 from drwlc.evaluation.detect import model_set_tasks
-from drwlc.evaluation.detections import read_detections
+from drwlc.evaluation.detections import read_detections, read_times
 from drwlc.evaluation.figures import error_curves, pr_figure, refine_figure, scenes_figure
 from drwlc.evaluation.machine import Machine
 from drwlc.evaluation.metrics import topk_recall
@@ -132,10 +132,10 @@ def write_figures(out: Path, loaded: dict, renderer, metrics: dict, rows: list, 
                       count=min(count, 6), model_name=last)
 
 
-def run_evaluate(cfg: EvaluateConfig, machine: Machine, models: dict, detections, refined, nerf, watch, test,
-                 paper, extra, reports, symmetry=None) -> dict:
+def run_evaluate(cfg: EvaluateConfig, machine: Machine, models: dict, detections, times, refined, nerf, watch,
+                 test, paper, extra, reports, symmetry=None) -> dict:
     """The evaluate stage: each model of `models` ({name: checkpoint}) scored on each set (`test`,
-    `paper`, `extra`) from its detections (the detect stage's folder `detections`), and the
+    `paper`, `extra`) from its detections (the detect stage's folder `detections` and `times`), and the
     refined model's `crop` and `refined` rows from the refine stage's folder `refined`; writes
     `reports`/evaluate/ (metrics.json, plot tables, figures) and `reports`/tables.md; returns the
     metrics {model: {set: {metric}}}. A declared `symmetry` (``capture.symmetry``) adds the errors
@@ -151,7 +151,9 @@ def run_evaluate(cfg: EvaluateConfig, machine: Machine, models: dict, detections
     renderer = load_renderer(nerf)
     eval_sets = load_sets(cfg, test, paper, extra)
     obj = load_object_model(Path(test), symmetric=symmetry_period(symmetry) is not None)
-    found = {(m, es.name): read_detections(detections, m, es.name) for m in models for es in eval_sets}
+    took = read_times(times)
+    found = {(m, es.name): (read_detections(detections, m, es.name), float(took[m][es.name]))
+             for m in models for es in eval_sets}
     done = read_refinements(refined)
 
     out = Path(reports) / "evaluate"
