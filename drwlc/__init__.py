@@ -20,7 +20,8 @@ The map of the package, one folder a concern (each imports only the ones above i
     refine/      render-and-compare refinement of a detection's 6-DoF pose
     croppose/    the crop pose model: a detection's crop to dense object coordinates (CoordNet), PnP;
                  the crop_pose stage
-    evaluation/  the sets, scoring, metrics, tables, figures, the paper's numbers (evaluate)
+    evaluation/  the sets, detection, refinement and scoring of them, metrics, tables, figures, the
+                 paper's numbers (paper_set, detect, refine, evaluate)
     cli/         the `drwlc` command line and `Detector`, the library face
 
 A stage's parameters are a frozen dataclass in its package's `config.py`; a stage script
