@@ -9,7 +9,8 @@ longest chain of stages after it first. A stage also waits rather than take the 
 chain's next stage needs the moment its running predecessors end. A stage's cores are its own:
 learn's two processes step together and two torch threads wait on each other at every operation,
 so a third busy process beside them stalls both. A section's forked `workers` (testsets, watch,
-label_boxes, evaluate) are not counted: they share independent items and make do with what is free.
+label_boxes, evaluate, refine: detect, refine and evaluate's pools) are not counted: they share
+independent items and make do with what is free.
 A plain `dvc repro` ends the run, so the outcome is `dvc repro`'s: the stages `dvc status` finds up
 to date (nor after a changed one) are skipped, and it has nothing left to do.
 """

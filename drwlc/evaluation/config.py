@@ -28,7 +28,7 @@ class EvaluateConfig:
     figure_count: int = knob(12, 1, 200)
     bootstrap: int = knob(1000, 0, 10**6)    # resamples of a set's images for the 95% intervals (0: none)
     threads: int = knob(1, 1, 256)           # torch threads: a second one spins when the cores are shared
-    workers: int = knob(2, 1, 64)            # processes detecting (each model on each set at once)
+    workers: int = knob(2, 1, 64)            # processes detecting and scoring (each model on each set at once)
     refine_model: str | None = knob("check")  # the model refined by render-and-compare (`refined`); null: none
     # your own test images: all, or a list of the folders under data/extra_sets (COCO or BOP, drwlc.formats.user_sets)
     extra_sets: Any = knob("all")

@@ -68,8 +68,8 @@ class RefineConfig:
     min_gain: float = knob(0.0, -1.0, 1.0)    # keep the refined pose only if its score beats the start by this
     refit_box: bool = knob(True)              # a kept refined pose's box is its silhouette's (the detector's:
                                               # detector_bbox)
-    subset: int = knob(100, 0, 10**7)         # evaluate: refine only the first this many images a set (0: all)
-    # evaluate: processes refining a set's images side by side (the stage is otherwise one core;
+    subset: int = knob(100, 0, 10**7)         # the refine stage: only the first this many images a set (0: all)
+    # the refine stage: processes refining a set's images side by side (the stage is otherwise one core;
     # the results are the same at any count, `drwlc.refine.parallel`).
     workers: int = knob(2, 1, 64)
 
