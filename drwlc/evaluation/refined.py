@@ -2,10 +2,10 @@
 
 Under its root: ``refined/<set>.json``, the refined COCO results of the set's first
 ``subset`` images (`drwlc.refine.Refined.as_result`'s fields on each); ``crop/<set>.json``, the
-same detections with the crop pose model's pose before refinement (`drwlc.evaluation.scoring.
-crop_results`; none without a crop pose model); ``refine.json``, {model: the model refined or
-null, subset: images a set (0: all), template_hypotheses: whether the results carry the template
-match's, sets: {set: the refinement's stats, times included}}.
+same detections with the crop pose model's pose before refinement
+(`drwlc.evaluation.refine_sets.crop_results`; none without a crop pose model); ``refine.json``,
+{model: the model refined or null, subset: images a set (0: all), template_hypotheses: whether
+the results carry the template match's, sets: {set: the refinement's stats, times included}}.
 """
 
 from __future__ import annotations
