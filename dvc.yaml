@@ -52,8 +52,6 @@ stages:
       - capture.radius
       - capture.fill
       - capture.symmetry
-      - capture.top_elevation
-      - capture.light_direction
       - capture.heldout_views
       - capture.heldout_share
       - capture.seed
@@ -65,17 +63,7 @@ stages:
       - capture.scale
       - capture.masks
       - capture.sfm.camera_model
-      - capture.sfm.max_image_size
-      - capture.sfm.max_features
       - capture.sfm.min_registered
-      - capture.sfm.seed
-      - capture.segment.table_tolerance
-      - capture.segment.min_height
-      - capture.segment.object_radius
-      - capture.segment.hull_margin
-      - capture.segment.region_px
-      - capture.segment.grabcut_iterations
-      - capture.segment.work_size
     outs:
     - data/rig
     - data/rig_gt
@@ -189,18 +177,10 @@ stages:
       - testsets.photos_count
       - testsets.rooms_heldout_count
       - testsets.photos_scales_count
-      - testsets.scales_gamma_range
-      - testsets.scales_fov_range
       - testsets.simulated
       - testsets.size
-      - testsets.gamma_range
-      - testsets.min_visible
       - testsets.seed
       - testsets.bop
-      - testsets.effects.exposure_jitter
-      - testsets.effects.white_balance_jitter
-      - testsets.effects.noise_std
-      - testsets.effects.blur_sigma
       - capture.source
       - capture.object
       - capture.fov_deg
@@ -229,46 +209,31 @@ stages:
       - drwlc/nerf
       - drwlc/training/__init__.py
       - drwlc/training/checkpoint.py
+      - drwlc/training/dist.py
       - drwlc/training/log.py
+      - drwlc/training/prefetch.py
       - drwlc/training/schedule.py
       - drwlc/training/step.py
+      - drwlc/training/trainer.py
       - data/rig
       - data/heldout
     params:
       - nerf_fit.seed
       - nerf_fit.device
-      - nerf_fit.min_frames
-      - nerf_fit.centre_tolerance
       - nerf_fit.aabb
-      - nerf_fit.aabb_margin
       - nerf_fit.hull
-      - nerf_fit.hull_threshold
-      - nerf_fit.hull_dilate_px
-      - nerf_fit.hull_min_background_views
       - nerf_fit.grid_levels
       - nerf_fit.grid_features
       - nerf_fit.hidden
       - nerf_fit.coarse_res
-      - nerf_fit.coarse_step
-      - nerf_fit.pivot_threshold
-      - nerf_fit.fine_per_pivot
-      - nerf_fit.pivot_dilate
-      - nerf_fit.max_pivots
-      - nerf_fit.near
-      - nerf_fit.occupancy_momentum
-      - nerf_fit.occupancy_threshold
       - nerf_fit.occupancy_interval
-      - nerf_fit.bounds_every
       - nerf_fit.steps
       - nerf_fit.batch_rays
       - nerf_fit.lr_grid
       - nerf_fit.lr_mlp
-      - nerf_fit.lr_min_ratio
       - nerf_fit.appearance
       - nerf_fit.log_every
       - nerf_fit.checkpoint_every
-      - nerf_fit.tree_subdiv
-      - nerf_fit.tree_visibility
       - nerf_fit.report_batch
       - nerf_fit.figure_count
     outs:
@@ -367,15 +332,12 @@ stages:
     params:
       - label_boxes.T_occ
       - label_boxes.T_occ_mode
-      - label_boxes.blur_kernel
-      - label_boxes.blur_sigma
       - label_boxes.T_single
       - label_boxes.T_single_mode
       - label_boxes.T_rect
+      - label_boxes.blur_kernel
       - label_boxes.close_kernel
-      - label_boxes.close_kernel_step
       - label_boxes.close_kernel_max
-      - label_boxes.close_kernel_shape
       - label_boxes.audit
       - label_boxes.audit_object
       - label_boxes.figure_count
@@ -399,6 +361,7 @@ stages:
       - drwlc/core/config.py
       - drwlc/core/errors.py
       - drwlc/core/io.py
+      - drwlc/core/machine.py
       - drwlc/core/stage.py
       - drwlc/detr/__init__.py
       - drwlc/detr/augment.py
@@ -430,7 +393,6 @@ stages:
       - learn.seed
       - learn.device
       - learn.nproc
-      - learn.threads
       - learn.model.input_size
       - learn.model.channels
       - learn.model.d_model
@@ -440,7 +402,6 @@ stages:
       - learn.model.ffn_dim
       - learn.model.dropout
       - learn.model.num_queries
-      - learn.model.num_classes
       - learn.model.gamma_ref
       - learn.steps
       - learn.epochs
@@ -458,9 +419,6 @@ stages:
       - learn.loss.gamma
       - learn.loss.eos_coef
       - learn.loss.aux
-      - learn.loss.pose_feature_grad
-      - learn.loss.pose_feature_grad_ramp
-      - learn.loss.pose_feature_grad_gate
       - learn.matcher.cost_class
       - learn.matcher.cost_bbox
       - learn.matcher.cost_giou
@@ -470,15 +428,12 @@ stages:
       - learn.augment.background
       - learn.augment.white_prob
       - learn.augment.min_visible
-      - learn.augment.render_background
       - learn.augment.effects.exposure_jitter
       - learn.augment.effects.white_balance_jitter
       - learn.augment.effects.noise_std
       - learn.augment.effects.blur_sigma
       - learn.checkpoint_every
       - learn.log_every
-      - learn.num_workers
-      - learn.prefetch
     outs:
     - data/learn
     - reports/learn/metrics.json:
@@ -502,6 +457,7 @@ stages:
       - drwlc/core/config.py
       - drwlc/core/errors.py
       - drwlc/core/io.py
+      - drwlc/core/machine.py
       - drwlc/core/stage.py
       - drwlc/detr/__init__.py
       - drwlc/detr/augment.py
@@ -550,8 +506,6 @@ stages:
     params:
       - check.seed
       - check.device
-      - check.threads
-      - check.prefetch
       - check.steps
       - check.R
       - check.pool_size
@@ -563,38 +517,28 @@ stages:
       - check.composite_batch
       - check.pose_augment
       - check.lr
-      - check.shared_lr_scale
-      - check.pose_lr_scale
       - check.lr_min_ratio
       - check.warmup_steps
       - check.weight_decay
       - check.grad_clip
-      - check.pose_loss
       - check.loss.iou
-      - check.loss.code
       - check.loss.gamma
       - check.loss.ce
       - check.loss.giou
       - check.loss.bbox
       - check.loss.eos_coef
-      - check.loss.phi_offset
       - check.render_detection
       - check.composite_pose
       - check.checkpoint_every
       - check.log_every
       - check.composite.mask
-      - check.composite.T_single
-      - check.composite.close_kernel
       - check.composite.objects
       - check.composite.empty
       - check.composite.aspect
       - check.composite.scale
       - check.composite.min_visible
-      - check.composite.min_pixels
-      - check.composite.background_scale_min
       - check.composite.camera_effects
       - check.composite.border
-      - check.composite.min_background_px
     outs:
     - data/check
     - reports/check/metrics.json:
@@ -622,6 +566,7 @@ stages:
       - drwlc/core/config.py
       - drwlc/core/errors.py
       - drwlc/core/io.py
+      - drwlc/core/machine.py
       - drwlc/core/seeds.py
       - drwlc/core/stage.py
       - drwlc/croppose
@@ -646,11 +591,7 @@ stages:
       - drwlc/sim/__init__.py
       - drwlc/sim/effects.py
       - drwlc/sim/simulator.py
-      - drwlc/training/__init__.py
-      - drwlc/training/blocks.py
-      - drwlc/training/checkpoint.py
-      - drwlc/training/log.py
-      - drwlc/training/schedule.py
+      - drwlc/training
       - drwlc/watch/__init__.py
       - drwlc/watch/folder.py
       - data/nerf
@@ -658,7 +599,6 @@ stages:
       - data/backgrounds
     params:
       - crop_pose.seed
-      - crop_pose.threads
       - crop_pose.size
       - crop_pose.margin
       - crop_pose.channels
@@ -667,28 +607,12 @@ stages:
       - crop_pose.gamma_range
       - crop_pose.roll_deg
       - crop_pose.fov_range
-      - crop_pose.box_shift
-      - crop_pose.box_scale
-      - crop_pose.procedural
-      - crop_pose.occluder
-      - crop_pose.light
-      - crop_pose.shade
-      - crop_pose.shadow
-      - crop_pose.noise
       - crop_pose.steps
       - crop_pose.batch_size
       - crop_pose.lr
-      - crop_pose.lr_min_ratio
       - crop_pose.warmup_steps
-      - crop_pose.weight_decay
-      - crop_pose.w_mask
-      - crop_pose.w_coords
       - crop_pose.heldout
       - crop_pose.log_every
-      - crop_pose.min_confidence
-      - crop_pose.ransac_px
-      - crop_pose.ransac_iterations
-      - crop_pose.min_points
       - capture.symmetry
     outs:
     - data/crop_pose
@@ -701,19 +625,176 @@ stages:
           cache: false
           x: step
 
-  evaluate:  # every model on every test set, the refined pose; metrics, tables, figures
+  paper_set:  # the paper protocol's set: NerfTree renders boxed by Eqs. 3 and 4
     cmd: >-
-      python stages/evaluate.py --models learn=data/learn/model.pt,check=data/check/model.pt --nerf data/nerf --watch data/watch --test data/test --extra data/extra_sets --reports reports --crop-pose data/crop_pose/model.pt
+      python stages/paper_set.py --nerf data/nerf --watch data/watch --out data/paper_set
     deps:
-      - stages/evaluate.py
+      - stages/paper_set.py
       - drwlc/__init__.py
-      - drwlc/capture/__init__.py
-      - drwlc/capture/config.py
       - drwlc/core/__init__.py
       - drwlc/core/config.py
       - drwlc/core/errors.py
       - drwlc/core/forked.py
       - drwlc/core/io.py
+      - drwlc/core/machine.py
+      - drwlc/core/stage.py
+      - drwlc/detr/__init__.py
+      - drwlc/detr/augment.py
+      - drwlc/detr/backbone.py
+      - drwlc/detr/box_ops.py
+      - drwlc/detr/checkpoint.py
+      - drwlc/detr/config.py
+      - drwlc/detr/criterion.py
+      - drwlc/detr/data.py
+      - drwlc/detr/inference.py
+      - drwlc/detr/matcher.py
+      - drwlc/detr/model.py
+      - drwlc/detr/multiscale.py
+      - drwlc/detr/pose.py
+      - drwlc/detr/position_encoding.py
+      - drwlc/detr/transformer.py
+      - drwlc/evaluation/__init__.py
+      - drwlc/evaluation/config.py
+      - drwlc/evaluation/paper_stage.py
+      - drwlc/formats/__init__.py
+      - drwlc/formats/coco.py
+      - drwlc/geometry/__init__.py
+      - drwlc/geometry/boxes.py
+      - drwlc/geometry/intrinsics.py
+      - drwlc/geometry/viewpoint.py
+      - drwlc/labels/__init__.py
+      - drwlc/labels/config.py
+      - drwlc/labels/label_set.py
+      - drwlc/labels/morphology.py
+      - drwlc/nerf/__init__.py
+      - drwlc/nerf/artifact.py
+      - drwlc/nerf/field.py
+      - drwlc/nerf/march.py
+      - drwlc/nerf/march_kernels.py
+      - drwlc/nerf/numba_cache.py
+      - drwlc/nerf/occupancy.py
+      - drwlc/nerf/rays.py
+      - drwlc/nerf/render.py
+      - drwlc/nerf/sampling.py
+      - drwlc/nerf/sh.py
+      - drwlc/nerf/tree.py
+      - drwlc/sim/__init__.py
+      - drwlc/sim/effects.py
+      - drwlc/training/__init__.py
+      - drwlc/training/blocks.py
+      - drwlc/training/checkpoint.py
+      - drwlc/training/dist.py
+      - drwlc/training/schedule.py
+      - drwlc/watch/__init__.py
+      - drwlc/watch/config.py
+      - drwlc/watch/folder.py
+      - drwlc/watch/render.py
+      - drwlc/watch/strategies.py
+      - data/nerf
+      - data/watch/watch.json
+    params:
+      - evaluate.paper_count
+      - evaluate.sets
+      - label_boxes.T_occ
+      - label_boxes.T_occ_mode
+      - label_boxes.blur_kernel
+      - label_boxes.T_single
+      - label_boxes.T_single_mode
+      - label_boxes.T_rect
+      - label_boxes.close_kernel
+      - label_boxes.close_kernel_max
+    outs:
+    - data/paper_set
+
+  detect:  # every model on every evaluation set, at each image's own resolution
+    cmd: >-
+      python stages/detect.py --models learn=data/learn/model.pt,check=data/check/model.pt --test data/test --paper data/paper_set --extra data/extra_sets --out data/detections --times reports/detect/times.json
+    deps:
+      - stages/detect.py
+      - drwlc/__init__.py
+      - drwlc/core/__init__.py
+      - drwlc/core/config.py
+      - drwlc/core/errors.py
+      - drwlc/core/forked.py
+      - drwlc/core/io.py
+      - drwlc/core/machine.py
+      - drwlc/core/stage.py
+      - drwlc/detr/__init__.py
+      - drwlc/detr/augment.py
+      - drwlc/detr/backbone.py
+      - drwlc/detr/box_ops.py
+      - drwlc/detr/checkpoint.py
+      - drwlc/detr/config.py
+      - drwlc/detr/criterion.py
+      - drwlc/detr/data.py
+      - drwlc/detr/inference.py
+      - drwlc/detr/matcher.py
+      - drwlc/detr/model.py
+      - drwlc/detr/multiscale.py
+      - drwlc/detr/pose.py
+      - drwlc/detr/position_encoding.py
+      - drwlc/detr/transformer.py
+      - drwlc/evaluation/__init__.py
+      - drwlc/evaluation/config.py
+      - drwlc/evaluation/detect.py
+      - drwlc/evaluation/detect_stage.py
+      - drwlc/evaluation/detections.py
+      - drwlc/evaluation/models.py
+      - drwlc/evaluation/sets.py
+      - drwlc/formats/__init__.py
+      - drwlc/formats/bop.py
+      - drwlc/formats/coco.py
+      - drwlc/formats/ply.py
+      - drwlc/formats/user_sets.py
+      - drwlc/geometry/__init__.py
+      - drwlc/geometry/boxes.py
+      - drwlc/geometry/detection_pose.py
+      - drwlc/geometry/intrinsics.py
+      - drwlc/geometry/pose6d.py
+      - drwlc/geometry/viewpoint.py
+      - drwlc/sim/__init__.py
+      - drwlc/sim/effects.py
+      - drwlc/testsets/__init__.py
+      - drwlc/testsets/rolled.py
+      - drwlc/training/__init__.py
+      - drwlc/training/blocks.py
+      - drwlc/training/checkpoint.py
+      - drwlc/training/dist.py
+      - drwlc/training/schedule.py
+      - drwlc/watch/__init__.py
+      - drwlc/watch/folder.py
+      - data/learn
+      - data/check
+      - data/paper_set
+      - data/test
+      - data/extra_sets
+    params:
+      - evaluate.sets
+      - evaluate.extra_sets
+      - evaluate.score_threshold
+      - evaluate.top_k
+      - evaluate.detection.tiles
+      - evaluate.detection.min_object_px
+      - evaluate.detection.input_object_px
+      - evaluate.detection.redetect
+      - evaluate.detection.batch_size
+    outs:
+    - data/detections
+    - reports/detect/times.json:
+        cache: false
+
+  refine:  # the refined model's detections refined by render-and-compare, from its crop pose too
+    cmd: >-
+      python stages/refine.py --detections data/detections --nerf data/nerf --watch data/watch --test data/test --paper data/paper_set --extra data/extra_sets --crop-pose data/crop_pose/model.pt --out data/refined
+    deps:
+      - stages/refine.py
+      - drwlc/__init__.py
+      - drwlc/core/__init__.py
+      - drwlc/core/config.py
+      - drwlc/core/errors.py
+      - drwlc/core/forked.py
+      - drwlc/core/io.py
+      - drwlc/core/machine.py
       - drwlc/core/stage.py
       - drwlc/croppose/__init__.py
       - drwlc/croppose/config.py
@@ -736,27 +817,23 @@ stages:
       - drwlc/detr/position_encoding.py
       - drwlc/detr/transformer.py
       - drwlc/evaluation/__init__.py
-      - drwlc/evaluation/bootstrap.py
       - drwlc/evaluation/config.py
-      - drwlc/evaluation/figures.py
-      - drwlc/evaluation/metrics.py
-      - drwlc/evaluation/overlay.py
-      - drwlc/evaluation/paper.py
-      - drwlc/evaluation/parallel.py
-      - drwlc/evaluation/scoring.py
+      - drwlc/evaluation/detections.py
+      - drwlc/evaluation/refine_sets.py
+      - drwlc/evaluation/refine_stage.py
+      - drwlc/evaluation/refined.py
       - drwlc/evaluation/sets.py
-      - drwlc/evaluation/stage.py
-      - drwlc/evaluation/tables.py
       - drwlc/formats/__init__.py
       - drwlc/formats/bop.py
       - drwlc/formats/coco.py
       - drwlc/formats/ply.py
       - drwlc/formats/user_sets.py
-      - drwlc/geometry
-      - drwlc/labels/__init__.py
-      - drwlc/labels/config.py
-      - drwlc/labels/label_set.py
-      - drwlc/labels/morphology.py
+      - drwlc/geometry/__init__.py
+      - drwlc/geometry/boxes.py
+      - drwlc/geometry/detection_pose.py
+      - drwlc/geometry/intrinsics.py
+      - drwlc/geometry/pose6d.py
+      - drwlc/geometry/viewpoint.py
       - drwlc/nerf/__init__.py
       - drwlc/nerf/artifact.py
       - drwlc/nerf/field.py
@@ -772,6 +849,110 @@ stages:
       - drwlc/refine
       - drwlc/sim/__init__.py
       - drwlc/sim/effects.py
+      - drwlc/testsets/__init__.py
+      - drwlc/testsets/rolled.py
+      - drwlc/training/__init__.py
+      - drwlc/training/blocks.py
+      - drwlc/training/checkpoint.py
+      - drwlc/training/dist.py
+      - drwlc/training/schedule.py
+      - drwlc/watch/__init__.py
+      - drwlc/watch/folder.py
+      - data/detections
+      - data/nerf
+      - data/watch/watch.json
+      - data/paper_set
+      - data/test
+      - data/extra_sets
+      - data/crop_pose
+    params:
+      - evaluate.sets
+      - evaluate.extra_sets
+      - evaluate.refine_model
+      - refine.rays
+      - refine.blur
+      - refine.iterations
+      - refine.template_starts
+      - refine.crop_start
+      - refine.score
+      - refine.refit_box
+      - refine.subset
+    outs:
+    - data/refined
+
+  evaluate:  # the detections, crop poses and refinements scored; metrics, tables, figures
+    cmd: >-
+      python stages/evaluate.py --models learn=data/learn/model.pt,check=data/check/model.pt --detections data/detections --times reports/detect/times.json --refined data/refined --nerf data/nerf --watch data/watch --test data/test --paper data/paper_set --extra data/extra_sets --reports reports
+    deps:
+      - stages/evaluate.py
+      - drwlc/__init__.py
+      - drwlc/capture/__init__.py
+      - drwlc/capture/config.py
+      - drwlc/core/__init__.py
+      - drwlc/core/config.py
+      - drwlc/core/errors.py
+      - drwlc/core/forked.py
+      - drwlc/core/io.py
+      - drwlc/core/machine.py
+      - drwlc/core/stage.py
+      - drwlc/detr/__init__.py
+      - drwlc/detr/augment.py
+      - drwlc/detr/backbone.py
+      - drwlc/detr/box_ops.py
+      - drwlc/detr/checkpoint.py
+      - drwlc/detr/config.py
+      - drwlc/detr/criterion.py
+      - drwlc/detr/data.py
+      - drwlc/detr/inference.py
+      - drwlc/detr/matcher.py
+      - drwlc/detr/model.py
+      - drwlc/detr/multiscale.py
+      - drwlc/detr/pose.py
+      - drwlc/detr/position_encoding.py
+      - drwlc/detr/transformer.py
+      - drwlc/evaluation/__init__.py
+      - drwlc/evaluation/bootstrap.py
+      - drwlc/evaluation/config.py
+      - drwlc/evaluation/detect.py
+      - drwlc/evaluation/detections.py
+      - drwlc/evaluation/figures.py
+      - drwlc/evaluation/metrics.py
+      - drwlc/evaluation/models.py
+      - drwlc/evaluation/overlay.py
+      - drwlc/evaluation/paper.py
+      - drwlc/evaluation/refined.py
+      - drwlc/evaluation/scoring.py
+      - drwlc/evaluation/sets.py
+      - drwlc/evaluation/stage.py
+      - drwlc/evaluation/tables.py
+      - drwlc/formats/__init__.py
+      - drwlc/formats/bop.py
+      - drwlc/formats/coco.py
+      - drwlc/formats/ply.py
+      - drwlc/formats/user_sets.py
+      - drwlc/geometry
+      - drwlc/nerf/__init__.py
+      - drwlc/nerf/artifact.py
+      - drwlc/nerf/field.py
+      - drwlc/nerf/march.py
+      - drwlc/nerf/march_kernels.py
+      - drwlc/nerf/numba_cache.py
+      - drwlc/nerf/occupancy.py
+      - drwlc/nerf/rays.py
+      - drwlc/nerf/render.py
+      - drwlc/nerf/sampling.py
+      - drwlc/nerf/sh.py
+      - drwlc/nerf/tree.py
+      - drwlc/refine/__init__.py
+      - drwlc/refine/config.py
+      - drwlc/refine/crop.py
+      - drwlc/refine/loss.py
+      - drwlc/refine/refiner.py
+      - drwlc/refine/render.py
+      - drwlc/refine/robust.py
+      - drwlc/refine/templates.py
+      - drwlc/sim/__init__.py
+      - drwlc/sim/effects.py
       - drwlc/sim/simulator.py
       - drwlc/testsets/__init__.py
       - drwlc/testsets/rolled.py
@@ -781,87 +962,23 @@ stages:
       - drwlc/training/dist.py
       - drwlc/training/schedule.py
       - drwlc/watch/__init__.py
-      - drwlc/watch/config.py
       - drwlc/watch/folder.py
-      - drwlc/watch/render.py
-      - drwlc/watch/strategies.py
       - data/learn
       - data/check
+      - data/detections
+      - reports/detect/times.json
+      - data/refined
       - data/nerf
       - data/watch/watch.json
+      - data/paper_set
       - data/test
       - data/extra_sets
-      - data/crop_pose
     params:
-      - evaluate.paper_count
-      - evaluate.paper_seed
       - evaluate.sets
-      - evaluate.roll_deg
-      - evaluate.score_threshold
-      - evaluate.top_k
-      - evaluate.figure_count
-      - evaluate.bootstrap
-      - evaluate.threads
-      - evaluate.workers
       - evaluate.extra_sets
-      - evaluate.refine_model
-      - evaluate.detection.tiles
-      - evaluate.detection.min_object_px
-      - evaluate.detection.input_object_px
-      - evaluate.detection.overlap
-      - evaluate.detection.max_tiles
-      - evaluate.detection.edge_px
-      - evaluate.detection.nms_iou
-      - evaluate.detection.redetect
-      - evaluate.detection.redetect_fill
-      - evaluate.detection.redetect_iou
-      - evaluate.detection.redetect_zoom
-      - evaluate.detection.batch_size
-      - refine.rays
-      - refine.blur
-      - refine.iterations
-      - refine.alternative_iterations
-      - refine.finalist_margin
-      - refine.finalists
-      - refine.switch_margin
-      - refine.margin
-      - refine.damping
-      - refine.align_box
-      - refine.flip_start
-      - refine.pole_start_above
-      - refine.query_starts
-      - refine.template_starts
-      - refine.template_step
-      - refine.template_size
-      - refine.template_separation
-      - refine.template_box_scales
-      - refine.template_box_shift
-      - refine.template_box_start
-      - refine.crop_start
-      - refine.w_colour
-      - refine.w_gradient
-      - refine.roll_prior
-      - refine.roll_prior_with_crop
-      - refine.roll_prior_last_power
-      - refine.huber
-      - refine.score
-      - refine.score_edge_share
-      - refine.min_gain
-      - refine.refit_box
-      - refine.subset
-      - refine.workers
+      - evaluate.bootstrap
+      - evaluate.figure_count
       - capture.symmetry
-      - label_boxes.T_occ
-      - label_boxes.T_occ_mode
-      - label_boxes.blur_kernel
-      - label_boxes.blur_sigma
-      - label_boxes.T_single
-      - label_boxes.T_single_mode
-      - label_boxes.T_rect
-      - label_boxes.close_kernel
-      - label_boxes.close_kernel_step
-      - label_boxes.close_kernel_max
-      - label_boxes.close_kernel_shape
     outs:
     - reports/tables.md:
         cache: false

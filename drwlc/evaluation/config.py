@@ -17,22 +17,24 @@ ROLLED_SETS = {"photos_rolled": "photos", "rooms_heldout_rolled": "rooms_heldout
 
 @dataclass(frozen=True)
 class EvaluateConfig:
-    """The `evaluate` section of params.yaml (defaults: params.yaml's)."""
+    """The evaluation: the paper's protocol and the test sets, every model detected on each
+    (paper_set, detect), the refined pose (refine), scored (evaluate)."""
 
-    paper_count: int = knob(300, 0, 10**6)   # NerfTree views of the paper protocol (the paper: 1800 and 5400)
-    paper_seed: int = knob(5000, 0, 2**31 - 1)
-    sets: list = knob(list(SETS))            # which of SETS, those the testsets stage made
-    roll_deg: float = knob(45.0, 0.0, 180.0)  # the rolled sets: camera roll in U[-roll_deg, roll_deg]
-    score_threshold: float = knob(0.05, 0.0, 1.0)
-    top_k: int = knob(DEFAULT_TOP_K, 1, 1000)  # one object to find: the best query an image (as `drwlc detect`)
-    figure_count: int = knob(12, 1, 200)
-    bootstrap: int = knob(1000, 0, 10**6)    # resamples of a set's images for the 95% intervals (0: none)
-    threads: int = knob(1, 1, 256)           # torch threads: a second one spins when the cores are shared
-    workers: int = knob(2, 1, 64)            # processes detecting (each model on each set at once)
-    refine_model: str | None = knob("check")  # the model refined by render-and-compare (`refined`); null: none
-    # your own test images: all, or a list of the folders under data/extra_sets (COCO or BOP, drwlc.formats.user_sets)
-    extra_sets: Any = knob("all")
-    detection: MultiScaleConfig = knob(MultiScaleConfig())  # detection at the image's own resolution
+    paper_count: int = knob(300, 0, 10**6, help="NerfTree views of the paper protocol (the paper: 1800 and 5400)")
+    paper_seed: int = knob(5000, 0, 2**31 - 1, help="seed of the paper protocol's views", fixed=True)
+    sets: list = knob(list(SETS), help="which of SETS, those the testsets stage made")
+    roll_deg: float = knob(45.0, 0.0, 180.0, fixed=True, help="photos_rolled, rooms_heldout_rolled: those sets "
+                                                              "with the camera rolled in +- this, degrees")
+    score_threshold: float = knob(0.05, 0.0, 1.0, help="detections scored below this are dropped")
+    top_k: int = knob(DEFAULT_TOP_K, 1, 1000, help="detections kept an image: one object to find")
+    figure_count: int = knob(12, 1, 200, help="images in reports/evaluate/scenes.png")
+    bootstrap: int = knob(1000, 0, 10**6,
+                          help="resamples of a set's images: each headline number's 95% interval (0: none)")
+    refine_model: str | None = knob("check", help="the model refined by render-and-compare into `refined` (null: none)")
+    extra_sets: Any = knob("all", help="your own test images: all, or folder names under data/extra_sets (COCO or BOP)")
+    detection: MultiScaleConfig = knob(MultiScaleConfig(),
+                                       help="an image of any size: the whole of it, then tiles, merged "
+                                            "(drwlc/detr/multiscale.py)")
 
     def validate(self, where) -> None:
         if not self.sets or any(s not in SETS for s in self.sets):

@@ -42,9 +42,11 @@ class Stage:
 
 # label_boxes' morphology, which evaluate's paper protocol applies to its renders too.
 MORPHOLOGY = tuple(f"label_boxes.{k}" for k in (
-    "T_occ", "T_occ_mode", "blur_kernel", "blur_sigma", "T_single", "T_single_mode", "T_rect", "close_kernel",
-    "close_kernel_step", "close_kernel_max", "close_kernel_shape"))
+    "T_occ", "T_occ_mode", "blur_kernel", "T_single", "T_single_mode", "T_rect", "close_kernel", "close_kernel_max"))
 LIVE = {"x": "step"}  # a dvclive curve folder
+MODELS = "learn=data/learn/model.pt,check=data/check/model.pt"  # the models detect and evaluate score
+# The sets the evaluation's stages read: which, and those they derive (the rolled sets, the user's own).
+SET_CHOICE = ("evaluate.sets", "evaluate.extra_sets")
 
 STAGES = (
     Stage("capture", "the rig's views of the object (simulated, a folder, or photos with poses by SfM)",
@@ -100,19 +102,37 @@ STAGES = (
           reports=("reports/crop_pose/metrics.json", "reports/crop_pose/predictions.png"),
           plots={"reports/crop_pose/train/plots/metrics": LIVE},
           params=("crop_pose", "capture.symmetry")),
-    Stage("evaluate", "every model on every test set, the refined pose; metrics, tables, figures",
-          args={"models": "learn=data/learn/model.pt,check=data/check/model.pt", "nerf": "data/nerf",
-                "watch": "data/watch", "test": "data/test", "extra": "data/extra_sets", "reports": "reports",
-                "crop_pose": "data/crop_pose/model.pt"},
-          deps=("data/learn", "data/check", "data/nerf", "data/watch/watch.json", "data/test", "data/extra_sets",
-                "data/crop_pose"),
+    Stage("paper_set", "the paper protocol's set: NerfTree renders boxed by Eqs. 3 and 4",
+          args={"nerf": "data/nerf", "watch": "data/watch", "out": "data/paper_set"},
+          deps=("data/nerf", "data/watch/watch.json"), outs=("data/paper_set",),
+          params=("evaluate.paper_count", "evaluate.sets") + MORPHOLOGY),
+    Stage("detect", "every model on every evaluation set, at each image's own resolution",
+          args={"models": MODELS, "test": "data/test", "paper": "data/paper_set", "extra": "data/extra_sets",
+                "out": "data/detections", "times": "reports/detect/times.json"},
+          deps=("data/learn", "data/check", "data/paper_set", "data/test", "data/extra_sets"),
+          outs=("data/detections",), reports=("reports/detect/times.json",),
+          params=SET_CHOICE + ("evaluate.score_threshold", "evaluate.top_k", "evaluate.detection")),
+    Stage("refine", "the refined model's detections refined by render-and-compare, from its crop pose too",
+          args={"detections": "data/detections", "nerf": "data/nerf", "watch": "data/watch", "test": "data/test",
+                "paper": "data/paper_set", "extra": "data/extra_sets", "crop_pose": "data/crop_pose/model.pt",
+                "out": "data/refined"},
+          deps=("data/detections", "data/nerf", "data/watch/watch.json", "data/paper_set", "data/test",
+                "data/extra_sets", "data/crop_pose"),
+          outs=("data/refined",),
+          params=SET_CHOICE + ("evaluate.refine_model", "refine")),
+    Stage("evaluate", "the detections, crop poses and refinements scored; metrics, tables, figures",
+          args={"models": MODELS, "detections": "data/detections", "times": "reports/detect/times.json",
+                "refined": "data/refined", "nerf": "data/nerf", "watch": "data/watch", "test": "data/test",
+                "paper": "data/paper_set", "extra": "data/extra_sets", "reports": "reports"},
+          deps=("data/learn", "data/check", "data/detections", "reports/detect/times.json", "data/refined",
+                "data/nerf", "data/watch/watch.json", "data/paper_set", "data/test", "data/extra_sets"),
           reports=("reports/tables.md", "reports/evaluate/pr_curve.csv", "reports/evaluate/theta_error_hist.csv",
                    "reports/evaluate/phi_error_hist.csv", "reports/evaluate/pose_errors.csv",
                    "reports/evaluate/metrics.json"),
           metrics=("reports/evaluate/headline",),
           plots={"reports/evaluate/pr.png": {}, "reports/evaluate/errors.png": {},
                  "reports/evaluate/scenes.png": {}, "reports/evaluate/refine.png": {}},
-          params=("evaluate", "refine", "capture.symmetry") + MORPHOLOGY),
+          params=SET_CHOICE + ("evaluate.bootstrap", "evaluate.figure_count", "capture.symmetry")),
 )
 
 
