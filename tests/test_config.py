@@ -9,25 +9,18 @@ import pytest
 import yaml
 
 from drwlc.capture.config import CaptureConfig
-from drwlc.check.config import CheckConfig
-from drwlc.core.config import from_params, knob, to_dict
+from drwlc.core.config import from_params, knob
 from drwlc.core.errors import InputError
-from drwlc.croppose.config import CropPoseConfig
 from drwlc.detr.config import LearnConfig
-from drwlc.evaluation.config import EvaluateConfig
-from drwlc.labels.config import LabelBoxesConfig
-from drwlc.nerf.config import NerfFitConfig
-from drwlc.refine.config import RefineConfig
+from drwlc.pipeline.params_yaml import user_values
+from drwlc.pipeline.sections import SECTIONS as CLASSES
+from drwlc.pipeline.sections import section_class
 from drwlc.sim.backgrounds import BackgroundsConfig
 from drwlc.sim.effects import CameraEffects
-from drwlc.testsets.config import TestsetsConfig
-from drwlc.watch.config import WatchConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = yaml.safe_load((ROOT / "params.yaml").read_text())
-SECTIONS = {"capture": CaptureConfig, "backgrounds": BackgroundsConfig, "testsets": TestsetsConfig,
-            "nerf_fit": NerfFitConfig, "watch": WatchConfig, "label_boxes": LabelBoxesConfig, "learn": LearnConfig,
-            "check": CheckConfig, "crop_pose": CropPoseConfig, "evaluate": EvaluateConfig, "refine": RefineConfig}
+SECTIONS = {name: section_class(name) for name in CLASSES}
 # Where a default differs from params.yaml on purpose: none today.
 DIFFERENT_ON_PURPOSE: dict[str, object] = {}
 
@@ -46,7 +39,7 @@ def test_every_section_has_a_config_class():
 
 @pytest.mark.parametrize("name", sorted(SECTIONS))
 def test_dataclass_defaults_equal_params_yaml_key_for_key(name):
-    defaults = dict(_leaves(to_dict(SECTIONS[name]())))
+    defaults = dict(_leaves(user_values(SECTIONS[name]())))
     params = dict(_leaves(PARAMS[name]))
     assert set(defaults) == set(params), f"{name}: keys differ {set(defaults) ^ set(params)}"
     for key, value in params.items():
@@ -57,7 +50,7 @@ def test_dataclass_defaults_equal_params_yaml_key_for_key(name):
 
 @pytest.mark.parametrize("name", sorted(SECTIONS))
 def test_params_yaml_passes_its_own_checks(name):
-    assert from_params(SECTIONS[name], PARAMS[name], name) == SECTIONS[name]()
+    assert from_params(SECTIONS[name], PARAMS[name], name, strict=True) == SECTIONS[name]()
 
 
 @dataclasses.dataclass(frozen=True)

@@ -62,16 +62,18 @@ def test_render_keeps_a_users_values_and_rejects_unknown_keys(tmp_path):
 
 def test_a_changed_file_fails_the_check(tmp_path):
     path = tmp_path / "params.yaml"
-    path.write_text(params_yaml.render().replace("theta_step: 2", "theta_step: 10"))
+    path.write_text(params_yaml.render().replace("theta_step: 2.0", "theta_step: 10.0"))
     assert params_yaml.check(path, defaults=True)  # not the defaults
     assert not params_yaml.check(path)  # but as written for its own values
-    path.write_text(path.read_text().replace("theta_step: 10  #", "theta_step: 10 #"))
+    path.write_text(path.read_text().replace("theta_step: 10.0  #", "theta_step: 10.0 #"))
     assert params_yaml.check(path)
-    root = tmp_path / "repo"
-    (root / "stages").mkdir(parents=True)
-    for f in ("dvc.yaml", "params.yaml"):
-        (root / f).write_text((ROOT / f).read_text())
-    assert dvc_yaml.check(root)  # no stage scripts there: other deps
+    written = (ROOT / "dvc.yaml").read_text()
+    assert not dvc_yaml.check(ROOT, written)
+    assert dvc_yaml.check(ROOT, written.replace("      - drwlc/core/io.py\n", "", 1))  # a dep dropped by hand
+    (tmp_path / "stages").mkdir()
+    (tmp_path / "params.yaml").write_text((ROOT / "params.yaml").read_text())
+    with pytest.raises(InputError, match="stages/capture.py: the script of the registered stage capture is missing"):
+        dvc_yaml.render(tmp_path)
 
 
 @dataclasses.dataclass(frozen=True)

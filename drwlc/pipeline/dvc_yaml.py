@@ -67,6 +67,9 @@ def _declared(indent: str, name: str, files: dict[str, dict] | tuple) -> list[st
 
 def stage_lines(root: Path, s: Stage, params: dict) -> list[str]:
     """One stage's entry of dvc.yaml."""
+    if not (root / s.script).is_file():
+        raise InputError(f"{root / s.script}: the script of the registered stage {s.name} is missing "
+                         "(drwlc/pipeline/stages.py)")
     lines = [f"  {s.name}:  # {s.summary}", "    cmd: >-", f"      {s.cmd}"]
     lines += _entries("    ", "deps", code_deps(root, root / s.script) + list(s.deps))
     lines += _entries("    ", "params", param_leaves(params, s.params))
@@ -111,10 +114,11 @@ def render(root: str | Path = ".", params: dict | None = None) -> str:
     return "\n".join(lines + plot_lines(params)) + "\n"
 
 
-def check(root: str | Path = ".") -> list[str]:
-    """The lines where dvc.yaml differs from what `render` writes (empty when it is as written)."""
+def check(root: str | Path = ".", text: str | None = None) -> list[str]:
+    """The lines where dvc.yaml (or `text`) differs from what `render` writes (empty when it is as written)."""
     path = Path(root) / "dvc.yaml"
-    have, want = path.read_text().splitlines(), render(root).splitlines()
+    have = (path.read_text() if text is None else text).splitlines()
+    want = render(root).splitlines()
     diffs = [f"{path}:{i + 1}: is {a!r}, should be {b!r}" for i, (a, b) in enumerate(zip(have, want)) if a != b]
     if len(have) != len(want):
         diffs.append(f"{path}: {len(have)} lines, should be {len(want)}")
