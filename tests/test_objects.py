@@ -123,12 +123,11 @@ def test_test_sets_drawn_on_two_processes_are_the_same_bytes(duck_capture, tmp_p
     capture = from_params(CaptureConfig, {"object": DUCK}, "capture")
     trees = {}
     for workers in (1, 2):
-        cfg = from_params(TestsetsConfig, {"clean_count": 2, "scenes_count": 2, "shadows_count": 1, "photos_count": 1,
-                                           "rooms_heldout_count": 1, "photos_scales_count": 1, "size": 32, "bop": False,
-                                           "workers": workers},
-                          "testsets")
+        cfg = from_params(TestsetsConfig, {"clean_count": 2, "scenes_count": 2, "shadows_count": 1,
+                                           "photos_count": 1, "rooms_heldout_count": 1, "photos_scales_count": 1,
+                                           "size": 32, "bop": False}, "testsets")
         out = tmp_path / f"w{workers}"
-        run_testsets(cfg, capture, rig, out)
+        run_testsets(cfg, capture, rig, out, workers=workers)
         trees[workers] = {p.relative_to(out): p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
     assert len(trees[1]) > 10 and {p.parts[0] for p in trees[1]} >= {"clean", "scenes", "shadows", "photos",
                                                                        "rooms_heldout"}

@@ -78,10 +78,10 @@ def _stale_after(repo, section: str, key: str, value) -> set[str]:
 def test_a_refinement_or_scoring_knob_detects_nothing_again(repo):
     # Detections and refinements are cached outputs of their own: a refine knob re-runs
     # refinement and the scores, a scoring knob the scores alone, neither the detection.
-    assert _stale_after(repo, "refine", "huber", 0.5) == {"refine", "evaluate"}
+    assert _stale_after(repo, "refine", "template_starts", 2) == {"refine", "evaluate"}
     assert _stale_after(repo, "evaluate", "bootstrap", 50) == {"evaluate"}
     assert _stale_after(repo, "evaluate", "detection", {**yaml.safe_load((repo / "params.yaml").read_text())[
-        "evaluate"]["detection"], "nms_iou": 0.4}) == {"detect", "refine", "evaluate"}
+        "evaluate"]["detection"], "min_object_px": 30.0}) == {"detect", "refine", "evaluate"}
     assert "up to date" in dvc(repo, "status")
 
 

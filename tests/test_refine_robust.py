@@ -82,15 +82,14 @@ def test_the_keep_rule_under_the_robust_score(renderer, room_photo):  # noqa: F8
 
 def test_another_start_replaces_the_detections_only_by_the_switch_margin(renderer):  # noqa: F811
     image, box = picture(renderer)
-    # The detection's theta is 180 off: its second hypothesis, flipped, is the truth's, and wins on score.
+    # The detection's theta is 180 off: the template match's start is the truth's, and wins on score.
     det = detection(box, 180.0 + 4.0, -3.0)
-    flipped = {"theta": det["theta"] - 180.0, "phi": det["phi"], "gamma": det["gamma"], "p": 0.4}
-    det["hypotheses"] = [{k: det[k] for k in ("theta", "phi", "gamma")} | {"p": 0.6}, flipped]
-    cfg = dict(ROBUST, finalist_margin=1.0, hypothesis_starts=1, template_starts=0)  # both starts go on
+    cfg = dict(ROBUST, finalist_margin=1.0, finalists=1, template_starts=1, template_step=[20.0, 15.0],
+               template_size=24)  # both starts go on
     won = Refiner(renderer, config(**cfg, switch_margin=0.0)).refine(image / 255.0, det, INTR)
-    assert won.start == "hypothesis 2" and errors(won)[1] < 1.0
+    assert won.start == "template 1" and errors(won)[1] < 1.0, (won.start, errors(won))
     names = [c["start"] for c in won.scores["candidates"]]
-    assert names == ["detection", "hypothesis 2"] and all({"ncc", "robust", "theta"} <= set(c)
-                                                       for c in won.scores["candidates"])
+    assert names == ["detection", "template 1"] and all({"ncc", "robust", "theta"} <= set(c)
+                                                     for c in won.scores["candidates"])
     held = Refiner(renderer, config(**cfg, switch_margin=1.0)).refine(image / 255.0, det, INTR)
     assert held.start == "detection" and errors(held)[1] > 90.0  # no score beats another by 1

@@ -79,16 +79,11 @@ def test_a_template_start_rescues_a_detection_far_off(renderer):  # noqa: F811
     placed = starts(det, INTR, dataclasses.replace(cfg, template_box_start=True), views)
     assert placed[0][3] == det["bbox"] and [b for *_, b in placed[1:]] == [v["box"] for v in views]
     assert not np.allclose(placed[1][2], starts(det, INTR, fixed, views)[1][2])  # moved to the box's centre
-    # A match near the detection's own viewpoint, or near another start's, is no new start.
+    # A match near the detection's own viewpoint is no new start.
     near = template_starts({**det, "theta": matched[0]["theta"], "phi": matched[0]["phi"]}, matched, cfg)
     assert matched[0] not in near and len(near) == 2
     flipped = {**det, "theta": matched[0]["theta"] + 180.0, "phi": matched[0]["phi"]}
     assert matched[0] in template_starts(flipped, matched, cfg)
-    # ... near the detection's next hypothesis too.
-    second = {"theta": matched[0]["theta"], "phi": matched[0]["phi"], "gamma": det["gamma"], "p": 0.3}
-    hypothesised = {**det, "theta": 0.0, "phi": 0.0, "hypotheses": [{"theta": 0.0, "phi": 0.0, "p": 0.7}, second]}
-    assert matched[0] not in template_starts(hypothesised, matched, cfg)
-    assert matched[0] in template_starts(hypothesised, matched, dataclasses.replace(cfg, hypothesis_starts=0))
 
 
 def test_jittered_boxes_scale_about_the_centre_and_shift_by_the_larger_side():

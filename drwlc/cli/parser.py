@@ -93,7 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--file", default="params.yaml", metavar="YAML", help="the parameters file (default params.yaml)")
     p.add_argument("--defaults", action="store_true", help="the dataclasses' defaults, not the file's values")
     p.add_argument("--markdown", action="store_true",
-                   help="docs/params.md (beside --file): every setting, fixed ones too, with its meaning")
+                   help="docs/params.md: every setting, fixed ones too")
     _write_or_check(p)
     p.set_defaults(func=params_file)
     y = sub.add_parser("dvc-yaml", help="write dvc.yaml from the stage registry (or check it)",
