@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import ast
 import functools
+import json
 import re
 import shlex
 import shutil
@@ -29,9 +30,32 @@ DOCUMENTS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 MAX_COLUMNS = 250
 
 
+# The committed documents against the committed reports (git HEAD's, else the files): a `make run`
+# here rewrites the reports with this machine's numbers and leaves these tests passing.
+COMMITTED = docs_tables.Source(ROOT, committed=True)
+
+
 def test_committed_tables_match_the_committed_metrics():
-    assert docs_tables.regenerate(ROOT, ROOT / docs_tables.METRICS, check=True) == [], \
-        "run `python -m drwlc.evaluation.docs_tables` after a pipeline run"
+    assert docs_tables.regenerate(ROOT, check=True, committed=True) == [], \
+        "run `python -m drwlc.evaluation.docs_tables` after a pipeline run, and commit the reports with it"
+
+
+def test_the_tables_are_read_from_the_commit_whatever_a_run_rewrote(tmp_path):
+    repo = tmp_path / "repo"
+    (repo / "reports/evaluate").mkdir(parents=True)
+    reports = [docs_tables.METRICS, docs_tables.MACHINE, *(r for r, _, _ in docs_tables.STAGE_TIMES.values())]
+    for name in (n for n in (*docs_tables.DOCUMENTS, "params.yaml", "dvc.yaml", *reports) if COMMITTED.text(n)):
+        (repo / name).parent.mkdir(parents=True, exist_ok=True)
+        (repo / name).write_text(COMMITTED.text(name))
+    git = ["git", "-c", "user.name=t", "-c", "user.email=t@t", "-c", "commit.gpgsign=false"]
+    subprocess.run(["git", "init", "-q"], cwd=repo, check=True)
+    subprocess.run(git + ["add", "-A"], cwd=repo, check=True)
+    subprocess.run(git + ["commit", "-qm", "docs"], cwd=repo, check=True)
+    metrics = read_json(repo / docs_tables.METRICS)
+    metrics["check"]["clean"]["ms_per_image"] = 12345.0  # another machine's run
+    (repo / docs_tables.METRICS).write_text(json.dumps(metrics))
+    assert docs_tables.regenerate(repo, check=True, committed=True) == []
+    assert "docs/results.md" in docs_tables.regenerate(repo, check=True)  # the work tree's do differ
 
 
 def test_every_marker_pair_is_filled():
@@ -95,11 +119,13 @@ def test_a_missing_document_or_metrics_file_is_one_line_exit_2(tmp_path, capsys)
     assert "README.md: document with generated tables not found" in capsys.readouterr().err
 
 
-def test_summary_markdown_prints_the_readme_table(capsys):
-    assert cli.main(["summary", "--markdown", "--metrics", str(ROOT / docs_tables.METRICS),
-                     "--params", str(ROOT / "params.yaml")]) == 0
+def test_summary_markdown_prints_the_readme_table(capsys, tmp_path):
+    for name in (docs_tables.METRICS, "params.yaml"):
+        (tmp_path / Path(name).name).write_text(COMMITTED.text(name))
+    assert cli.main(["summary", "--markdown", "--metrics", str(tmp_path / "metrics.json"),
+                     "--params", str(tmp_path / "params.yaml")]) == 0
     printed = capsys.readouterr().out.strip()
-    assert printed and printed in (ROOT / "README.md").read_text()
+    assert printed and printed in COMMITTED.text("README.md")
 
 
 def test_readme_is_at_most_200_lines():
@@ -183,11 +209,16 @@ def test_headline_has_the_same_few_keys_whatever_the_sets():
 
 
 def test_committed_headline_is_the_committed_metrics_headline():
-    expected = headline(read_json(ROOT / docs_tables.METRICS))
-    folder = ROOT / "reports/evaluate/headline"
-    assert sorted(p.stem for p in folder.glob("*.json")) == sorted(expected)
+    expected = headline(COMMITTED.json(docs_tables.METRICS))
+    folder = "reports/evaluate/headline"
+    if COMMITTED.committed:
+        names = subprocess.run(["git", "ls-tree", "--name-only", f"HEAD:./{folder}"], cwd=ROOT, check=True,
+                               capture_output=True, text=True).stdout.split()
+    else:
+        names = [p.name for p in (ROOT / folder).iterdir()]
+    assert sorted(Path(n).stem for n in names if n.endswith(".json")) == sorted(expected)
     for set_name, models in expected.items():
-        assert read_json(folder / f"{set_name}.json") == models
+        assert COMMITTED.json(f"{folder}/{set_name}.json") == models
 
 
 @pytest.mark.skipif(shutil.which("git") is None, reason="dvc needs git")
@@ -451,3 +482,113 @@ def test_the_readme_onnx_example_decodes_what_detect_does(onnx_file, tmp_path, m
     assert np.allclose(ns["box"], want.box, atol=box_px), (ns["box"], want.box)
     assert angle_error(ns["theta"], want.theta) < deg and abs(ns["phi"] - want.phi) < deg
     assert ns["gamma"] == pytest.approx(want.gamma, rel=max(1e-4, 0.05 * deg))
+
+
+# ---- times in one place, settings as declared ----------------------------------------------------
+
+# A duration: a number (or a range) and a unit of time, a fraction of a second, or a rate a second.
+# Only docs/results.md's Time section (generated) states one; experiments.md is the dated log.
+DURATION = re.compile(
+    r"\b\d+(?:\.\d+)?(?:\s*(?:-|to)\s*\d+(?:\.\d+)?)?\s*(?:ms|s|sec|seconds?|min|minutes?|h|hours?)\b"
+    r"|\b(?:a|one|two|three)\s+(?:quarter|third|half|fifth|tenth)s?\s+(?:of\s+)?(?:a\s+)?(?:second|minute|hour)"
+    r"|\b\d+(?:\.\d+)?(?:\s*(?:-|to)\s*\d+(?:\.\d+)?)?\s+(?:images?|img|photos?|views?|frames?|steps?)"
+    r"\s*(?:a|per|/)\s*(?:second|s)\b", re.I)
+TIME_PAGES = ("results.md", "experiments.md")
+
+
+def durations(text: str) -> list[str]:
+    """The durations `text` states (fenced console output included)."""
+    return [m.group(0) for m in DURATION.finditer(text)]
+
+
+@pytest.mark.parametrize("doc", [d for d in DOCUMENTS if d.name not in TIME_PAGES],
+                         ids=lambda p: p.relative_to(ROOT).as_posix())
+def test_no_document_but_the_results_states_a_time(doc):
+    found = durations(doc.read_text())
+    assert not found, f"{doc.name} states {found}: link to docs/results.md#time instead"
+
+
+def test_the_duration_check_catches_what_it_is_for():
+    said = ("It takes about 36 minutes from a fresh clone", "the simulated default takes 20 to 31 minutes",
+            "(a third of a second a detection)", "refinement takes 250-340 ms a detection", "363-473 ms",
+            "a quarter to a third of a second", "capture 109 s", "about 200-290 images a second", "5 ms")
+    assert all(durations(s) for s in said), [s for s in said if not durations(s)]
+    assert not durations("30 degrees, 24 px, 1500 steps, 5 deg 5 cm, 3 loops of 16 cameras, 2 cores, 64 px input")
+
+
+SETTING_SECTIONS = ("capture", "backgrounds", "testsets", "nerf_fit", "watch", "label_boxes", "learn", "check",
+                    "crop_pose", "evaluate", "refine")
+KEY = rf"(?:`|\*\*)(?P<key>(?:{'|'.join(SETTING_SECTIONS)})(?:\.\w+)+)(?:`|\*\*)"
+NUMBER = r"-?\d+(?:\.\d+)?"
+# What a page says a setting's default is: `key` (100), `key` (default 0.15), `key`, `X` by default,
+# **key** (default 128, ...), 24 px (`key`)
+DEFAULT_CLAIMS = (re.compile(rf"{KEY}\s*\((?P<value>{NUMBER})[,)\s]"),
+                  re.compile(rf"{KEY}\s*\(default:?\s+`?(?P<value>[\w.-]+)`?[,)\s]"),
+                  re.compile(rf"{KEY},\s*`?(?P<value>[\w.-]+)`? by default"),
+                  re.compile(rf"(?P<value>{NUMBER})(?:\s+[a-z]+){{0,2}}\s+\({KEY}[),]"))
+SETTING = re.compile(rf"`(?P<key>(?:{'|'.join(SETTING_SECTIONS)})\.[\w.*]+)")
+FILE_SUFFIXES = (".json", ".py", ".md", ".yaml", ".csv", ".png", ".pt", ".txt")
+
+
+def _settings() -> dict:
+    """{section.key...: default} of every setting of every section, the fixed ones too."""
+    import dataclasses
+    import typing
+
+    from drwlc.pipeline.sections import section_class
+
+    def walk(cls, prefix):
+        hints = typing.get_type_hints(cls)
+        out = {}
+        for f in dataclasses.fields(cls):
+            kind, key = hints[f.name], f"{prefix}.{f.name}"
+            default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+            out[key] = default
+            if dataclasses.is_dataclass(kind) and isinstance(kind, type):
+                out.update(walk(kind, key))
+        return out
+
+    return {k: v for name in SETTING_SECTIONS for k, v in walk(section_class(name), name).items()}
+
+
+def _same(said: str, default) -> bool:
+    value = yaml.safe_load(said)
+    if isinstance(default, bool) or isinstance(value, bool) or not isinstance(default, (int, float)):
+        return value == default or str(value) == str(default)
+    return isinstance(value, (int, float)) and abs(value - default) <= 1e-9 * max(1.0, abs(default))
+
+
+@pytest.mark.parametrize("doc", CURRENT_DOCS, ids=lambda p: p.relative_to(ROOT).as_posix())
+def test_every_default_a_document_states_is_the_declared_one(doc):
+    settings, text = _settings(), doc.read_text()
+    for pattern in DEFAULT_CLAIMS:
+        for m in pattern.finditer(text):
+            key, said = m.group("key"), m.group("value")
+            assert key in settings, f"{doc.name}: {key} is no setting"
+            assert _same(said, settings[key]), f"{doc.name}: says {key} is {said}, its default is {settings[key]!r}"
+
+
+@pytest.mark.parametrize("doc", CURRENT_DOCS, ids=lambda p: p.relative_to(ROOT).as_posix())
+def test_every_setting_a_document_names_exists(doc):
+    settings = _settings()
+    for m in SETTING.finditer(doc.read_text()):
+        key = m.group("key").rstrip(".")
+        if key.endswith(FILE_SUFFIXES):
+            continue
+        if "*" in key:
+            prefix = key.split("*")[0]
+            assert any(k.startswith(prefix) for k in settings), f"{doc.name}: no setting matches {key}"
+        else:
+            assert key in settings, f"{doc.name}: {key} is no setting (removed? docs/experiments.md)"
+
+
+def test_the_setting_checks_catch_what_they_are_for():
+    settings = _settings()
+    assert "refine.subset" in settings and "learn.model.pose_head" not in settings
+    assert "refine.flip_start" not in settings and "check.composite.light" not in settings
+    claims = [(m.group("key"), m.group("value")) for p in DEFAULT_CLAIMS
+              for m in p.finditer("over `evaluate.bootstrap` (1000) resamples; a 24 px object "
+                                  "(`evaluate.detection.min_object_px`); **capture.size** (default 128, ...)")]
+    assert sorted(claims) == [("capture.size", "128"), ("evaluate.bootstrap", "1000"),
+                              ("evaluate.detection.min_object_px", "24")]
+    assert _same("1000", settings["evaluate.bootstrap"]) and not _same("100", settings["evaluate.bootstrap"])
