@@ -247,8 +247,8 @@ def test_write_headline_replaces_the_folder_whole(tmp_path):
 
 from doc_blocks import FENCE  # noqa: E402
 
-# docs/experiments.md is the record of what was measured, with the commands and modules of its
-# day (some since removed, as it says): it is left out of the command and module checks.
+# docs/experiments.md is the record of what was measured, with the commands of its day (some since
+# removed, as it says): it is left out of the command checks; its paths are checked (below).
 CURRENT_DOCS = [d for d in DOCUMENTS if d.name != "experiments.md"]
 SHELL_BLOCKS = ("", "bash", "sh", "console")
 PLACEHOLDERS = ("...", "[", "|", "<")
@@ -413,14 +413,48 @@ def dotted_name_exists(name: str) -> bool:
     return False
 
 
-@pytest.mark.parametrize("doc", CURRENT_DOCS, ids=lambda p: p.relative_to(ROOT).as_posix())
+# experiments.md is a dated log: a path it names exists, or its sentence says where it went
+# ("`drwlc/x.py` (moved to drwlc/y/x.py in abc1234)", "(removed in abc1234)", "renamed").
+LOG = "experiments.md"
+GONE = re.compile(r"removed in|moved to|renamed", re.I)
+SENTENCE_END = re.compile(r"(?<!\.)\.\s|\n\s*\n")  # an ellipsis ends none
+
+
+def said_gone(text: str, end: int) -> bool:
+    """Whether the rest of the sentence from `end` says the path before it was removed or moved."""
+    stop = SENTENCE_END.search(text, end)
+    return bool(GONE.search(text[end:stop.start() if stop else len(text)]))
+
+
+def missing_names(doc: Path) -> list[str]:
+    """The file paths and dotted names `doc` names that do not exist (in the log: unless said gone)."""
+    text, missing = doc.read_text(), []
+    for pattern, exists in ((MODULE_PATH, lambda n: (ROOT / n).exists()), (DOTTED, dotted_name_exists)):
+        for m in pattern.finditer(text):
+            name = m.group(1).rstrip(".,:;")
+            if not exists(name) and not (doc.name == LOG and said_gone(text, m.end())):
+                missing.append(name)
+    return missing
+
+
+@pytest.mark.parametrize("doc", DOCUMENTS, ids=lambda p: p.relative_to(ROOT).as_posix())
 def test_every_module_path_a_document_names_exists(doc):
-    text = doc.read_text()
-    for path in MODULE_PATH.findall(text):
-        path = path.rstrip(".,:;")
-        assert (ROOT / path).exists(), f"{doc.name}: {path} does not exist"
-    for name in DOTTED.findall(text):
-        assert dotted_name_exists(name.rstrip(".")), f"{doc.name}: {name} is no module or name of the package"
+    assert not missing_names(doc), f"{doc.name} names what does not exist: {missing_names(doc)}"
+
+
+def test_the_log_may_name_a_path_only_with_where_it_went():
+    text = "ran `python benchmarks/gone.py` (removed in 24da6f7), then `drwlc/old.py`. Later `drwlc/x.py`"
+    ends = [m.end() for m in MODULE_PATH.finditer(text)]
+    assert [said_gone(text, e) for e in ends] == [True, False, False]
+
+
+# ---- experiments.md: a dated log ------------------------------------------------------------------
+
+def test_every_section_of_the_log_names_its_date_or_commit():
+    text = (ROOT / "docs" / LOG).read_text()
+    for m in re.finditer(r"^## (.+)\n((?:.*\n){0,4})", text, re.M):
+        assert re.search(r"20\d\d-\d\d-\d\d|commit [0-9a-f]{7}", m.group(1) + m.group(2)), \
+            f"{LOG}: '## {m.group(1)}' names no date or commit in its heading or first lines"
 
 
 def test_the_checks_catch_what_they_are_for():
