@@ -61,20 +61,14 @@ def _phi_gradient(cfg, phi_true: float, error: float = 2.0) -> float:
     target = {"labels": torch.zeros(1, dtype=torch.int64), "boxes": box[0],
               "pose": torch.tensor([[40.0, phi_true, 1.3]])}
     losses = crit.pose_losses(outputs, [target])
-    sum(losses[k] for k in ("iou", "code") if k in losses).backward()
+    losses["iou"].backward()
     return abs(float(phi.grad))
 
 
 def test_pose_losses_phi_gradient_near_the_top_views():
-    """Eq. 5 pulls phi ~ 1 / phi: an 85-degree view gets a sixth of the gradient of a 15-degree
-    one. `check.pose_loss: code` (learn's L1 of phi / 90) pulls as hard at the top as low down,
-    and `iou+code` adds that pull to Eq. 5's, so near 90 it never falls to Eq. 5's alone."""
-    from drwlc.check.config import CheckConfig, CheckLossConfig
+    """Eq. 5 pulls phi ~ 1 / phi: an 85-degree view gets a sixth of the gradient of a 15-degree one."""
+    from drwlc.check.config import CheckConfig
 
-    paper = CheckConfig(pose_loss="iou")
+    paper = CheckConfig()
     assert _phi_gradient(paper, 85.0) == pytest.approx(_phi_gradient(paper, 15.0) * 15 / 85, rel=0.05)  # the fade
-    code = CheckConfig(pose_loss="code")
-    assert _phi_gradient(code, 85.0) == pytest.approx(_phi_gradient(code, 15.0), rel=1e-4)
-    assert _phi_gradient(code, 85.0) > 0
-    both = CheckConfig(pose_loss="iou+code", loss=CheckLossConfig(code=5.0))
-    assert _phi_gradient(both, 89.0) > 3 * _phi_gradient(paper, 89.0)  # code's 5 / 90 a degree on top of 2 / 89
+    assert _phi_gradient(paper, 85.0) > 0

@@ -166,7 +166,7 @@ def test_pool_renders_R_views_in_batches(tree_renderer):
 
 
 @pytest.mark.parametrize("over, message", [
-    ({"pose_loss": "l2"}, "check.pose_loss='l2' must be one of iou, code, iou+code"),
+    ({"composite": {"scale": [2.0, 1.0]}}, "check.composite.scale=[2.0, 1.0] has min > max"),
     ({"R": 4}, "check.R=4 is smaller than check.pool_size=8"),
     ({"gamma_range": [2.0, 1.0]}, "check.gamma_range=[2.0, 1.0] has min > max"),
     ({"steps_": 1}, "check.steps_ is not a known parameter"),

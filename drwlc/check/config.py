@@ -8,7 +8,6 @@ from typing import ClassVar
 from drwlc.core.config import knob
 from drwlc.training.dist import DEVICES
 
-POSE_LOSSES = ("iou", "code", "iou+code")
 MASK_METHODS = ("morphology", "alpha")
 
 
@@ -50,7 +49,6 @@ class CheckLossConfig:
     """Weights of the Checking losses (`drwlc.check.criterion`)."""
 
     iou: float = knob(2.0, 0.0, 1e6, help="the paper's IoU pose loss (Eq. 5)")
-    code: float = knob(2.0, 0.0, 1e6, help="learn's pose loss of the head (pose_loss code or iou+code)", fixed=True)
     gamma: float = knob(2.0, 0.0, 1e6, help="L1 of gamma / gamma_ref")
     ce: float = knob(1.0, 0.0, 1e6, help="class cross-entropy")
     giou: float = knob(2.0, 0.0, 1e6, help="box generalised IoU")
@@ -86,10 +84,6 @@ class CheckConfig:
     warmup_steps: int = knob(20, 0, 10**8, help="linear warm-up steps")
     weight_decay: float = knob(1e-4, 0.0, 1e6, help="AdamW's weight decay")
     grad_clip: float = knob(0.1, 0.0, 1e6, help="gradient norm (0: none)")
-    # code and iou+code measured worse (docs/experiments.md, "Checking variants")
-    pose_loss: str = knob("iou", choices=POSE_LOSSES, fixed=True,
-                          help="iou (the paper's Eq. 5 on the decoded pose), code (learn's pose loss: L1 of the "
-                               "regressed code) or iou+code")
     loss: CheckLossConfig = knob(CheckLossConfig(), help="weights of the loss terms")
     render_detection: bool = knob(True, help="clean renders train detection too (false: the paper, composites only)")
     composite_pose: bool = knob(True, help="composites train pose too (false: the paper, renders only)")

@@ -3,9 +3,8 @@
 * Renders: each render's object (its box from the render's alpha) is matched to a query
   (`HungarianMatcher`, as in learn); the matched query's decoded (theta, phi) enter the
   paper's IoU loss (`drwlc.check.pose_loss`, Eq. 5) and gamma an L1 loss relative to
-  gamma_ref. ``pose_loss: code`` uses learn's own pose loss instead
-  (`drwlc.detr.pose.RegressPose.losses`: the L1 of theta as sin/cos and phi / 90),
-  ``iou+code`` both.
+  gamma_ref (learn's own pose loss instead of Eq. 5, or beside it, measured worse:
+  docs/experiments.md, "Checking variants").
 * Composites: class cross-entropy and GIoU (and L1 box, weight 0 by default) through
   learn's `SetCriterion`, with every pose weight 0, so composites never touch the pose loss
   (the paper's split). ``composite_pose`` (not the paper's) also puts the pose terms on
@@ -26,7 +25,7 @@ from drwlc.detr.criterion import SetCriterion
 from drwlc.detr.matcher import HungarianMatcher
 from drwlc.detr.pose import RegressPose
 
-POSE_TERMS = ("iou", "code", "gamma")
+POSE_TERMS = ("iou", "gamma")
 DETECTION_TERMS = ("ce", "giou", "bbox")
 TERMS = POSE_TERMS + DETECTION_TERMS
 
@@ -49,26 +48,19 @@ class CheckCriterion(nn.Module):
         self.detection = SetCriterion(num_classes, matcher, eos_coef=w.eos_coef, aux=True, gamma_ref=gamma_ref,
                                       weights={"ce": w.ce, "bbox": w.bbox, "giou": w.giou,
                                                "theta": 0.0, "phi": 0.0, "gamma": 0.0})
-        code = w.code if cfg.pose_loss in ("code", "iou+code") else 0.0
-        self.code = SetCriterion(num_classes, matcher, eos_coef=w.eos_coef, aux=False, gamma_ref=gamma_ref,
-                                 weights={"ce": 0.0, "bbox": 0.0, "giou": 0.0, "theta": code, "phi": code,
-                                          "gamma": 0.0})
 
     def pose_losses(self, outputs: dict, targets: list[dict]) -> dict:
         """Last-layer outputs on renders (B images) and their targets (labels, boxes, pose) ->
-        weighted terms iou, code, gamma (0-d tensors)."""
-        cfg, w, out = self.cfg, self.cfg.loss, {}
+        weighted terms iou, gamma (0-d tensors)."""
+        w, out = self.cfg.loss, {}
         matches = self.matcher(outputs, targets)
         b = torch.cat([torch.full_like(q, i) for i, (q, _) in enumerate(matches)])
         q = torch.cat([q for q, _ in matches])
         n = max(1, int(b.numel()))
         pred = self.pose_code.decode(outputs["pred_pose"][b, q])  # (n, 3)
         true = torch.cat([t["pose"][j] for t, (_, j) in zip(targets, matches)]).to(pred)
-        if cfg.pose_loss in ("iou", "iou+code") and w.iou:
+        if w.iou:
             out["iou"] = w.iou * iou_pose_loss(pred[:, :2], true[:, :2], phi_offset=w.phi_offset).sum() / n
-        if cfg.pose_loss in ("code", "iou+code") and w.code:
-            code = self.code.layer_losses(outputs, targets, float(n))
-            out["code"] = code["theta"] + code["phi"]
         if w.gamma:
             out["gamma"] = w.gamma * ((pred[:, 2] - true[:, 2]).abs() / self.gamma_ref).sum() / n
         return out
