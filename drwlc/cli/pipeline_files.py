@@ -23,8 +23,8 @@ def _finish(args, path: Path, text: str, diffs: list[str]) -> int:
         for line in diffs[:20]:
             print(line)
         if diffs:
-            print(f"{path} is not what `drwlc {args.command}` writes: run `drwlc {args.command} --write`",
-                  file=sys.stderr)
+            again = f"drwlc {args.command}{' --markdown' if getattr(args, 'markdown', False) else ''} --write"
+            print(f"{path} is not what `drwlc {args.command}` writes: run `{again}`", file=sys.stderr)
         return 1 if diffs else 0
     if args.write:
         atomic_write_text(path, text)
