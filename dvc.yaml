@@ -785,7 +785,7 @@ stages:
 
   refine:  # the refined model's detections refined by render-and-compare, from its crop pose too
     cmd: >-
-      python stages/refine.py --detections data/detections --nerf data/nerf --watch data/watch --test data/test --paper data/paper_set --extra data/extra_sets --crop-pose data/crop_pose/model.pt --out data/refined
+      python stages/refine.py --detections data/detections --nerf data/nerf --watch data/watch --test data/test --paper data/paper_set --extra data/extra_sets --crop-pose data/crop_pose/model.pt --out data/refined --times reports/refine/times.json
     deps:
       - stages/refine.py
       - drwlc/__init__.py
@@ -879,10 +879,12 @@ stages:
       - refine.subset
     outs:
     - data/refined
+    - reports/refine/times.json:
+        cache: false
 
   evaluate:  # the detections, crop poses and refinements scored; metrics, tables, figures
     cmd: >-
-      python stages/evaluate.py --models learn=data/learn/model.pt,check=data/check/model.pt --detections data/detections --times reports/detect/times.json --refined data/refined --nerf data/nerf --watch data/watch --test data/test --paper data/paper_set --extra data/extra_sets --reports reports
+      python stages/evaluate.py --models learn=data/learn/model.pt,check=data/check/model.pt --detections data/detections --times reports/detect/times.json --refined data/refined --refine-times reports/refine/times.json --nerf data/nerf --watch data/watch --test data/test --paper data/paper_set --extra data/extra_sets --reports reports
     deps:
       - stages/evaluate.py
       - drwlc/__init__.py
@@ -968,6 +970,7 @@ stages:
       - data/detections
       - reports/detect/times.json
       - data/refined
+      - reports/refine/times.json
       - data/nerf
       - data/watch/watch.json
       - data/paper_set

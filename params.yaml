@@ -73,8 +73,8 @@ nerf_fit:
 watch:
   # Watching: the viewpoints a strategy picks (the paper's loops by default), rendered by the NerfTree.
   strategy: loop  # loop: theta x phi grid (the paper's loops); helix: one spiral; random: uniform draws
-  theta_step: 2.0  # degrees between views in azimuth (divides 360); 2 and 5: the paper's Table 2, 3420 views
-  phi_step: 5.0  # degrees between loops in elevation (divides 90)
+  theta_step: 2  # degrees between views in azimuth (divides 360); 2 and 5: the paper's Table 2, 3420 views
+  phi_step: 5  # degrees between loops in elevation (divides 90)
   gamma: null  # camera distance, scene units; null: the rig radius (>= 1e-06)
   fov_deg: null  # the renders' field of view, degrees; null: the rig's [0.001, 179.999]
   size: 128  # render side, px [8, 4096]

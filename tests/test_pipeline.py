@@ -12,7 +12,7 @@ from tiny_pipeline import dvc, tiny_repo
 from drwlc.core.machine import cores
 
 TRAINED = (("nerf_fit", "live"), ("learn", "live"), ("check", "live"), ("crop_pose", "train"))
-FORKED = (("testsets", None), ("watch", None), ("label_boxes", None))  # stages that fork `workers`
+FORKED = tuple((stage, None) for stage in ("testsets", "watch", "label_boxes", "detect", "refine"))  # fork `workers`
 
 
 @pytest.fixture(scope="module")
@@ -128,4 +128,6 @@ def test_forced_rerun_at_other_machine_settings_writes_the_same_bytes(repo):
         curve = repo / "reports" / stage / str(curves) / "plots" / "metrics" / "train" / "loss.tsv"
         assert curves is None or curve.is_file()
     assert _artifact_hashes(repo) == before
-    assert "up to date" in dvc(repo, "status")
+    # Only the times differ, which evaluate reports: nothing else is out of date.
+    times = {"reports/detect/times.json": "modified", "reports/refine/times.json": "modified"}
+    assert json.loads(dvc(repo, "status", "--json")) == {"evaluate": [{"changed deps": times}]}

@@ -62,10 +62,10 @@ def test_render_keeps_a_users_values_and_rejects_unknown_keys(tmp_path):
 
 def test_a_changed_file_fails_the_check(tmp_path):
     path = tmp_path / "params.yaml"
-    path.write_text(params_yaml.render().replace("theta_step: 2.0", "theta_step: 10.0"))
+    path.write_text(params_yaml.render().replace("theta_step: 2  #", "theta_step: 10  #"))
     assert params_yaml.check(path, defaults=True)  # not the defaults
     assert not params_yaml.check(path)  # but as written for its own values
-    path.write_text(path.read_text().replace("theta_step: 10.0  #", "theta_step: 10.0 #"))
+    path.write_text(path.read_text().replace("theta_step: 10  #", "theta_step: 10 #"))
     assert params_yaml.check(path)
     written = (ROOT / "dvc.yaml").read_text()
     assert not dvc_yaml.check(ROOT, written)

@@ -20,10 +20,11 @@ from drwlc.evaluation.sets import load_sets
 
 
 def run_refine(cfg: EvaluateConfig, refine_cfg, machine: Machine, detections, nerf, watch, test, paper, extra, out,
-               crop_pose=None) -> Refinements:
+               times, crop_pose=None) -> Refinements:
     """The stage: `cfg.refine_model`'s detections (the detect stage's folder `detections`) of the sets
     (`test`, `paper`, `extra`) refined with the NerfTree in `nerf` and the crop pose model
-    `crop_pose` (its model.pt, or None) into `out`; `refine_cfg`, a `drwlc.refine.RefineConfig`."""
+    `crop_pose` (its model.pt, or None) into `out`, their times to `times`; `refine_cfg`, a
+    `drwlc.refine.RefineConfig`."""
     import torch
 
     from drwlc.nerf import load_renderer
@@ -45,5 +46,5 @@ def run_refine(cfg: EvaluateConfig, refine_cfg, machine: Machine, detections, ne
             estimator = CropPoseEstimator.load(crop_pose)
         done.refined, done.crop, done.stats = refine_sets(load_renderer(nerf), refine_cfg, estimator, eval_sets,
                                                           found, meta["fov_deg"], machine.workers)
-    write_refinements(out, done)
+    write_refinements(out, times, done)
     return done

@@ -132,11 +132,12 @@ def write_figures(out: Path, loaded: dict, renderer, metrics: dict, rows: list, 
                       count=min(count, 6), model_name=last)
 
 
-def run_evaluate(cfg: EvaluateConfig, machine: Machine, models: dict, detections, times, refined, nerf, watch,
-                 test, paper, extra, reports, symmetry=None) -> dict:
+def run_evaluate(cfg: EvaluateConfig, machine: Machine, models: dict, detections, times, refined, refine_times,
+                 nerf, watch, test, paper, extra, reports, symmetry=None) -> dict:
     """The evaluate stage: each model of `models` ({name: checkpoint}) scored on each set (`test`,
     `paper`, `extra`) from its detections (the detect stage's folder `detections` and `times`), and the
-    refined model's `crop` and `refined` rows from the refine stage's folder `refined`; writes
+    refined model's `crop` and `refined` rows from the refine stage's folder `refined` (and
+    `refine_times`); writes
     `reports`/evaluate/ (metrics.json, plot tables, figures) and `reports`/tables.md; returns the
     metrics {model: {set: {metric}}}. A declared `symmetry` (``capture.symmetry``) adds the errors
     modulo it. The scoring runs on `machine.workers` processes (`score_all`)."""
@@ -154,7 +155,7 @@ def run_evaluate(cfg: EvaluateConfig, machine: Machine, models: dict, detections
     took = read_times(times)
     found = {(m, es.name): (read_detections(detections, m, es.name), float(took[m][es.name]))
              for m in models for es in eval_sets}
-    done = read_refinements(refined)
+    done = read_refinements(refined, refine_times)
 
     out = Path(reports) / "evaluate"
     scores = score_all(loaded, eval_sets, found, obj, meta["fov_deg"], symmetry, cfg.bootstrap, machine.workers)

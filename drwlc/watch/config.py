@@ -25,9 +25,9 @@ class WatchConfig:
     strategy: str = knob("loop", choices=STRATEGIES,
                          help="loop: theta x phi grid (the paper's loops); helix: one spiral; random: uniform draws")
     # `view_counts` checks that the steps divide 360 / 90.
-    theta_step: object = knob(2.0, help="degrees between views in azimuth (divides 360); 2 and 5: the paper's "
+    theta_step: object = knob(2, help="degrees between views in azimuth (divides 360); 2 and 5: the paper's "
                                         "Table 2, 3420 views")
-    phi_step: object = knob(5.0, help="degrees between loops in elevation (divides 90)")
+    phi_step: object = knob(5, help="degrees between loops in elevation (divides 90)")
     gamma: float | None = knob(None, 1e-6, 1e6, help="camera distance, scene units; null: the rig radius")
     fov_deg: float | None = knob(None, 1e-3, 179.999, help="the renders' field of view, degrees; null: the rig's")
     size: int = knob(128, 8, 4096, help="render side, px")
