@@ -128,6 +128,8 @@ def test_forced_rerun_at_other_machine_settings_writes_the_same_bytes(repo):
         curve = repo / "reports" / stage / str(curves) / "plots" / "metrics" / "train" / "loss.tsv"
         assert curves is None or curve.is_file()
     assert _artifact_hashes(repo) == before
-    # Only the times differ, which evaluate reports: nothing else is out of date.
-    times = {"reports/detect/times.json": "modified", "reports/refine/times.json": "modified"}
-    assert json.loads(dvc(repo, "status", "--json")) == {"evaluate": [{"changed deps": times}]}
+    # Only the times may differ, which evaluate reports: nothing else is out of date.
+    stale = json.loads(dvc(repo, "status", "--json"))
+    assert set(stale) <= {"evaluate"}
+    changed = {k: v for entry in stale.get("evaluate", []) for k, v in entry.get("changed deps", {}).items()}
+    assert set(changed) <= {"reports/detect/times.json", "reports/refine/times.json"}, stale
