@@ -173,10 +173,35 @@ def how_good(metrics: dict, what: str = "the test sets") -> str:
     return "\n".join(lines)
 
 
+def limits(metrics: dict) -> str:
+    """The README's numbered limits: small objects in a large frame (the check model on
+    photos_scales) and the refined pose under camera roll and occlusion (the held-out sets)."""
+    check, refined = metrics.get("check", {}), metrics.get("refined", {})
+    lines = []
+    scales = check.get("photos_scales", {})
+    if scales.get("ap50") is not None:
+        small = scales.get("ap50_small")
+        lines.append("- **Small objects in a large frame**: images are searched at their own resolution "
+                     "([docs/detect.md](docs/detect.md)), but on `photos_scales` (photographs, the object 15-330 px "
+                     f"long) AP50 is {scales['ap50']:.2f}" + (f", {small:.2f} under 32 px" if small is not None else "")
+                     + " ([by size](docs/results.md#detection-by-object-size)).")
+    upright = [refined.get(s, {}).get("rot_err_median_deg") for s in ROLLED_SETS.values()]
+    rolled = [refined.get(s, {}).get("rot_err_median_deg") for s in ROLLED_SETS]
+    hidden = [refined.get(s, {}).get("rot_err_median_visible_0_60_deg") for s in ROLLED_SETS.values()]
+    if span(rolled, 1) and span(upright, 1):
+        line = ("- **Camera roll and occlusion**: PnP on the crop measures the roll, yet with the camera rolled up to "
+                f"45 degrees the refined rotation median is {span(rolled, 1)} against {span(upright, 1)} upright")
+        if span(hidden, 0):
+            line += f"; under 60% visible it is {span(hidden, 0)}"
+        lines.append(line + " ([by roll, by occlusion](docs/results.md#by-camera-roll-and-by-occlusion)).")
+    return "\n".join(lines) or "(no set of these limits has been scored)"
+
+
 def tables(metrics: dict, strategy: str | None, what: str = "the test sets") -> dict[str, str]:
     """{marker name: markdown} for every generated table (and the README's summary lines)."""
     return {
         "how-good": how_good(metrics, what),
+        "limits": limits(metrics),
         # The rolled sets' rows are in docs/results.md ("by-roll"); the README's lines say their numbers.
         "at-a-glance": table(metrics, AT_A_GLANCE, [m for m in ("check", "refined") if m in metrics], strategy,
                              leave_out=tuple(ROLLED_SETS), intervals=("ap50", "theta_median_deg")),
