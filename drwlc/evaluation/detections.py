@@ -13,7 +13,7 @@ import json
 from pathlib import Path
 
 from drwlc.core.errors import InputError
-from drwlc.core.io import atomic_write_text, read_json, write_json
+from drwlc.core.io import atomic_dir, read_json, write_json
 
 
 def detections_path(root, model: str, set_name: str) -> Path:
@@ -23,12 +23,12 @@ def detections_path(root, model: str, set_name: str) -> Path:
 def write_detections(root, times, found: dict) -> None:
     """`found` {(model, set): (results, seconds)}: the results under `root`, the seconds to `times`."""
     seconds: dict = {}
-    Path(root).mkdir(parents=True, exist_ok=True)
-    for (model, set_name), (results, took) in found.items():
-        path = detections_path(root, model, set_name)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(path, json.dumps(results))
-        seconds.setdefault(model, {})[set_name] = took
+    with atomic_dir(root) as tmp:  # a failed run leaves no half-written folder
+        for (model, set_name), (results, took) in found.items():
+            path = detections_path(tmp, model, set_name)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps(results))
+            seconds.setdefault(model, {})[set_name] = took
     write_json(times, seconds)
 
 

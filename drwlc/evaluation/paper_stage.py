@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drwlc.core.io import write_json
+from drwlc.core.io import atomic_dir, write_json
 from drwlc.core.machine import STAGE_THREADS
 from drwlc.evaluation.config import EvaluateConfig
 
@@ -46,12 +46,11 @@ def run_paper_set(cfg: EvaluateConfig, label_cfg, nerf, watch, out) -> dict:
     from drwlc.nerf import load_renderer
     from drwlc.watch.folder import read_watch_meta
 
-    out = Path(out)
-    if "paper" not in cfg.sets or not cfg.paper_count:
-        out.mkdir(parents=True, exist_ok=True)
-        write_json(out / "annotations.json", EMPTY)
-        return EMPTY
-    torch.set_num_threads(STAGE_THREADS)
-    meta = read_watch_meta(watch, require=("size", "fov_deg", "gamma"), stage="paper_set")
-    return render_paper_set(load_renderer(nerf), out, cfg.paper_count, cfg.paper_seed, meta["size"],
-                            meta["fov_deg"], meta["gamma"], label_cfg)
+    with atomic_dir(out) as tmp:  # a failed run leaves no half-written set
+        if "paper" not in cfg.sets or not cfg.paper_count:
+            write_json(tmp / "annotations.json", EMPTY)
+            return EMPTY
+        torch.set_num_threads(STAGE_THREADS)
+        meta = read_watch_meta(watch, require=("size", "fov_deg", "gamma"), stage="paper_set")
+        return render_paper_set(load_renderer(nerf), tmp, cfg.paper_count, cfg.paper_seed, meta["size"],
+                                meta["fov_deg"], meta["gamma"], label_cfg)

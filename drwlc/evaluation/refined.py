@@ -16,7 +16,7 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from drwlc.core.io import atomic_write_text, read_json, write_json
+from drwlc.core.io import atomic_dir, read_json, write_json
 
 SUMMARY = "refine.json"
 TIMED = ("refine_ms_per_detection",)  # the stats that are times
@@ -38,15 +38,15 @@ class Refinements:
 
 def write_refinements(root, times, done: Refinements) -> None:
     """`done` under `root`, its times to the report `times` ({set: {refine_ms_per_detection}})."""
-    root = Path(root)
-    for kind, by_set in (("refined", done.refined), ("crop", done.crop)):
-        (root / kind).mkdir(parents=True, exist_ok=True)
-        for name, results in by_set.items():
-            untimed = [{k: v for k, v in r.items() if k != "refine_seconds"} for r in results]
-            atomic_write_text(root / kind / f"{name}.json", json.dumps(untimed))
-    stats = {name: {k: v for k, v in s.items() if k not in TIMED} for name, s in done.stats.items()}
-    write_json(root / SUMMARY, {"model": done.model, "subset": done.subset,
-                                "template_hypotheses": done.template_hypotheses, "sets": stats})
+    with atomic_dir(root) as tmp:  # a failed run leaves no half-written folder
+        for kind, by_set in (("refined", done.refined), ("crop", done.crop)):
+            (tmp / kind).mkdir(parents=True, exist_ok=True)
+            for name, results in by_set.items():
+                untimed = [{k: v for k, v in r.items() if k != "refine_seconds"} for r in results]
+                (tmp / kind / f"{name}.json").write_text(json.dumps(untimed))
+        stats = {name: {k: v for k, v in s.items() if k not in TIMED} for name, s in done.stats.items()}
+        write_json(tmp / SUMMARY, {"model": done.model, "subset": done.subset,
+                                   "template_hypotheses": done.template_hypotheses, "sets": stats})
     write_json(times, {name: {k: s[k] for k in TIMED if k in s} for name, s in done.stats.items()})
 
 
