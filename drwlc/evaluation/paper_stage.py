@@ -26,14 +26,16 @@ def paper_viewpoints(count: int, seed: int, gamma: float) -> np.ndarray:
 
 
 def render_paper_set(renderer, out: Path, count: int, seed: int, size: int, fov_deg: float, gamma: float,
-                     label_cfg, batch_size: int = 16) -> dict:
+                     label_cfg, batch_size: int = 16, root: Path | None = None) -> dict:
     """The paper's protocol rendered into `out` (`label_cfg`, a `drwlc.labels.morphology.LabelConfig`);
-    its COCO labels, file names relative to `out`, also written to ``out/annotations.json``."""
+    its COCO labels, file names relative to `out`, also written to ``out/annotations.json``; `root`:
+    where the folder will stand, as its labels record it (default `out`)."""
     from drwlc.labels.label_set import build_coco, label_watch
     from drwlc.watch.render import render_views
 
     render_views(renderer, paper_viewpoints(count, seed, gamma), size, fov_deg, batch_size, out)
     labels = build_coco(label_watch(out, label_cfg, progress=False)).to_dict()
+    labels["info"]["image_root"] = str(root if root is not None else out)
     write_json(out / "annotations.json", labels)
     return labels
 
@@ -53,4 +55,4 @@ def run_paper_set(cfg: EvaluateConfig, label_cfg, nerf, watch, out) -> dict:
         torch.set_num_threads(STAGE_THREADS)
         meta = read_watch_meta(watch, require=("size", "fov_deg", "gamma"), stage="paper_set")
         return render_paper_set(load_renderer(nerf), tmp, cfg.paper_count, cfg.paper_seed, meta["size"],
-                                meta["fov_deg"], meta["gamma"], label_cfg)
+                                meta["fov_deg"], meta["gamma"], label_cfg, root=Path(out))
