@@ -40,6 +40,7 @@ def user_fields(cls) -> list[dataclasses.Field]:
 
 
 def _fields(cls) -> list[tuple[dataclasses.Field, type | None]]:
+    """(field, its nested dataclass or None) of each setting of `cls` that params.yaml holds."""
     hints = typing.get_type_hints(cls)
     out = []
     for f in user_fields(cls):
